@@ -1,0 +1,1 @@
+//! pushsense drive simulator (work in progress: see issue "drive-sim").

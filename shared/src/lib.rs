@@ -1,0 +1,24 @@
+//! Message types, service names and file schemas that every pushsense process agrees on.
+//!
+//! * [`messages`]: the `#[repr(C)]` IPC messages ([`MotorSample`], [`GroundTruth`],
+//!   [`ForceEstimate`]), each with a versioned iceoryx2 type name.
+//! * [`service`]: service names (`pushsense/<drive>/samples`, `…/truth`, `…/force`) built by one
+//!   function, and the iceoryx2 service settings next to them.
+//! * [`ipc`] (feature `iceoryx2`): the iceoryx2 config for a `--domain`, so parallel instances
+//!   never see each other.
+//!
+//! The crate is `no_std`; the iceoryx2 derives and config sit behind the `iceoryx2` feature.
+#![cfg_attr(not(any(test, feature = "std")), no_std)]
+#![deny(missing_docs)]
+
+pub mod messages;
+pub mod service;
+
+#[cfg(feature = "iceoryx2")]
+pub mod ipc;
+
+pub use messages::{
+    ForceEstimate, GroundTruth, MAX_MOTOR_CHANNELS, MotorChannel, MotorSample, estimate_flags,
+    motor_flags,
+};
+pub use service::{DriveId, ServiceError, ServiceNameBuf, ServiceSettings, Stream, service_name};
