@@ -13,6 +13,7 @@
 
 pub mod messages;
 pub mod service;
+pub mod weight_table;
 
 #[cfg(feature = "iceoryx2")]
 pub mod ipc;

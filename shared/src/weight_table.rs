@@ -1,0 +1,549 @@
+//! The weight-table file: a self-describing, checksummed fixed-point LSTM model.
+//!
+//! # File layout (format version 1)
+//!
+//! ```text
+//! offset  size  field
+//! 0       8     MAGIC  b"PSWTBL\r\n"  (the CR LF catches text-mode mangling, as in PNG)
+//! 8       2     format version, u16 little-endian
+//! 10      4     body length n, u32 little-endian
+//! 14      n     body: postcard encoding of [`TableBody`]
+//! 14+n    4     CRC-32 (IEEE 802.3, reflected, init/xorout 0xFFFF_FFFF) of bytes 0..14+n, LE
+//! ```
+//!
+//! The header is fixed-layout, not postcard, so a reader identifies any table — including one
+//! from a future version whose body it cannot decode — before touching the body.
+//!
+//! # Borrowed blobs
+//!
+//! Every variable-length array is a `&[u8]` blob borrowed from the file buffer: decoding copies
+//! nothing, so a table can live in flash (`include_bytes!`) or in a buffer read once at start-up.
+//! Multi-byte values inside blobs are little-endian and may be unaligned; readers use
+//! `from_le_bytes`. The layout and meaning of each blob (the order the kernels consume) is
+//! documented on [`Weights`] and checked by the runtime when it loads a table.
+
+use core::fmt;
+
+use serde::{Deserialize, Serialize};
+
+/// First eight bytes of every weight table.
+pub const MAGIC: [u8; 8] = *b"PSWTBL\r\n";
+/// The table format version this crate reads and writes.
+pub const FORMAT_VERSION: u16 = 1;
+/// Bytes before the body: magic, version, body length.
+pub const HEADER_LEN: usize = 14;
+/// Bytes after the body: the CRC-32.
+pub const CHECKSUM_LEN: usize = 4;
+
+/// When the estimator resets its state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Mode {
+    /// State carried from sample to sample; an estimate every sample.
+    Streaming,
+    /// State reset every `len` samples; the estimate at a window's last sample is the window's
+    /// force (the reference work's method).
+    Window {
+        /// Samples per window (≥ 1).
+        len: u16,
+    },
+}
+
+/// A model input signal, stored in the table as a one-byte code (see [`InputSignal::code`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputSignal {
+    /// DC-link current in amperes ([`crate::MotorChannel::dc_current_a`]), code 0.
+    DcCurrent,
+    /// DC-link voltage in volts ([`crate::MotorChannel::dc_voltage_v`]), code 1.
+    DcVoltage,
+    /// Rotor speed in rpm ([`crate::MotorChannel::speed_rpm`]), code 2.
+    Speed,
+    /// Torque-producing motor current in amperes ([`crate::MotorChannel::motor_current_a`]),
+    /// code 3.
+    MotorCurrent,
+}
+
+impl InputSignal {
+    /// The default model inputs: DC-link current and voltage.
+    pub const DEFAULT_INPUTS: [InputSignal; 2] = [InputSignal::DcCurrent, InputSignal::DcVoltage];
+
+    /// The byte stored in [`TableBody::input_signals`].
+    pub const fn code(self) -> u8 {
+        match self {
+            InputSignal::DcCurrent => 0,
+            InputSignal::DcVoltage => 1,
+            InputSignal::Speed => 2,
+            InputSignal::MotorCurrent => 3,
+        }
+    }
+
+    /// The signal a code stands for, `None` for an unknown code.
+    pub const fn from_code(code: u8) -> Option<Self> {
+        match code {
+            0 => Some(InputSignal::DcCurrent),
+            1 => Some(InputSignal::DcVoltage),
+            2 => Some(InputSignal::Speed),
+            3 => Some(InputSignal::MotorCurrent),
+            _ => None,
+        }
+    }
+
+    /// This signal's value in a drive channel.
+    pub fn of(self, channel: &crate::MotorChannel) -> f32 {
+        match self {
+            InputSignal::DcCurrent => channel.dc_current_a,
+            InputSignal::DcVoltage => channel.dc_voltage_v,
+            InputSignal::Speed => channel.speed_rpm,
+            InputSignal::MotorCurrent => channel.motor_current_a,
+        }
+    }
+}
+
+/// Sizes of the model: `layers` stacked LSTMs of `hidden` units over `inputs` signals, then one
+/// linear layer to `outputs` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Architecture {
+    /// Stacked LSTM layers.
+    pub layers: u8,
+    /// Hidden units per layer (all layers alike).
+    pub hidden: u16,
+    /// Input signals (length of [`TableBody::input_signals`]).
+    pub inputs: u8,
+    /// Outputs of the linear layer (the first is the force).
+    pub outputs: u8,
+    /// Streaming or window mode.
+    pub mode: Mode,
+}
+
+/// The fixed-point formats the weights were quantised for. Version 1 has one set of values
+/// (the runtime's constants); a table whose formats differ is refused, never reinterpreted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Formats {
+    /// log2 of the z-score range mapped onto the Q0.15 input (3: |z| ≤ 8).
+    pub input_range_log2: u8,
+    /// Fractional bits of inputs and hidden state (15: Q0.15).
+    pub activation_frac_bits: u8,
+    /// Fractional bits of gate pre-activations (12: Q3.12).
+    pub preactivation_frac_bits: u8,
+    /// Fractional bits of the int32 cell state (20: Q11.20).
+    pub cell_frac_bits: u8,
+    /// Fractional bits of the int32 normalised output (16: Q15.16).
+    pub output_frac_bits: u8,
+    /// Gate rows per kernel block (64).
+    pub row_block: u8,
+    /// Largest allowed Σ|w_q| of one weight row (65,000: keeps the int32 accumulator exact).
+    pub max_row_abs_sum: u32,
+}
+
+/// z-score statistics (f32 little-endian blobs).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Normalisation<'a> {
+    /// Mean of each input signal, `inputs` f32.
+    #[serde(serialize_with = "as_bytes")]
+    pub input_mean: &'a [u8],
+    /// Standard deviation of each input signal (> 0), `inputs` f32.
+    #[serde(serialize_with = "as_bytes")]
+    pub input_std: &'a [u8],
+    /// Mean of each output label, `outputs` f32.
+    #[serde(serialize_with = "as_bytes")]
+    pub output_mean: &'a [u8],
+    /// Standard deviation of each output label (> 0), `outputs` f32.
+    #[serde(serialize_with = "as_bytes")]
+    pub output_std: &'a [u8],
+}
+
+/// Where the model came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Provenance<'a> {
+    /// Identifies the training data (e.g. dataset directory names and manifest hashes).
+    pub dataset_id: &'a str,
+    /// The trainer that produced the table (name and version).
+    pub trainer_version: &'a str,
+    /// Seed of the training run.
+    pub seed: u64,
+}
+
+/// The quantised parameters, in the exact order the runtime's kernels read them.
+///
+/// Layer `l` has `R = 4·hidden` gate rows in PyTorch order (i, f, g, o; row `g·hidden + u`),
+/// padded to `R_pad` = R rounded up to [`Formats::row_block`], over `K` columns: the layer input
+/// (the `inputs` normalised signals for layer 0, the previous layer's h otherwise) followed by
+/// the layer's own previous h, padded with one zero column when odd (`K_pad` even).
+/// Blobs hold all layers one after the other.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Weights<'a> {
+    /// int16 LE, per layer `R_pad · K_pad` values ordered
+    /// `[row block b][column pair p][row r in block][2]`: value `(b, p, r, k)` is the weight of
+    /// row `b·row_block + r`, column `2p + k`. Padding rows and columns hold zeros.
+    #[serde(serialize_with = "as_bytes")]
+    pub gate_weights: &'a [u8],
+    /// int32 LE per real gate row (R per layer): the requantisation multiplier, in
+    /// [2^30, 2^31).
+    #[serde(serialize_with = "as_bytes")]
+    pub gate_multipliers: &'a [u8],
+    /// u8 per real gate row: the requantisation right shift, in 31..=62.
+    #[serde(serialize_with = "as_bytes")]
+    pub gate_shifts: &'a [u8],
+    /// int32 LE per real gate row: b_ih + b_hh in the pre-activation format (Q3.12 scale).
+    #[serde(serialize_with = "as_bytes")]
+    pub gate_biases: &'a [u8],
+    /// int16 LE, `outputs · hidden` values, row-major (output row, hidden unit).
+    #[serde(serialize_with = "as_bytes")]
+    pub output_weights: &'a [u8],
+    /// int32 LE per output row: requantisation multiplier, in [2^30, 2^31).
+    #[serde(serialize_with = "as_bytes")]
+    pub output_multipliers: &'a [u8],
+    /// u8 per output row: requantisation right shift, in 31..=62.
+    #[serde(serialize_with = "as_bytes")]
+    pub output_shifts: &'a [u8],
+    /// int32 LE per output row: the bias in the output format (Q15.16 scale).
+    #[serde(serialize_with = "as_bytes")]
+    pub output_biases: &'a [u8],
+}
+
+/// Everything after the header (postcard-encoded).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TableBody<'a> {
+    /// Model sizes and mode.
+    pub architecture: Architecture,
+    /// Fixed-point formats.
+    pub formats: Formats,
+    /// One [`InputSignal::code`] per input.
+    #[serde(serialize_with = "as_bytes")]
+    pub input_signals: &'a [u8],
+    /// z-score statistics.
+    #[serde(borrow)]
+    pub normalisation: Normalisation<'a>,
+    /// Where the model came from.
+    #[serde(borrow)]
+    pub provenance: Provenance<'a>,
+    /// Quantised parameters.
+    #[serde(borrow)]
+    pub weights: Weights<'a>,
+}
+
+/// A decoded table: its header fields, body and checksum, all borrowed from the file bytes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WeightTable<'a> {
+    /// The header's format version (equal to [`FORMAT_VERSION`] once decoded).
+    pub format_version: u16,
+    /// The body.
+    pub body: TableBody<'a>,
+    /// The CRC-32 stored in (and verified against) the file; it identifies the model.
+    pub checksum: u32,
+}
+
+fn as_bytes<S: serde::Serializer>(bytes: &&[u8], serializer: S) -> Result<S::Ok, S::Error> {
+    serializer.serialize_bytes(bytes)
+}
+
+/// Why bytes are not a weight table (structure only; the runtime checks the contents).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum DecodeError {
+    /// The bytes end before the header, body or checksum does.
+    Truncated {
+        /// Bytes the header says the table has (or the header length).
+        needed: usize,
+        /// Bytes present.
+        found: usize,
+    },
+    /// The first eight bytes are not [`MAGIC`].
+    BadMagic {
+        /// The first eight bytes found.
+        found: [u8; 8],
+    },
+    /// The format version is not [`FORMAT_VERSION`].
+    UnsupportedVersion {
+        /// Version in the header.
+        found: u16,
+        /// Version this reader supports.
+        supported: u16,
+    },
+    /// Bytes follow the checksum.
+    TrailingBytes {
+        /// Bytes the header says the table has.
+        expected: usize,
+        /// Bytes present.
+        found: usize,
+    },
+    /// The stored CRC-32 does not match the bytes.
+    ChecksumMismatch {
+        /// CRC-32 stored in the table.
+        stored: u32,
+        /// CRC-32 computed over the table.
+        computed: u32,
+    },
+    /// The body is not a valid postcard [`TableBody`].
+    Malformed {
+        /// postcard's reason.
+        error: postcard::Error,
+    },
+    /// The body decoded from fewer bytes than the header's body length.
+    BodyLengthMismatch {
+        /// Body length in the header.
+        declared: usize,
+        /// Bytes the decoded body used.
+        decoded: usize,
+    },
+}
+
+impl fmt::Display for DecodeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DecodeError::Truncated { needed, found } => {
+                write!(
+                    f,
+                    "weight table truncated: {found} bytes, expected {needed}"
+                )
+            }
+            DecodeError::BadMagic { found } => write!(
+                f,
+                "not a weight table: magic is {:?}, expected {:?}",
+                found.escape_ascii(),
+                MAGIC.escape_ascii()
+            ),
+            DecodeError::UnsupportedVersion { found, supported } => {
+                let age = if found > supported { "newer" } else { "older" };
+                write!(
+                    f,
+                    "weight table format version {found} is {age} than the supported version \
+                     {supported}"
+                )
+            }
+            DecodeError::TrailingBytes { expected, found } => write!(
+                f,
+                "weight table has {found} bytes, the header says {expected}: trailing bytes"
+            ),
+            DecodeError::ChecksumMismatch { stored, computed } => write!(
+                f,
+                "weight table checksum mismatch: stored {stored:#010x}, computed {computed:#010x}"
+            ),
+            DecodeError::Malformed { error } => {
+                write!(f, "weight table body is malformed: {error}")
+            }
+            DecodeError::BodyLengthMismatch { declared, decoded } => write!(
+                f,
+                "weight table body is {declared} bytes per the header but decodes from {decoded}"
+            ),
+        }
+    }
+}
+
+impl core::error::Error for DecodeError {}
+
+/// Decodes a table, borrowing every blob from `bytes`. Checks, in this order: length of the
+/// header, magic, version, total length, checksum, body.
+pub fn decode(bytes: &[u8]) -> Result<WeightTable<'_>, DecodeError> {
+    let found = bytes.len();
+    if found < MAGIC.len() {
+        return Err(DecodeError::Truncated {
+            needed: HEADER_LEN,
+            found,
+        });
+    }
+    let mut magic = [0u8; 8];
+    magic.copy_from_slice(&bytes[..8]);
+    if magic != MAGIC {
+        return Err(DecodeError::BadMagic { found: magic });
+    }
+    if found < HEADER_LEN {
+        return Err(DecodeError::Truncated {
+            needed: HEADER_LEN,
+            found,
+        });
+    }
+    let version = u16::from_le_bytes([bytes[8], bytes[9]]);
+    if version != FORMAT_VERSION {
+        return Err(DecodeError::UnsupportedVersion {
+            found: version,
+            supported: FORMAT_VERSION,
+        });
+    }
+    let body_len = u32::from_le_bytes([bytes[10], bytes[11], bytes[12], bytes[13]]) as usize;
+    let expected = HEADER_LEN
+        .saturating_add(body_len)
+        .saturating_add(CHECKSUM_LEN);
+    if found < expected {
+        return Err(DecodeError::Truncated {
+            needed: expected,
+            found,
+        });
+    }
+    if found > expected {
+        return Err(DecodeError::TrailingBytes { expected, found });
+    }
+    let (covered, stored) = bytes.split_at(HEADER_LEN + body_len);
+    let stored = u32::from_le_bytes([stored[0], stored[1], stored[2], stored[3]]);
+    let computed = crc32(covered);
+    if stored != computed {
+        return Err(DecodeError::ChecksumMismatch { stored, computed });
+    }
+    let (body, rest) = postcard::take_from_bytes::<TableBody<'_>>(&covered[HEADER_LEN..])
+        .map_err(|error| DecodeError::Malformed { error })?;
+    if !rest.is_empty() {
+        return Err(DecodeError::BodyLengthMismatch {
+            declared: body_len,
+            decoded: body_len - rest.len(),
+        });
+    }
+    Ok(WeightTable {
+        format_version: version,
+        body,
+        checksum: stored,
+    })
+}
+
+/// Why a table could not be encoded.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum EncodeError {
+    /// The output buffer is too small.
+    BufferTooSmall {
+        /// Size of the buffer given.
+        capacity: usize,
+    },
+}
+
+impl fmt::Display for EncodeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            EncodeError::BufferTooSmall { capacity } => {
+                write!(
+                    f,
+                    "a {capacity}-byte buffer is too small for the weight table"
+                )
+            }
+        }
+    }
+}
+
+impl core::error::Error for EncodeError {}
+
+/// Writes the table (header, body, checksum) at the start of `out`; returns its length.
+/// Needs `out.len()` ≥ [`HEADER_LEN`] + the body's postcard size + [`CHECKSUM_LEN`]; the sum of
+/// the blob lengths plus 512 bytes always suffices for strings under 100 bytes.
+pub fn encode(body: &TableBody<'_>, out: &mut [u8]) -> Result<usize, EncodeError> {
+    let capacity = out.len();
+    let too_small = EncodeError::BufferTooSmall { capacity };
+    if capacity < HEADER_LEN + CHECKSUM_LEN {
+        return Err(too_small);
+    }
+    let body_space = capacity - HEADER_LEN - CHECKSUM_LEN;
+    let body_len = postcard::to_slice(body, &mut out[HEADER_LEN..HEADER_LEN + body_space])
+        .map_err(|_| too_small.clone())?
+        .len();
+    let body_len_u32 = u32::try_from(body_len).map_err(|_| too_small)?;
+    out[..8].copy_from_slice(&MAGIC);
+    out[8..10].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out[10..14].copy_from_slice(&body_len_u32.to_le_bytes());
+    let end = HEADER_LEN + body_len;
+    let crc = crc32(&out[..end]);
+    out[end..end + CHECKSUM_LEN].copy_from_slice(&crc.to_le_bytes());
+    Ok(end + CHECKSUM_LEN)
+}
+
+const CRC32_TABLE: [u32; 256] = {
+    let mut table = [0u32; 256];
+    let mut n = 0;
+    while n < 256 {
+        let mut c = n as u32;
+        let mut k = 0;
+        while k < 8 {
+            c = if c & 1 != 0 {
+                0xEDB8_8320 ^ (c >> 1)
+            } else {
+                c >> 1
+            };
+            k += 1;
+        }
+        table[n] = c;
+        n += 1;
+    }
+    table
+};
+
+/// CRC-32 (IEEE 802.3 / zlib / PNG: reflected polynomial 0xEDB88320, init and final xor
+/// 0xFFFF_FFFF).
+pub fn crc32(bytes: &[u8]) -> u32 {
+    let mut crc = 0xFFFF_FFFFu32;
+    for &b in bytes {
+        crc = CRC32_TABLE[((crc ^ b as u32) & 0xFF) as usize] ^ (crc >> 8);
+    }
+    crc ^ 0xFFFF_FFFF
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn body() -> TableBody<'static> {
+        TableBody {
+            architecture: Architecture {
+                layers: 1,
+                hidden: 2,
+                inputs: 1,
+                outputs: 1,
+                mode: Mode::Window { len: 100 },
+            },
+            formats: Formats {
+                input_range_log2: 3,
+                activation_frac_bits: 15,
+                preactivation_frac_bits: 12,
+                cell_frac_bits: 20,
+                output_frac_bits: 16,
+                row_block: 64,
+                max_row_abs_sum: 65_000,
+            },
+            input_signals: &[0],
+            normalisation: Normalisation {
+                input_mean: &[0, 0, 0, 0],
+                input_std: &[0, 0, 128, 63],
+                output_mean: &[0, 0, 0, 0],
+                output_std: &[0, 0, 128, 63],
+            },
+            provenance: Provenance {
+                dataset_id: "ds",
+                trainer_version: "t 0.1",
+                seed: 7,
+            },
+            weights: Weights {
+                gate_weights: &[1, 2, 3],
+                gate_multipliers: &[4],
+                gate_shifts: &[5],
+                gate_biases: &[6],
+                output_weights: &[7],
+                output_multipliers: &[8],
+                output_shifts: &[9],
+                output_biases: &[10],
+            },
+        }
+    }
+
+    #[test]
+    fn crc32_matches_the_standard_check_value() {
+        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
+    }
+
+    #[test]
+    fn encode_then_decode_round_trips_and_borrows() {
+        let mut buf = [0u8; 256];
+        let n = encode(&body(), &mut buf).unwrap();
+        let bytes = &buf[..n];
+        let table = decode(bytes).unwrap();
+        assert_eq!(table.body, body());
+        assert_eq!(table.format_version, FORMAT_VERSION);
+        let blob = table.body.weights.gate_weights;
+        let range = bytes.as_ptr_range();
+        assert!(
+            range.contains(&blob.as_ptr()),
+            "blob is not borrowed from the input"
+        );
+    }
+
+    #[test]
+    fn encode_refuses_a_small_buffer() {
+        let mut buf = [0u8; 20];
+        assert_eq!(
+            encode(&body(), &mut buf),
+            Err(EncodeError::BufferTooSmall { capacity: 20 })
+        );
+    }
+}
