@@ -1,0 +1,250 @@
+//! The estimator: one fixed-point LSTM step per sample, constant work, no allocation.
+
+use pushsense_shared::MotorSample;
+use pushsense_shared::estimate_flags;
+use pushsense_shared::weight_table::Mode;
+
+use crate::activation::{sigmoid, tanh};
+use crate::fixed::{
+    CELL_FRAC_BITS, PREACTIVATION_FRAC_BITS, output_to_f32, quantise_z, requantise, round_shift,
+    saturate_i16, saturate_i32,
+};
+use crate::kernel::Kernel;
+use crate::model::{Model, le, padded_cols, padded_rows};
+use crate::{MAX_HIDDEN, MAX_INPUTS, MAX_LAYERS, MAX_OUTPUTS};
+
+/// z-scores beyond ±this are refused as invalid input (|z| in (8, 1000] saturates to ±8).
+pub const MAX_INPUT_Z: f32 = 1000.0;
+
+/// Longest kernel input vector: a layer's input plus its own h, padded.
+const MAX_COLS: usize = {
+    let first = padded_cols(MAX_INPUTS, MAX_HIDDEN);
+    let other = padded_cols(MAX_HIDDEN, MAX_HIDDEN);
+    if first > other { first } else { other }
+};
+/// Most gate rows of one layer, padded.
+const MAX_ROWS: usize = padded_rows(MAX_HIDDEN);
+
+/// Fills `out` with the model's inputs taken from the drive channel of `sample`, in the order
+/// of `signals` (see [`Model::input_signals`]); returns the filled prefix.
+pub fn inputs_from_sample<'o>(
+    sample: &MotorSample,
+    signals: &[pushsense_shared::weight_table::InputSignal],
+    out: &'o mut [f32; MAX_INPUTS],
+) -> &'o [f32] {
+    for (slot, signal) in out.iter_mut().zip(signals) {
+        *slot = signal.of(sample.drive());
+    }
+    &out[..signals.len().min(MAX_INPUTS)]
+}
+
+/// The result of one [`Estimator::push`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    /// De-normalised outputs (newtons for a force); NaN when `INVALID_INPUT` is set.
+    pub outputs: [f32; MAX_OUTPUTS],
+    /// The raw Q15.16 normalised outputs (bit-exact across targets; 0 when invalid).
+    pub raw: [i32; MAX_OUTPUTS],
+    /// How many entries of `outputs` are used.
+    pub len: u8,
+    /// [`estimate_flags`] bits: `INVALID_INPUT`, `WINDOW_END`.
+    pub flags: u32,
+}
+
+impl Estimate {
+    /// The first output: the estimated force in newtons (NaN when invalid).
+    pub fn force_n(&self) -> f32 {
+        self.outputs[0]
+    }
+
+    /// Whether the input was accepted.
+    pub fn is_valid(&self) -> bool {
+        self.flags & estimate_flags::INVALID_INPUT == 0
+    }
+}
+
+/// A stateful fixed-point estimator over a borrowed [`Model`].
+///
+/// Invalid-input policy: a sample with fewer values than the model has inputs, or any value
+/// NaN, ±∞ or with |z-score| > [`MAX_INPUT_Z`], yields an estimate flagged `INVALID_INPUT`
+/// with NaN outputs, and leaves the state (h, c and the window position) exactly as it was:
+/// the next valid sample gives the result it would have given had the bad one never come.
+#[derive(Debug, Clone)]
+pub struct Estimator<'a> {
+    model: Model<'a>,
+    kernel: Kernel,
+    /// Hidden state per layer, Q0.15.
+    h: [[i16; MAX_HIDDEN]; MAX_LAYERS],
+    /// Cell state per layer, Q11.20.
+    c: [[i32; MAX_HIDDEN]; MAX_LAYERS],
+    /// Kernel input vector [layer input, own h, zero pad].
+    v: [i16; MAX_COLS],
+    /// Gate accumulators.
+    acc: [i32; MAX_ROWS],
+    /// Samples into the current window (window mode).
+    position: u16,
+}
+
+impl<'a> Estimator<'a> {
+    /// An estimator in the zero state, computing with `kernel`.
+    pub fn new(model: Model<'a>, kernel: Kernel) -> Self {
+        Estimator {
+            model,
+            kernel,
+            h: [[0; MAX_HIDDEN]; MAX_LAYERS],
+            c: [[0; MAX_HIDDEN]; MAX_LAYERS],
+            v: [0; MAX_COLS],
+            acc: [0; MAX_ROWS],
+            position: 0,
+        }
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Model<'a> {
+        &self.model
+    }
+
+    /// The kernel in use.
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    /// Zeroes h and c and starts a new window: O(layers · hidden).
+    pub fn reset(&mut self) {
+        let (layers, hidden) = self.sizes();
+        for l in 0..layers {
+            self.h[l][..hidden].fill(0);
+            self.c[l][..hidden].fill(0);
+        }
+        self.position = 0;
+    }
+
+    /// The hidden state of `layer` (Q0.15).
+    pub fn hidden_state(&self, layer: usize) -> &[i16] {
+        &self.h[layer][..self.sizes().1]
+    }
+
+    /// The cell state of `layer` (Q11.20).
+    pub fn cell_state(&self, layer: usize) -> &[i32] {
+        &self.c[layer][..self.sizes().1]
+    }
+
+    fn sizes(&self) -> (usize, usize) {
+        let a = self.model.architecture;
+        (a.layers as usize, a.hidden as usize)
+    }
+
+    /// One step on the model's input vector (raw physical units, model order).
+    pub fn push(&mut self, inputs: &[f32]) -> Estimate {
+        let n_in = self.model.architecture.inputs as usize;
+        let n_out = self.model.architecture.outputs as usize;
+        let mut xq = [0i16; MAX_INPUTS];
+        let mut valid = inputs.len() >= n_in;
+        for (i, (q, &x)) in xq.iter_mut().zip(inputs).enumerate().take(n_in) {
+            let z = (x - self.model.input_mean[i]) * self.model.input_inv_std[i];
+            // NaN fails the comparison too.
+            if z.abs() <= MAX_INPUT_Z {
+                *q = quantise_z(z);
+            } else {
+                valid = false;
+            }
+        }
+        if !valid {
+            return Estimate {
+                outputs: [f32::NAN; MAX_OUTPUTS],
+                raw: [0; MAX_OUTPUTS],
+                len: n_out as u8,
+                flags: estimate_flags::INVALID_INPUT,
+            };
+        }
+        if let Mode::Window { .. } = self.model.architecture.mode
+            && self.position == 0
+        {
+            self.reset();
+        }
+        let raw = self.step_quantised(&xq[..n_in]);
+        let mut flags = 0;
+        if let Mode::Window { len } = self.model.architecture.mode {
+            self.position += 1;
+            if self.position >= len {
+                self.position = 0;
+                flags |= estimate_flags::WINDOW_END;
+            }
+        }
+        let mut outputs = [f32::NAN; MAX_OUTPUTS];
+        for (o, out) in outputs.iter_mut().enumerate().take(n_out) {
+            *out = output_to_f32(raw[o]) * self.model.output_std[o] + self.model.output_mean[o];
+        }
+        Estimate {
+            outputs,
+            raw,
+            len: n_out as u8,
+            flags,
+        }
+    }
+
+    /// One step on already quantised inputs (Q0.15 z/8, one per model input); returns the raw
+    /// Q15.16 outputs. Ignores the mode (no window bookkeeping): [`Self::push`] does that.
+    pub fn step_quantised(&mut self, xq: &[i16]) -> [i32; MAX_OUTPUTS] {
+        let (layers, hidden) = self.sizes();
+        for l in 0..layers {
+            let layer = self.model.layers[l];
+            // v = [layer input, own previous h, zero pad].
+            let (below, own) = self.h.split_at_mut(l);
+            let input: &[i16] = if l == 0 { xq } else { &below[l - 1][..hidden] };
+            let v = &mut self.v[..layer.cols];
+            v[..layer.inputs].copy_from_slice(&input[..layer.inputs]);
+            v[layer.inputs..layer.inputs + hidden].copy_from_slice(&own[0][..hidden]);
+            v[layer.inputs + hidden..].fill(0);
+            let acc = &mut self.acc[..layer.rows];
+            self.kernel.matvec(layer.weights, v, acc);
+
+            let gate = |row: usize| -> i16 {
+                let m = i32::from_le_bytes(le(layer.multipliers, row));
+                let b = i32::from_le_bytes(le(layer.biases, row));
+                saturate_i16(requantise(acc[row], m, layer.shifts[row], b))
+            };
+            let (h, c) = (&mut own[0], &mut self.c[l]);
+            for u in 0..hidden {
+                let i = sigmoid(gate(u)) as i64;
+                let f = sigmoid(gate(hidden + u)) as i64;
+                let g = tanh(gate(2 * hidden + u)) as i64;
+                let o = sigmoid(gate(3 * hidden + u)) as i64;
+                // f·c: Q0.15 × Q11.20 → Q11.20 (|·| < 2^46 before the shift);
+                // i·g: Q0.15 × Q0.15 = Q0.30 → Q11.20.
+                let fc = round_shift(f * c[u] as i64, 15);
+                let ig = round_shift(i * g, 30 - CELL_FRAC_BITS as u32);
+                c[u] = saturate_i32(fc + ig);
+                let c_pre = saturate_i16(round_shift(
+                    c[u] as i64,
+                    (CELL_FRAC_BITS - PREACTIVATION_FRAC_BITS) as u32,
+                ));
+                // o·tanh(c): Q0.15 × Q0.15 → Q0.15; |·| ≤ 32767²/2^15 < 32767.
+                h[u] = round_shift(o * tanh(c_pre) as i64, 15) as i16;
+            }
+        }
+        self.output(&self.h[layers - 1][..hidden])
+    }
+
+    fn output(&self, h: &[i16]) -> [i32; MAX_OUTPUTS] {
+        let m = &self.model;
+        let mut raw = [0i32; MAX_OUTPUTS];
+        for (o, r) in raw
+            .iter_mut()
+            .enumerate()
+            .take(m.architecture.outputs as usize)
+        {
+            let row = &m.output_weights[2 * o * h.len()..2 * (o + 1) * h.len()];
+            // Bounded like the gate rows: Σ|w| ≤ MAX_ROW_ABS_SUM.
+            let acc: i32 = h
+                .iter()
+                .enumerate()
+                .map(|(j, &x)| i16::from_le_bytes(le(row, j)) as i32 * x as i32)
+                .sum();
+            let mult = i32::from_le_bytes(le(m.output_multipliers, o));
+            let bias = i32::from_le_bytes(le(m.output_biases, o));
+            *r = saturate_i32(requantise(acc, mult, m.output_shifts[o], bias));
+        }
+        raw
+    }
+}
