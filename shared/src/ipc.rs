@@ -14,7 +14,9 @@ use iceoryx2::prelude::{FileName, SemanticString, SignalHandlingMode, ZeroCopySe
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use iceoryx2::service::service_name::ServiceName;
 
-use crate::service::{DriveId, ServiceError, ServiceSettings, Stream, service_name, validate_segment};
+use crate::service::{
+    DriveId, ServiceError, ServiceSettings, Stream, service_name, validate_segment,
+};
 
 /// The domain used when no `--domain` is given.
 pub const DEFAULT_DOMAIN: &str = "pushsense";

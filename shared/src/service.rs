@@ -56,7 +56,10 @@ impl fmt::Display for ServiceError {
         match self {
             ServiceError::Empty => write!(f, "the name is empty"),
             ServiceError::TooLong { len } => {
-                write!(f, "the name is {len} bytes long, at most {MAX_DRIVE_ID_LEN} are allowed")
+                write!(
+                    f,
+                    "the name is {len} bytes long, at most {MAX_DRIVE_ID_LEN} are allowed"
+                )
             }
             ServiceError::BadCharacter { found } => write!(
                 f,
@@ -171,9 +174,18 @@ mod tests {
     #[test]
     fn names_follow_the_documented_pattern() {
         let d = DriveId::new("front-left_1").unwrap();
-        assert_eq!(service_name(&d, Stream::Samples), "pushsense/front-left_1/samples");
-        assert_eq!(service_name(&d, Stream::Truth), "pushsense/front-left_1/truth");
-        assert_eq!(service_name(&d, Stream::Force), "pushsense/front-left_1/force");
+        assert_eq!(
+            service_name(&d, Stream::Samples),
+            "pushsense/front-left_1/samples"
+        );
+        assert_eq!(
+            service_name(&d, Stream::Truth),
+            "pushsense/front-left_1/truth"
+        );
+        assert_eq!(
+            service_name(&d, Stream::Force),
+            "pushsense/front-left_1/force"
+        );
     }
 
     #[test]
@@ -194,12 +206,7 @@ mod tests {
             DriveId::new("a/b"),
             Err(ServiceError::BadCharacter { found: '/' })
         );
-        assert!(
-            DriveId::new("a b")
-                .unwrap_err()
-                .to_string()
-                .contains("' '")
-        );
+        assert!(DriveId::new("a b").unwrap_err().to_string().contains("' '"));
     }
 
     #[test]
