@@ -297,7 +297,7 @@ impl fmt::Display for DecodeError {
             }
             DecodeError::BadMagic { found } => write!(
                 f,
-                "not a weight table: magic is {:?}, expected {:?}",
+                "not a weight table: magic is b\"{}\", expected b\"{}\"",
                 found.escape_ascii(),
                 MAGIC.escape_ascii()
             ),
