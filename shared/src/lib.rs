@@ -15,6 +15,8 @@ pub mod messages;
 pub mod service;
 pub mod weight_table;
 
+#[cfg(feature = "std")]
+pub mod dataset;
 #[cfg(feature = "iceoryx2")]
 pub mod ipc;
 

@@ -1,0 +1,568 @@
+//! One simulated run: plant + cascade PI controller + load, sampled at the sample rate.
+//!
+//! # Time base
+//! The controller runs every `1/control_hz` (100 µs), the plant every step `h` (5 µs
+//! switching, 20 µs averaged); the control period, the PWM period and the sample period must
+//! be whole multiples of `h`, and the sample period a whole multiple of the control period.
+//! The speed reference, the push force and the noise torque are evaluated at each control
+//! tick and held for its steps.
+//!
+//! # Fidelities
+//! * `switching`: the buck switch node is resolved. Trailing-edge PWM: the high-side switch is
+//!   on during the first `d·T_pwm` of each PWM period. Instead of sampling the switch state at
+//!   each step (which would quantise the duty to `h/T_pwm` = 5 %), each step receives the
+//!   switch-node voltage averaged over the step, `V_in · clamp(d·n − j, 0, 1)` for step `j` of
+//!   `n` in the PWM period: the inductor sees the exact volt-seconds of the PWM carrier.
+//! * `averaged`: the switch node is `d · V_in` at every step (state-space average).
+//!
+//! # Samples
+//! `sampling = "mean"` (default): every signal is averaged over the sample period (per step
+//! for the electrical and speed signals, per control tick for the ground truth), like an
+//! integrating ADC. `"instantaneous"`: the values at the end of the period.
+//! The DC-link current is the inverter's input current (the current of the devices on the
+//! positive rail); its mean over a sample equals the buck output current's mean, but sampled
+//! instantaneously it is pulsed at commutations.
+//!
+//! # Initial state
+//! Each run starts at the steady state of its initial speed under its friction load:
+//! [`Plant::preset_steady_state`] sets speed, currents and DC-link voltage, the PI integrators
+//! are preset to the voltage and duty that hold it, the voltage filter to that voltage, the
+//! noise filter to a draw from its stationary distribution. Then `settle_s` (default 50 ms)
+//! is simulated at the initial reference and discarded, so sample 0 starts on the drive's
+//! limit cycle rather than on the analytical approximation.
+
+use pushsense_shared::dataset::{Push, RunParameters};
+use serde::{Deserialize, Serialize};
+
+use crate::params::DriveParams;
+use crate::plant::Plant;
+use crate::rng::DatasetRng;
+
+/// Simulator fidelity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Fidelity {
+    /// Buck PWM resolved (step ≤ 5 µs by default); reproduces the ripple.
+    #[default]
+    Switching,
+    /// Duty as a continuous input (20 µs step); faster, no PWM ripple.
+    Averaged,
+}
+
+impl Fidelity {
+    /// The default integrator step in seconds.
+    pub fn default_step_s(self) -> f64 {
+        match self {
+            Fidelity::Switching => 5e-6,
+            Fidelity::Averaged => 20e-6,
+        }
+    }
+
+    /// The lowercase name used in files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Fidelity::Switching => "switching",
+            Fidelity::Averaged => "averaged",
+        }
+    }
+}
+
+/// How a sample represents its period.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Sampling {
+    /// Mean over the sample period.
+    #[default]
+    Mean,
+    /// Value at the end of the sample period.
+    Instantaneous,
+}
+
+impl Sampling {
+    /// The lowercase name used in files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Sampling::Mean => "mean",
+            Sampling::Instantaneous => "instantaneous",
+        }
+    }
+}
+
+/// One sample of a run (f64; datasets store f32).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Sample {
+    /// Inverter input (DC-link) current, A.
+    pub dc_current_a: f64,
+    /// DC-link capacitor voltage, V.
+    pub dc_voltage_v: f64,
+    /// Rotor speed, rpm.
+    pub speed_rpm: f64,
+    /// Motor current: half the sum of the phase current magnitudes (the conducting pair's
+    /// current), A.
+    pub motor_current_a: f64,
+    /// External (push) force, N.
+    pub external_force_n: f64,
+    /// Total load torque on the shaft (push + friction + noise), N·m.
+    pub load_torque_nm: f64,
+    /// Noise torque, N·m.
+    pub noise_torque_nm: f64,
+    /// Training label, N: external force (+ noise torque · gear / radius if labelled).
+    pub label_n: f64,
+}
+
+/// Name, unit and description of a channel.
+pub type ChannelSpec = (&'static str, &'static str, &'static str);
+
+/// The input channels of a dataset (`inputs.npy`), in order.
+pub const INPUT_CHANNELS: [ChannelSpec; 4] = [
+    (
+        "dc_current_a",
+        "A",
+        "DC-link current: inverter input current (positive-rail devices)",
+    ),
+    ("dc_voltage_v", "V", "DC-link capacitor voltage"),
+    ("speed_rpm", "rpm", "rotor speed"),
+    (
+        "motor_current_a",
+        "A",
+        "motor current: half the sum of the phase current magnitudes",
+    ),
+];
+
+/// The ground-truth channels of a dataset (`truth.npy`), in order.
+pub const TRUTH_CHANNELS: [ChannelSpec; 4] = [
+    ("external_force_n", "N", "external push force"),
+    (
+        "load_torque_nm",
+        "N*m",
+        "total shaft load torque: push + friction + noise",
+    ),
+    ("noise_torque_nm", "N*m", "random noise torque"),
+    (
+        "label_n",
+        "N",
+        "training label: external force, plus noise torque / radius when labelled",
+    ),
+];
+
+impl Sample {
+    /// The [`INPUT_CHANNELS`] values.
+    pub fn inputs(&self) -> [f64; 4] {
+        [
+            self.dc_current_a,
+            self.dc_voltage_v,
+            self.speed_rpm,
+            self.motor_current_a,
+        ]
+    }
+
+    /// The [`TRUTH_CHANNELS`] values.
+    pub fn truth(&self) -> [f64; 4] {
+        [
+            self.external_force_n,
+            self.load_torque_nm,
+            self.noise_torque_nm,
+            self.label_n,
+        ]
+    }
+}
+
+/// Why a run could not be set up.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SimError {
+    /// A drive parameter is invalid (name, reason).
+    Param(&'static str, String),
+    /// A period is not a whole multiple of the step or of the control period (which, why).
+    Timing(String),
+}
+
+impl core::fmt::Display for SimError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            SimError::Param(name, why) => write!(f, "drive.{name}: {why}"),
+            SimError::Timing(why) => write!(f, "timing: {why}"),
+        }
+    }
+}
+
+impl core::error::Error for SimError {}
+
+/// Everything one run needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunConfig {
+    /// Plant and controller.
+    pub drive: DriveParams,
+    /// Fidelity.
+    pub fidelity: Fidelity,
+    /// Integrator step, s.
+    pub step_s: f64,
+    /// Samples per second.
+    pub sample_rate_hz: f64,
+    /// Samples to produce.
+    pub samples: usize,
+    /// Discarded settling time before sample 0, s.
+    pub settle_s: f64,
+    /// Sample representation.
+    pub sampling: Sampling,
+    /// The run's drawn parameters (seed, speeds, pushes, friction, label).
+    pub run: RunParameters,
+}
+
+/// `x / unit` if it is a whole number (within 1e-6 relative), else `None`.
+fn whole_ratio(x: f64, unit: f64) -> Option<usize> {
+    let r = x / unit;
+    let n = r.round();
+    ((r - n).abs() <= 1e-6 * n.max(1.0) && n >= 1.0).then_some(n as usize)
+}
+
+/// Checks that the control and PWM periods are whole multiples of the step and the sample
+/// period a whole multiple of the control period; returns (steps per control period, steps
+/// per PWM period, control periods per sample).
+pub fn check_timing(config: &RunConfig) -> Result<(usize, usize, usize), SimError> {
+    let p = &config.drive;
+    let h = config.step_s;
+    let control_s = 1.0 / p.control_hz;
+    let timing = |what: &str, period: f64, unit: &str, of: f64| {
+        whole_ratio(period, of).ok_or_else(|| {
+            SimError::Timing(format!(
+                "the {what} ({period} s) is not a whole multiple of the {unit} ({of} s)"
+            ))
+        })
+    };
+    Ok((
+        timing("control period", control_s, "step", h)?,
+        timing("PWM period", 1.0 / p.pwm_hz, "step", h)?,
+        timing(
+            "sample period",
+            1.0 / config.sample_rate_hz,
+            "control period",
+            control_s,
+        )?,
+    ))
+}
+
+/// The cascade PI controller (speed → voltage reference → duty) with conditional-integration
+/// anti-windup: an integrator is frozen while its output is clamped and the error pushes
+/// further into the clamp.
+#[derive(Debug, Clone)]
+struct Controller {
+    period_s: f64,
+    speed_kp: f64,
+    speed_ki: f64,
+    v_max: f64,
+    volt_kp: f64,
+    volt_ki: f64,
+    lp_alpha: f64,
+    speed_int: f64,
+    volt_int: f64,
+    v_filtered: f64,
+}
+
+fn pi_step(kp: f64, ki_t: f64, int: &mut f64, err: f64, lo: f64, hi: f64) -> f64 {
+    let candidate = *int + ki_t * err;
+    let out = kp * err + candidate;
+    if (out > hi && err > 0.0) || (out < lo && err < 0.0) {
+        (kp * err + *int).clamp(lo, hi)
+    } else {
+        *int = candidate;
+        out.clamp(lo, hi)
+    }
+}
+
+impl Controller {
+    fn new(p: &DriveParams) -> Self {
+        let period_s = 1.0 / p.control_hz;
+        Self {
+            period_s,
+            speed_kp: p.speed_kp_v_per_rpm,
+            speed_ki: p.speed_ki_v_per_rpm_s,
+            v_max: p.voltage_ref_max_v,
+            volt_kp: p.voltage_kp_per_v,
+            volt_ki: p.voltage_ki_per_v_s,
+            lp_alpha: 1.0 - (-period_s / p.voltage_filter_s).exp(),
+            speed_int: 0.0,
+            volt_int: 0.0,
+            v_filtered: 0.0,
+        }
+    }
+
+    /// One control period: `v_measured` is the DC-link voltage averaged over the last period.
+    fn update(&mut self, ref_rpm: f64, speed_rpm: f64, v_measured: f64) -> f64 {
+        self.v_filtered += self.lp_alpha * (v_measured - self.v_filtered);
+        let v_ref = pi_step(
+            self.speed_kp,
+            self.speed_ki * self.period_s,
+            &mut self.speed_int,
+            ref_rpm - speed_rpm,
+            0.0,
+            self.v_max,
+        );
+        pi_step(
+            self.volt_kp,
+            self.volt_ki * self.period_s,
+            &mut self.volt_int,
+            v_ref - self.v_filtered,
+            0.0,
+            1.0,
+        )
+    }
+}
+
+/// The trapezoidal push force at time `t`.
+pub fn push_force_n(pushes: &[Push], t: f64) -> f64 {
+    pushes
+        .iter()
+        .map(|p| {
+            let end = p.start_s + p.duration_s;
+            let ramp = if p.rise_s > 0.0 {
+                ((t - p.start_s).min(end - t) / p.rise_s).clamp(0.0, 1.0)
+            } else if t >= p.start_s && t < end {
+                1.0
+            } else {
+                0.0
+            };
+            p.peak_n * ramp
+        })
+        .sum()
+}
+
+const RAD_S_TO_RPM: f64 = 60.0 / core::f64::consts::TAU;
+
+/// A run in progress: call [`Simulation::next_sample`] until it returns `None`.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    drive: DriveParams,
+    plant: Plant,
+    controller: Controller,
+    rng: DatasetRng,
+    run: RunParameters,
+    switching: bool,
+    sampling: Sampling,
+    steps_per_tick: usize,
+    steps_per_pwm: usize,
+    ticks_per_sample: usize,
+    samples: usize,
+    produced: usize,
+    tick: i64,
+    pwm_step: usize,
+    duty: f64,
+    fixed_duty: Option<f64>,
+    v_sum_tick: f64,
+    noise_a: f64,
+    noise_b: f64,
+    noise_nm: f64,
+    torque_per_newton: f64,
+}
+
+impl Simulation {
+    /// Sets up a run at its initial steady state and simulates (and discards) the settling
+    /// time. `rng` continues the run's stream after its parameters were drawn.
+    pub fn new(config: &RunConfig, rng: DatasetRng) -> Result<Self, SimError> {
+        let p = config.drive;
+        p.validate().map_err(|(n, why)| SimError::Param(n, why))?;
+        let h = config.step_s;
+        let control_s = 1.0 / p.control_hz;
+        let (steps_per_tick, steps_per_pwm, ticks_per_sample) = check_timing(config)?;
+        let run = config.run.clone();
+        let mut plant = Plant::new(&p, h, run.linear_nm_per_rad_s, run.quadratic_nm_per_rad_s2);
+        let w0 = run.initial_rpm / RAD_S_TO_RPM;
+        let v0 = plant.preset_steady_state(&p, w0, run.initial_angle_turns, plant.friction_nm(w0));
+        let mut controller = Controller::new(&p);
+        controller.speed_int = v0.clamp(0.0, p.voltage_ref_max_v);
+        controller.v_filtered = v0;
+        let duty0 =
+            ((v0 + p.filter_resistance_ohm * plant.filter_current_a) / p.supply_v).clamp(0.0, 1.0);
+        controller.volt_int = duty0;
+        let noise_a = if run.noise_bandwidth_hz > 0.0 {
+            (-core::f64::consts::TAU * run.noise_bandwidth_hz * control_s).exp()
+        } else {
+            0.0
+        };
+        let noise_b = run.noise_std_nm * (1.0 - noise_a * noise_a).sqrt();
+        let mut rng = rng;
+        let noise_nm = run.noise_std_nm * rng.gaussian();
+        let settle_ticks = (config.settle_s / control_s).round() as i64;
+        let mut sim = Self {
+            drive: p,
+            plant,
+            controller,
+            rng,
+            run,
+            switching: config.fidelity == Fidelity::Switching,
+            sampling: config.sampling,
+            steps_per_tick,
+            steps_per_pwm,
+            ticks_per_sample,
+            samples: config.samples,
+            produced: 0,
+            tick: -settle_ticks,
+            pwm_step: 0,
+            duty: duty0,
+            fixed_duty: None,
+            v_sum_tick: v0 * steps_per_tick as f64,
+            noise_a,
+            noise_b,
+            noise_nm,
+            torque_per_newton: p.wheel_radius_m / p.gear_ratio,
+        };
+        while sim.tick < 0 {
+            sim.control_tick(&mut Accumulator::default());
+        }
+        Ok(sim)
+    }
+
+    /// Bypasses the controller with a constant duty (`Some`) or restores it (`None`); for
+    /// characterising the plant open-loop.
+    pub fn set_fixed_duty(&mut self, duty: Option<f64>) {
+        self.fixed_duty = duty.map(|d| d.clamp(0.0, 1.0));
+    }
+
+    /// The plant (read-only), e.g. to inspect its state between samples.
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// The drive parameters of this run.
+    pub fn drive(&self) -> &DriveParams {
+        &self.drive
+    }
+
+    /// The run parameters.
+    pub fn run_parameters(&self) -> &RunParameters {
+        &self.run
+    }
+
+    /// Samples still to come.
+    pub fn remaining(&self) -> usize {
+        self.samples - self.produced
+    }
+
+    /// Simulates one sample period and returns its sample, or `None` after the last.
+    pub fn next_sample(&mut self) -> Option<Sample> {
+        if self.produced == self.samples {
+            return None;
+        }
+        let mut acc = Accumulator::default();
+        for _ in 0..self.ticks_per_sample {
+            self.control_tick(&mut acc);
+        }
+        self.produced += 1;
+        let p = &self.plant;
+        Some(match self.sampling {
+            Sampling::Mean => {
+                let steps = (self.ticks_per_sample * self.steps_per_tick) as f64;
+                let ticks = self.ticks_per_sample as f64;
+                Sample {
+                    dc_current_a: acc.dc_current / steps,
+                    dc_voltage_v: acc.dc_voltage / steps,
+                    speed_rpm: acc.speed / steps * RAD_S_TO_RPM,
+                    motor_current_a: acc.motor_current / steps,
+                    external_force_n: acc.force / ticks,
+                    load_torque_nm: acc.load / ticks,
+                    noise_torque_nm: acc.noise / ticks,
+                    label_n: acc.label / ticks,
+                }
+            }
+            Sampling::Instantaneous => {
+                let i = p.phase_current_a;
+                Sample {
+                    dc_current_a: acc.last_dc_current,
+                    dc_voltage_v: p.dc_voltage_v,
+                    speed_rpm: p.speed_rad_s * RAD_S_TO_RPM,
+                    motor_current_a: 0.5 * (i[0].abs() + i[1].abs() + i[2].abs()),
+                    external_force_n: acc.last_force,
+                    load_torque_nm: acc.last_load,
+                    noise_torque_nm: acc.last_noise,
+                    label_n: acc.last_label,
+                }
+            }
+        })
+    }
+
+    /// One control period: references, load, controller, then the plant steps.
+    fn control_tick(&mut self, acc: &mut Accumulator) {
+        let control_s = 1.0 / self.drive.control_hz;
+        let t = self.tick as f64 * control_s;
+        let ref_rpm = self
+            .run
+            .speed_steps
+            .iter()
+            .rev()
+            .find(|s| s.t_s <= t)
+            .map_or(self.run.initial_rpm, |s| s.rpm);
+        let force = if t >= 0.0 {
+            push_force_n(&self.run.pushes, t)
+        } else {
+            0.0
+        };
+        self.noise_nm = self.noise_a * self.noise_nm + self.noise_b * self.rng.gaussian();
+        let external_nm = force * self.torque_per_newton + self.noise_nm;
+
+        let v_measured = self.v_sum_tick / self.steps_per_tick as f64;
+        let speed_rpm = self.plant.speed_rad_s * RAD_S_TO_RPM;
+        let duty = self.controller.update(ref_rpm, speed_rpm, v_measured);
+        self.duty = self.fixed_duty.unwrap_or(duty);
+
+        let v_in = self.drive.supply_v;
+        let duty_steps = self.duty * self.steps_per_pwm as f64;
+        let (mut i_sum, mut v_sum, mut w_sum, mut m_sum) = (0.0, 0.0, 0.0, 0.0);
+        let mut last_dc = 0.0;
+        for _ in 0..self.steps_per_tick {
+            let v_switch = if self.switching {
+                v_in * (duty_steps - self.pwm_step as f64).clamp(0.0, 1.0)
+            } else {
+                v_in * self.duty
+            };
+            self.pwm_step += 1;
+            if self.pwm_step == self.steps_per_pwm {
+                self.pwm_step = 0;
+            }
+            let out = self.plant.step(v_switch, external_nm);
+            let i = &self.plant.phase_current_a;
+            i_sum += out.dc_current_a;
+            v_sum += self.plant.dc_voltage_v;
+            w_sum += self.plant.speed_rad_s;
+            m_sum += 0.5 * (i[0].abs() + i[1].abs() + i[2].abs());
+            last_dc = out.dc_current_a;
+        }
+        self.v_sum_tick = v_sum;
+        self.tick += 1;
+
+        let load = external_nm + self.plant.friction_nm(self.plant.speed_rad_s);
+        let label = if self.run.include_noise {
+            force + self.noise_nm / self.torque_per_newton
+        } else {
+            force
+        };
+        acc.dc_current += i_sum;
+        acc.dc_voltage += v_sum;
+        acc.speed += w_sum;
+        acc.motor_current += m_sum;
+        acc.force += force;
+        acc.load += load;
+        acc.noise += self.noise_nm;
+        acc.label += label;
+        acc.last_dc_current = last_dc;
+        acc.last_force = force;
+        acc.last_load = load;
+        acc.last_noise = self.noise_nm;
+        acc.last_label = label;
+    }
+}
+
+#[derive(Debug, Default)]
+struct Accumulator {
+    dc_current: f64,
+    dc_voltage: f64,
+    speed: f64,
+    motor_current: f64,
+    force: f64,
+    load: f64,
+    noise: f64,
+    label: f64,
+    last_dc_current: f64,
+    last_force: f64,
+    last_load: f64,
+    last_noise: f64,
+    last_label: f64,
+}
