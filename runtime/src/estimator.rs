@@ -41,7 +41,8 @@ pub fn inputs_from_sample<'o>(
 /// The result of one [`Estimator::push`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Estimate {
-    /// De-normalised outputs (newtons for a force); NaN when `INVALID_INPUT` is set.
+    /// De-normalised outputs (newtons for a force); NaN when `INVALID_INPUT` is set; entries
+    /// from `len` on are 0.
     pub outputs: [f32; MAX_OUTPUTS],
     /// The raw Q15.16 normalised outputs (bit-exact across targets; 0 when invalid).
     pub raw: [i32; MAX_OUTPUTS],
@@ -150,8 +151,10 @@ impl<'a> Estimator<'a> {
             }
         }
         if !valid {
+            let mut outputs = [0.0; MAX_OUTPUTS];
+            outputs[..n_out].fill(f32::NAN);
             return Estimate {
-                outputs: [f32::NAN; MAX_OUTPUTS],
+                outputs,
                 raw: [0; MAX_OUTPUTS],
                 len: n_out as u8,
                 flags: estimate_flags::INVALID_INPUT,
@@ -171,7 +174,7 @@ impl<'a> Estimator<'a> {
                 flags |= estimate_flags::WINDOW_END;
             }
         }
-        let mut outputs = [f32::NAN; MAX_OUTPUTS];
+        let mut outputs = [0.0; MAX_OUTPUTS];
         for (o, out) in outputs.iter_mut().enumerate().take(n_out) {
             *out = output_to_f32(raw[o]) * self.model.output_std[o] + self.model.output_mean[o];
         }

@@ -1,0 +1,96 @@
+//! Every SIMD kernel gives exactly the portable kernel's integers.
+
+mod common;
+
+use common::*;
+use proptest::prelude::*;
+use pushsense_runtime::fixed::{MAX_ROW_ABS_SUM, ROW_BLOCK};
+use pushsense_runtime::{Estimator, Kernel, Model};
+
+/// The kernels to check against the portable one. On x86-64 AVX2 must be present (CI runs on
+/// an AVX2 machine): a missing kernel fails the test instead of skipping it silently.
+fn simd_kernels() -> Vec<Kernel> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let k = Kernel::detect();
+        assert_eq!(
+            k.name(),
+            "avx2",
+            "AVX2 not detected: the SIMD kernel cannot be checked"
+        );
+        vec![k]
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        eprintln!("no SIMD kernel exists for this architecture yet (NEON is a later issue)");
+        vec![]
+    }
+}
+
+#[test]
+fn worst_case_rows_accumulate_exactly() {
+    // Rows at the bound with −32768 weights against ±32768 inputs: |acc| = 65,000 · 32,768.
+    let cols = 4;
+    let rows = ROW_BLOCK;
+    // Even rows: the most negative weights; odd rows: the most positive.
+    let even = [-32768i16, -32232, 0, 0];
+    let odd = [32767i16, 32233, 0, 0];
+    for row in [even, odd] {
+        assert_eq!(
+            row.iter().map(|w| w.unsigned_abs() as u32).sum::<u32>(),
+            MAX_ROW_ABS_SUM
+        );
+    }
+    let mut weights = vec![];
+    for pair in 0..cols / 2 {
+        for r in 0..rows {
+            let row = if r % 2 == 0 { even } else { odd };
+            for k in 0..2 {
+                weights.extend(row[2 * pair + k].to_le_bytes());
+            }
+        }
+    }
+    let v = [i16::MIN, i16::MIN, 5, -7];
+    // Even rows: (−32768 − 32232)·(−32768) = +65,000·32,768; odd rows the negative.
+    let expected = MAX_ROW_ABS_SUM as i64 * 32768;
+    for kernel in std::iter::once(Kernel::Portable).chain(simd_kernels()) {
+        let mut acc = vec![0i32; rows];
+        kernel.matvec(&weights, &v, &mut acc);
+        for (r, &a) in acc.iter().enumerate() {
+            let e = if r % 2 == 0 { expected } else { -expected };
+            assert_eq!(a as i64, e, "{} row {r}", kernel.name());
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 40, ..ProptestConfig::default() })]
+
+    #[test]
+    fn simd_equals_portable_bit_for_bit(
+        layers in 1usize..=3,
+        hidden in 1usize..=160,
+        inputs in 1usize..=8,
+        outputs in 1usize..=3,
+        seed in any::<u64>(),
+        crafted in any::<bool>(),
+    ) {
+        let bytes = if crafted {
+            crafted_table(layers, hidden, inputs, outputs, seed)
+        } else {
+            table(&random_shape_model(layers, hidden, inputs, outputs, seed, 2.0))
+        };
+        let m = Model::from_bytes(&bytes).unwrap();
+        let seq = z_sequence(40, inputs, 7.0, seed);
+        for kernel in simd_kernels() {
+            let (mut p, mut s) = (Estimator::new(m, Kernel::Portable), Estimator::new(m, kernel));
+            for (t, x) in seq.iter().enumerate() {
+                prop_assert_eq!(p.push(x), s.push(x), "sample {}", t);
+            }
+            for l in 0..layers {
+                prop_assert_eq!(p.hidden_state(l), s.hidden_state(l));
+                prop_assert_eq!(p.cell_state(l), s.cell_state(l));
+            }
+        }
+    }
+}
