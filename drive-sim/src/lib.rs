@@ -7,14 +7,19 @@
 //! * [`sim`]: one run (controller, load, sampling).
 //! * [`scenario`]: scenario files and the six reference cases.
 //! * [`rng`]: the dataset RNG.
+//! * [`dataset`]: dataset generation (parallel, reproducible) and the reader.
+//! * [`npy`]: `.npy` v1.0 float32 arrays.
 #![deny(missing_docs)]
 
+pub mod dataset;
+pub mod npy;
 pub mod params;
 pub mod plant;
 pub mod rng;
 pub mod scenario;
 pub mod sim;
 
+pub use dataset::{Dataset, DatasetError};
 pub use params::DriveParams;
 pub use scenario::{Scenario, ScenarioError};
 pub use sim::{Fidelity, Sample, Sampling, Simulation};

@@ -1,0 +1,171 @@
+//! `drive-sim`: generate datasets, publish live samples, plot runs.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use drive_sim::dataset::{self, GenerateOptions};
+use drive_sim::{Fidelity, Scenario};
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Simulated BLDC hospital-robot wheel drive: generates training datasets, publishes live
+/// samples over iceoryx2, and plots runs.
+#[derive(Parser, Debug)]
+#[command(version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Simulate a scenario family into a dataset directory (inputs.npy, truth.npy,
+    /// manifest.json). The same seed gives the same bytes whatever --jobs is.
+    Generate(GenerateArgs),
+}
+
+/// Which scenario to use.
+#[derive(Args, Debug)]
+#[group(required = true, multiple = false)]
+struct Source {
+    /// One of the six reference cases (1..=6): scenarios/caseN.toml, built in.
+    #[arg(long, value_name = "N")]
+    case: Option<u32>,
+    /// A scenario TOML file (schema in the README).
+    #[arg(long, value_name = "FILE")]
+    scenario: Option<PathBuf>,
+}
+
+impl Source {
+    fn load(&self) -> Result<Scenario> {
+        Ok(match (&self.case, &self.scenario) {
+            (Some(n), _) => Scenario::case(*n)?,
+            (None, Some(path)) => Scenario::load(path)?,
+            (None, None) => unreachable!("clap requires --case or --scenario"),
+        })
+    }
+}
+
+#[derive(Args, Debug)]
+struct GenerateArgs {
+    #[command(flatten)]
+    source: Source,
+    /// Number of runs (default: the scenario's `runs`).
+    #[arg(long)]
+    runs: Option<usize>,
+    /// Family seed (default: the scenario's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Fidelity: switching (buck PWM resolved, 5 µs) or averaged (20 µs).
+    #[arg(long, value_parser = parse_fidelity)]
+    fidelity: Option<Fidelity>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// The dataset directory to create (must not exist).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Print the manifest summary as JSON on stdout when done.
+    #[arg(long)]
+    json: bool,
+}
+
+fn parse_fidelity(s: &str) -> Result<Fidelity, String> {
+    match s {
+        "switching" => Ok(Fidelity::Switching),
+        "averaged" => Ok(Fidelity::Averaged),
+        _ => Err(format!("'{s}': expected 'switching' or 'averaged'")),
+    }
+}
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    STOP.store(true, Ordering::Relaxed);
+}
+
+/// Routes SIGINT and SIGTERM to [`STOP`] so a generation can clean up its temporary directory.
+fn stop_on_signals() {
+    let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, handler);
+        libc::signal(libc::SIGTERM, handler);
+    }
+}
+
+fn generate(args: GenerateArgs) -> Result<()> {
+    let mut scenario = args.source.load()?;
+    if let Some(seed) = args.seed {
+        scenario.file.seed = seed;
+    }
+    if let Some(f) = args.fidelity {
+        scenario.set_fidelity(f);
+    }
+    let runs = args.runs.unwrap_or(scenario.file.runs);
+    anyhow::ensure!(runs >= 1, "--runs must be at least 1");
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    anyhow::ensure!(jobs >= 1, "--jobs must be at least 1");
+    stop_on_signals();
+    let bar = ProgressBar::new(runs as u64).with_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} elapsed, eta {eta}")
+            .context("progress bar template")?,
+    );
+    tracing::info!(
+        source = %scenario.source.display(),
+        runs,
+        jobs,
+        fidelity = scenario.file.fidelity.as_str(),
+        seed = scenario.file.seed,
+        "generating"
+    );
+    let started = std::time::Instant::now();
+    let manifest = dataset::generate(
+        &GenerateOptions {
+            scenario: &scenario,
+            runs,
+            jobs,
+            out: &args.out,
+        },
+        &STOP,
+        &|| bar.inc(1),
+    )?;
+    bar.finish_and_clear();
+    let wall = started.elapsed().as_secs_f64();
+    tracing::info!(
+        out = %args.out.display(),
+        runs,
+        wall_s = wall,
+        "dataset written"
+    );
+    if args.json {
+        let summary = serde_json::json!({
+            "out": args.out,
+            "runs": manifest.runs,
+            "samples_per_run": manifest.samples_per_run,
+            "fidelity": manifest.fidelity,
+            "seed": manifest.seed,
+            "jobs": jobs,
+            "wall_s": wall,
+        });
+        println!("{summary}");
+    }
+    Ok(())
+}
+
+fn main() -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Generate(args) => generate(args),
+    }
+}
