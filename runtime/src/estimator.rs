@@ -82,6 +82,8 @@ pub struct Estimator<'a> {
     v: [i16; MAX_COLS],
     /// Gate accumulators.
     acc: [i32; MAX_ROWS],
+    /// Gate pre-activations, Q3.12.
+    pre: [i16; MAX_ROWS],
     /// Samples into the current window (window mode).
     position: u16,
 }
@@ -96,6 +98,7 @@ impl<'a> Estimator<'a> {
             c: [[0; MAX_HIDDEN]; MAX_LAYERS],
             v: [0; MAX_COLS],
             acc: [0; MAX_ROWS],
+            pre: [0; MAX_ROWS],
             position: 0,
         }
     }
@@ -202,28 +205,45 @@ impl<'a> Estimator<'a> {
             let acc = &mut self.acc[..layer.rows];
             self.kernel.matvec(layer.weights, v, acc);
 
-            let gate = |row: usize| -> i16 {
-                let m = i32::from_le_bytes(le(layer.multipliers, row));
-                let b = i32::from_le_bytes(le(layer.biases, row));
-                saturate_i16(requantise(acc[row], m, layer.shifts[row], b))
-            };
-            let (h, c) = (&mut own[0], &mut self.c[l]);
-            for u in 0..hidden {
-                let i = sigmoid(gate(u)) as i64;
-                let f = sigmoid(gate(hidden + u)) as i64;
-                let g = tanh(gate(2 * hidden + u)) as i64;
-                let o = sigmoid(gate(3 * hidden + u)) as i64;
+            // Requantise every real row: pre = sat16(round(acc·M / 2^shift) + bias).
+            let real = 4 * hidden;
+            let rows = acc[..real]
+                .iter()
+                .zip(layer.multipliers.chunks_exact(4))
+                .zip(layer.shifts)
+                .zip(layer.biases.chunks_exact(4));
+            for (pre, (((&a, m), &shift), b)) in self.pre[..real].iter_mut().zip(rows) {
+                let m = i32::from_le_bytes([m[0], m[1], m[2], m[3]]);
+                let b = i32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                *pre = saturate_i16(requantise(a, m, shift, b));
+            }
+            let (pre_i, rest) = self.pre[..real].split_at(hidden);
+            let (pre_f, rest) = rest.split_at(hidden);
+            let (pre_g, pre_o) = rest.split_at(hidden);
+            let (h, c) = (&mut own[0][..hidden], &mut self.c[l][..hidden]);
+            let units = h
+                .iter_mut()
+                .zip(c.iter_mut())
+                .zip(pre_i)
+                .zip(pre_f)
+                .zip(pre_g)
+                .zip(pre_o);
+            for (((((h, c), &pi), &pf), &pg), &po) in units {
+                let i = sigmoid(pi) as i64;
+                let f = sigmoid(pf) as i64;
+                let g = tanh(pg) as i64;
+                let o = sigmoid(po) as i64;
                 // f·c: Q0.15 × Q11.20 → Q11.20 (|·| < 2^46 before the shift);
                 // i·g: Q0.15 × Q0.15 = Q0.30 → Q11.20.
-                let fc = round_shift(f * c[u] as i64, 15);
+                let fc = round_shift(f * *c as i64, 15);
                 let ig = round_shift(i * g, 30 - CELL_FRAC_BITS as u32);
-                c[u] = saturate_i32(fc + ig);
+                *c = saturate_i32(fc + ig);
                 let c_pre = saturate_i16(round_shift(
-                    c[u] as i64,
+                    *c as i64,
                     (CELL_FRAC_BITS - PREACTIVATION_FRAC_BITS) as u32,
                 ));
                 // o·tanh(c): Q0.15 × Q0.15 → Q0.15; |·| ≤ 32767²/2^15 < 32767.
-                h[u] = round_shift(o * tanh(c_pre) as i64, 15) as i16;
+                *h = round_shift(o * tanh(c_pre) as i64, 15) as i16;
             }
         }
         self.output(&self.h[layers - 1][..hidden])

@@ -52,39 +52,48 @@ pub const FORMATS: Formats = Formats {
 };
 
 /// `x / 2^shift` rounded to nearest, ties away from zero, for `1 ≤ shift ≤ 62` and
-/// |x| < 2^62 (every caller's operands are within this: see the call sites).
+/// |x| < 2^62 (every caller's operands are within this: see the call sites). Branch-free:
+/// the sign of data-dependent values is unpredictable.
 #[inline(always)]
 pub const fn round_shift(x: i64, shift: u32) -> i64 {
     let half = 1i64 << (shift - 1);
-    if x >= 0 {
-        (x + half) >> shift
-    } else {
-        -((half - x) >> shift)
-    }
+    // sign = 0 or −1; |x| = (x ^ sign) − sign.
+    let sign = x >> 63;
+    let magnitude = (x ^ sign) - sign;
+    (((magnitude + half) >> shift) ^ sign) - sign
 }
 
 /// Saturates to the int16 range.
 #[inline(always)]
 pub const fn saturate_i16(x: i64) -> i16 {
-    if x > i16::MAX as i64 {
-        i16::MAX
-    } else if x < i16::MIN as i64 {
-        i16::MIN
+    // `clamp` is not const; this compiles to two conditional moves.
+    let x = if x > i16::MAX as i64 {
+        i16::MAX as i64
     } else {
-        x as i16
-    }
+        x
+    };
+    let x = if x < i16::MIN as i64 {
+        i16::MIN as i64
+    } else {
+        x
+    };
+    x as i16
 }
 
 /// Saturates to the symmetric int32 range ±(2^31 − 1).
 #[inline(always)]
 pub const fn saturate_i32(x: i64) -> i32 {
-    if x > i32::MAX as i64 {
-        i32::MAX
-    } else if x < -(i32::MAX as i64) {
-        -i32::MAX
+    let x = if x > i32::MAX as i64 {
+        i32::MAX as i64
     } else {
-        x as i32
-    }
+        x
+    };
+    let x = if x < -(i32::MAX as i64) {
+        -(i32::MAX as i64)
+    } else {
+        x
+    };
+    x as i32
 }
 
 /// Requantises an accumulator: `round_shift(acc · multiplier, shift) + bias`, exact in i64.
