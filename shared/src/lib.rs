@@ -19,6 +19,8 @@ pub mod weight_table;
 pub mod dataset;
 #[cfg(feature = "iceoryx2")]
 pub mod ipc;
+#[cfg(feature = "std")]
+pub mod metrics;
 
 pub use messages::{
     ForceEstimate, GroundTruth, MAX_MOTOR_CHANNELS, MotorChannel, MotorSample, estimate_flags,
