@@ -21,9 +21,9 @@
 include!(concat!(env!("OUT_DIR"), "/activation_tables.rs"));
 
 /// log2 of the number of sigmoid table segments.
-const SIGMOID_SEGMENT_BITS: u32 = 9;
+pub(crate) const SIGMOID_SEGMENT_BITS: u32 = 9;
 /// log2 of the number of tanh table segments.
-const TANH_SEGMENT_BITS: u32 = 10;
+pub(crate) const TANH_SEGMENT_BITS: u32 = 10;
 
 const _: () = assert!(SIGMOID_TABLE.len() == (1 << SIGMOID_SEGMENT_BITS) + 1);
 const _: () = assert!(TANH_TABLE.len() == (1 << TANH_SEGMENT_BITS) + 1);

@@ -4,12 +4,8 @@ use pushsense_shared::MotorSample;
 use pushsense_shared::estimate_flags;
 use pushsense_shared::weight_table::Mode;
 
-use crate::activation::{sigmoid, tanh};
-use crate::fixed::{
-    CELL_FRAC_BITS, PREACTIVATION_FRAC_BITS, output_to_f32, quantise_z, requantise, round_shift,
-    saturate_i16, saturate_i32,
-};
-use crate::kernel::Kernel;
+use crate::fixed::{output_to_f32, quantise_z, requantise, saturate_i32};
+use crate::kernel::{Kernel, RowScales};
 use crate::model::{Model, le, padded_cols, padded_rows};
 use crate::{MAX_HIDDEN, MAX_INPUTS, MAX_LAYERS, MAX_OUTPUTS};
 
@@ -207,44 +203,17 @@ impl<'a> Estimator<'a> {
 
             // Requantise every real row: pre = sat16(round(acc·M / 2^shift) + bias).
             let real = 4 * hidden;
-            let rows = acc[..real]
-                .iter()
-                .zip(layer.multipliers.chunks_exact(4))
-                .zip(layer.shifts)
-                .zip(layer.biases.chunks_exact(4));
-            for (pre, (((&a, m), &shift), b)) in self.pre[..real].iter_mut().zip(rows) {
-                let m = i32::from_le_bytes([m[0], m[1], m[2], m[3]]);
-                let b = i32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-                *pre = saturate_i16(requantise(a, m, shift, b));
-            }
-            let (pre_i, rest) = self.pre[..real].split_at(hidden);
-            let (pre_f, rest) = rest.split_at(hidden);
-            let (pre_g, pre_o) = rest.split_at(hidden);
-            let (h, c) = (&mut own[0][..hidden], &mut self.c[l][..hidden]);
-            let units = h
-                .iter_mut()
-                .zip(c.iter_mut())
-                .zip(pre_i)
-                .zip(pre_f)
-                .zip(pre_g)
-                .zip(pre_o);
-            for (((((h, c), &pi), &pf), &pg), &po) in units {
-                let i = sigmoid(pi) as i64;
-                let f = sigmoid(pf) as i64;
-                let g = tanh(pg) as i64;
-                let o = sigmoid(po) as i64;
-                // f·c: Q0.15 × Q11.20 → Q11.20 (|·| < 2^46 before the shift);
-                // i·g: Q0.15 × Q0.15 = Q0.30 → Q11.20.
-                let fc = round_shift(f * *c as i64, 15);
-                let ig = round_shift(i * g, 30 - CELL_FRAC_BITS as u32);
-                *c = saturate_i32(fc + ig);
-                let c_pre = saturate_i16(round_shift(
-                    *c as i64,
-                    (CELL_FRAC_BITS - PREACTIVATION_FRAC_BITS) as u32,
-                ));
-                // o·tanh(c): Q0.15 × Q0.15 → Q0.15; |·| ≤ 32767²/2^15 < 32767.
-                *h = round_shift(o * tanh(c_pre) as i64, 15) as i16;
-            }
+            let scales = RowScales {
+                multipliers: layer.multipliers,
+                shifts: layer.shifts,
+                biases: layer.biases,
+            };
+            self.kernel.requantise(acc, scales, &mut self.pre[..real]);
+            self.kernel.cell_update(
+                &self.pre[..real],
+                &mut own[0][..hidden],
+                &mut self.c[l][..hidden],
+            );
         }
         self.output(&self.h[layers - 1][..hidden])
     }

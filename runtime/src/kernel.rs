@@ -101,6 +101,300 @@ impl Kernel {
     }
 }
 
+/// The per-row requantisation parameters of a layer, borrowed from a table.
+#[derive(Debug, Clone, Copy)]
+pub struct RowScales<'a> {
+    /// int32 LE multipliers, one per row.
+    pub multipliers: &'a [u8],
+    /// Right shifts (31..=62), one per row.
+    pub shifts: &'a [u8],
+    /// int32 LE biases, one per row.
+    pub biases: &'a [u8],
+}
+
+impl Kernel {
+    /// `out[r] = sat16(round_shift(acc[r]·M_r, shift_r) + bias_r)` for every `r < out.len()`
+    /// ([`crate::fixed::requantise`] then [`crate::fixed::saturate_i16`]). Needs
+    /// `acc.len() ≥ out.len()`, `scales` with `out.len()` rows, multipliers in [2^30, 2^31),
+    /// shifts in 31..=62 and |acc| < 2^31 (the loader and the accumulator bound ensure all).
+    #[inline]
+    pub fn requantise(self, acc: &[i32], scales: RowScales<'_>, out: &mut [i16]) {
+        let n = out.len();
+        assert!(
+            acc.len() >= n
+                && scales.shifts.len() == n
+                && scales.multipliers.len() == 4 * n
+                && scales.biases.len() == 4 * n,
+            "requantisation sizes"
+        );
+        match self {
+            Kernel::Portable => requantise_portable(acc, scales, out),
+            // SAFETY: the token proves AVX2; sizes were asserted above.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2(_) => unsafe { requantise_avx2(acc, scales, out) },
+        }
+    }
+}
+
+fn requantise_portable(acc: &[i32], scales: RowScales<'_>, out: &mut [i16]) {
+    let rows = acc
+        .iter()
+        .zip(scales.multipliers.chunks_exact(4))
+        .zip(scales.shifts)
+        .zip(scales.biases.chunks_exact(4));
+    for (pre, (((&a, m), &shift), b)) in out.iter_mut().zip(rows) {
+        let m = i32::from_le_bytes([m[0], m[1], m[2], m[3]]);
+        let b = i32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        *pre = crate::fixed::saturate_i16(crate::fixed::requantise(a, m, shift, b));
+    }
+}
+
+/// # Safety
+/// AVX2 must be available; sizes as asserted in [`Kernel::requantise`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn requantise_avx2(acc: &[i32], scales: RowScales<'_>, out: &mut [i16]) {
+    use core::arch::x86_64::*;
+    let n = out.len();
+    let full = n / 8 * 8;
+    let (zero, one) = (_mm256_setzero_si256(), _mm256_set1_epi64x(1));
+    let (hi, lo) = (
+        _mm256_set1_epi64x(i16::MAX as i64),
+        _mm256_set1_epi64x(i16::MIN as i64),
+    );
+    // Even 32-bit lanes (the low halves of the i64 lanes) to the bottom 128 bits.
+    let evens = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
+    // Four rows starting at `r` as i64 lanes, clamped to the int16 range, low halves packed.
+    let four = |r: usize| -> __m128i {
+        // SAFETY (whole closure): r + 4 ≤ n, and every blob holds n rows; loads are
+        // unaligned; LE byte order is the native order on x86.
+        unsafe {
+            let a = _mm256_cvtepi32_epi64(_mm_loadu_si128(acc.as_ptr().add(r).cast()));
+            let m = _mm256_cvtepi32_epi64(_mm_loadu_si128(
+                scales.multipliers.as_ptr().add(4 * r).cast(),
+            ));
+            let s = _mm256_cvtepu8_epi64(_mm_cvtsi32_si128(
+                scales.shifts.as_ptr().add(r).cast::<i32>().read_unaligned(),
+            ));
+            let b =
+                _mm256_cvtepi32_epi64(_mm_loadu_si128(scales.biases.as_ptr().add(4 * r).cast()));
+            // Exact signed 32 × 32 → 64 product (|·| < 2^62).
+            let p = _mm256_mul_epi32(a, m);
+            // round_shift, branch-free and sign-symmetric like the scalar version.
+            let sign = _mm256_cmpgt_epi64(zero, p);
+            let magnitude = _mm256_sub_epi64(_mm256_xor_si256(p, sign), sign);
+            let half = _mm256_sllv_epi64(one, _mm256_sub_epi64(s, one));
+            let q = _mm256_srlv_epi64(_mm256_add_epi64(magnitude, half), s);
+            let q = _mm256_sub_epi64(_mm256_xor_si256(q, sign), sign);
+            let x = _mm256_add_epi64(q, b);
+            let x = _mm256_blendv_epi8(x, hi, _mm256_cmpgt_epi64(x, hi));
+            let x = _mm256_blendv_epi8(x, lo, _mm256_cmpgt_epi64(lo, x));
+            _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(x, evens))
+        }
+    };
+    for r in (0..full).step_by(8) {
+        // Both halves already lie in the int16 range: the saturating pack is exact.
+        let packed = _mm_packs_epi32(four(r), four(r + 4));
+        // SAFETY: r + 8 ≤ n = out.len(); unaligned store.
+        unsafe { _mm_storeu_si128(out.as_mut_ptr().add(r).cast(), packed) };
+    }
+    let tail = RowScales {
+        multipliers: &scales.multipliers[4 * full..],
+        shifts: &scales.shifts[full..],
+        biases: &scales.biases[4 * full..],
+    };
+    requantise_portable(&acc[full..], tail, &mut out[full..]);
+}
+
+impl Kernel {
+    /// The LSTM cell update of one layer from its gate pre-activations `pre` (Q3.12, rows in
+    /// gate order i, f, g, o: `4·h.len()` values), in place on `h` (Q0.15) and `c` (Q11.20):
+    ///
+    /// ```text
+    /// i, f, o = σ(pre)   g = tanh(pre)                      (look-up tables, Q0.15)
+    /// c = sat32(round(f·c / 2^15) + round(i·g / 2^10))      (Q0.15·Q11.20, Q0.30 → Q11.20)
+    /// h = round(o · tanh(sat16(round(c / 2^8))) / 2^15)     (Q11.20 → Q3.12; Q0.30 → Q0.15)
+    /// ```
+    ///
+    /// Every rounding is [`crate::fixed::round_shift`] (nearest, ties away from zero); `sat32`
+    /// is the symmetric ±(2^31 − 1). Bounds: |f·c| < 2^46, |i·g| and |o·tanh| < 2^30.
+    #[inline]
+    pub fn cell_update(self, pre: &[i16], h: &mut [i16], c: &mut [i32]) {
+        assert!(
+            c.len() == h.len() && pre.len() == 4 * h.len(),
+            "cell update sizes"
+        );
+        match self {
+            Kernel::Portable => cell_portable(pre, h, c),
+            // SAFETY: the token proves AVX2; sizes were asserted above.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2(_) => unsafe { cell_avx2(pre, h, c) },
+        }
+    }
+}
+
+fn cell_portable(pre: &[i16], h: &mut [i16], c: &mut [i32]) {
+    use crate::activation::{sigmoid, tanh};
+    use crate::fixed::{
+        CELL_FRAC_BITS, PREACTIVATION_FRAC_BITS, round_shift, saturate_i16, saturate_i32,
+    };
+    let n = h.len();
+    let (pre_i, rest) = pre.split_at(n);
+    let (pre_f, rest) = rest.split_at(n);
+    let (pre_g, pre_o) = rest.split_at(n);
+    let units = h
+        .iter_mut()
+        .zip(c.iter_mut())
+        .zip(pre_i)
+        .zip(pre_f)
+        .zip(pre_g)
+        .zip(pre_o);
+    for (((((h, c), &pi), &pf), &pg), &po) in units {
+        let i = sigmoid(pi) as i64;
+        let f = sigmoid(pf) as i64;
+        let g = tanh(pg) as i64;
+        let o = sigmoid(po) as i64;
+        let fc = round_shift(f * *c as i64, 15);
+        let ig = round_shift(i * g, 30 - CELL_FRAC_BITS as u32);
+        *c = saturate_i32(fc + ig);
+        let c_pre = saturate_i16(round_shift(
+            *c as i64,
+            (CELL_FRAC_BITS - PREACTIVATION_FRAC_BITS) as u32,
+        ));
+        *h = round_shift(o * tanh(c_pre) as i64, 15) as i16;
+    }
+}
+
+/// 8 lanes of an interpolated table look-up (the AVX2 twin of `activation::interpolate`):
+/// `x` holds Q3.12 values sign-extended to i32; one gather fetches both knots T[k], T[k+1].
+///
+/// # Safety
+/// AVX2 must be available; `table` has `2^segment_bits + 1` entries.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn lut_avx2<const N: usize>(
+    table: &[i16; N],
+    segment_bits: u32,
+    x: core::arch::x86_64::__m256i,
+) -> core::arch::x86_64::__m256i {
+    use core::arch::x86_64::*;
+    let frac_bits = 16 - segment_bits;
+    let count = _mm_cvtsi32_si128(frac_bits as i32);
+    let u = _mm256_add_epi32(x, _mm256_set1_epi32(32768));
+    let k = _mm256_srl_epi32(u, count);
+    let frac = _mm256_and_si256(u, _mm256_set1_epi32((1 << frac_bits) - 1));
+    // SAFETY: k ≤ 2^segment_bits − 1, so the 4 bytes at 2k are T[k], T[k+1], inside `table`.
+    let knots = unsafe { _mm256_i32gather_epi32::<2>(table.as_ptr().cast(), k) };
+    let y0 = _mm256_srai_epi32::<16>(_mm256_slli_epi32::<16>(knots));
+    let y1 = _mm256_srai_epi32::<16>(knots);
+    let d = _mm256_mullo_epi32(_mm256_sub_epi32(y1, y0), frac);
+    let d = _mm256_add_epi32(d, _mm256_set1_epi32(1 << (frac_bits - 1)));
+    _mm256_add_epi32(y0, _mm256_sra_epi32(d, count))
+}
+
+/// `round_shift` on 8 i32 lanes whose magnitude plus the half fits in u32.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn round_shift_epi32<const SHIFT: i32>(
+    x: core::arch::x86_64::__m256i,
+) -> core::arch::x86_64::__m256i {
+    use core::arch::x86_64::*;
+    let sign = _mm256_srai_epi32::<31>(x);
+    let magnitude = _mm256_sub_epi32(_mm256_xor_si256(x, sign), sign);
+    let q = _mm256_srli_epi32::<SHIFT>(_mm256_add_epi32(
+        magnitude,
+        _mm256_set1_epi32(1 << (SHIFT - 1)),
+    ));
+    _mm256_sub_epi32(_mm256_xor_si256(q, sign), sign)
+}
+
+/// `round_shift` on 4 i64 lanes (|x| < 2^62).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn round_shift_epi64<const SHIFT: i32>(
+    x: core::arch::x86_64::__m256i,
+) -> core::arch::x86_64::__m256i {
+    use core::arch::x86_64::*;
+    let sign = _mm256_cmpgt_epi64(_mm256_setzero_si256(), x);
+    let magnitude = _mm256_sub_epi64(_mm256_xor_si256(x, sign), sign);
+    let q = _mm256_srli_epi64::<SHIFT>(_mm256_add_epi64(
+        magnitude,
+        _mm256_set1_epi64x(1 << (SHIFT - 1)),
+    ));
+    _mm256_sub_epi64(_mm256_xor_si256(q, sign), sign)
+}
+
+/// # Safety
+/// AVX2 must be available; sizes as asserted in [`Kernel::cell_update`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn cell_avx2(pre: &[i16], h: &mut [i16], c: &mut [i32]) {
+    use crate::activation::{SIGMOID_SEGMENT_BITS, SIGMOID_TABLE, TANH_SEGMENT_BITS, TANH_TABLE};
+    use core::arch::x86_64::*;
+    let n = h.len();
+    let full = n / 8 * 8;
+    let ones = _mm256_set1_epi64x(1);
+    let (c_hi, c_lo) = (
+        _mm256_set1_epi64x(i32::MAX as i64),
+        _mm256_set1_epi64x(-(i32::MAX as i64)),
+    );
+    for u in (0..full).step_by(8) {
+        // SAFETY (loads and stores below): u + 8 ≤ n, pre has 4n entries, c and h n;
+        // all unaligned.
+        let load = |gate: usize| unsafe {
+            _mm256_cvtepi16_epi32(_mm_loadu_si128(pre.as_ptr().add(gate * n + u).cast()))
+        };
+        // SAFETY: the tables have 2^bits + 1 entries.
+        let (i, f, g, o) = unsafe {
+            (
+                lut_avx2(&SIGMOID_TABLE, SIGMOID_SEGMENT_BITS, load(0)),
+                lut_avx2(&SIGMOID_TABLE, SIGMOID_SEGMENT_BITS, load(1)),
+                lut_avx2(&TANH_TABLE, TANH_SEGMENT_BITS, load(2)),
+                lut_avx2(&SIGMOID_TABLE, SIGMOID_SEGMENT_BITS, load(3)),
+            )
+        };
+        let cv = unsafe { _mm256_loadu_si256(c.as_ptr().add(u).cast()) };
+        // f·c in i64: even lanes, then odd lanes moved down.
+        let fc_even = round_shift_epi64::<15>(_mm256_mul_epi32(f, cv));
+        let fc_odd = round_shift_epi64::<15>(_mm256_mul_epi32(
+            _mm256_srli_epi64::<32>(f),
+            _mm256_srli_epi64::<32>(cv),
+        ));
+        // i·g < 2^30 in i32, then sign-extended per half (× 1 with the signed 32 → 64 multiply).
+        let ig = round_shift_epi32::<10>(_mm256_mullo_epi32(i, g));
+        let ig_even = _mm256_mul_epi32(ig, ones);
+        let ig_odd = _mm256_mul_epi32(_mm256_srli_epi64::<32>(ig), ones);
+        let sat = |x: __m256i| {
+            let x = _mm256_blendv_epi8(x, c_hi, _mm256_cmpgt_epi64(x, c_hi));
+            _mm256_blendv_epi8(x, c_lo, _mm256_cmpgt_epi64(c_lo, x))
+        };
+        let even = sat(_mm256_add_epi64(fc_even, ig_even));
+        let odd = sat(_mm256_add_epi64(fc_odd, ig_odd));
+        let c_new = _mm256_blend_epi32::<0b1010_1010>(even, _mm256_slli_epi64::<32>(odd));
+        unsafe { _mm256_storeu_si256(c.as_mut_ptr().add(u).cast(), c_new) };
+        // tanh(c): Q11.20 → Q3.12 (|c| + 2^7 < 2^32), saturated to int16.
+        let c_pre = round_shift_epi32::<8>(c_new);
+        let c_pre = _mm256_max_epi32(
+            _mm256_min_epi32(c_pre, _mm256_set1_epi32(32767)),
+            _mm256_set1_epi32(-32768),
+        );
+        // SAFETY: the table has 2^bits + 1 entries.
+        let t = unsafe { lut_avx2(&TANH_TABLE, TANH_SEGMENT_BITS, c_pre) };
+        let hv = round_shift_epi32::<15>(_mm256_mullo_epi32(o, t));
+        // In int16 range already: the saturating pack is exact; gather the two halves.
+        let packed = _mm256_permute4x64_epi64::<0b1000>(_mm256_packs_epi32(hv, hv));
+        unsafe { _mm_storeu_si128(h.as_mut_ptr().add(u).cast(), _mm256_castsi256_si128(packed)) };
+    }
+    // The tail (hidden not a multiple of 8) on the portable path: gather its gate slices.
+    for u in full..n {
+        let gates = [pre[u], pre[n + u], pre[2 * n + u], pre[3 * n + u]];
+        cell_portable(&gates, &mut h[u..u + 1], &mut c[u..u + 1]);
+    }
+}
+
 /// Bytes of one (row block, column pair) chunk: `ROW_BLOCK` rows × 2 int16.
 const CHUNK_BYTES: usize = ROW_BLOCK * 2 * 2;
 

@@ -5,6 +5,7 @@ mod common;
 use common::*;
 use proptest::prelude::*;
 use pushsense_runtime::fixed::{MAX_ROW_ABS_SUM, ROW_BLOCK};
+use pushsense_runtime::kernel::RowScales;
 use pushsense_runtime::{Estimator, Kernel, Model};
 
 /// The kernels to check against the portable one. On x86-64 AVX2 must be present (CI runs on
@@ -63,8 +64,58 @@ fn worst_case_rows_accumulate_exactly() {
     }
 }
 
+const ACC_MAX: i32 = (MAX_ROW_ABS_SUM as i64 * 32768) as i32;
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 40, ..ProptestConfig::default() })]
+
+    #[test]
+    fn simd_cell_update_equals_portable(
+        units in proptest::collection::vec((
+            proptest::array::uniform4(prop_oneof![Just(i16::MIN), Just(i16::MAX), any::<i16>()]),
+            prop_oneof![Just(i32::MAX), Just(-i32::MAX), Just(0), -i32::MAX..=i32::MAX],
+        ), 1..40),
+    ) {
+        let n = units.len();
+        let mut pre = vec![0i16; 4 * n];
+        for (u, (gates, _)) in units.iter().enumerate() {
+            for (g, &p) in gates.iter().enumerate() {
+                pre[g * n + u] = p;
+            }
+        }
+        let c0: Vec<i32> = units.iter().map(|u| u.1).collect();
+        let (mut h, mut c) = (vec![0i16; n], c0.clone());
+        Kernel::Portable.cell_update(&pre, &mut h, &mut c);
+        for kernel in simd_kernels() {
+            let (mut hs, mut cs) = (vec![0i16; n], c0.clone());
+            kernel.cell_update(&pre, &mut hs, &mut cs);
+            prop_assert_eq!(&hs, &h, "{} h", kernel.name());
+            prop_assert_eq!(&cs, &c, "{} c", kernel.name());
+        }
+    }
+
+    #[test]
+    fn simd_requantisation_equals_portable(
+        rows in proptest::collection::vec((
+            prop_oneof![Just(ACC_MAX), Just(-ACC_MAX), Just(0), -ACC_MAX..=ACC_MAX],
+            prop_oneof![Just(1i32 << 30), Just(i32::MAX), (1i32 << 30)..=i32::MAX],
+            prop_oneof![Just(31u8), Just(62u8), 31u8..=62],
+            prop_oneof![Just(i32::MIN), Just(i32::MAX), any::<i32>(), -100_000i32..100_000],
+        ), 1..90),
+    ) {
+        let acc: Vec<i32> = rows.iter().map(|r| r.0).collect();
+        let multipliers: Vec<u8> = rows.iter().flat_map(|r| r.1.to_le_bytes()).collect();
+        let shifts: Vec<u8> = rows.iter().map(|r| r.2).collect();
+        let biases: Vec<u8> = rows.iter().flat_map(|r| r.3.to_le_bytes()).collect();
+        let scales = RowScales { multipliers: &multipliers, shifts: &shifts, biases: &biases };
+        let mut expected = vec![0i16; rows.len()];
+        Kernel::Portable.requantise(&acc, scales, &mut expected);
+        for kernel in simd_kernels() {
+            let mut out = vec![0i16; rows.len()];
+            kernel.requantise(&acc, scales, &mut out);
+            prop_assert_eq!(&out, &expected, "{}", kernel.name());
+        }
+    }
 
     #[test]
     fn simd_equals_portable_bit_for_bit(
