@@ -1,0 +1,7 @@
+//! pushsense trainer: loads drive-sim datasets, trains a stacked LSTM force estimator
+//! (forward, BPTT and Adam written here over `matrixmultiply`), quantises it with the
+//! runtime's quantiser and scores float and fixed point with the shared metrics.
+#![deny(missing_docs)]
+
+pub mod lstm;
+pub mod rng;
