@@ -240,3 +240,17 @@ impl<'a> Estimator<'a> {
         raw
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_whole_estimator_state_fits_in_8_kib() {
+        // h, c, the kernel vector, accumulators and pre-activations at full capacity, plus the
+        // model view: the RAM budget on a microcontroller.
+        let size = core::mem::size_of::<Estimator<'static>>();
+        std::eprintln!("size_of::<Estimator>() = {size} bytes");
+        assert!(size <= 8 * 1024, "{size} bytes");
+    }
+}

@@ -29,7 +29,7 @@ pub const ROW_BLOCK: usize = 64;
 /// Largest Σ|w_q| allowed in one weight row.
 ///
 /// With int16 activations (|v| ≤ 32768) an int32 accumulator obeys
-/// |acc| ≤ Σ_j |w_q[j]|·|v[j]| ≤ 65,000 · 32,768 = 2,129,920,000 < 2^31 − 1 = 2,147,483,647,
+/// `|acc| ≤ Σ_j |w_q[j]|·|v[j]| ≤ 65,000 · 32,768 = 2,129,920,000 < 2^31 − 1 = 2,147,483,647`,
 /// and every partial sum (any subset of the terms, in any order — the portable and SIMD kernels
 /// add in different orders) obeys the same bound, so no addition can overflow. It also rules
 /// out two weights of −32768 in one row, the only case where one `vpmaddwd` pair
