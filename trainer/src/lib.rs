@@ -3,5 +3,6 @@
 //! runtime's quantiser and scores float and fixed point with the shared metrics.
 #![deny(missing_docs)]
 
+pub mod layout;
 pub mod lstm;
 pub mod rng;

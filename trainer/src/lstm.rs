@@ -656,6 +656,7 @@ mod tests {
     }
 
     /// Loss `Σ(y − target)²/count` of the whole forward pass.
+    #[allow(clippy::too_many_arguments)]
     fn loss(
         shape: &Shape,
         p: &[f64],
