@@ -398,8 +398,9 @@ unsafe fn cell_avx2(pre: &[i16], h: &mut [i16], c: &mut [i32]) {
 /// Bytes of one (row block, column pair) chunk: `ROW_BLOCK` rows × 2 int16.
 const CHUNK_BYTES: usize = ROW_BLOCK * 2 * 2;
 
-/// Rows per accumulator group in the portable kernel: 8 int32 sums stay in registers.
-const GROUP: usize = 8;
+/// Rows per accumulator group in the portable kernel: 32 int32 sums fill 8 SSE2/NEON
+/// registers (measured on x86-64: 8 rows let LLVM vectorise the wrong loop, 64 spill).
+const GROUP: usize = 32;
 
 fn matvec_portable(weights: &[u8], v: &[i16], acc: &mut [i32]) {
     let block_bytes = CHUNK_BYTES * (v.len() / 2);
@@ -407,16 +408,16 @@ fn matvec_portable(weights: &[u8], v: &[i16], acc: &mut [i32]) {
         .chunks_exact_mut(ROW_BLOCK)
         .zip(weights.chunks_exact(block_bytes))
     {
-        // 8 rows at a time over all column pairs: the sums stay in registers and the inner
-        // body (32 bytes of weights against one input pair) is the pmaddwd / smlal shape
-        // LLVM vectorises.
+        // GROUP rows at a time over all column pairs: the sums stay in registers and the
+        // inner body (GROUP rows' weight pairs against one input pair) is the pmaddwd / smlal
+        // shape LLVM vectorises.
         for (group, out) in block_acc.chunks_exact_mut(GROUP).enumerate() {
             let mut sums = [0i32; GROUP];
             for (pair, chunk) in v.chunks_exact(2).zip(block_w.chunks_exact(CHUNK_BYTES)) {
                 let (v0, v1) = (pair[0] as i32, pair[1] as i32);
                 let w: &[u8; 4 * GROUP] = chunk[4 * GROUP * group..4 * GROUP * (group + 1)]
                     .try_into()
-                    .expect("a group is 32 bytes");
+                    .expect("a group is 4·GROUP bytes");
                 for (r, sum) in sums.iter_mut().enumerate() {
                     let w0 = i16::from_le_bytes([w[4 * r], w[4 * r + 1]]) as i32;
                     let w1 = i16::from_le_bytes([w[4 * r + 2], w[4 * r + 3]]) as i32;

@@ -42,6 +42,8 @@ fn realistic_model_stays_within_the_stated_bound() {
     for gain in [1.0, 2.0, 3.0] {
         for seed in 0..3 {
             let model = random_model(2, 80, 1, Mode::Streaming, seed, gain);
+            let bytes = table(&model);
+            assert_eq!(Model::from_bytes(&bytes).unwrap().macs_per_step(), 77_520);
             let err = max_error(&model, &sequence(3000, seed + 100));
             let lsb = err / LSB;
             report += &format!(

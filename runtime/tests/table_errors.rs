@@ -52,6 +52,7 @@ fn a_valid_table_loads_and_borrows_its_weights() {
     let bytes = valid_table();
     let model = Model::from_bytes(bytes).unwrap();
     assert_eq!(model.architecture().hidden, 8);
+    assert_eq!(model.macs_per_step(), 4 * 8 * (2 + 8) + 4 * 8 * (8 + 8) + 8);
     assert_eq!(model.input_signals(), &InputSignal::DEFAULT_INPUTS);
     assert_eq!(model.provenance(), PROVENANCE);
     let stored = u32::from_le_bytes(bytes[bytes.len() - 4..].try_into().unwrap());
