@@ -3,6 +3,13 @@
 //! runtime's quantiser and scores float and fixed point with the shared metrics.
 #![deny(missing_docs)]
 
+pub mod config;
+pub mod data;
+pub mod engine;
+pub mod evaluate;
+pub mod export;
 pub mod layout;
 pub mod lstm;
+pub mod model;
 pub mod rng;
+pub mod train;

@@ -1,0 +1,285 @@
+//! `trainer`: train, export and evaluate the pushsense LSTM force estimator.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use tracing::info;
+
+use trainer::config::TrainConfig;
+use trainer::data::Corpus;
+use trainer::export::{EXPORT_REPORT_FILE, TABLE_FILE, compare, markdown, table};
+use trainer::model::{EpochRecord, MODEL_FILE, TrainedModel};
+use trainer::train::{Checkpoint, Problem, Progress, write_atomic};
+
+/// Trains, quantises and evaluates the pushsense LSTM force estimator on drive-sim datasets.
+#[derive(Parser, Debug)]
+#[command(version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Train a model on one or more datasets (split by run: 80 % train, 20 % test; 10 % of
+    /// train for validation) into MODEL_DIR/model.json.
+    Train {
+        /// Dataset directories (drive-sim generate).
+        #[arg(long, num_args = 1.., required = true, value_name = "DIR")]
+        data: Vec<PathBuf>,
+        /// Training configuration (TOML); defaults for every missing key.
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// The model directory to create (must not exist).
+        #[arg(long, value_name = "MODEL_DIR")]
+        out: PathBuf,
+        /// Continue from MODEL_DIR.checkpoint.json (saved every epoch and on Ctrl-C).
+        #[arg(long)]
+        resume: bool,
+    },
+    /// Quantise MODEL_DIR's model into MODEL_DIR/model.pstable and score float vs fixed point
+    /// on its test split (MODEL_DIR/export.json).
+    Export {
+        /// The model directory.
+        model: PathBuf,
+        /// The training datasets, if they moved (default: the directories recorded at
+        /// training; their contents must be the same).
+        #[arg(long, num_args = 1.., value_name = "DIR")]
+        data: Vec<PathBuf>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Print the comparison as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Score an exported model (float and fixed point) on every run of other datasets.
+    Eval {
+        /// The model directory (with model.pstable).
+        model: PathBuf,
+        /// Dataset directories.
+        #[arg(long, num_args = 1.., required = true, value_name = "DIR")]
+        data: Vec<PathBuf>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Print the comparison as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+/// indicatif progress: one bar per epoch with the running loss and the ETA.
+struct Bars {
+    bar: Option<ProgressBar>,
+    max_epochs: usize,
+}
+
+impl Progress for Bars {
+    fn epoch_start(&mut self, epoch: usize, batches: usize, done: usize) {
+        let bar = ProgressBar::new(batches as u64);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{prefix} [{bar:30}] {pos}/{len} batches  loss {msg}  {elapsed} ETA {eta}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        bar.set_prefix(format!("epoch {}/{}", epoch + 1, self.max_epochs));
+        bar.set_position(done as u64);
+        self.bar = Some(bar);
+    }
+
+    fn batch(&mut self, loss: f64) {
+        if let Some(b) = &self.bar {
+            b.set_message(format!("{loss:.4e}"));
+            b.inc(1);
+        }
+    }
+
+    fn epoch_end(&mut self, r: &EpochRecord) {
+        if let Some(b) = self.bar.take() {
+            b.finish_and_clear();
+        }
+        info!(
+            epoch = r.epoch + 1,
+            train_loss = r.train_loss,
+            val_loss = r.val_loss,
+            seconds = r.seconds,
+            "epoch done"
+        );
+    }
+}
+
+fn sibling(dir: &Path, suffix: &str) -> PathBuf {
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "model".into());
+    dir.with_file_name(format!("{name}{suffix}"))
+}
+
+fn train(data: Vec<PathBuf>, config: Option<PathBuf>, out: PathBuf, resume: bool) -> Result<()> {
+    let cfg = match &config {
+        Some(path) => TrainConfig::load(path)?,
+        None => TrainConfig::default(),
+    };
+    if out.exists() {
+        bail!("{} already exists; not overwriting it", out.display());
+    }
+    let corpus = Corpus::load(&data, &cfg.signals())?;
+    let problem = Problem::new(&cfg, &corpus)?;
+    info!(
+        train = problem.split.train.len(),
+        validation = problem.split.validation.len(),
+        test = problem.split.test.len(),
+        params = problem.shape().num_params(),
+        "data split by run"
+    );
+    let checkpoint = sibling(&out, ".checkpoint.json");
+    let start = if resume {
+        Some(Checkpoint::load(&checkpoint, &cfg, &corpus.id())?)
+    } else {
+        None
+    };
+    ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed))
+        .context("installing the Ctrl-C handler")?;
+    let mut bars = Bars {
+        bar: None,
+        max_epochs: cfg.max_epochs,
+    };
+    let model = problem.train(start, &checkpoint, &STOP, &mut bars)?;
+    // Write the model directory through a temporary sibling.
+    let tmp = sibling(&out, &format!(".tmp-{}", std::process::id()));
+    let result = (|| -> Result<()> {
+        if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent)
+                .with_context(|| format!("creating {}", parent.display()))?;
+        }
+        std::fs::create_dir(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        std::fs::write(tmp.join(MODEL_FILE), model.to_json())
+            .with_context(|| format!("writing {}", tmp.join(MODEL_FILE).display()))?;
+        std::fs::rename(&tmp, &out).with_context(|| format!("renaming to {}", out.display()))?;
+        Ok(())
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    result?;
+    let _ = std::fs::remove_file(&checkpoint);
+    println!(
+        "trained {} layer(s) × {} hidden ({} mode) in {:.1} s: best validation loss {:.4e} at epoch {}; wrote {}",
+        model.shape.layers,
+        model.shape.hidden,
+        match model.mode() {
+            pushsense_shared::weight_table::Mode::Streaming => "streaming",
+            pushsense_shared::weight_table::Mode::Window { .. } => "window",
+        },
+        model.train_seconds,
+        model.best_val_loss,
+        model.best_epoch + 1,
+        out.join(MODEL_FILE).display()
+    );
+    Ok(())
+}
+
+fn threads(t: Option<usize>) -> usize {
+    t.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+fn export(dir: PathBuf, data: Vec<PathBuf>, threads_opt: Option<usize>, json: bool) -> Result<()> {
+    let model = TrainedModel::load(&dir)?;
+    let dirs: Vec<PathBuf> = if data.is_empty() {
+        model.data.iter().map(|d| d.dir.clone()).collect()
+    } else {
+        data
+    };
+    let corpus = Corpus::load(&dirs, &model.config.signals())?;
+    let ids: Vec<&str> = corpus.sources.iter().map(|s| s.id.as_str()).collect();
+    let trained: Vec<&str> = model.data.iter().map(|d| d.id.as_str()).collect();
+    if ids != trained {
+        bail!(
+            "the datasets are not the ones the model was trained on (now {ids:?}, trained on {trained:?})"
+        );
+    }
+    let bytes = table(&model)?;
+    let comparison = compare(
+        &model,
+        &bytes,
+        &corpus,
+        &model.split.test,
+        "test split".into(),
+        threads(threads_opt),
+    )?;
+    write_atomic(&dir.join(TABLE_FILE), &bytes)
+        .with_context(|| format!("writing {}", dir.join(TABLE_FILE).display()))?;
+    let mut report = serde_json::to_vec_pretty(&comparison)?;
+    report.push(b'\n');
+    write_atomic(&dir.join(EXPORT_REPORT_FILE), &report)
+        .with_context(|| format!("writing {}", dir.join(EXPORT_REPORT_FILE).display()))?;
+    if json {
+        println!("{}", String::from_utf8_lossy(&report).trim_end());
+    } else {
+        print!("{}", markdown(&comparison));
+        println!("wrote {}", dir.join(TABLE_FILE).display());
+    }
+    Ok(())
+}
+
+fn eval(dir: PathBuf, data: Vec<PathBuf>, threads_opt: Option<usize>, json: bool) -> Result<()> {
+    let model = TrainedModel::load(&dir)?;
+    let path = dir.join(TABLE_FILE);
+    let bytes = std::fs::read(&path)
+        .with_context(|| format!("reading {} (run `trainer export` first)", path.display()))?;
+    let corpus = Corpus::load(&data, &model.config.signals())?;
+    let names: Vec<String> = data.iter().map(|d| d.display().to_string()).collect();
+    let comparison = compare(
+        &model,
+        &bytes,
+        &corpus,
+        &corpus.all_runs(),
+        names.join(" + "),
+        threads(threads_opt),
+    )?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&comparison)?);
+    } else {
+        print!("{}", markdown(&comparison));
+    }
+    Ok(())
+}
+
+fn main() -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    match Cli::parse().command {
+        Command::Train {
+            data,
+            config,
+            out,
+            resume,
+        } => train(data, config, out, resume),
+        Command::Export {
+            model,
+            data,
+            threads,
+            json,
+        } => export(model, data, threads, json),
+        Command::Eval {
+            model,
+            data,
+            threads,
+            json,
+        } => eval(model, data, threads, json),
+    }
+}

@@ -1,0 +1,214 @@
+//! The trained model as the trainer stores it (`MODEL_DIR/model.json`): architecture, flat
+//! parameters, normalisation, training history, the split and the data's identity.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use pushsense_runtime::float::FloatModel;
+use pushsense_shared::weight_table::Mode;
+use serde::{Deserialize, Serialize};
+
+use crate::config::TrainConfig;
+use crate::data::{Normalisation, Split};
+use crate::lstm::Shape;
+use crate::train::Problem;
+
+/// `format` of `model.json`.
+pub const MODEL_FORMAT: &str = "pushsense-trainer-model";
+/// `version` of `model.json`.
+pub const MODEL_VERSION: u32 = 1;
+/// File name of the model in a model directory.
+pub const MODEL_FILE: &str = "model.json";
+/// The trainer's name and version (provenance).
+pub const TRAINER_VERSION: &str = concat!("trainer ", env!("CARGO_PKG_VERSION"));
+
+/// One finished epoch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochRecord {
+    /// Epoch (0-based).
+    pub epoch: usize,
+    /// Mean training loss over the epoch (normalised MSE).
+    pub train_loss: f64,
+    /// Validation loss after the epoch (normalised MSE).
+    pub val_loss: f64,
+    /// Training seconds up to the end of this epoch.
+    pub seconds: f64,
+}
+
+/// A dataset a model was trained on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DataRef {
+    /// The directory, as given.
+    pub dir: PathBuf,
+    /// Its identity ([`crate::data::Source::id`]).
+    pub id: String,
+}
+
+/// A trained model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainedModel {
+    /// [`MODEL_FORMAT`].
+    pub format: String,
+    /// [`MODEL_VERSION`].
+    pub version: u32,
+    /// [`TRAINER_VERSION`] of the writer.
+    pub trainer: String,
+    /// The configuration it was trained with.
+    pub config: TrainConfig,
+    /// Network sizes.
+    pub shape: Shape,
+    /// Flat parameters ([`crate::lstm`] layout) of the best validation epoch.
+    pub params: Vec<f32>,
+    /// Training-split statistics.
+    pub normalisation: Normalisation,
+    /// Per-epoch losses.
+    pub history: Vec<EpochRecord>,
+    /// Epoch of `params`.
+    pub best_epoch: usize,
+    /// Validation loss of `params`.
+    pub best_val_loss: f64,
+    /// Training wall time, s.
+    pub train_seconds: f64,
+    /// Training data.
+    pub data: Vec<DataRef>,
+    /// Samples per second of the data.
+    pub sample_rate_hz: f64,
+    /// The split by run.
+    pub split: Split,
+}
+
+/// Why a model file could not be used.
+#[derive(Debug)]
+pub enum ModelFileError {
+    /// Reading or writing failed.
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS's reason.
+        source: std::io::Error,
+    },
+    /// Not a model of this format and version.
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+impl fmt::Display for ModelFileError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ModelFileError::Io { path, source } => write!(f, "{}: {source}", path.display()),
+            ModelFileError::Format { path, reason } => write!(f, "{}: {reason}", path.display()),
+        }
+    }
+}
+
+impl core::error::Error for ModelFileError {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            ModelFileError::Io { source, .. } => Some(source),
+            ModelFileError::Format { .. } => None,
+        }
+    }
+}
+
+impl TrainedModel {
+    /// The model of a finished training.
+    pub fn new(
+        problem: &Problem<'_>,
+        params: Vec<f32>,
+        history: Vec<EpochRecord>,
+        best_epoch: usize,
+        best_val_loss: f64,
+        train_seconds: f64,
+    ) -> Self {
+        TrainedModel {
+            format: MODEL_FORMAT.into(),
+            version: MODEL_VERSION,
+            trainer: TRAINER_VERSION.into(),
+            config: problem.config.clone(),
+            shape: problem.shape(),
+            params,
+            normalisation: problem.norm.clone(),
+            history,
+            best_epoch,
+            best_val_loss,
+            train_seconds,
+            data: problem
+                .corpus
+                .sources
+                .iter()
+                .map(|s| DataRef {
+                    dir: s.dir.clone(),
+                    id: s.id.clone(),
+                })
+                .collect(),
+            sample_rate_hz: problem.corpus.sample_rate_hz,
+            split: problem.split.clone(),
+        }
+    }
+
+    /// The runtime mode.
+    pub fn mode(&self) -> Mode {
+        self.config.runtime_mode()
+    }
+
+    /// The runtime's f32 model, normalisation included.
+    pub fn float_model(&self) -> FloatModel {
+        let mut m = crate::layout::float_model(
+            &self.shape,
+            &self.params,
+            &self.config.signals(),
+            self.mode(),
+        );
+        m.input_mean = self.normalisation.input_mean.clone();
+        m.input_std = self.normalisation.input_std.clone();
+        m.output_mean = vec![self.normalisation.label_mean];
+        m.output_std = vec![self.normalisation.label_std];
+        m
+    }
+
+    /// Serialised as JSON.
+    pub fn to_json(&self) -> Vec<u8> {
+        let mut v = serde_json::to_vec_pretty(self).expect("a model always serialises");
+        v.push(b'\n');
+        v
+    }
+
+    /// Reads `MODEL_DIR/model.json`.
+    pub fn load(dir: &Path) -> Result<Self, ModelFileError> {
+        let path = dir.join(MODEL_FILE);
+        let bytes = std::fs::read(&path).map_err(|source| ModelFileError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let m: TrainedModel =
+            serde_json::from_slice(&bytes).map_err(|e| ModelFileError::Format {
+                path: path.clone(),
+                reason: e.to_string(),
+            })?;
+        if m.format != MODEL_FORMAT || m.version != MODEL_VERSION {
+            return Err(ModelFileError::Format {
+                path,
+                reason: format!(
+                    "format '{}' version {}, this trainer reads '{MODEL_FORMAT}' version {MODEL_VERSION}",
+                    m.format, m.version
+                ),
+            });
+        }
+        if m.params.len() != m.shape.num_params() {
+            return Err(ModelFileError::Format {
+                path,
+                reason: format!(
+                    "{} parameters, the shape needs {}",
+                    m.params.len(),
+                    m.shape.num_params()
+                ),
+            });
+        }
+        Ok(m)
+    }
+}

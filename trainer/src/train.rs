@@ -1,0 +1,433 @@
+//! The training loop: epochs of shuffled batches, validation, early stopping, checkpoints.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use pushsense_shared::metrics::WINDOW_LEN;
+use serde::{Deserialize, Serialize};
+
+use crate::config::{TargetMode, TrainConfig};
+use crate::data::{Corpus, Normalisation, Prepared, Split, windows};
+use crate::engine::{
+    Adam, Shard, clip_gradient, loss_and_gradient, partition, predict_streaming, predict_windows,
+    time_major,
+};
+use crate::lstm::{Readout, Shape, State};
+use crate::model::{EpochRecord, TrainedModel};
+use crate::rng::SplitMix64;
+
+/// Why training stopped without a model.
+#[derive(Debug)]
+pub enum TrainError {
+    /// Ctrl-C: the checkpoint was saved; `--resume` continues.
+    Interrupted {
+        /// The checkpoint file.
+        checkpoint: PathBuf,
+    },
+    /// The checkpoint could not be read or written, or belongs to another training.
+    Checkpoint {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The loss became NaN or infinite (diverged: lower the learning rate).
+    Diverged {
+        /// Epoch.
+        epoch: usize,
+    },
+}
+
+impl fmt::Display for TrainError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            TrainError::Interrupted { checkpoint } => write!(
+                f,
+                "interrupted; checkpoint saved to {} (continue with --resume)",
+                checkpoint.display()
+            ),
+            TrainError::Checkpoint { path, reason } => {
+                write!(f, "checkpoint {}: {reason}", path.display())
+            }
+            TrainError::Diverged { epoch } => write!(
+                f,
+                "the training loss is not finite in epoch {epoch}; lower learning_rate"
+            ),
+        }
+    }
+}
+
+impl core::error::Error for TrainError {}
+
+/// Everything needed to continue a training exactly where it stopped.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// The configuration (must match on resume).
+    pub config: TrainConfig,
+    /// The data's identity (must match on resume).
+    pub data_id: String,
+    /// Epoch in progress (0-based).
+    pub epoch: usize,
+    /// Next batch of that epoch.
+    pub next_batch: usize,
+    /// Sum of squared errors and element count so far in this epoch.
+    pub epoch_sse: f64,
+    /// Elements so far in this epoch.
+    pub epoch_count: usize,
+    /// Current parameters.
+    pub params: Vec<f32>,
+    /// Optimiser state.
+    pub adam: Adam,
+    /// Best validation loss, its epoch and parameters.
+    pub best: Option<(f64, usize, Vec<f32>)>,
+    /// Finished epochs.
+    pub history: Vec<EpochRecord>,
+    /// Training seconds so far.
+    pub seconds: f64,
+}
+
+/// Writes `bytes` to `path` through a temporary sibling and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    let result = std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+impl Checkpoint {
+    fn save(&self, path: &Path) -> Result<(), TrainError> {
+        let err = |reason: String| TrainError::Checkpoint {
+            path: path.to_owned(),
+            reason,
+        };
+        let json = serde_json::to_vec(self).map_err(|e| err(e.to_string()))?;
+        write_atomic(path, &json).map_err(|e| err(e.to_string()))
+    }
+
+    /// Reads a checkpoint and checks it belongs to `config` and `data_id`.
+    pub fn load(path: &Path, config: &TrainConfig, data_id: &str) -> Result<Self, TrainError> {
+        let err = |reason: String| TrainError::Checkpoint {
+            path: path.to_owned(),
+            reason,
+        };
+        let text = std::fs::read(path).map_err(|e| err(e.to_string()))?;
+        let c: Checkpoint = serde_json::from_slice(&text).map_err(|e| err(e.to_string()))?;
+        if &c.config != config {
+            return Err(err("it was made with a different configuration".into()));
+        }
+        if c.data_id != data_id {
+            return Err(err(format!(
+                "it was made from other data ({}, now {data_id})",
+                c.data_id
+            )));
+        }
+        Ok(c)
+    }
+}
+
+/// Called after every batch with (epoch, batch, batches in the epoch, running train loss) and
+/// after every epoch with its record.
+pub trait Progress {
+    /// A new epoch of `batches` batches starts.
+    fn epoch_start(&mut self, epoch: usize, batches: usize, done: usize);
+    /// A batch finished.
+    fn batch(&mut self, loss: f64);
+    /// An epoch finished.
+    fn epoch_end(&mut self, record: &EpochRecord);
+}
+
+/// A [`Progress`] that does nothing (tests, library use).
+pub struct Quiet;
+
+impl Progress for Quiet {
+    fn epoch_start(&mut self, _: usize, _: usize, _: usize) {}
+    fn batch(&mut self, _: f64) {}
+    fn epoch_end(&mut self, _: &EpochRecord) {}
+}
+
+/// The prepared training problem.
+pub struct Problem<'a> {
+    /// The configuration.
+    pub config: &'a TrainConfig,
+    /// The data.
+    pub corpus: &'a Corpus,
+    /// The split.
+    pub split: Split,
+    /// Training-split statistics.
+    pub norm: Normalisation,
+    train: Prepared,
+    validation: Prepared,
+    shape: Shape,
+}
+
+impl<'a> Problem<'a> {
+    /// Splits the corpus and z-scores it with training statistics.
+    pub fn new(
+        config: &'a TrainConfig,
+        corpus: &'a Corpus,
+    ) -> Result<Self, crate::data::DataError> {
+        let split = Split::by_run(corpus, config.seed)?;
+        if corpus.samples < WINDOW_LEN {
+            return Err(crate::data::DataError::TooShort {
+                samples: corpus.samples,
+                needed: WINDOW_LEN,
+            });
+        }
+        let norm = Normalisation::of(corpus, &split.train)?;
+        let train = Prepared::new(corpus, &split.train, &norm);
+        let validation = Prepared::new(corpus, &split.validation, &norm);
+        let shape = Shape {
+            inputs: corpus.signals.len(),
+            hidden: config.hidden,
+            layers: config.layers,
+            outputs: 1,
+        };
+        Ok(Problem {
+            config,
+            corpus,
+            split,
+            norm,
+            train,
+            validation,
+            shape,
+        })
+    }
+
+    /// The network's sizes.
+    pub fn shape(&self) -> Shape {
+        self.shape
+    }
+
+    fn window_target(labels: &[f32], start: usize, len: usize) -> f32 {
+        labels[start..start + len].iter().sum::<f32>() / len as f32
+    }
+
+    /// The normalised validation MSE of `params`.
+    pub fn validation_loss(&self, params: &[f32]) -> f64 {
+        let threads = self.config.worker_threads();
+        let v = &self.validation;
+        let n = v.signals;
+        match self.config.mode {
+            TargetMode::Window => {
+                let len = WINDOW_LEN;
+                let ws = windows(v.inputs.len(), self.corpus.samples, len, len);
+                let slices: Vec<&[f32]> = ws
+                    .iter()
+                    .map(|&(r, s)| &v.inputs[r][s * n..(s + len) * n])
+                    .collect();
+                let y = predict_windows(&self.shape, params, &slices, len, threads);
+                let sse: f64 = ws
+                    .iter()
+                    .zip(&y)
+                    .map(|(&(r, s), &e)| (e - Self::window_target(&v.labels[r], s, len)) as f64)
+                    .map(|d| d * d)
+                    .sum();
+                sse / ws.len() as f64
+            }
+            TargetMode::Streaming => {
+                let seqs: Vec<&[f32]> = v.inputs.iter().map(|x| x.as_slice()).collect();
+                let y = predict_streaming(&self.shape, params, &seqs, self.corpus.samples, threads);
+                let mut sse = 0.0;
+                for (est, lab) in y.iter().zip(&v.labels) {
+                    sse += est
+                        .iter()
+                        .zip(lab)
+                        .map(|(&e, &l)| ((e - l) as f64).powi(2))
+                        .sum::<f64>();
+                }
+                sse / (y.len() * self.corpus.samples) as f64
+            }
+        }
+    }
+
+    /// Trains from `resume` (or from scratch), saving `checkpoint` after every epoch and when
+    /// `stop` becomes true (then returns [`TrainError::Interrupted`]).
+    pub fn train(
+        &self,
+        resume: Option<Checkpoint>,
+        checkpoint: &Path,
+        stop: &AtomicBool,
+        progress: &mut dyn Progress,
+    ) -> Result<TrainedModel, TrainError> {
+        let cfg = self.config;
+        let shape = self.shape;
+        let threads = cfg.worker_threads();
+        let mut ck = resume.unwrap_or_else(|| Checkpoint {
+            config: cfg.clone(),
+            data_id: self.corpus.id(),
+            epoch: 0,
+            next_batch: 0,
+            epoch_sse: 0.0,
+            epoch_count: 0,
+            params: shape.init(cfg.seed),
+            adam: Adam::new(shape.num_params(), cfg.learning_rate),
+            best: None,
+            history: Vec::new(),
+            seconds: 0.0,
+        });
+        let mut grad = vec![0.0f32; shape.num_params()];
+        let t = &self.train;
+        let n = t.signals;
+        let len = WINDOW_LEN;
+        let all_windows = windows(t.inputs.len(), self.corpus.samples, len, cfg.window_stride);
+        let mut started = Instant::now();
+        let elapsed =
+            |ck: &Checkpoint, started: Instant| ck.seconds + started.elapsed().as_secs_f64();
+        while ck.epoch < cfg.max_epochs {
+            let since_best = ck
+                .best
+                .as_ref()
+                .map_or(0, |b| ck.epoch.saturating_sub(b.1 + 1));
+            if ck.best.is_some() && since_best >= cfg.patience {
+                break;
+            }
+            let mut rng =
+                SplitMix64::new(cfg.seed ^ (ck.epoch as u64 + 1).wrapping_mul(0x9E37_79B9));
+            let batches = match cfg.mode {
+                TargetMode::Window => {
+                    let mut order = all_windows.clone();
+                    rng.shuffle(&mut order);
+                    order
+                        .chunks(cfg.batch_size)
+                        .map(|c| c.to_vec())
+                        .collect::<Vec<_>>()
+                }
+                TargetMode::Streaming => {
+                    let mut order: Vec<(usize, usize)> =
+                        (0..t.inputs.len()).map(|r| (r, 0)).collect();
+                    rng.shuffle(&mut order);
+                    order.chunks(cfg.batch_size).map(|c| c.to_vec()).collect()
+                }
+            };
+            progress.epoch_start(ck.epoch, batches.len(), ck.next_batch);
+            for batch in &batches[ck.next_batch..] {
+                if stop.load(Ordering::Relaxed) {
+                    ck.seconds = elapsed(&ck, started);
+                    ck.save(checkpoint)?;
+                    return Err(TrainError::Interrupted {
+                        checkpoint: checkpoint.to_owned(),
+                    });
+                }
+                let parts = partition(batch, threads);
+                match cfg.mode {
+                    TargetMode::Window => {
+                        let mut shards: Vec<Shard> = parts
+                            .iter()
+                            .map(|p| Shard {
+                                x: time_major(p.len(), len, n, |k| {
+                                    let (r, s) = p[k];
+                                    &t.inputs[r][s * n..]
+                                }),
+                                target: p
+                                    .iter()
+                                    .map(|&(r, s)| Self::window_target(&t.labels[r], s, len))
+                                    .collect(),
+                                batch: p.len(),
+                                state: State::zeros(&shape, p.len()),
+                            })
+                            .collect();
+                        let sse = loss_and_gradient(
+                            &shape,
+                            &ck.params,
+                            &mut shards,
+                            len,
+                            Readout::LastStep,
+                            &mut grad,
+                        );
+                        clip_gradient(&mut grad, cfg.grad_clip);
+                        ck.adam.step(&mut ck.params, &grad);
+                        ck.epoch_sse += sse;
+                        ck.epoch_count += batch.len();
+                    }
+                    TargetMode::Streaming => {
+                        let mut states: Vec<State<f32>> = parts
+                            .iter()
+                            .map(|p| State::zeros(&shape, p.len()))
+                            .collect();
+                        let mut start = 0;
+                        while start < self.corpus.samples {
+                            let steps = cfg.bptt.min(self.corpus.samples - start);
+                            let mut shards: Vec<Shard> = parts
+                                .iter()
+                                .zip(states.drain(..))
+                                .map(|(p, state)| Shard {
+                                    x: time_major(p.len(), steps, n, |k| {
+                                        &t.inputs[p[k].0][start * n..]
+                                    }),
+                                    target: time_major(p.len(), steps, 1, |k| {
+                                        &t.labels[p[k].0][start..]
+                                    }),
+                                    batch: p.len(),
+                                    state,
+                                })
+                                .collect();
+                            let sse = loss_and_gradient(
+                                &shape,
+                                &ck.params,
+                                &mut shards,
+                                steps,
+                                Readout::AllSteps,
+                                &mut grad,
+                            );
+                            clip_gradient(&mut grad, cfg.grad_clip);
+                            ck.adam.step(&mut ck.params, &grad);
+                            ck.epoch_sse += sse;
+                            ck.epoch_count += steps * batch.len();
+                            states = shards.into_iter().map(|s| s.state).collect();
+                            start += steps;
+                        }
+                    }
+                }
+                let train_loss = ck.epoch_sse / ck.epoch_count.max(1) as f64;
+                if !train_loss.is_finite() {
+                    return Err(TrainError::Diverged { epoch: ck.epoch });
+                }
+                ck.next_batch += 1;
+                progress.batch(train_loss);
+            }
+            let train_loss = ck.epoch_sse / ck.epoch_count.max(1) as f64;
+            let val_loss = self.validation_loss(&ck.params);
+            if !val_loss.is_finite() {
+                return Err(TrainError::Diverged { epoch: ck.epoch });
+            }
+            let record = EpochRecord {
+                epoch: ck.epoch,
+                train_loss,
+                val_loss,
+                seconds: elapsed(&ck, started),
+            };
+            progress.epoch_end(&record);
+            ck.history.push(record);
+            if ck.best.as_ref().is_none_or(|b| val_loss < b.0) {
+                ck.best = Some((val_loss, ck.epoch, ck.params.clone()));
+            }
+            ck.epoch += 1;
+            ck.next_batch = 0;
+            ck.epoch_sse = 0.0;
+            ck.epoch_count = 0;
+            ck.seconds = elapsed(&ck, started);
+            started = Instant::now();
+            ck.save(checkpoint)?;
+        }
+        let (best_val, best_epoch, params) = ck
+            .best
+            .clone()
+            .expect("max_epochs ≥ 1, so at least one epoch finished");
+        Ok(TrainedModel::new(
+            self,
+            params,
+            ck.history.clone(),
+            best_epoch,
+            best_val,
+            ck.seconds,
+        ))
+    }
+}
