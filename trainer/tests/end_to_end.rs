@@ -1,0 +1,266 @@
+//! End to end: drive-sim datasets → train (both modes) → export → the runtime loads the table
+//! → finite metrics; interrupt + resume equals an uninterrupted run; bad input is refused by
+//! the CLI with a clear message and nothing written.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use drive_sim::Scenario;
+use drive_sim::dataset::{GenerateOptions, generate};
+use trainer::config::{TargetMode, TrainConfig};
+use trainer::data::Corpus;
+use trainer::export::{compare, table};
+use trainer::model::EpochRecord;
+use trainer::train::{Problem, Progress, Quiet, TrainError};
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("trainer-e2e-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn dataset(dir: &Path, case: u32, runs: usize) -> PathBuf {
+    let scenario = Scenario::case(case).unwrap();
+    let out = dir.join(format!("case{case}"));
+    generate(
+        &GenerateOptions {
+            scenario: &scenario,
+            runs,
+            jobs: 2,
+            out: &out,
+        },
+        &AtomicBool::new(false),
+        &|| {},
+    )
+    .unwrap();
+    out
+}
+
+fn tiny(mode: TargetMode) -> TrainConfig {
+    TrainConfig {
+        mode,
+        hidden: 8,
+        layers: 2,
+        max_epochs: 2,
+        batch_size: 4,
+        learning_rate: 0.01,
+        ..TrainConfig::default()
+    }
+}
+
+#[test]
+fn train_export_evaluate_both_modes() {
+    let dir = scratch("pipeline");
+    let data = dataset(&dir, 6, 12);
+    for mode in [TargetMode::Streaming, TargetMode::Window] {
+        let cfg = tiny(mode);
+        let corpus = Corpus::load(std::slice::from_ref(&data), &cfg.signals()).unwrap();
+        let problem = Problem::new(&cfg, &corpus).unwrap();
+        let initial = problem.validation_loss(&problem.shape().init(cfg.seed));
+        let model = problem
+            .train(
+                None,
+                &dir.join("ck.json"),
+                &AtomicBool::new(false),
+                &mut Quiet,
+            )
+            .unwrap();
+        assert_eq!(model.history.len(), 2);
+        assert!(
+            model.best_val_loss < initial,
+            "{mode:?}: validation loss {} not below the initial {initial}",
+            model.best_val_loss
+        );
+        let bytes = table(&model).unwrap();
+        let rt = pushsense_runtime::Model::from_bytes(&bytes).unwrap();
+        assert_eq!(rt.architecture().hidden, 8);
+        assert_eq!(rt.architecture().mode, cfg.runtime_mode());
+        let c = compare(&model, &bytes, &corpus, &model.split.test, "test".into(), 2).unwrap();
+        for m in [&c.float, &c.fixed] {
+            assert_eq!(m.runs, model.split.test.len());
+            assert_eq!(m.windows, 10 * m.runs);
+            assert!(m.window_rmse_n.is_finite() && m.window_rmse_n > 0.0);
+            assert!(m.normalised_window_mse.is_finite());
+            assert!((0.0..=1.0).contains(&m.windows_within_20n));
+            assert_eq!(m.pushes, m.runs, "one push per run in case 6");
+        }
+        // Fixed point follows the float model closely even for an untrained-ish model.
+        assert!(
+            (c.fixed.window_rmse_n - c.float.window_rmse_n).abs() < 1.0,
+            "{mode:?}: float {} vs fixed {}",
+            c.float.window_rmse_n,
+            c.fixed.window_rmse_n
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Sets the stop flag after `after` batches.
+struct StopAfter<'a> {
+    stop: &'a AtomicBool,
+    after: usize,
+    seen: usize,
+}
+
+impl Progress for StopAfter<'_> {
+    fn epoch_start(&mut self, _: usize, _: usize, _: usize) {}
+    fn batch(&mut self, _: f64) {
+        self.seen += 1;
+        if self.seen == self.after {
+            self.stop.store(true, Ordering::Relaxed);
+        }
+    }
+    fn epoch_end(&mut self, _: &EpochRecord) {}
+}
+
+#[test]
+fn interrupted_and_resumed_training_equals_an_uninterrupted_one() {
+    let dir = scratch("resume");
+    let data = dataset(&dir, 5, 12);
+    let cfg = tiny(TargetMode::Window);
+    let corpus = Corpus::load(&[data], &cfg.signals()).unwrap();
+    let problem = Problem::new(&cfg, &corpus).unwrap();
+    let ck = dir.join("ck.json");
+    let whole = problem
+        .train(None, &ck, &AtomicBool::new(false), &mut Quiet)
+        .unwrap();
+    std::fs::remove_file(&ck).unwrap();
+    // Stop in the middle of the second epoch.
+    let per_epoch = (problem.split.train.len() * 10).div_ceil(cfg.batch_size);
+    let stop = AtomicBool::new(false);
+    let err = problem
+        .train(
+            None,
+            &ck,
+            &stop,
+            &mut StopAfter {
+                stop: &stop,
+                after: per_epoch + 4,
+                seen: 0,
+            },
+        )
+        .unwrap_err();
+    assert!(matches!(err, TrainError::Interrupted { .. }), "{err}");
+    let resumed = trainer::train::Checkpoint::load(&ck, &cfg, &corpus.id()).unwrap();
+    assert_eq!((resumed.epoch, resumed.next_batch), (1, 4));
+    let other = TrainConfig {
+        hidden: 9,
+        ..cfg.clone()
+    };
+    assert!(trainer::train::Checkpoint::load(&ck, &other, &corpus.id()).is_err());
+    let done = problem
+        .train(Some(resumed), &ck, &AtomicBool::new(false), &mut Quiet)
+        .unwrap();
+    assert_eq!(done.params, whole.params);
+    assert_eq!(done.best_val_loss, whole.best_val_loss);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn trainer_cli<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_trainer"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn bad_input_is_refused_and_nothing_is_written() {
+    let dir = scratch("bad");
+    let good = dataset(&dir, 6, 12);
+    let out = dir.join("model");
+    let train = |data: &Path, extra: &[&Path]| {
+        let mut args = vec![
+            "train".as_ref(),
+            "--data".as_ref(),
+            data.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+        ];
+        if let Some(cfg) = extra.first() {
+            args.push("--config".as_ref());
+            args.push(cfg.as_os_str());
+        }
+        trainer_cli::<&std::ffi::OsStr>(&args)
+    };
+
+    // Missing dataset.
+    let (ok, err) = train(&dir.join("nope"), &[]);
+    assert!(!ok && err.contains("nope"), "{err}");
+
+    // Corrupt manifest.
+    let corrupt = dir.join("corrupt");
+    std::fs::create_dir(&corrupt).unwrap();
+    for f in ["inputs.npy", "truth.npy"] {
+        std::fs::copy(good.join(f), corrupt.join(f)).unwrap();
+    }
+    std::fs::write(corrupt.join("manifest.json"), "{ not json").unwrap();
+    let (ok, err) = train(&corrupt, &[]);
+    assert!(!ok && err.contains("manifest.json"), "{err}");
+
+    // NaN in the inputs: the last sample of the last run, channel 0.
+    let nan = dir.join("nan");
+    std::fs::create_dir(&nan).unwrap();
+    for f in ["inputs.npy", "truth.npy", "manifest.json"] {
+        std::fs::copy(good.join(f), nan.join(f)).unwrap();
+    }
+    let mut bytes = std::fs::read(nan.join("inputs.npy")).unwrap();
+    let at = bytes.len() - 16;
+    bytes[at..at + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    std::fs::write(nan.join("inputs.npy"), bytes).unwrap();
+    let (ok, err) = train(&nan, &[]);
+    assert!(
+        !ok && err.contains("run 11, sample 999, channel dc_current_a"),
+        "{err}"
+    );
+
+    // Unknown config key.
+    let cfg = dir.join("cfg.toml");
+    std::fs::write(&cfg, "hidden = 8\nlearning_rat = 0.1\n").unwrap();
+    let (ok, err) = train(&good, &[&cfg]);
+    assert!(!ok && err.contains("learning_rat"), "{err}");
+
+    // Empty split: 3 runs cannot fill train, validation and test.
+    let few = dataset(&scratch("few"), 6, 3);
+    let (ok, err) = train(&few, &[]);
+    assert!(!ok && err.contains("split is empty"), "{err}");
+
+    // Mismatched datasets: another generator version.
+    let other = dir.join("other");
+    std::fs::create_dir(&other).unwrap();
+    for f in ["inputs.npy", "truth.npy"] {
+        std::fs::copy(good.join(f), other.join(f)).unwrap();
+    }
+    let manifest = std::fs::read_to_string(good.join("manifest.json")).unwrap();
+    let changed = manifest.replacen("\"drive-sim ", "\"drive-sim 9.9-", 1);
+    assert_ne!(changed, manifest);
+    std::fs::write(other.join("manifest.json"), changed).unwrap();
+    let (ok, err) = trainer_cli(&[
+        "train".as_ref(),
+        "--data".as_ref(),
+        good.as_os_str(),
+        other.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    assert!(!ok && err.contains("generator"), "{err}");
+
+    assert!(!out.exists(), "a failed training wrote {}", out.display());
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("model"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+
+    // Export of a missing model directory.
+    let (ok, err) = trainer_cli(&["export".as_ref(), out.as_os_str()]);
+    assert!(!ok && err.contains("model.json"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
