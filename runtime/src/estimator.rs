@@ -134,7 +134,8 @@ impl<'a> Estimator<'a> {
         (a.layers as usize, a.hidden as usize)
     }
 
-    /// One step on the model's input vector (raw physical units, model order).
+    /// One step on the model's input vector (raw physical units, model order; values beyond
+    /// the model's inputs are ignored). See the type's invalid-input policy.
     pub fn push(&mut self, inputs: &[f32]) -> Estimate {
         let n_in = self.model.architecture.inputs as usize;
         let n_out = self.model.architecture.outputs as usize;
@@ -185,10 +186,16 @@ impl<'a> Estimator<'a> {
         }
     }
 
-    /// One step on already quantised inputs (Q0.15 z/8, one per model input); returns the raw
-    /// Q15.16 outputs. Ignores the mode (no window bookkeeping): [`Self::push`] does that.
+    /// One step on already quantised inputs (Q0.15 z/8, one per model input; extra values are
+    /// ignored); returns the raw Q15.16 outputs. Ignores the mode (no window bookkeeping):
+    /// [`Self::push`] does that.
+    ///
+    /// # Panics
+    /// If `xq` has fewer values than the model has inputs.
     pub fn step_quantised(&mut self, xq: &[i16]) -> [i32; MAX_OUTPUTS] {
         let (layers, hidden) = self.sizes();
+        let n_in = self.model.layers[0].inputs;
+        assert!(xq.len() >= n_in, "{} quantised inputs for a {n_in}-input model", xq.len());
         for l in 0..layers {
             let layer = self.model.layers[l];
             // v = [layer input, own previous h, zero pad].
