@@ -195,7 +195,11 @@ impl<'a> Estimator<'a> {
     pub fn step_quantised(&mut self, xq: &[i16]) -> [i32; MAX_OUTPUTS] {
         let (layers, hidden) = self.sizes();
         let n_in = self.model.layers[0].inputs;
-        assert!(xq.len() >= n_in, "{} quantised inputs for a {n_in}-input model", xq.len());
+        assert!(
+            xq.len() >= n_in,
+            "{} quantised inputs for a {n_in}-input model",
+            xq.len()
+        );
         for l in 0..layers {
             let layer = self.model.layers[l];
             // v = [layer input, own previous h, zero pad].
