@@ -26,7 +26,7 @@ use pushsense_shared::dataset::{
 
 use crate::npy;
 use crate::scenario::Scenario;
-use crate::sim::{ChannelSpec, INPUT_CHANNELS, SimError, TRUTH_CHANNELS};
+use crate::sim::{ChannelSpec, INPUT_CHANNELS, SimError, Simulation, TRUTH_CHANNELS};
 
 /// File name of the inputs array.
 pub const INPUTS_FILE: &str = "inputs.npy";
@@ -200,35 +200,52 @@ pub fn simulate_family(
                     if cancel.load(Ordering::Relaxed) {
                         return;
                     }
-                    let item = work.lock().unwrap_or_else(|p| p.into_inner()).next();
-                    let Some((run, (row_in, row_tr))) = item else {
+                    // Two runs at a time: their steps are interleaved (see
+                    // `Simulation::next_sample_pair`).
+                    let (first, second) = {
+                        let mut w = work.lock().unwrap_or_else(|p| p.into_inner());
+                        (w.next(), w.next())
+                    };
+                    let Some(first) = first else {
                         return;
                     };
-                    let mut sim = match scenario.simulation(run) {
-                        Ok(sim) => sim,
-                        Err(error) => {
-                            *failure.lock().unwrap_or_else(|p| p.into_inner()) =
-                                Some(DatasetError::Sim { run, error });
-                            cancel.store(true, Ordering::Relaxed);
-                            return;
-                        }
-                    };
-                    for (k, (a, b)) in row_in
-                        .chunks_exact_mut(INPUT_CHANNELS.len())
-                        .zip(row_tr.chunks_exact_mut(TRUTH_CHANNELS.len()))
-                        .enumerate()
-                    {
-                        let x = sim
-                            .next_sample()
-                            .unwrap_or_else(|| unreachable!("run has {samples} samples, {k}"));
-                        for (dst, v) in a.iter_mut().zip(x.inputs()) {
-                            *dst = v as f32;
-                        }
-                        for (dst, v) in b.iter_mut().zip(x.truth()) {
-                            *dst = v as f32;
+                    let jobs: Vec<_> = std::iter::once(first).chain(second).collect();
+                    let mut sims = Vec::with_capacity(2);
+                    for (run, _) in &jobs {
+                        match scenario.simulation(*run) {
+                            Ok(sim) => sims.push(sim),
+                            Err(error) => {
+                                *failure.lock().unwrap_or_else(|p| p.into_inner()) =
+                                    Some(DatasetError::Sim { run: *run, error });
+                                cancel.store(true, Ordering::Relaxed);
+                                return;
+                            }
                         }
                     }
-                    progress();
+                    let mut rows: Vec<_> = jobs.into_iter().map(|(_, rows)| rows).collect();
+                    for k in 0..samples {
+                        let (x, y) = match sims.as_mut_slice() {
+                            [a, b] => Simulation::next_sample_pair(a, b),
+                            [a] => (a.next_sample(), None),
+                            _ => unreachable!("one or two runs per item"),
+                        };
+                        for (sample, (row_in, row_tr)) in [x, y].into_iter().zip(rows.iter_mut()) {
+                            let x = sample.unwrap_or_else(|| {
+                                unreachable!("runs have {samples} samples, {k}")
+                            });
+                            let a = &mut row_in[k * INPUT_CHANNELS.len()..][..INPUT_CHANNELS.len()];
+                            for (dst, v) in a.iter_mut().zip(x.inputs()) {
+                                *dst = v as f32;
+                            }
+                            let b = &mut row_tr[k * TRUTH_CHANNELS.len()..][..TRUTH_CHANNELS.len()];
+                            for (dst, v) in b.iter_mut().zip(x.truth()) {
+                                *dst = v as f32;
+                            }
+                        }
+                    }
+                    for _ in 0..sims.len() {
+                        progress();
+                    }
                 }
             });
         }

@@ -8,6 +8,9 @@ use clap::{Args, Parser, Subcommand};
 use drive_sim::dataset::{self, GenerateOptions};
 use drive_sim::{Fidelity, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
+use pushsense_shared::DriveId;
+
+mod live;
 
 /// Simulated BLDC hospital-robot wheel drive: generates training datasets, publishes live
 /// samples over iceoryx2, and plots runs.
@@ -23,6 +26,77 @@ enum Command {
     /// Simulate a scenario family into a dataset directory (inputs.npy, truth.npy,
     /// manifest.json). The same seed gives the same bytes whatever --jobs is.
     Generate(GenerateArgs),
+    /// Publish a scenario live over iceoryx2: MotorSample on pushsense/<drive>/samples and
+    /// GroundTruth on pushsense/<drive>/truth, at the sample rate on absolute
+    /// CLOCK_MONOTONIC deadlines. Stops cleanly on SIGINT/SIGTERM.
+    Run(RunArgs),
+}
+
+#[derive(Args, Debug)]
+struct RunArgs {
+    #[command(flatten)]
+    source: Source,
+    /// iceoryx2 domain (separates parallel instances and tests).
+    #[arg(long, default_value = pushsense_shared::ipc::DEFAULT_DOMAIN)]
+    domain: String,
+    /// Drive id used in the service names.
+    #[arg(long, default_value = DriveId::DEFAULT)]
+    drive: DriveId,
+    /// realtime: one sample per period; max: as fast as possible.
+    #[arg(long, value_enum, default_value = "realtime")]
+    pace: live::Pace,
+    /// Keep going through the family's runs (wrapping around) until stopped.
+    #[arg(long)]
+    repeat: bool,
+    /// First run index of the family to publish.
+    #[arg(long, default_value_t = 0)]
+    run: usize,
+    /// Fidelity override: switching or averaged.
+    #[arg(long, value_parser = parse_fidelity)]
+    fidelity: Option<Fidelity>,
+    /// Family seed override.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// A tick published later than this after its deadline counts as late, µs.
+    #[arg(long, default_value_t = 200)]
+    late_us: u64,
+    /// Wait for this many subscribers on both the samples and the truth service before
+    /// publishing the first sample.
+    #[arg(long, default_value_t = 0)]
+    wait_subscribers: usize,
+    /// Stay alive this long after the last sample so subscribers can drain their queues, ms.
+    #[arg(long, default_value_t = 200)]
+    linger_ms: u64,
+    /// Print the final report as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+fn run(args: RunArgs) -> Result<()> {
+    let mut scenario = args.source.load()?;
+    if let Some(seed) = args.seed {
+        scenario.file.seed = seed;
+    }
+    if let Some(f) = args.fidelity {
+        scenario.set_fidelity(f);
+    }
+    let report = live::run(
+        &scenario,
+        &live::LiveOptions {
+            domain: args.domain,
+            drive: args.drive,
+            pace: args.pace,
+            repeat: args.repeat,
+            first_run: args.run,
+            late_ns: args.late_us * 1000,
+            wait_subscribers: args.wait_subscribers,
+            linger: std::time::Duration::from_millis(args.linger_ms),
+        },
+    )?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    }
+    Ok(())
 }
 
 /// Which scenario to use.
@@ -167,5 +241,6 @@ fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Generate(args) => generate(args),
+        Command::Run(args) => run(args),
     }
 }

@@ -64,11 +64,21 @@ struct Coeffs {
     v_drop: f64,
     r_on: f64,
     inv_smooth: f64,
-    inv_j: f64,
-    turns_per_rad: f64,
     r_f: f64,
-    inv_l_f: f64,
-    inv_c_f: f64,
+    // Products folded once (floating-point products are not reassociated by the compiler,
+    // and the step is latency-bound): two-phase decay (R + R_on) and gains, drop slope,
+    // filter decay and gain,
+    // h/C_f, h/J, h·K_e/J, h·p/2π.
+    two_phase_decay_on: f64,
+    two_phase_gain: f64,
+    two_phase_gain_2: f64,
+    drop_per_smooth: f64,
+    filter_decay: f64,
+    filter_gain: f64,
+    h_over_c_f: f64,
+    h_over_j: f64,
+    h_ke_over_j: f64,
+    h_turns_per_rad: f64,
 }
 
 /// Power flows of one step, for energy-balance checks (see [`Plant::step_with_power`]).
@@ -87,13 +97,20 @@ pub struct PowerFlows {
 }
 
 /// The plant state and its integrator.
+///
+/// Phase currents are kept by *role* in the current Hall sector (high, low, off phase) so
+/// that the hot loop indexes nothing; they are permuted when the sector changes.
 #[derive(Debug, Clone)]
 pub struct Plant {
     c: Coeffs,
     linear_friction: f64,
     quadratic_friction: f64,
-    /// Phase currents a, b, c in amperes (into the motor).
-    pub phase_current_a: [f64; 3],
+    sector: usize,
+    sector_lo: f64,
+    sector_hi: f64,
+    i_hi: f64,
+    i_lo: f64,
+    i_off: f64,
     /// Mechanical speed in rad/s.
     pub speed_rad_s: f64,
     /// Electrical angle in turns, `[0, 1)`.
@@ -109,9 +126,46 @@ pub struct Plant {
 pub struct StepOutput {
     /// Inverter input (DC-link) current at the end of the step, A.
     pub dc_current_a: f64,
-    /// Electrical torque at the end of the step, N·m.
+    /// Electrical torque at the start of the step (the one that drove it), N·m.
     pub torque_nm: f64,
 }
+
+/// The Hall sector (0..6) of electrical angle `turns` in `[0, 1)`.
+#[inline(always)]
+fn sector_of(turns: f64) -> usize {
+    let w = turns * 6.0 - 0.5;
+    let w = if w < 0.0 { w + 6.0 } else { w };
+    (w as usize).min(5)
+}
+
+/// `x` limited to `[lo, hi]`, as two compare-selects (`maxsd`/`minsd`): unlike `f64::clamp`
+/// it does not keep NaN (a NaN input gives `lo`), which the hot loop does not need — a NaN
+/// state still propagates through the other terms of the step.
+#[inline(always)]
+pub(crate) fn limit(x: f64, lo: f64, hi: f64) -> f64 {
+    let x = if x > lo { x } else { lo };
+    if x < hi { x } else { hi }
+}
+
+/// The `[lo, hi)` bounds in turns of Hall sector `k` (sector 5 wraps: `lo > hi`).
+fn sector_bounds(k: usize) -> (f64, f64) {
+    let lo = (0.5 + k as f64) / 6.0;
+    let hi = (1.5 + k as f64) / 6.0;
+    (lo, if hi > 1.0 { hi - 1.0 } else { hi })
+}
+
+/// Normalised back-EMF of the phase whose angle offset is `offset` turns (`0`, `-1/3`,
+/// `-2/3` for a, b, c) at electrical angle `u` in `[0, 1)`.
+#[inline(always)]
+fn shape_at(u: f64, offset: f64, k: f64) -> f64 {
+    let x = u + 0.25 + offset; // in [-0.42, 1.25)
+    let x = if x < 0.0 { x + 1.0 } else { x };
+    let x = if x >= 1.0 { x - 1.0 } else { x };
+    limit(k * (1.0 - 4.0 * (x - 0.5).abs()), -1.0, 1.0)
+}
+
+/// Angle offsets of phases a, b, c in turns.
+const PHASE_OFFSET: [f64; 3] = [0.0, -1.0 / 3.0, -2.0 / 3.0];
 
 impl Plant {
     /// A plant at rest with step `step_s`, friction coefficients as given.
@@ -121,26 +175,44 @@ impl Plant {
         linear_nm_per_rad_s: f64,
         quadratic_nm_per_rad_s2: f64,
     ) -> Self {
+        let h = step_s;
+        let inv_l = 1.0 / params.phase_inductance_h();
+        let inv_l_f = 1.0 / params.filter_inductance_h;
+        let inv_j = 1.0 / params.total_inertia_kg_m2();
+        let ke = params.back_emf_constant_v_s_per_rad();
+        let turns_per_rad = f64::from(params.pole_pairs) / core::f64::consts::TAU;
         let c = Coeffs {
+            two_phase_decay_on: 1.0
+                - h * (params.phase_resistance_ohm + params.device_on_resistance_ohm) * inv_l,
+            two_phase_gain: 0.5 * h * inv_l,
+            two_phase_gain_2: h * inv_l,
+            drop_per_smooth: params.device_drop_v / params.device_drop_smoothing_a,
+            filter_decay: 1.0 - h * params.filter_resistance_ohm * inv_l_f,
+            filter_gain: h * inv_l_f,
+            h_over_c_f: h / params.filter_capacitance_f,
+            h_over_j: h * inv_j,
+            h_ke_over_j: h * ke * inv_j,
+            h_turns_per_rad: h * turns_per_rad,
             h: step_s,
             r: params.phase_resistance_ohm,
-            inv_l: 1.0 / params.phase_inductance_h(),
-            ke: params.back_emf_constant_v_s_per_rad(),
+            inv_l,
+            ke,
             shape_gain: params.shape_gain(),
             v_drop: params.device_drop_v,
             r_on: params.device_on_resistance_ohm,
             inv_smooth: 1.0 / params.device_drop_smoothing_a,
-            inv_j: 1.0 / params.total_inertia_kg_m2(),
-            turns_per_rad: f64::from(params.pole_pairs) / core::f64::consts::TAU,
             r_f: params.filter_resistance_ohm,
-            inv_l_f: 1.0 / params.filter_inductance_h,
-            inv_c_f: 1.0 / params.filter_capacitance_f,
         };
         Self {
             c,
             linear_friction: linear_nm_per_rad_s,
             quadratic_friction: quadratic_nm_per_rad_s2,
-            phase_current_a: [0.0; 3],
+            sector: 0,
+            sector_lo: sector_bounds(0).0,
+            sector_hi: sector_bounds(0).1,
+            i_hi: 0.0,
+            i_lo: 0.0,
+            i_off: 0.0,
             speed_rad_s: 0.0,
             angle_turns: 0.0,
             filter_current_a: 0.0,
@@ -150,11 +222,28 @@ impl Plant {
 
     /// The Hall sector (0..6) of the current angle.
     pub fn sector(&self) -> usize {
-        let mut w = self.angle_turns * 6.0 - 0.5;
-        if w < 0.0 {
-            w += 6.0;
-        }
-        (w as usize).min(5)
+        self.sector
+    }
+
+    fn set_sector(&mut self, k: usize) {
+        self.sector = k;
+        (self.sector_lo, self.sector_hi) = sector_bounds(k);
+    }
+
+    /// Phase currents a, b, c in amperes (into the motor); they sum to zero.
+    pub fn phase_current_a(&self) -> [f64; 3] {
+        let (hi, lo, off) = SECTORS[self.sector];
+        let mut i = [0.0; 3];
+        i[hi] = self.i_hi;
+        i[lo] = self.i_lo;
+        i[off] = self.i_off;
+        i
+    }
+
+    /// Motor current: half the sum of the phase current magnitudes, A.
+    #[inline(always)]
+    pub fn motor_current_a(&self) -> f64 {
+        0.5 * (self.i_hi.abs() + self.i_lo.abs() + self.i_off.abs())
     }
 
     /// Friction torque at speed `w` in N·m.
@@ -182,10 +271,10 @@ impl Plant {
             + 2.0 * drop;
         self.speed_rad_s = speed_rad_s;
         self.angle_turns = angle_turns.rem_euclid(1.0);
-        let (hi, lo, _) = SECTORS[self.sector()];
-        self.phase_current_a = [0.0; 3];
-        self.phase_current_a[hi] = current;
-        self.phase_current_a[lo] = -current;
+        self.set_sector(sector_of(self.angle_turns));
+        self.i_hi = current;
+        self.i_lo = -current;
+        self.i_off = 0.0;
         self.filter_current_a = current;
         self.dc_voltage_v = v_dc;
         v_dc
@@ -213,150 +302,143 @@ impl Plant {
         let u = self.angle_turns;
         let w = self.speed_rad_s;
         let v_dc = self.dc_voltage_v;
-
-        // Back-EMF shapes at u + 0.25 (a), u - 1/3 + 0.25 (b), u + 1/3 + 0.25 (c), in [0, 1).
-        let xa = u + 0.25;
-        let xa = if xa >= 1.0 { xa - 1.0 } else { xa };
-        let xb = u + (0.25 - 1.0 / 3.0);
-        let xb = if xb < 0.0 { xb + 1.0 } else { xb };
-        let xc = u + (0.25 + 1.0 / 3.0);
-        let xc = if xc >= 1.0 { xc - 1.0 } else { xc };
+        let (hi, lo, off) = SECTORS[self.sector];
         let k = c.shape_gain;
-        let shape = [
-            (k * (1.0 - 4.0 * (xa - 0.5).abs())).clamp(-1.0, 1.0),
-            (k * (1.0 - 4.0 * (xb - 0.5).abs())).clamp(-1.0, 1.0),
-            (k * (1.0 - 4.0 * (xc - 0.5).abs())).clamp(-1.0, 1.0),
-        ];
+        let s_hi = shape_at(u, PHASE_OFFSET[hi], k);
+        let s_lo = shape_at(u, PHASE_OFFSET[lo], k);
+        let s_off = shape_at(u, PHASE_OFFSET[off], k);
         let kew = c.ke * w;
-        let e = [kew * shape[0], kew * shape[1], kew * shape[2]];
+        let (e_hi, e_lo, e_off) = (kew * s_hi, kew * s_lo, kew * s_off);
+        let (i_hi0, i_lo0, i_off0) = (self.i_hi, self.i_lo, self.i_off);
+        let mut i_hi = i_hi0;
+        let mut i_off = i_off0;
 
-        let (hi, lo, off) = SECTORS[self.sector()];
-        let mut i = self.phase_current_a;
-        let i_old = i;
-        // Terminal voltages minus back-EMF of the switched phases.
-        let switched =
-            |i: f64, rail: f64| rail - c.v_drop * (i * c.inv_smooth).clamp(-1.0, 1.0) - c.r_on * i;
-        let ah = switched(i[hi], v_dc) - e[hi];
-        let al = switched(i[lo], 0.0) - e[lo];
-        let io = i[off];
-
-        // (terminal - emf) of the off phase when a diode conducts, for current sign `s`.
+        // (terminal voltage − back-EMF) of the switched phases.
+        let sat = |i: f64| limit(i * c.inv_smooth, -1.0, 1.0);
+        let ah = v_dc - c.v_drop * sat(i_hi) - c.r_on * i_hi - e_hi;
+        let al = -c.v_drop * sat(i_lo0) - c.r_on * i_lo0 - e_lo;
+        // (terminal − emf) of the off phase through a diode, for current sign `s`.
         let diode = |s: f64, i: f64| {
             let rail = if s > 0.0 { 0.0 } else { v_dc };
-            rail - c.v_drop * s - c.r_on * i - e[off]
+            rail - c.v_drop * s - c.r_on * i - e_off
         };
-        let three_phase = |ao: f64, i: &[f64; 3]| {
+        // Three conducting phases: derivatives of i_hi and i_off.
+        let three_phase = |ao: f64, i_hi: f64, i_off: f64| {
             let vn = (ah + al + ao) * (1.0 / 3.0);
             (
-                (ah - vn - c.r * i[hi]) * c.inv_l,
-                (ao - vn - c.r * i[off]) * c.inv_l,
+                (ah - vn - c.r * i_hi) * c.inv_l,
+                (ao - vn - c.r * i_off) * c.inv_l,
             )
         };
-        let two_phase = |i: &[f64; 3]| 0.5 * (ah - al) * c.inv_l - c.r * i[hi] * c.inv_l;
 
-        let mut h_rest = c.h;
         let mut diode_sign = 0.0;
-        if io != 0.0 {
-            let s = if io > 0.0 { 1.0 } else { -1.0 };
-            let (dh, d_o) = three_phase(diode(s, io), &i);
-            let io_new = io + c.h * d_o;
-            if io_new * s > 0.0 {
-                i[hi] += c.h * dh;
-                i[off] = io_new;
-                i[lo] = -(i[hi] + i[off]);
-                h_rest = 0.0;
-                diode_sign = s;
-            } else {
-                // The diode current reaches zero at tau·h: split the step there.
-                let tau = io / (io - io_new);
-                i[hi] += tau * c.h * dh;
-                i[off] = 0.0;
-                i[lo] = -i[hi];
-                h_rest = (1.0 - tau) * c.h;
-            }
+        // The off phase floats unless a diode conducts (or starts to: its floating terminal,
+        // back-EMF + neutral, leaves the rails by more than a drop).
+        // With i_off = 0, i_lo = −i_hi and the drops cancel in a_hi + a_lo.
+        let v_float = e_off + 0.5 * (v_dc - e_hi - e_lo);
+        let floating = i_off == 0.0 && v_float >= -c.v_drop && v_float <= v_dc + c.v_drop;
+        if floating {
+            // Two conducting phases (i_lo = −i_hi): 2L di/dt = a_hi − a_lo − 2R·i with
+            // a_hi − a_lo = v_dc − 2·V_drop·sat(i) − 2·R_on·i − (e_hi − e_lo), written so that
+            // the loop-carried chain through i is short.
+            let drop = limit(i_hi * c.drop_per_smooth, -c.v_drop, c.v_drop);
+            i_hi = i_hi * c.two_phase_decay_on - c.two_phase_gain_2 * drop
+                + c.two_phase_gain * (v_dc - (e_hi - e_lo));
         } else {
-            // Floating: does its terminal leave the rails by more than a diode drop?
-            let vn = 0.5 * (ah + al);
-            let v_float = e[off] + vn;
-            let s = if v_float < -c.v_drop {
-                1.0
-            } else if v_float > v_dc + c.v_drop {
-                -1.0
+            let mut h_rest = c.h;
+            if i_off != 0.0 {
+                let s = if i_off > 0.0 { 1.0 } else { -1.0 };
+                let (dh, d_o) = three_phase(diode(s, i_off), i_hi, i_off);
+                let i_off_new = i_off + c.h * d_o;
+                if i_off_new * s > 0.0 {
+                    i_hi += c.h * dh;
+                    i_off = i_off_new;
+                    h_rest = 0.0;
+                    diode_sign = s;
+                } else {
+                    // The diode current reaches zero at tau·h: split the step there.
+                    let tau = i_off / (i_off - i_off_new);
+                    i_hi += tau * c.h * dh;
+                    i_off = 0.0;
+                    h_rest = (1.0 - tau) * c.h;
+                }
             } else {
-                0.0
-            };
-            if s != 0.0 {
-                let (dh, d_o) = three_phase(diode(s, 0.0), &i);
+                let s = if v_float < -c.v_drop { 1.0 } else { -1.0 };
+                let (dh, d_o) = three_phase(diode(s, 0.0), i_hi, 0.0);
                 if d_o * s > 0.0 {
-                    i[hi] += c.h * dh;
-                    i[off] = c.h * d_o;
-                    i[lo] = -(i[hi] + i[off]);
+                    i_hi += c.h * dh;
+                    i_off = c.h * d_o;
                     h_rest = 0.0;
                     diode_sign = s;
                 }
             }
+            if h_rest > 0.0 {
+                i_hi += h_rest * (0.5 * (ah - al) - c.r * i_hi) * c.inv_l;
+            }
         }
-        if h_rest > 0.0 {
-            i[hi] += h_rest * two_phase(&i);
-            i[lo] = -i[hi];
-        }
-        self.phase_current_a = i;
+        let i_lo = -(i_hi + i_off);
+        self.i_hi = i_hi;
+        self.i_lo = i_lo;
+        self.i_off = i_off;
 
-        let torque = c.ke * (shape[0] * i[0] + shape[1] * i[1] + shape[2] * i[2]);
-        let dc_current = i[hi] + if diode_sign < 0.0 { i[off] } else { 0.0 };
+        // Torque of the start-of-step state (currents and angle): the speed update is explicit,
+        // which keeps the loop-carried chain speed → back-EMF → current → torque → speed out
+        // of a single step (the electromechanical mode, ~400 rad/s, is far below 1/h and is
+        // damped by the winding resistance).
+        let shape_current = s_hi * i_hi0 + s_lo * i_lo0 + s_off * i_off0;
+        let torque = c.ke * shape_current;
+        let dc_current = i_hi + if diode_sign < 0.0 { i_off } else { 0.0 };
 
         // Buck filter: inductor with the old capacitor voltage, capacitor with new currents.
         let i_f_old = self.filter_current_a;
-        let i_f = self.filter_current_a
-            + c.h * (v_switch - c.r_f * self.filter_current_a - v_dc) * c.inv_l_f;
-        let mut v_new = v_dc + c.h * (i_f - dc_current) * c.inv_c_f;
-        // Below -2 drops the inverter legs' diodes conduct and clamp the link.
-        if v_new < -2.0 * c.v_drop {
-            v_new = -2.0 * c.v_drop;
-        }
+        let i_f = i_f_old * c.filter_decay + c.filter_gain * (v_switch - v_dc);
+        let v_new = v_dc + c.h_over_c_f * (i_f - dc_current);
+        // Below −2 drops the inverter legs' diodes conduct and clamp the link.
+        let v_floor = -2.0 * c.v_drop;
+        self.dc_voltage_v = if v_new < v_floor { v_floor } else { v_new };
         self.filter_current_a = i_f;
-        self.dc_voltage_v = v_new;
 
         let total_load = load_nm + self.friction_nm(w);
-        let w_new = w + c.h * (torque - total_load) * c.inv_j;
+        let w_new = w + (c.h_ke_over_j * shape_current - c.h_over_j * total_load);
         self.speed_rad_s = w_new;
-        let mut u_new = u + c.h * w_new * c.turns_per_rad;
-        if u_new >= 1.0 {
-            u_new -= 1.0;
+        let u_new = u + c.h_turns_per_rad * w;
+        let u_new = if u_new >= 1.0 {
+            u_new - 1.0
         } else if u_new < 0.0 {
-            u_new += 1.0;
-        }
+            u_new + 1.0
+        } else {
+            u_new
+        };
         self.angle_turns = u_new;
+        let (lo, hi) = (self.sector_lo, self.sector_hi);
+        let inside = if lo < hi {
+            u_new >= lo && u_new < hi
+        } else {
+            u_new >= lo || u_new < hi
+        };
+        if !inside {
+            let i = self.phase_current_a();
+            self.set_sector(sector_of(u_new));
+            let (hi, lo, off) = SECTORS[self.sector];
+            self.i_hi = i[hi];
+            self.i_lo = i[lo];
+            self.i_off = i[off];
+        }
 
         let mut power = PowerFlows::default();
         if POWER {
             // Step-midpoint currents: the quadrature under which the Euler update of an
             // inductor's energy, L(i₁² − i₀²)/2 = h·v·(i₀ + i₁)/2, is exact.
-            let old = i_old;
-            let i = [
-                0.5 * (i[0] + old[0]),
-                0.5 * (i[1] + old[1]),
-                0.5 * (i[2] + old[2]),
-            ];
-            let i_f = 0.5 * (i_f + i_f_old);
-            let dev = |i: f64, smooth: bool| {
-                let s = if smooth {
-                    (i * c.inv_smooth).clamp(-1.0, 1.0)
-                } else {
-                    i.signum()
-                };
-                c.v_drop * s * i + c.r_on * i * i
-            };
-            power.supply_w = v_switch * i_f;
-            power.phase_copper_w = c.r * (i[0] * i[0] + i[1] * i[1] + i[2] * i[2]);
-            power.device_w = dev(i[hi], true)
-                + dev(i[lo], true)
-                + if i[off] != 0.0 {
-                    dev(i[off], false)
-                } else {
-                    0.0
-                };
-            power.filter_w = c.r_f * i_f * i_f;
+            let m_hi = 0.5 * (i_hi + i_hi0);
+            let m_lo = 0.5 * (i_lo + i_lo0);
+            let m_off = 0.5 * (i_off + i_off0);
+            let m_f = 0.5 * (i_f + i_f_old);
+            let dev = |i: f64, s: f64| c.v_drop * s * i + c.r_on * i * i;
+            power.supply_w = v_switch * m_f;
+            power.phase_copper_w = c.r * (m_hi * m_hi + m_lo * m_lo + m_off * m_off);
+            power.device_w =
+                dev(m_hi, sat(m_hi)) + dev(m_lo, sat(m_lo)) + dev(m_off, m_off.signum());
+            power.filter_w = c.r_f * m_f * m_f;
             power.load_w = total_load * 0.5 * (w + w_new);
         }
         (
@@ -370,7 +452,7 @@ impl Plant {
 
     /// Stored energy (inductors, capacitor, shaft) in joules, for energy-balance checks.
     pub fn stored_energy_j(&self, params: &DriveParams) -> f64 {
-        let i = self.phase_current_a;
+        let i = self.phase_current_a();
         0.5 * params.phase_inductance_h() * (i[0] * i[0] + i[1] * i[1] + i[2] * i[2])
             + 0.5 * params.filter_inductance_h * self.filter_current_a * self.filter_current_a
             + 0.5 * params.filter_capacitance_f * self.dc_voltage_v * self.dc_voltage_v

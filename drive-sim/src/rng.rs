@@ -7,9 +7,11 @@
 //! * Per-run stream: xoshiro256++ (Blackman & Vigna), its 256-bit state filled by SplitMix64
 //!   from the run seed.
 //! * Uniform `[0, 1)`: the top 53 bits of a draw times 2⁻⁵³.
-//! * Gaussian: Box–Muller, one normal per two uniforms (`sqrt(-2 ln u1) · cos(2π u2)` with
-//!   `u1` in `(0, 1]`). It uses the platform's `ln`, `cos` and `sqrt`, so bit-identical results
-//!   across different libm implementations are not guaranteed; on one machine they are.
+//! * Gaussian: the Ziggurat method of Marsaglia & Tsang (2000), 128 layers, `RNOR` with a
+//!   signed 32-bit draw (the high 32 bits of a xoshiro output) and its tail/wedge fix-ups; the
+//!   fix-up uniforms are further draws. Tables and fix-ups use the platform's `exp` and `ln`,
+//!   so bit-identical results across different libm implementations are not guaranteed; on
+//!   one machine (and build) they are.
 
 const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
 
@@ -29,6 +31,51 @@ pub fn run_seed(seed: u64, index: u64) -> u64 {
 #[derive(Debug, Clone)]
 pub struct DatasetRng {
     s: [u64; 4],
+    zig: &'static Ziggurat,
+}
+
+/// Marsaglia–Tsang normal Ziggurat tables (128 layers).
+#[derive(Debug)]
+struct Ziggurat {
+    k: [u32; 128],
+    w: [f64; 128],
+    f: [f64; 128],
+}
+
+/// The rightmost layer's x of the 128-layer normal Ziggurat.
+const ZIG_R: f64 = 3.442_619_855_899;
+
+impl Ziggurat {
+    fn get() -> &'static Self {
+        static TABLES: std::sync::OnceLock<Ziggurat> = std::sync::OnceLock::new();
+        TABLES.get_or_init(|| {
+            // Marsaglia & Tsang (2000), `zigset` for RNOR.
+            let m1 = 2_147_483_648.0;
+            let v = 9.912_563_035_262_17e-3;
+            let mut d: f64 = ZIG_R;
+            let mut t = d;
+            let q = v / (-0.5 * d * d).exp();
+            let mut z = Ziggurat {
+                k: [0; 128],
+                w: [0.0; 128],
+                f: [0.0; 128],
+            };
+            z.k[0] = ((d / q) * m1) as u32;
+            z.k[1] = 0;
+            z.w[0] = q / m1;
+            z.w[127] = d / m1;
+            z.f[0] = 1.0;
+            z.f[127] = (-0.5 * d * d).exp();
+            for i in (1..=126).rev() {
+                d = (-2.0 * (v / d + (-0.5 * d * d).exp()).ln()).sqrt();
+                z.k[i + 1] = ((d / t) * m1) as u32;
+                t = d;
+                z.f[i] = (-0.5 * d * d).exp();
+                z.w[i] = d / m1;
+            }
+            z
+        })
+    }
 }
 
 impl DatasetRng {
@@ -41,6 +88,7 @@ impl DatasetRng {
         };
         Self {
             s: [next(), next(), next(), next()],
+            zig: Ziggurat::get(),
         }
     }
 
@@ -63,11 +111,31 @@ impl DatasetRng {
         (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
     }
 
-    /// Standard normal (Box–Muller, cosine branch).
+    /// Standard normal (Ziggurat, Marsaglia & Tsang's `RNOR`).
     pub fn gaussian(&mut self) -> f64 {
-        let u1 = 1.0 - self.uniform(); // (0, 1]
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (core::f64::consts::TAU * u2).cos()
+        let z = self.zig;
+        loop {
+            let hz = (self.next_u64() >> 32) as u32 as i32;
+            let iz = (hz & 127) as usize;
+            let x = f64::from(hz) * z.w[iz];
+            if hz.unsigned_abs() < z.k[iz] {
+                return x; // inside the layer's rectangle: the fast path (~99 %)
+            }
+            if iz == 0 {
+                // The tail beyond R.
+                loop {
+                    let x = -(1.0 - self.uniform()).ln() / ZIG_R;
+                    let y = -(1.0 - self.uniform()).ln();
+                    if y + y >= x * x {
+                        return if hz > 0 { ZIG_R + x } else { -ZIG_R - x };
+                    }
+                }
+            }
+            // The wedge: accept under the density, else draw again.
+            if z.f[iz] + self.uniform() * (z.f[iz - 1] - z.f[iz]) < (-0.5 * x * x).exp() {
+                return x;
+            }
+        }
     }
 }
 
@@ -78,7 +146,10 @@ mod tests {
     #[test]
     fn xoshiro_matches_the_reference_sequence() {
         // Reference: xoshiro256plusplus.c with s = {1, 2, 3, 4}.
-        let mut r = DatasetRng { s: [1, 2, 3, 4] };
+        let mut r = DatasetRng {
+            s: [1, 2, 3, 4],
+            zig: Ziggurat::get(),
+        };
         let expected = [41943041u64, 58720359, 3588806011781223, 3591011842654386];
         for e in expected {
             assert_eq!(r.next_u64(), e);
@@ -96,16 +167,25 @@ mod tests {
         assert_ne!(run_seed(7, 0), run_seed(7, 1));
         assert_ne!(run_seed(7, 0), run_seed(8, 0));
         let mut r = DatasetRng::new(run_seed(7, 3));
-        let n = 200_000;
-        let (mut sum, mut sq) = (0.0, 0.0);
+        let n = 1_000_000;
+        let (mut sum, mut sq, mut quad, mut beyond3, mut beyond1) = (0.0, 0.0, 0.0, 0, 0);
         for _ in 0..n {
             let g = r.gaussian();
             sum += g;
             sq += g * g;
+            quad += g * g * g * g;
+            beyond3 += usize::from(g.abs() > 3.0);
+            beyond1 += usize::from(g.abs() > 1.0);
         }
-        let mean = sum / n as f64;
-        let var = sq / n as f64 - mean * mean;
-        assert!(mean.abs() < 0.01, "mean {mean}");
-        assert!((var - 1.0).abs() < 0.02, "var {var}");
+        let n = n as f64;
+        let mean = sum / n;
+        let var = sq / n - mean * mean;
+        let kurtosis = quad / n / (var * var);
+        assert!(mean.abs() < 0.005, "mean {mean}");
+        assert!((var - 1.0).abs() < 0.01, "var {var}");
+        assert!((kurtosis - 3.0).abs() < 0.05, "kurtosis {kurtosis}");
+        // P(|g| > 1) = 0.3173, P(|g| > 3) = 0.0027 for a standard normal.
+        assert!((beyond1 as f64 / n - 0.3173).abs() < 0.002, "{beyond1}");
+        assert!((beyond3 as f64 / n - 0.0027).abs() < 0.0003, "{beyond3}");
     }
 }

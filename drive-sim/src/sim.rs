@@ -35,7 +35,7 @@ use pushsense_shared::dataset::{Push, RunParameters};
 use serde::{Deserialize, Serialize};
 
 use crate::params::DriveParams;
-use crate::plant::Plant;
+use crate::plant::{Plant, limit};
 use crate::rng::DatasetRng;
 
 /// Simulator fidelity.
@@ -446,9 +446,39 @@ impl Simulation {
         for _ in 0..self.ticks_per_sample {
             self.control_tick(&mut acc);
         }
+        Some(self.finish_sample(&acc))
+    }
+
+    /// Advances two runs by one sample each, interleaving their plant steps so that the CPU
+    /// overlaps the two (latency-bound) integrations; the results are exactly those of
+    /// [`Self::next_sample`] on each. Runs with different timing are advanced one after the
+    /// other.
+    pub fn next_sample_pair(a: &mut Self, b: &mut Self) -> (Option<Sample>, Option<Sample>) {
+        let same_timing = a.steps_per_tick == b.steps_per_tick
+            && a.ticks_per_sample == b.ticks_per_sample
+            && a.produced < a.samples
+            && b.produced < b.samples;
+        if !same_timing {
+            return (a.next_sample(), b.next_sample());
+        }
+        let (mut acc_a, mut acc_b) = (Accumulator::default(), Accumulator::default());
+        for _ in 0..a.ticks_per_sample {
+            let (tick_a, tick_b) = (a.begin_tick(), b.begin_tick());
+            let (mut sa, mut sb) = (StepSums::default(), StepSums::default());
+            for _ in 0..a.steps_per_tick {
+                a.step_once(&tick_a, &mut sa);
+                b.step_once(&tick_b, &mut sb);
+            }
+            a.end_tick(&tick_a, &sa, &mut acc_a);
+            b.end_tick(&tick_b, &sb, &mut acc_b);
+        }
+        (Some(a.finish_sample(&acc_a)), Some(b.finish_sample(&acc_b)))
+    }
+
+    fn finish_sample(&mut self, acc: &Accumulator) -> Sample {
         self.produced += 1;
         let p = &self.plant;
-        Some(match self.sampling {
+        match self.sampling {
             Sampling::Mean => {
                 let steps = (self.ticks_per_sample * self.steps_per_tick) as f64;
                 let ticks = self.ticks_per_sample as f64;
@@ -463,26 +493,33 @@ impl Simulation {
                     label_n: acc.label / ticks,
                 }
             }
-            Sampling::Instantaneous => {
-                let i = p.phase_current_a;
-                Sample {
-                    dc_current_a: acc.last_dc_current,
-                    dc_voltage_v: p.dc_voltage_v,
-                    speed_rpm: p.speed_rad_s * RAD_S_TO_RPM,
-                    motor_current_a: 0.5 * (i[0].abs() + i[1].abs() + i[2].abs()),
-                    external_force_n: acc.last_force,
-                    load_torque_nm: acc.last_load,
-                    noise_torque_nm: acc.last_noise,
-                    label_n: acc.last_label,
-                }
-            }
-        })
+            Sampling::Instantaneous => Sample {
+                dc_current_a: acc.last_dc_current,
+                dc_voltage_v: p.dc_voltage_v,
+                speed_rpm: p.speed_rad_s * RAD_S_TO_RPM,
+                motor_current_a: p.motor_current_a(),
+                external_force_n: acc.last_force,
+                load_torque_nm: acc.last_load,
+                noise_torque_nm: acc.last_noise,
+                label_n: acc.last_label,
+            },
+        }
     }
 
     /// One control period: references, load, controller, then the plant steps.
     fn control_tick(&mut self, acc: &mut Accumulator) {
-        let control_s = 1.0 / self.drive.control_hz;
-        let t = self.tick as f64 * control_s;
+        let tick = self.begin_tick();
+        let mut sums = StepSums::default();
+        for _ in 0..self.steps_per_tick {
+            self.step_once(&tick, &mut sums);
+        }
+        self.end_tick(&tick, &sums, acc);
+    }
+
+    /// The start of a control period: references, load and the controller's new duty.
+    #[inline(always)]
+    fn begin_tick(&mut self) -> Tick {
+        let t = self.tick as f64 * self.controller.period_s;
         let ref_rpm = self
             .run
             .speed_steps
@@ -495,59 +532,89 @@ impl Simulation {
         } else {
             0.0
         };
-        self.noise_nm = self.noise_a * self.noise_nm + self.noise_b * self.rng.gaussian();
+        if self.noise_b != 0.0 {
+            self.noise_nm = self.noise_a * self.noise_nm + self.noise_b * self.rng.gaussian();
+        }
         let external_nm = force * self.torque_per_newton + self.noise_nm;
 
         let v_measured = self.v_sum_tick / self.steps_per_tick as f64;
         let speed_rpm = self.plant.speed_rad_s * RAD_S_TO_RPM;
         let duty = self.controller.update(ref_rpm, speed_rpm, v_measured);
         self.duty = self.fixed_duty.unwrap_or(duty);
-
-        let v_in = self.drive.supply_v;
-        let duty_steps = self.duty * self.steps_per_pwm as f64;
-        let (mut i_sum, mut v_sum, mut w_sum, mut m_sum) = (0.0, 0.0, 0.0, 0.0);
-        let mut last_dc = 0.0;
-        for _ in 0..self.steps_per_tick {
-            let v_switch = if self.switching {
-                v_in * (duty_steps - self.pwm_step as f64).clamp(0.0, 1.0)
-            } else {
-                v_in * self.duty
-            };
-            self.pwm_step += 1;
-            if self.pwm_step == self.steps_per_pwm {
-                self.pwm_step = 0;
-            }
-            let out = self.plant.step(v_switch, external_nm);
-            let i = &self.plant.phase_current_a;
-            i_sum += out.dc_current_a;
-            v_sum += self.plant.dc_voltage_v;
-            w_sum += self.plant.speed_rad_s;
-            m_sum += 0.5 * (i[0].abs() + i[1].abs() + i[2].abs());
-            last_dc = out.dc_current_a;
+        Tick {
+            force,
+            external_nm,
+            duty_steps: self.duty * self.steps_per_pwm as f64,
+            v_averaged: self.drive.supply_v * self.duty,
         }
-        self.v_sum_tick = v_sum;
-        self.tick += 1;
+    }
 
-        let load = external_nm + self.plant.friction_nm(self.plant.speed_rad_s);
+    /// One plant step of the current control period.
+    #[inline(always)]
+    fn step_once(&mut self, tick: &Tick, sums: &mut StepSums) {
+        let v_in = self.drive.supply_v;
+        let v_switch = if self.switching {
+            v_in * limit(tick.duty_steps - self.pwm_step as f64, 0.0, 1.0)
+        } else {
+            tick.v_averaged
+        };
+        self.pwm_step += 1;
+        if self.pwm_step == self.steps_per_pwm {
+            self.pwm_step = 0;
+        }
+        let out = self.plant.step(v_switch, tick.external_nm);
+        sums.dc_current += out.dc_current_a;
+        sums.dc_voltage += self.plant.dc_voltage_v;
+        sums.speed += self.plant.speed_rad_s;
+        sums.motor_current += self.plant.motor_current_a();
+        sums.last_dc_current = out.dc_current_a;
+    }
+
+    /// The end of a control period: ground truth and accumulation.
+    #[inline(always)]
+    fn end_tick(&mut self, tick: &Tick, sums: &StepSums, acc: &mut Accumulator) {
+        self.v_sum_tick = sums.dc_voltage;
+        self.tick += 1;
+        let force = tick.force;
+        let load = tick.external_nm + self.plant.friction_nm(self.plant.speed_rad_s);
         let label = if self.run.include_noise {
             force + self.noise_nm / self.torque_per_newton
         } else {
             force
         };
-        acc.dc_current += i_sum;
-        acc.dc_voltage += v_sum;
-        acc.speed += w_sum;
-        acc.motor_current += m_sum;
+        acc.dc_current += sums.dc_current;
+        acc.dc_voltage += sums.dc_voltage;
+        acc.speed += sums.speed;
+        acc.motor_current += sums.motor_current;
         acc.force += force;
         acc.load += load;
         acc.noise += self.noise_nm;
         acc.label += label;
-        acc.last_dc_current = last_dc;
+        acc.last_dc_current = sums.last_dc_current;
         acc.last_force = force;
         acc.last_load = load;
         acc.last_noise = self.noise_nm;
         acc.last_label = label;
     }
+}
+
+/// What a control period hands to its plant steps.
+#[derive(Debug, Clone, Copy)]
+struct Tick {
+    force: f64,
+    external_nm: f64,
+    duty_steps: f64,
+    v_averaged: f64,
+}
+
+/// Per-step sums over a control period.
+#[derive(Debug, Default)]
+struct StepSums {
+    dc_current: f64,
+    dc_voltage: f64,
+    speed: f64,
+    motor_current: f64,
+    last_dc_current: f64,
 }
 
 #[derive(Debug, Default)]

@@ -1,0 +1,110 @@
+//! Throughput benchmark (a program, not a test): simulated seconds per CPU second for both
+//! fidelities, and the wall time to generate all six reference cases.
+//!
+//! `cargo bench -p drive-sim --bench throughput` runs everything; add `-- --quick` to skip
+//! the six-case generation (about 18,132 simulated seconds).
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use drive_sim::dataset::{self, GenerateOptions};
+use drive_sim::{Fidelity, Scenario, Simulation};
+
+/// CPU time of the calling thread, s.
+fn thread_cpu_s() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: valid clock id and a valid out pointer.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// Simulated seconds per CPU second on one thread for `runs` runs of case 3 (speed step and
+/// push), best of three repetitions; runs are simulated in interleaved pairs as `generate`
+/// does, or one by one (`pairs = false`, as the live publisher does).
+fn sim_rate(fidelity: Fidelity, runs: usize, pairs: bool) -> (f64, f64) {
+    let mut s = Scenario::case(3).unwrap();
+    s.set_fidelity(fidelity);
+    let sim_s = runs as f64 * (s.file.duration_s + s.settle_s());
+    let mut best = f64::INFINITY;
+    let mut checksum = 0.0;
+    for _ in 0..3 {
+        let t0 = thread_cpu_s();
+        if pairs {
+            for k in (0..runs).step_by(2) {
+                let mut a = s.simulation(k).unwrap();
+                let mut b = s.simulation(k + 1).unwrap();
+                while let (Some(x), Some(y)) = Simulation::next_sample_pair(&mut a, &mut b) {
+                    checksum += x.dc_current_a + y.dc_current_a;
+                }
+            }
+        } else {
+            for k in 0..runs {
+                let mut sim = s.simulation(k).unwrap();
+                while let Some(x) = sim.next_sample() {
+                    checksum += x.dc_current_a;
+                }
+            }
+        }
+        best = best.min(thread_cpu_s() - t0);
+    }
+    (sim_s / best, checksum)
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "--quick");
+    for (fidelity, runs) in [(Fidelity::Switching, 40), (Fidelity::Averaged, 200)] {
+        for pairs in [true, false] {
+            let (rate, checksum) = sim_rate(fidelity, runs, pairs);
+            println!(
+                "{:<10} step {:>4.0} µs, {}: {rate:>8.1} simulated s per CPU s (settling included; checksum {checksum:.3})",
+                fidelity.as_str(),
+                fidelity.default_step_s() * 1e6,
+                if pairs {
+                    "interleaved pairs"
+                } else {
+                    "one run at a time"
+                },
+            );
+        }
+    }
+    if quick {
+        return;
+    }
+    let jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let root = std::env::temp_dir().join(format!("drive-sim-bench-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let started = Instant::now();
+    let mut total_runs = 0;
+    for n in 1..=6 {
+        let s = Scenario::case(n).unwrap();
+        let out = root.join(format!("case{n}"));
+        let t0 = Instant::now();
+        dataset::generate(
+            &GenerateOptions {
+                scenario: &s,
+                runs: s.file.runs,
+                jobs,
+                out: Path::new(&out),
+            },
+            &AtomicBool::new(false),
+            &|| {},
+        )
+        .unwrap();
+        total_runs += s.file.runs;
+        println!(
+            "case {n}: {:>5} runs in {:>6.1} s wall ({jobs} jobs)",
+            s.file.runs,
+            t0.elapsed().as_secs_f64()
+        );
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+    println!(
+        "all six cases: {total_runs} runs in {:.1} s wall with {jobs} jobs",
+        started.elapsed().as_secs_f64()
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}
