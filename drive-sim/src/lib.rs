@@ -9,12 +9,14 @@
 //! * [`rng`]: the dataset RNG.
 //! * [`dataset`]: dataset generation (parallel, reproducible) and the reader.
 //! * [`npy`]: `.npy` v1.0 float32 arrays.
+//! * [`plot`]: PNG figures of a dataset's runs.
 #![deny(missing_docs)]
 
 pub mod dataset;
 pub mod npy;
 pub mod params;
 pub mod plant;
+pub mod plot;
 pub mod rng;
 pub mod scenario;
 pub mod sim;

@@ -30,6 +30,27 @@ enum Command {
     /// GroundTruth on pushsense/<drive>/truth, at the sample rate on absolute
     /// CLOCK_MONOTONIC deadlines. Stops cleanly on SIGINT/SIGTERM.
     Run(RunArgs),
+    /// Plot one run of a dataset (voltage, current, speed, load torque and push) as a PNG.
+    Plot(PlotArgs),
+}
+
+#[derive(Args, Debug)]
+struct PlotArgs {
+    /// The dataset directory (written by `generate`).
+    dir: PathBuf,
+    /// Run index to plot.
+    #[arg(long, default_value_t = 0)]
+    run: usize,
+    /// The PNG file to write.
+    #[arg(long, value_name = "FILE.png")]
+    out: PathBuf,
+}
+
+fn plot(args: PlotArgs) -> Result<()> {
+    let dataset = drive_sim::Dataset::open(&args.dir)?;
+    drive_sim::plot::plot_run(&dataset, args.run, &args.out)?;
+    tracing::info!(out = %args.out.display(), run = args.run, "plot written");
+    Ok(())
 }
 
 #[derive(Args, Debug)]
@@ -242,5 +263,6 @@ fn main() -> Result<()> {
     match cli.command {
         Command::Generate(args) => generate(args),
         Command::Run(args) => run(args),
+        Command::Plot(args) => plot(args),
     }
 }
