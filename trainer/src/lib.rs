@@ -11,5 +11,6 @@ pub mod export;
 pub mod layout;
 pub mod lstm;
 pub mod model;
+pub mod report;
 pub mod rng;
 pub mod train;
