@@ -13,4 +13,5 @@ pub mod lstm;
 pub mod model;
 pub mod report;
 pub mod rng;
+pub mod search;
 pub mod train;
