@@ -86,11 +86,11 @@ impl Kernel {
     /// `acc[r] = Σ_j W[r][j]·v[j]` for `r < acc.len()`, with `W` the blocked weights of
     /// `acc.len()` rows (a multiple of [`ROW_BLOCK`]) by `v.len()` columns (even).
     /// `weights.len()` must be `2 · acc.len() · v.len()` bytes, and every row's Σ|w| must be at
-    /// most [`crate::fixed::MAX_ROW_ABS_SUM`] (the model loader checks both).
+    /// most [`crate::fixed::MAX_ROW_ABS_SUM`] (the model loader checks both). Panics on a
+    /// shape mismatch.
     #[inline]
     pub fn matvec(self, weights: &[u8], v: &[i16], acc: &mut [i32]) {
-        debug_assert_eq!(acc.len() % ROW_BLOCK, 0);
-        debug_assert_eq!(v.len() % 2, 0);
+        assert!(acc.len() % ROW_BLOCK == 0 && v.len() % 2 == 0, "matvec shape");
         assert_eq!(weights.len(), 2 * acc.len() * v.len(), "weight blob size");
         match self {
             Kernel::Portable => matvec_portable(weights, v, acc),
