@@ -90,7 +90,10 @@ impl Kernel {
     /// shape mismatch.
     #[inline]
     pub fn matvec(self, weights: &[u8], v: &[i16], acc: &mut [i32]) {
-        assert!(acc.len() % ROW_BLOCK == 0 && v.len() % 2 == 0, "matvec shape");
+        assert!(
+            acc.len().is_multiple_of(ROW_BLOCK) && v.len().is_multiple_of(2),
+            "matvec shape"
+        );
         assert_eq!(weights.len(), 2 * acc.len() * v.len(), "weight blob size");
         match self {
             Kernel::Portable => matvec_portable(weights, v, acc),
