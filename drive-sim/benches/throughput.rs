@@ -23,7 +23,7 @@ fn thread_cpu_s() -> f64 {
 }
 
 /// Simulated seconds per CPU second on one thread for `runs` runs of case 3 (speed step and
-/// push), best of three repetitions; runs are simulated in interleaved pairs as `generate`
+/// push), best of five repetitions; runs are simulated in interleaved pairs as `generate`
 /// does, or one by one (`pairs = false`, as the live publisher does).
 fn sim_rate(fidelity: Fidelity, runs: usize, pairs: bool) -> (f64, f64) {
     let mut s = Scenario::case(3).unwrap();
@@ -31,7 +31,7 @@ fn sim_rate(fidelity: Fidelity, runs: usize, pairs: bool) -> (f64, f64) {
     let sim_s = runs as f64 * (s.file.duration_s + s.settle_s());
     let mut best = f64::INFINITY;
     let mut checksum = 0.0;
-    for _ in 0..3 {
+    for _ in 0..5 {
         let t0 = thread_cpu_s();
         if pairs {
             for k in (0..runs).step_by(2) {

@@ -15,7 +15,15 @@ mod live;
 /// Simulated BLDC hospital-robot wheel drive: generates training datasets, publishes live
 /// samples over iceoryx2, and plots runs.
 #[derive(Parser, Debug)]
-#[command(version, about, long_about = None)]
+#[command(
+    version,
+    after_help = "Examples:\n  \
+    drive-sim generate --case 1 --out data/case1\n  \
+    drive-sim generate --scenario my.toml --runs 500 --seed 3 --fidelity averaged --out data/mine\n  \
+    drive-sim run --case 3 --domain lab --repeat\n  \
+    drive-sim plot data/case1 --run 17 --out run17.png\n\n\
+    Scenario schema, dataset format and model: drive-sim/README.md"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

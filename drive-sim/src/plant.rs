@@ -243,7 +243,13 @@ impl Plant {
     /// Motor current: half the sum of the phase current magnitudes, A.
     #[inline(always)]
     pub fn motor_current_a(&self) -> f64 {
-        0.5 * (self.i_hi.abs() + self.i_lo.abs() + self.i_off.abs())
+        0.5 * self.phase_current_magnitudes_a()
+    }
+
+    /// The sum of the phase current magnitudes, A.
+    #[inline(always)]
+    pub fn phase_current_magnitudes_a(&self) -> f64 {
+        self.i_hi.abs() + self.i_lo.abs() + self.i_off.abs()
     }
 
     /// Friction torque at speed `w` in N·m.

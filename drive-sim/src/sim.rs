@@ -465,9 +465,20 @@ impl Simulation {
         for _ in 0..a.ticks_per_sample {
             let (tick_a, tick_b) = (a.begin_tick(), b.begin_tick());
             let (mut sa, mut sb) = (StepSums::default(), StepSums::default());
-            for _ in 0..a.steps_per_tick {
-                a.step_once(&tick_a, &mut sa);
-                b.step_once(&tick_b, &mut sb);
+            let n = a.steps_per_tick;
+            if a.switching && b.switching {
+                for _ in 0..n {
+                    a.step_once::<true>(&tick_a, &mut sa);
+                    b.step_once::<true>(&tick_b, &mut sb);
+                }
+            } else if !a.switching && !b.switching {
+                for _ in 0..n {
+                    a.step_once::<false>(&tick_a, &mut sa);
+                    b.step_once::<false>(&tick_b, &mut sb);
+                }
+            } else {
+                a.run_steps(&tick_a, &mut sa);
+                b.run_steps(&tick_b, &mut sb);
             }
             a.end_tick(&tick_a, &sa, &mut acc_a);
             b.end_tick(&tick_b, &sb, &mut acc_b);
@@ -486,7 +497,7 @@ impl Simulation {
                     dc_current_a: acc.dc_current / steps,
                     dc_voltage_v: acc.dc_voltage / steps,
                     speed_rpm: acc.speed / steps * RAD_S_TO_RPM,
-                    motor_current_a: acc.motor_current / steps,
+                    motor_current_a: 0.5 * acc.motor_current / steps,
                     external_force_n: acc.force / ticks,
                     load_torque_nm: acc.load / ticks,
                     noise_torque_nm: acc.noise / ticks,
@@ -510,10 +521,22 @@ impl Simulation {
     fn control_tick(&mut self, acc: &mut Accumulator) {
         let tick = self.begin_tick();
         let mut sums = StepSums::default();
-        for _ in 0..self.steps_per_tick {
-            self.step_once(&tick, &mut sums);
-        }
+        self.run_steps(&tick, &mut sums);
         self.end_tick(&tick, &sums, acc);
+    }
+
+    /// The plant steps of one control period (the fidelity is chosen once, outside the loop).
+    #[inline(always)]
+    fn run_steps(&mut self, tick: &Tick, sums: &mut StepSums) {
+        if self.switching {
+            for _ in 0..self.steps_per_tick {
+                self.step_once::<true>(tick, sums);
+            }
+        } else {
+            for _ in 0..self.steps_per_tick {
+                self.step_once::<false>(tick, sums);
+            }
+        }
     }
 
     /// The start of a control period: references, load and the controller's new duty.
@@ -551,22 +574,22 @@ impl Simulation {
 
     /// One plant step of the current control period.
     #[inline(always)]
-    fn step_once(&mut self, tick: &Tick, sums: &mut StepSums) {
-        let v_in = self.drive.supply_v;
-        let v_switch = if self.switching {
-            v_in * limit(tick.duty_steps - self.pwm_step as f64, 0.0, 1.0)
+    fn step_once<const SWITCHING: bool>(&mut self, tick: &Tick, sums: &mut StepSums) {
+        let v_switch = if SWITCHING {
+            let on = limit(tick.duty_steps - self.pwm_step as f64, 0.0, 1.0);
+            self.pwm_step += 1;
+            if self.pwm_step == self.steps_per_pwm {
+                self.pwm_step = 0;
+            }
+            self.drive.supply_v * on
         } else {
             tick.v_averaged
         };
-        self.pwm_step += 1;
-        if self.pwm_step == self.steps_per_pwm {
-            self.pwm_step = 0;
-        }
         let out = self.plant.step(v_switch, tick.external_nm);
         sums.dc_current += out.dc_current_a;
         sums.dc_voltage += self.plant.dc_voltage_v;
         sums.speed += self.plant.speed_rad_s;
-        sums.motor_current += self.plant.motor_current_a();
+        sums.motor_current += self.plant.phase_current_magnitudes_a();
         sums.last_dc_current = out.dc_current_a;
     }
 
@@ -613,6 +636,7 @@ struct StepSums {
     dc_current: f64,
     dc_voltage: f64,
     speed: f64,
+    /// Sum of the phase current magnitudes (twice the motor current).
     motor_current: f64,
     last_dc_current: f64,
 }
