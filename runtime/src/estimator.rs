@@ -255,6 +255,32 @@ impl<'a> Estimator<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pushsense_shared::MotorChannel;
+    use pushsense_shared::weight_table::InputSignal;
+
+    #[test]
+    fn inputs_follow_the_table_signal_order() {
+        let channel = MotorChannel {
+            dc_current_a: 3.5,
+            dc_voltage_v: 47.0,
+            speed_rpm: 420.0,
+            motor_current_a: 9.0,
+            flags: 0,
+        };
+        let sample = MotorSample::single(1, 2, channel);
+        let mut buf = [f32::NAN; MAX_INPUTS];
+        let x = inputs_from_sample(&sample, &InputSignal::DEFAULT_INPUTS, &mut buf);
+        assert_eq!(x, &[3.5, 47.0]);
+        let order = [
+            InputSignal::Speed,
+            InputSignal::MotorCurrent,
+            InputSignal::DcCurrent,
+        ];
+        assert_eq!(
+            inputs_from_sample(&sample, &order, &mut buf),
+            &[420.0, 9.0, 3.5]
+        );
+    }
 
     #[test]
     fn the_whole_estimator_state_fits_in_8_kib() {
