@@ -185,6 +185,10 @@ fn train(data: Vec<PathBuf>, config: Option<PathBuf>, out: PathBuf, resume: bool
         params = problem.shape().num_params(),
         "data split by run"
     );
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
+    }
     let checkpoint = sibling(&out, ".checkpoint.json");
     let start = if resume {
         Some(Checkpoint::load(&checkpoint, &cfg, &corpus.id())?)
@@ -201,10 +205,6 @@ fn train(data: Vec<PathBuf>, config: Option<PathBuf>, out: PathBuf, resume: bool
     // Write the model directory through a temporary sibling.
     let tmp = sibling(&out, &format!(".tmp-{}", std::process::id()));
     let result = (|| -> Result<()> {
-        if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent)
-                .with_context(|| format!("creating {}", parent.display()))?;
-        }
         std::fs::create_dir(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
         std::fs::write(tmp.join(MODEL_FILE), model.to_json())
             .with_context(|| format!("writing {}", tmp.join(MODEL_FILE).display()))?;

@@ -264,3 +264,63 @@ fn bad_input_is_refused_and_nothing_is_written() {
     assert!(!ok && err.contains("model.json"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn cli_train_export_eval_report() {
+    let dir = scratch("cli");
+    let data = dataset(&dir, 6, 12);
+    let cfg = dir.join("tiny.toml");
+    std::fs::write(
+        &cfg,
+        "hidden = 8\nlayers = 1\nmax_epochs = 2\nbatch_size = 4\n",
+    )
+    .unwrap();
+    // The output's parent does not exist yet.
+    let model = dir.join("nested/model");
+    let (ok, err) = trainer_cli(&[
+        "train".as_ref(),
+        "--data".as_ref(),
+        data.as_os_str(),
+        "--config".as_ref(),
+        cfg.as_os_str(),
+        "--out".as_ref(),
+        model.as_os_str(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(model.join("model.json").exists());
+    assert!(!dir.join("nested/model.checkpoint.json").exists());
+    let (ok, err) = trainer_cli(&["export".as_ref(), model.as_os_str()]);
+    assert!(ok, "{err}");
+    let table = std::fs::read(model.join("model.pstable")).unwrap();
+    pushsense_runtime::Model::from_bytes(&table).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_trainer"))
+        .args(["eval".as_ref(), model.as_os_str(), "--json".as_ref()])
+        .args(["--data".as_ref(), data.as_os_str()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let c: trainer::export::Comparison = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(c.fixed.runs, 12);
+    assert!(c.fixed.window_rmse_n.is_finite());
+    let report = dir.join("report");
+    let (ok, err) = trainer_cli(&[
+        "report".as_ref(),
+        model.as_os_str(),
+        "--out".as_ref(),
+        report.as_os_str(),
+    ]);
+    assert!(ok, "{err}");
+    for f in [
+        "loss.png",
+        "estimates.png",
+        "error_histogram.png",
+        "summary.md",
+    ] {
+        assert!(report.join(f).exists(), "{f}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
