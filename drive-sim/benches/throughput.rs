@@ -2,7 +2,8 @@
 //! fidelities, and the wall time to generate all six reference cases.
 //!
 //! `cargo bench -p drive-sim --bench throughput` runs everything; add `-- --quick` to skip
-//! the six-case generation (about 18,132 simulated seconds).
+//! the six-case generation (about 18,132 simulated seconds), `-- --quick averaged` (or
+//! `switching`) to measure one fidelity only (e.g. under a profiler).
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -56,7 +57,15 @@ fn sim_rate(fidelity: Fidelity, runs: usize, pairs: bool) -> (f64, f64) {
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
+    let only = std::env::args().find_map(|a| match a.as_str() {
+        "switching" => Some(Fidelity::Switching),
+        "averaged" => Some(Fidelity::Averaged),
+        _ => None,
+    });
     for (fidelity, runs) in [(Fidelity::Switching, 40), (Fidelity::Averaged, 200)] {
+        if only.is_some_and(|f| f != fidelity) {
+            continue;
+        }
         for pairs in [true, false] {
             let (rate, checksum) = sim_rate(fidelity, runs, pairs);
             println!(
