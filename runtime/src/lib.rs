@@ -88,7 +88,8 @@
 //! * Tables over all 65,536 Q3.12 inputs: sigmoid ≤ 1.27 LSB, tanh ≤ 1.55 LSB (Q0.15).
 //! * Fixed vs f32 reference, 2 layers × hidden 80, output std 50 N, 3,000 drive-like samples:
 //!   ≤ 11 LSB of Q15.16 (0.009 N) with PyTorch-initialised weights, ≤ 153 LSB (0.117 N) with
-//!   weights × 3; asserted ≤ 300 LSB (0.23 N). Random shapes (1–3 layers, hidden 1–48, 1–8
+//!   weights × 3; asserted ≤ 300 LSB (0.23 N). Over 50,000 samples the error does not drift
+//!   (per-10,000-block maxima flat; ≤ 0.17 N at weights × 3). Random shapes (1–3 layers, hidden 1–48, 1–8
 //!   inputs, 1–3 outputs, inputs to ±6σ): asserted ≤ 0.005 normalised (0.25 N at 50 N).
 //!
 //! # Kernels and dispatch
