@@ -10,7 +10,11 @@ use std::fmt;
 
 use iceoryx2::config::Config;
 use iceoryx2::node::{Node, NodeBuilder, node_name::NodeName};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::{FileName, SemanticString, SignalHandlingMode, ZeroCopySend, ipc};
+use iceoryx2::service::port_factory::PortFactory as _;
+use iceoryx2::service::port_factory::event::PortFactory as EventPortFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use iceoryx2::service::service_name::ServiceName;
 
@@ -112,6 +116,86 @@ pub fn pubsub<T: Debug + ZeroCopySend + 'static>(
         .map_err(|e| err(format!("{e:?}")))
 }
 
+/// Opens (or creates) the event service of `stream` for `drive`: same name as the
+/// publish-subscribe service. Publishers notify it after every sample so that subscribers can
+/// block (WaitSet or listener) instead of spinning.
+pub fn event(
+    node: &Node<ipc::Service>,
+    drive: &DriveId,
+    stream: Stream,
+) -> Result<EventPortFactory<ipc::Service>, IpcError> {
+    let name = service_name(drive, stream);
+    let err = |reason: String| IpcError::Service {
+        name: name.as_str().to_owned(),
+        reason,
+    };
+    let service_name = ServiceName::new(name.as_str()).map_err(|e| err(format!("{e:?}")))?;
+    let s = ServiceSettings::of(stream);
+    node.service_builder(&service_name)
+        .event()
+        .max_notifiers(s.max_publishers)
+        .max_listeners(s.max_subscribers)
+        .max_nodes(s.max_nodes)
+        .open_or_create()
+        .map_err(|e| err(format!("{e:?}")))
+}
+
+/// A publisher that wakes blocking subscribers: [`StreamPublisher::send`] publishes a copy of
+/// the value on the stream's publish-subscribe service, then notifies its [`event`] service.
+pub struct StreamPublisher<T: Debug + ZeroCopySend + 'static> {
+    publisher: Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+    service: PortFactory<ipc::Service, T, ()>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> StreamPublisher<T> {
+    /// Creates the publisher and notifier of `stream` for `drive`.
+    pub fn create(
+        node: &Node<ipc::Service>,
+        drive: &DriveId,
+        stream: Stream,
+    ) -> Result<Self, IpcError> {
+        let port_err = |reason: String| IpcError::Port {
+            name: service_name(drive, stream).as_str().to_owned(),
+            reason,
+        };
+        let service = pubsub::<T>(node, drive, stream)?;
+        let publisher = service
+            .publisher_builder()
+            .create()
+            .map_err(|e| port_err(format!("publisher: {e:?}")))?;
+        let notifier = event(node, drive, stream)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| port_err(format!("notifier: {e:?}")))?;
+        Ok(Self {
+            publisher,
+            notifier,
+            service,
+        })
+    }
+
+    /// Publishes `value` and wakes the stream's listeners. Allocates only on error.
+    pub fn send(&self, value: T) -> Result<(), IpcError> {
+        let fail = |what: &str, reason: String| IpcError::Port {
+            name: format!("{what} of {}", core::any::type_name::<T>()),
+            reason,
+        };
+        self.publisher
+            .send_copy(value)
+            .map_err(|e| fail("send", format!("{e:?}")))?;
+        self.notifier
+            .notify()
+            .map_err(|e| fail("notify", format!("{e:?}")))?;
+        Ok(())
+    }
+
+    /// Subscribers currently connected to the publish-subscribe service.
+    pub fn subscriber_count(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -146,5 +230,56 @@ mod tests {
         // A second subscriber created later sees no history.
         let late = service.subscriber_builder().create().unwrap();
         assert!(late.receive().unwrap().is_none());
+    }
+
+    #[test]
+    fn stream_publisher_wakes_a_listener() {
+        let domain = format!("shared-test-ev-{}", std::process::id());
+        let node = node(&domain, "shared-test").unwrap();
+        let drive = DriveId::new("d0").unwrap();
+        let listener = event(&node, &drive, Stream::Force)
+            .unwrap()
+            .listener_builder()
+            .create()
+            .unwrap();
+        let subscriber = pubsub::<MotorSample>(&node, &drive, Stream::Force)
+            .unwrap()
+            .subscriber_builder()
+            .create()
+            .unwrap();
+        let publisher =
+            StreamPublisher::<MotorSample>::create(&node, &drive, Stream::Force).unwrap();
+        assert_eq!(publisher.subscriber_count(), 1);
+        let mut events = 0;
+        listener.try_wait(|_| events += 1).unwrap();
+        assert_eq!(events, 0);
+        publisher
+            .send(MotorSample {
+                seq: 3,
+                ..MotorSample::default()
+            })
+            .unwrap();
+        listener
+            .timed_wait(|_| events += 1, std::time::Duration::from_secs(5))
+            .unwrap();
+        assert_eq!(events, 1, "the listener was not notified once");
+        assert_eq!(subscriber.receive().unwrap().expect("a sample").seq, 3);
+    }
+
+    #[test]
+    fn a_notification_wakes_the_listener_of_the_same_stream() {
+        let domain = format!("shared-ev-{}", std::process::id());
+        let node = node(&domain, "shared-test").unwrap();
+        let drive = DriveId::new("d0").unwrap();
+        let _samples = pubsub::<MotorSample>(&node, &drive, Stream::Samples).unwrap();
+        let events = event(&node, &drive, Stream::Samples).unwrap();
+        let listener = events.listener_builder().create().unwrap();
+        let notifier = events.notifier_builder().create().unwrap();
+        assert_eq!(listener.try_wait(|_| {}).unwrap(), 0);
+        notifier.notify().unwrap();
+        let woken = listener
+            .timed_wait(|_| {}, std::time::Duration::from_secs(5))
+            .unwrap();
+        assert_eq!(woken, 1);
     }
 }
