@@ -132,12 +132,6 @@ impl Array3 {
         }
     }
 
-    /// Run `k`: `samples × channels` values, sample-major.
-    pub fn run(&self, k: usize) -> &[f32] {
-        let n = self.shape[1] * self.shape[2];
-        &self.data[k * n..(k + 1) * n]
-    }
-
     /// The value at (run, sample, channel).
     pub fn get(&self, run: usize, sample: usize, channel: usize) -> f32 {
         self.data[(run * self.shape[1] + sample) * self.shape[2] + channel]

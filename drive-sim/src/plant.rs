@@ -121,15 +121,6 @@ pub struct Plant {
     pub dc_voltage_v: f64,
 }
 
-/// What one step produced besides the new state.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct StepOutput {
-    /// Inverter input (DC-link) current at the end of the step, A.
-    pub dc_current_a: f64,
-    /// Electrical torque at the start of the step (the one that drove it), N·m.
-    pub torque_nm: f64,
-}
-
 /// The Hall sector (0..6) of electrical angle `turns` in `[0, 1)`.
 #[inline(always)]
 fn sector_of(turns: f64) -> usize {
@@ -220,11 +211,6 @@ impl Plant {
         }
     }
 
-    /// The Hall sector (0..6) of the current angle.
-    pub fn sector(&self) -> usize {
-        self.sector
-    }
-
     fn set_sector(&mut self, k: usize) {
         self.sector = k;
         (self.sector_lo, self.sector_hi) = sector_bounds(k);
@@ -287,23 +273,20 @@ impl Plant {
     }
 
     /// Advances one step with the step-averaged buck switch-node voltage `v_switch` and the
-    /// external load torque `load_nm` (push + noise; friction is added here).
+    /// external load torque `load_nm` (push + noise; friction is added here). Returns the
+    /// inverter input (DC-link) current at the end of the step, A.
     #[inline(always)]
-    pub fn step(&mut self, v_switch: f64, load_nm: f64) -> StepOutput {
+    pub fn step(&mut self, v_switch: f64, load_nm: f64) -> f64 {
         self.advance::<false>(v_switch, load_nm).0
     }
 
     /// [`Self::step`] that also returns the step's power flows (slower; for validation).
-    pub fn step_with_power(&mut self, v_switch: f64, load_nm: f64) -> (StepOutput, PowerFlows) {
+    pub fn step_with_power(&mut self, v_switch: f64, load_nm: f64) -> (f64, PowerFlows) {
         self.advance::<true>(v_switch, load_nm)
     }
 
     #[inline(always)]
-    fn advance<const POWER: bool>(
-        &mut self,
-        v_switch: f64,
-        load_nm: f64,
-    ) -> (StepOutput, PowerFlows) {
+    fn advance<const POWER: bool>(&mut self, v_switch: f64, load_nm: f64) -> (f64, PowerFlows) {
         let c = self.c;
         let u = self.angle_turns;
         let w = self.speed_rad_s;
@@ -392,7 +375,6 @@ impl Plant {
         // of a single step (the electromechanical mode, ~400 rad/s, is far below 1/h and is
         // damped by the winding resistance).
         let shape_current = s_hi * i_hi0 + s_lo * i_lo0 + s_off * i_off0;
-        let torque = c.ke * shape_current;
         let dc_current = i_hi + if diode_sign < 0.0 { i_off } else { 0.0 };
 
         // Buck filter: inductor with the old capacitor voltage, capacitor with new currents.
@@ -447,13 +429,7 @@ impl Plant {
             power.filter_w = c.r_f * m_f * m_f;
             power.load_w = total_load * 0.5 * (w + w_new);
         }
-        (
-            StepOutput {
-                dc_current_a: dc_current,
-                torque_nm: torque,
-            },
-            power,
-        )
+        (dc_current, power)
     }
 
     /// Stored energy (inductors, capacitor, shaft) in joules, for energy-balance checks.

@@ -346,7 +346,6 @@ pub struct Simulation {
     tick: i64,
     pwm_step: usize,
     duty: f64,
-    fixed_duty: Option<f64>,
     v_sum_tick: f64,
     noise_a: f64,
     noise_b: f64,
@@ -398,7 +397,6 @@ impl Simulation {
             tick: -settle_ticks,
             pwm_step: 0,
             duty: duty0,
-            fixed_duty: None,
             v_sum_tick: v0 * steps_per_tick as f64,
             noise_a,
             noise_b,
@@ -409,32 +407,6 @@ impl Simulation {
             sim.control_tick(&mut Accumulator::default());
         }
         Ok(sim)
-    }
-
-    /// Bypasses the controller with a constant duty (`Some`) or restores it (`None`); for
-    /// characterising the plant open-loop.
-    pub fn set_fixed_duty(&mut self, duty: Option<f64>) {
-        self.fixed_duty = duty.map(|d| d.clamp(0.0, 1.0));
-    }
-
-    /// The plant (read-only), e.g. to inspect its state between samples.
-    pub fn plant(&self) -> &Plant {
-        &self.plant
-    }
-
-    /// The drive parameters of this run.
-    pub fn drive(&self) -> &DriveParams {
-        &self.drive
-    }
-
-    /// The run parameters.
-    pub fn run_parameters(&self) -> &RunParameters {
-        &self.run
-    }
-
-    /// Samples still to come.
-    pub fn remaining(&self) -> usize {
-        self.samples - self.produced
     }
 
     /// Simulates one sample period and returns its sample, or `None` after the last.
@@ -562,8 +534,7 @@ impl Simulation {
 
         let v_measured = self.v_sum_tick / self.steps_per_tick as f64;
         let speed_rpm = self.plant.speed_rad_s * RAD_S_TO_RPM;
-        let duty = self.controller.update(ref_rpm, speed_rpm, v_measured);
-        self.duty = self.fixed_duty.unwrap_or(duty);
+        self.duty = self.controller.update(ref_rpm, speed_rpm, v_measured);
         Tick {
             force,
             external_nm,
@@ -585,12 +556,12 @@ impl Simulation {
         } else {
             tick.v_averaged
         };
-        let out = self.plant.step(v_switch, tick.external_nm);
-        sums.dc_current += out.dc_current_a;
+        let dc_current = self.plant.step(v_switch, tick.external_nm);
+        sums.dc_current += dc_current;
         sums.dc_voltage += self.plant.dc_voltage_v;
         sums.speed += self.plant.speed_rad_s;
         sums.motor_current += self.plant.phase_current_magnitudes_a();
-        sums.last_dc_current = out.dc_current_a;
+        sums.last_dc_current = dc_current;
     }
 
     /// The end of a control period: ground truth and accumulation.
