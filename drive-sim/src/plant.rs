@@ -9,8 +9,11 @@
 //! # Integrator
 //! Semi-implicit (symplectic) Euler with a fixed step `h`: phase currents and the inductor
 //! current are advanced with the voltages at the start of the step, then the capacitor
-//! voltage with the *new* currents, then speed with the new torque, then the angle with the
-//! new speed. For the lossless LC part `x'' = -ω₀² x` this map has eigenvalues on the unit
+//! voltage with the *new* currents; speed and angle are advanced explicitly from the
+//! start-of-step torque and speed (this keeps the loop-carried dependency chain short; the
+//! electromechanical mode, K_t/√(2L·J) ≈ 400 rad/s, has ω·h ≤ 0.008, so its explicit-Euler
+//! growth (ω·h)²/2 ≤ 3e-5 per step is far below its resistive damping R·h/(2L) ≥ 2e-3 per
+//! step). For the lossless LC part `x'' = -ω₀² x` this map has eigenvalues on the unit
 //! circle while `ω₀·h < 2` (it preserves a modified energy), so the lightly damped filter
 //! (ω₀ = 1/√(L_f C_f) = 21.3 krad/s, 3.4 kHz) neither gains nor loses energy numerically:
 //! ω₀h = 0.11 at 5 µs, 0.43 at 20 µs. The stiffest coupled mode (filter + DC link + two

@@ -20,8 +20,9 @@
 //! for the electrical and speed signals, per control tick for the ground truth), like an
 //! integrating ADC. `"instantaneous"`: the values at the end of the period.
 //! The DC-link current is the inverter's input current (the current of the devices on the
-//! positive rail); its mean over a sample equals the buck output current's mean, but sampled
-//! instantaneously it is pulsed at commutations.
+//! positive rail); its mean over a sample is the buck inductor's mean current minus the
+//! capacitor's charge change over the sample (small), but sampled instantaneously it is pulsed
+//! at commutations.
 //!
 //! # Initial state
 //! Each run starts at the steady state of its initial speed under its friction load:
