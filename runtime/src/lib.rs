@@ -102,7 +102,8 @@
 //! # Features
 //!
 //! * default `std`: run-time CPU detection, the f32 reference ([`float`]) and the quantiser
-//!   ([`quantise`]). Without it the crate is `no_std` with no allocator
+//!   ([`quantise`]), and the runtime process ([`process`]: iceoryx2 loop, offline `eval`).
+//!   Without it the crate is `no_std` with no allocator
 //!   (`cargo build --release --lib --no-default-features --target thumbv7em-none-eabihf`).
 #![cfg_attr(not(feature = "std"), no_std)]
 #![deny(missing_docs)]
@@ -115,11 +116,15 @@ pub mod float;
 pub mod kernel;
 pub mod model;
 #[cfg(feature = "std")]
+pub mod process;
+#[cfg(feature = "std")]
 pub mod quantise;
+pub mod session;
 
 pub use estimator::{Estimate, Estimator, MAX_INPUT_Z, inputs_from_sample};
 pub use kernel::Kernel;
 pub use model::{Model, ModelError};
+pub use session::{Session, SessionStats};
 
 /// Most stacked LSTM layers a table may have.
 pub const MAX_LAYERS: usize = 3;

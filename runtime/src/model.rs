@@ -481,6 +481,22 @@ impl<'a> Model<'a> {
         self.provenance
     }
 
+    /// The same model run in another mode (e.g. a streaming-trained model reset every window);
+    /// a window length of 0 is refused like in a table.
+    pub fn with_mode(mut self, mode: Mode) -> Result<Self, ModelError> {
+        if let Mode::Window { len } = mode {
+            check_size("window length", len.into(), 1, u16::MAX.into())?;
+        }
+        self.architecture.mode = mode;
+        Ok(self)
+    }
+
+    /// The training standard deviation of output `index` (the label's, for a force model), in
+    /// its physical unit; `None` past the model's outputs.
+    pub fn output_std(&self, index: usize) -> Option<f32> {
+        (index < self.architecture.outputs as usize).then(|| self.output_std[index])
+    }
+
     /// The table's CRC-32: identifies the model (e.g. `ForceEstimate::model_id`).
     pub fn checksum(&self) -> u32 {
         self.checksum

@@ -1,0 +1,137 @@
+//! `pushsense-runtime eval`: runs the fixed-point core offline over a drive-sim dataset,
+//! sample by sample through the same [`Session`] the live loop uses (one `MotorSample` per
+//! dataset row, sequence = row index), and scores it with [`pushsense_shared::metrics`] — the
+//! definitions the trainer reports, so both print the same numbers for the same table.
+
+use std::fmt;
+
+use drive_sim::{Dataset, DatasetError};
+use pushsense_shared::metrics::{Estimates, Metrics, MetricsAccumulator, MetricsError, RunSeries};
+use pushsense_shared::weight_table::Mode;
+use pushsense_shared::{MotorChannel, MotorSample, estimate_flags};
+
+use crate::{Estimator, Kernel, Model, Session};
+
+/// Why an evaluation failed.
+#[derive(Debug)]
+pub enum EvalError {
+    /// The dataset could not be opened (the message names the file).
+    Dataset(DatasetError),
+    /// The dataset lacks a channel the evaluation needs.
+    MissingChannel {
+        /// The channel's name.
+        name: &'static str,
+    },
+    /// The model's output standard deviation (for the normalised MSE) is missing.
+    NoOutput,
+    /// A run could not be scored (e.g. a non-finite estimate; the message names run and index).
+    Metrics(MetricsError),
+}
+
+impl fmt::Display for EvalError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            EvalError::Dataset(e) => write!(f, "{e}"),
+            EvalError::MissingChannel { name } => {
+                write!(f, "the dataset has no channel '{name}'")
+            }
+            EvalError::NoOutput => write!(f, "the model has no output"),
+            EvalError::Metrics(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl core::error::Error for EvalError {}
+
+impl From<MetricsError> for EvalError {
+    fn from(e: MetricsError) -> Self {
+        EvalError::Metrics(e)
+    }
+}
+
+/// Opens `dir` and evaluates `model` on every run of it.
+pub fn evaluate_dir(model: Model<'_>, dir: &std::path::Path) -> Result<Metrics, EvalError> {
+    let dataset = Dataset::open(dir).map_err(EvalError::Dataset)?;
+    evaluate(model, &dataset)
+}
+
+/// Evaluates `model` on every run of `dataset` (state reset at each run's start).
+pub fn evaluate(model: Model<'_>, dataset: &Dataset) -> Result<Metrics, EvalError> {
+    let input = |name: &'static str| {
+        dataset
+            .input_channel(name)
+            .ok_or(EvalError::MissingChannel { name })
+    };
+    let truth = |name: &'static str| {
+        dataset
+            .truth_channel(name)
+            .ok_or(EvalError::MissingChannel { name })
+    };
+    let current = input("dc_current_a")?;
+    let voltage = input("dc_voltage_v")?;
+    let speed = input("speed_rpm")?;
+    let motor = input("motor_current_a")?;
+    let force_ch = truth("external_force_n")?;
+    let label_ch = truth("label_n")?;
+    let label_std = model.output_std(0).ok_or(EvalError::NoOutput)? as f64;
+    let streaming = model.architecture().mode == Mode::Streaming;
+    let rate = dataset.manifest.sample_rate_hz;
+    let period_ns = (1e9 / rate).round() as u64;
+    let (runs, samples) = (dataset.manifest.runs, dataset.manifest.samples_per_run);
+
+    let mut acc = MetricsAccumulator::new(rate, label_std)?;
+    let mut force = Vec::with_capacity(samples);
+    let mut label = Vec::with_capacity(samples);
+    let mut estimates = Vec::with_capacity(samples);
+    for run in 0..runs {
+        // A fresh session per run: the runs are independent recordings.
+        let mut session = Session::new(Estimator::new(model, Kernel::detect()), u64::MAX, 0);
+        force.clear();
+        label.clear();
+        estimates.clear();
+        for k in 0..samples {
+            let x = |c| dataset.inputs.get(run, k, c);
+            let channel = MotorChannel {
+                dc_current_a: x(current),
+                dc_voltage_v: x(voltage),
+                speed_rpm: x(speed),
+                motor_current_a: x(motor),
+                flags: 0,
+            };
+            let t = (k as u64 + 1) * period_ns;
+            let sample = MotorSample::single(k as u64, t, channel);
+            // Strictly increasing seq and timestamp: never ignored.
+            let e = session.on_sample(&sample, t).expect("a fresh sample");
+            if streaming || e.flags & estimate_flags::WINDOW_END != 0 {
+                estimates.push(e.force_n);
+            }
+            force.push(dataset.truth.get(run, k, force_ch));
+            label.push(dataset.truth.get(run, k, label_ch));
+        }
+        acc.add_run(&RunSeries {
+            force: &force,
+            label: &label,
+            estimates: if streaming {
+                Estimates::PerSample(&estimates)
+            } else {
+                Estimates::PerWindow(&estimates)
+            },
+        })?;
+    }
+    Ok(acc.finish())
+}
+
+/// The `--json` object of `eval` (keys fixed by the issue).
+pub fn metrics_json(m: &Metrics) -> serde_json::Value {
+    serde_json::json!({
+        "rmse_n": m.sample_rmse_n,
+        "window_rmse_n": m.window_rmse_n,
+        "window_max_abs_err_n": m.window_max_abs_error_n,
+        "r1_pass_rate": m.windows_within_20n,
+        "nmse": m.normalised_window_mse,
+        "false_alarm_rate": m.false_alarm_rate,
+        "detect_latency_ms_p50": m.latency_p50_ms,
+        "runs": m.runs,
+        "samples": m.samples,
+    })
+}

@@ -1,0 +1,151 @@
+//! The per-sample policy of the runtime process, independent of any IPC: a [`Session`] takes
+//! [`MotorSample`]s and a CLOCK_MONOTONIC time, and returns the [`ForceEstimate`] to publish.
+//! The process feeds it from iceoryx2; tests feed it directly and drive the clock by hand.
+//!
+//! Policy (checked in this order for every sample):
+//! 1. **Replay**: a sample whose timestamp is not newer than the last accepted one (an old run's
+//!    history, a duplicate) is ignored — no estimate, counted in [`SessionStats::replayed`].
+//! 2. **Publisher restart**: a newer timestamp with a sequence number that did not increase
+//!    (a restarted publisher starts over at 0) resets the estimator state and flags the
+//!    estimate `PUBLISHER_RESTART`.
+//! 3. **Sequence gap**: a sequence number more than one ahead counts the missing samples in
+//!    [`SessionStats::lost`] and flags the estimate `SEQUENCE_GAP`. The state is kept: a few
+//!    lost milliseconds perturb a streaming LSTM far less than a cold start would.
+//! 4. **Invalid input** (NaN, ±∞, |z| > `MAX_INPUT_Z`): the estimator flags it
+//!    `INVALID_INPUT` with a NaN force and leaves its state untouched; the sample still counts
+//!    as seen (sequence and timestamp advance).
+//! 5. **No data**: when no sample arrived for `stale_after_ns` (since the last sample, or since
+//!    the start), [`Session::poll_stale`] returns a heartbeat flagged `STALE` with a NaN force
+//!    (repeated every `stale_after_ns` while silence lasts), so a consumer can tell "no push"
+//!    (a valid estimate near 0 N) from "no data".
+//!
+//! Nothing here allocates.
+
+use pushsense_shared::{ForceEstimate, MotorSample, estimate_flags};
+
+use crate::{Estimator, MAX_INPUTS, inputs_from_sample};
+
+/// Counters of a [`Session`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SessionStats {
+    /// Samples received (all of them, replays included).
+    pub received: u64,
+    /// Estimates made from samples (valid or flagged invalid).
+    pub answered: u64,
+    /// Samples flagged `INVALID_INPUT`.
+    pub invalid: u64,
+    /// Sequence gaps seen.
+    pub gaps: u64,
+    /// Samples missing in those gaps.
+    pub lost: u64,
+    /// Publisher restarts detected.
+    pub restarts: u64,
+    /// Samples ignored because their timestamp was not newer than the last one.
+    pub replayed: u64,
+    /// `STALE` heartbeats produced.
+    pub stale_heartbeats: u64,
+}
+
+/// The runtime's per-sample state machine around an [`Estimator`].
+#[derive(Debug, Clone)]
+pub struct Session<'a> {
+    estimator: Estimator<'a>,
+    model_id: u32,
+    stale_after_ns: u64,
+    last: Option<(u64, u64)>,
+    /// Time of the last sample, or of the last heartbeat, or of the start.
+    quiet_since_ns: u64,
+    stats: SessionStats,
+}
+
+impl<'a> Session<'a> {
+    /// A session over `estimator`, starting at `now_ns`; heartbeats after `stale_after_ns` of
+    /// silence (at least 1 ns).
+    pub fn new(estimator: Estimator<'a>, stale_after_ns: u64, now_ns: u64) -> Self {
+        let model_id = estimator.model().checksum();
+        Self {
+            estimator,
+            model_id,
+            stale_after_ns: stale_after_ns.max(1),
+            last: None,
+            quiet_since_ns: now_ns,
+            stats: SessionStats::default(),
+        }
+    }
+
+    /// The counters so far.
+    pub fn stats(&self) -> SessionStats {
+        self.stats
+    }
+
+    /// The `model_id` put on every estimate (the table's checksum).
+    pub fn model_id(&self) -> u32 {
+        self.model_id
+    }
+
+    /// Handles one sample received at `now_ns`; `None` if it is ignored as a replay.
+    pub fn on_sample(&mut self, sample: &MotorSample, now_ns: u64) -> Option<ForceEstimate> {
+        self.stats.received += 1;
+        let mut flags = 0;
+        if let Some((last_seq, last_ts)) = self.last {
+            if sample.timestamp_ns <= last_ts {
+                self.stats.replayed += 1;
+                return None;
+            }
+            if sample.seq <= last_seq {
+                self.stats.restarts += 1;
+                self.estimator.reset();
+                flags |= estimate_flags::PUBLISHER_RESTART;
+            } else if sample.seq > last_seq + 1 {
+                self.stats.gaps += 1;
+                self.stats.lost += sample.seq - last_seq - 1;
+                flags |= estimate_flags::SEQUENCE_GAP;
+            }
+        }
+        self.last = Some((sample.seq, sample.timestamp_ns));
+        self.quiet_since_ns = now_ns;
+        let mut x = [0.0; MAX_INPUTS];
+        let signals = self.estimator.model().input_signals();
+        let e = self
+            .estimator
+            .push(inputs_from_sample(sample, signals, &mut x));
+        self.stats.answered += 1;
+        if !e.is_valid() {
+            self.stats.invalid += 1;
+        }
+        Some(ForceEstimate {
+            sample_seq: sample.seq,
+            sample_timestamp_ns: sample.timestamp_ns,
+            estimate_timestamp_ns: now_ns,
+            force_n: e.force_n(),
+            flags: flags | e.flags,
+            model_id: self.model_id,
+            reserved: 0,
+        })
+    }
+
+    /// When the next heartbeat is due if no sample arrives (CLOCK_MONOTONIC ns).
+    pub fn stale_deadline_ns(&self) -> u64 {
+        self.quiet_since_ns.saturating_add(self.stale_after_ns)
+    }
+
+    /// A `STALE` heartbeat if `now_ns` is at or past [`Self::stale_deadline_ns`]; it carries the
+    /// last sample's sequence number and timestamp (0 before the first sample) and a NaN force.
+    pub fn poll_stale(&mut self, now_ns: u64) -> Option<ForceEstimate> {
+        if now_ns < self.stale_deadline_ns() {
+            return None;
+        }
+        self.quiet_since_ns = now_ns;
+        self.stats.stale_heartbeats += 1;
+        let (seq, ts) = self.last.unwrap_or((0, 0));
+        Some(ForceEstimate {
+            sample_seq: seq,
+            sample_timestamp_ns: ts,
+            estimate_timestamp_ns: now_ns,
+            force_n: f32::NAN,
+            flags: estimate_flags::STALE,
+            model_id: self.model_id,
+            reserved: 0,
+        })
+    }
+}
