@@ -75,18 +75,18 @@ fn the_reader_returns_what_the_simulator_produced() {
     assert_eq!(d.truth.shape, [3, 300, 4]);
     assert_eq!(d.manifest.run_parameters.len(), 3);
     assert_eq!(d.manifest.sample_rate_hz, 1000.0);
-    // Row 2 equals a fresh simulation of run 2.
-    let mut sim = s.simulation(2).unwrap();
+    // Each row equals a fresh, single simulation of its run (rows 0 and 1 were simulated as
+    // an interleaved pair, row 2 alone).
     let i = d.input_channel("dc_current_a").unwrap();
     let f = d.truth_channel("external_force_n").unwrap();
-    for k in 0..300 {
-        let x = sim.next_sample().unwrap();
-        assert_eq!(d.inputs.get(2, k, i), x.dc_current_a as f32, "sample {k}");
-        assert_eq!(
-            d.truth.get(2, k, f),
-            x.external_force_n as f32,
-            "sample {k}"
-        );
+    for run in 0..3 {
+        let mut sim = s.simulation(run).unwrap();
+        for k in 0..300 {
+            let x = sim.next_sample().unwrap();
+            assert_eq!(d.inputs.get(run, k, i), x.dc_current_a as f32, "run {run} sample {k}");
+            assert_eq!(d.truth.get(run, k, f), x.external_force_n as f32, "run {run} sample {k}");
+        }
+        assert!(sim.next_sample().is_none());
     }
     // The pushes of the manifest are the ones in the truth.
     let push = d.manifest.run_parameters[2].pushes[0];
