@@ -83,8 +83,16 @@ fn the_reader_returns_what_the_simulator_produced() {
         let mut sim = s.simulation(run).unwrap();
         for k in 0..300 {
             let x = sim.next_sample().unwrap();
-            assert_eq!(d.inputs.get(run, k, i), x.dc_current_a as f32, "run {run} sample {k}");
-            assert_eq!(d.truth.get(run, k, f), x.external_force_n as f32, "run {run} sample {k}");
+            assert_eq!(
+                d.inputs.get(run, k, i),
+                x.dc_current_a as f32,
+                "run {run} sample {k}"
+            );
+            assert_eq!(
+                d.truth.get(run, k, f),
+                x.external_force_n as f32,
+                "run {run} sample {k}"
+            );
         }
         assert!(sim.next_sample().is_none());
     }
