@@ -39,9 +39,9 @@ pub trait Scalar:
     fn from_f64(x: f64) -> Self;
     /// Conversion to f64.
     fn to_f64(self) -> f64;
-    /// eˣ.
+    /// eˣ (f32: [`exp_f32`]).
     fn exp(self) -> Self;
-    /// tanh x.
+    /// tanh x (f32: from [`exp_f32`]).
     fn tanh(self) -> Self;
     /// `C = α·A·B + β·C` with explicit row and column strides (see [`gemm`]).
     ///
@@ -65,8 +65,29 @@ pub trait Scalar:
     );
 }
 
+/// eˣ in f32 without a libm call, so that the gate loops vectorise: Cody–Waite range
+/// reduction x = n·ln2 + r, |r| ≤ ln2/2, a degree-6 Taylor polynomial for eʳ (relative error
+/// below 2·10⁻⁷ on the reduced range), and 2ⁿ built in the exponent bits. Inputs are clamped
+/// to [−87, 88] (results stay normal and finite).
+#[inline(always)]
+pub fn exp_f32(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    let x = x.clamp(-87.0, 88.0);
+    // Round to nearest by the 1.5·2²³ trick (|x·log2 e| < 2²²), not `round` (a libm call).
+    const SHIFTER: f32 = 12_582_912.0;
+    let n = (x * LOG2E + SHIFTER) - SHIFTER;
+    let r = x - n * LN2_HI - n * LN2_LO;
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+    p * f32::from_bits(((n as i32 + 127) as u32) << 23)
+}
+
 macro_rules! scalar {
-    ($t:ty, $gemm:path) => {
+    ($t:ty, $gemm:path, $exp:expr, $tanh:expr) => {
         impl Scalar for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
@@ -76,11 +97,13 @@ macro_rules! scalar {
             fn to_f64(self) -> f64 {
                 self as f64
             }
+            #[inline(always)]
             fn exp(self) -> Self {
-                <$t>::exp(self)
+                $exp(self)
             }
+            #[inline(always)]
             fn tanh(self) -> Self {
-                <$t>::tanh(self)
+                $tanh(self)
             }
             unsafe fn gemm_raw(
                 m: usize,
@@ -104,8 +127,12 @@ macro_rules! scalar {
     };
 }
 
-scalar!(f32, matrixmultiply::sgemm);
-scalar!(f64, matrixmultiply::dgemm);
+// f32 (training): the vectorisable exp; tanh x = 2σ(2x) − 1 (absolute error ~1e-7).
+scalar!(f32, matrixmultiply::sgemm, exp_f32, |x: f32| 2.0
+    / (1.0 + exp_f32(-2.0 * x))
+    - 1.0);
+// f64 (gradient checks): libm.
+scalar!(f64, matrixmultiply::dgemm, f64::exp, f64::tanh);
 
 /// A strided matrix operand: slice, row stride, column stride.
 #[derive(Clone, Copy)]
@@ -727,6 +754,24 @@ mod tests {
                 "layers {layers} {readout:?}: worst relative error {worst}"
             );
         }
+    }
+
+    #[test]
+    fn fast_exp_and_tanh_are_accurate() {
+        let mut worst_exp: f64 = 0.0;
+        let mut worst_tanh: f64 = 0.0;
+        for k in -20_000..=20_000 {
+            let x = k as f32 * 0.004; // [-80, 80]
+            let e = exp_f32(x) as f64;
+            worst_exp = worst_exp.max((e - (x as f64).exp()).abs() / (x as f64).exp());
+            let t = Scalar::tanh(x) as f64;
+            worst_tanh = worst_tanh.max((t - (x as f64).tanh()).abs());
+        }
+        assert!(worst_exp < 5e-7, "exp relative error {worst_exp}");
+        assert!(worst_tanh < 5e-7, "tanh absolute error {worst_tanh}");
+        assert_eq!(Scalar::tanh(100.0f32), 1.0);
+        assert_eq!(Scalar::tanh(-100.0f32), -1.0);
+        assert!(exp_f32(-1000.0) > 0.0 && exp_f32(1000.0).is_finite());
     }
 
     #[test]
