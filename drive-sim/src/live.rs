@@ -16,9 +16,7 @@
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::prelude::PortFactory as _;
-
-use pushsense_shared::ipc;
+use pushsense_shared::ipc::{self, StreamPublisher};
 use pushsense_shared::{DriveId, GroundTruth, MotorChannel, MotorSample, Stream, motor_flags};
 
 use drive_sim::Scenario;
@@ -103,21 +101,15 @@ fn sleep_until(deadline_ns: u64) {
 /// signal arrives.
 pub fn run(scenario: &Scenario, options: &LiveOptions) -> anyhow::Result<LiveReport> {
     let node = ipc::node(&options.domain, "drive-sim")?;
-    let samples = ipc::pubsub::<MotorSample>(&node, &options.drive, Stream::Samples)?;
-    let truth = ipc::pubsub::<GroundTruth>(&node, &options.drive, Stream::Truth)?;
-    let sample_pub = samples
-        .publisher_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("samples publisher: {e:?}"))?;
-    let truth_pub = truth
-        .publisher_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("truth publisher: {e:?}"))?;
+    // Each send also notifies the stream's event service, so subscribers can block.
+    let sample_pub =
+        StreamPublisher::<MotorSample>::create(&node, &options.drive, Stream::Samples)?;
+    let truth_pub = StreamPublisher::<GroundTruth>::create(&node, &options.drive, Stream::Truth)?;
 
     if options.wait_subscribers > 0 {
         tracing::info!(count = options.wait_subscribers, "waiting for subscribers");
-        while samples.dynamic_config().number_of_subscribers() < options.wait_subscribers
-            || truth.dynamic_config().number_of_subscribers() < options.wait_subscribers
+        while sample_pub.subscriber_count() < options.wait_subscribers
+            || truth_pub.subscriber_count() < options.wait_subscribers
         {
             if node.wait(Duration::from_millis(1)).is_err() {
                 return Ok(LiveReport {
@@ -168,19 +160,15 @@ pub fn run(scenario: &Scenario, options: &LiveOptions) -> anyhow::Result<LiveRep
                 motor_current_a: x.motor_current_a as f32,
                 flags: motor_flags::SIMULATED,
             };
-            sample_pub
-                .send_copy(MotorSample::single(seq, now, channel))
-                .map_err(|e| anyhow::anyhow!("sending sample {seq}: {e:?}"))?;
-            truth_pub
-                .send_copy(GroundTruth {
-                    seq,
-                    timestamp_ns: now,
-                    external_force_n: x.external_force_n as f32,
-                    load_torque_nm: x.load_torque_nm as f32,
-                    noise_torque_nm: x.noise_torque_nm as f32,
-                    label_n: x.label_n as f32,
-                })
-                .map_err(|e| anyhow::anyhow!("sending truth {seq}: {e:?}"))?;
+            sample_pub.send(MotorSample::single(seq, now, channel))?;
+            truth_pub.send(GroundTruth {
+                seq,
+                timestamp_ns: now,
+                external_force_n: x.external_force_n as f32,
+                load_torque_nm: x.load_torque_nm as f32,
+                noise_torque_nm: x.noise_torque_nm as f32,
+                label_n: x.label_n as f32,
+            })?;
             seq += 1;
             report.published += 1;
             if options.pace == Pace::Realtime {
