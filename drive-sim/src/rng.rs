@@ -13,18 +13,11 @@
 //!   so bit-identical results across different libm implementations are not guaranteed; on
 //!   one machine (and build) they are.
 
-const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
-
-/// The SplitMix64 output function (a bijective 64-bit mixer).
-pub fn mix64(mut z: u64) -> u64 {
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+use pushsense_shared::rng::{GOLDEN_GAMMA, SplitMix64, mix64};
 
 /// The seed of run `index` of a family seeded with `seed`.
 pub fn run_seed(seed: u64, index: u64) -> u64 {
-    mix64(mix64(seed) ^ index.wrapping_add(1).wrapping_mul(GOLDEN))
+    mix64(mix64(seed) ^ index.wrapping_add(1).wrapping_mul(GOLDEN_GAMMA))
 }
 
 /// xoshiro256++ generator.
@@ -81,13 +74,9 @@ impl Ziggurat {
 impl DatasetRng {
     /// Seeds the state with four SplitMix64 outputs of `seed`.
     pub fn new(seed: u64) -> Self {
-        let mut x = seed;
-        let mut next = || {
-            x = x.wrapping_add(GOLDEN);
-            mix64(x)
-        };
+        let mut split = SplitMix64::new(seed);
         Self {
-            s: [next(), next(), next(), next()],
+            s: core::array::from_fn(|_| split.next_u64()),
             zig: Ziggurat::get(),
         }
     }
@@ -154,12 +143,6 @@ mod tests {
         for e in expected {
             assert_eq!(r.next_u64(), e);
         }
-    }
-
-    #[test]
-    fn splitmix_matches_the_reference() {
-        // Reference: splitmix64.c seeded with 0: first output.
-        assert_eq!(mix64(GOLDEN), 0xE220_A839_7B1D_CDAF);
     }
 
     #[test]

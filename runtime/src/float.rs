@@ -10,6 +10,7 @@
 //! This is also the exchange format for the trainer: it fills a [`FloatModel`] and hands it to
 //! [`crate::quantise::quantise`].
 
+use pushsense_shared::rng::SplitMix64;
 use pushsense_shared::weight_table::{InputSignal, Mode};
 
 /// One LSTM layer, PyTorch layout: rows `g·hidden + u` for gates g = i, f, g, o.
@@ -52,25 +53,6 @@ pub struct FloatModel {
     pub output_std: Vec<f32>,
 }
 
-/// SplitMix64: a tiny, well-mixed deterministic generator for initialisation.
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [-bound, bound).
-    fn uniform(&mut self, bound: f32) -> f32 {
-        let unit = (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32;
-        (2.0 * unit - 1.0) * bound
-    }
-}
-
 impl FloatModel {
     /// PyTorch's default initialisation, every weight and bias uniform in ±1/√hidden, from
     /// `seed`; identity normalisation (mean 0, std 1).
@@ -82,9 +64,9 @@ impl FloatModel {
         mode: Mode,
         seed: u64,
     ) -> Self {
-        let mut rng = SplitMix64(seed);
+        let mut rng = SplitMix64::new(seed);
         let bound = 1.0 / (hidden as f32).sqrt();
-        let mut vec = |n: usize| (0..n).map(|_| rng.uniform(bound)).collect::<Vec<f32>>();
+        let mut vec = |n: usize| (0..n).map(|_| rng.uniform_f32(bound)).collect::<Vec<f32>>();
         let layers = (0..layers)
             .map(|l| {
                 let n_in = if l == 0 { inputs.len() } else { hidden };

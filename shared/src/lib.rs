@@ -12,6 +12,7 @@
 #![deny(missing_docs)]
 
 pub mod messages;
+pub mod rng;
 pub mod service;
 pub mod weight_table;
 
