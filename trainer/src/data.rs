@@ -8,7 +8,7 @@ use drive_sim::{Dataset, DatasetError};
 use pushsense_shared::weight_table::InputSignal;
 use serde::{Deserialize, Serialize};
 
-use crate::rng::SplitMix64;
+use pushsense_shared::rng::SplitMix64;
 
 /// The truth channel the model learns.
 pub const LABEL_CHANNEL: &str = "label_n";

@@ -12,6 +12,5 @@ pub mod layout;
 pub mod lstm;
 pub mod model;
 pub mod report;
-pub mod rng;
 pub mod search;
 pub mod train;

@@ -243,7 +243,7 @@ impl Shape {
     /// PyTorch's default initialisation: every weight and bias uniform in ±1/√H (the two
     /// PyTorch biases are summed, so the combined bias is the sum of two such draws).
     pub fn init<T: Scalar>(&self, seed: u64) -> Vec<T> {
-        let mut rng = crate::rng::SplitMix64::new(seed);
+        let mut rng = pushsense_shared::rng::SplitMix64::new(seed);
         let bound = 1.0 / (self.hidden as f64).sqrt();
         let mut p = vec![T::ZERO; self.num_params()];
         let h4 = 4 * self.hidden;
@@ -251,14 +251,14 @@ impl Shape {
             let off = self.layer_offset(l);
             let k = self.layer_inputs(l) + self.hidden;
             for v in &mut p[off..off + k * h4] {
-                *v = T::from_f64(rng.uniform(bound));
+                *v = T::from_f64(rng.uniform_f64(bound));
             }
             for v in &mut p[off + k * h4..off + (k + 1) * h4] {
-                *v = T::from_f64(rng.uniform(bound) + rng.uniform(bound));
+                *v = T::from_f64(rng.uniform_f64(bound) + rng.uniform_f64(bound));
             }
         }
         for v in &mut p[self.head_offset()..] {
-            *v = T::from_f64(rng.uniform(bound));
+            *v = T::from_f64(rng.uniform_f64(bound));
         }
         p
     }

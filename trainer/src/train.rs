@@ -16,7 +16,7 @@ use crate::engine::{
 };
 use crate::lstm::{Readout, Shape, State};
 use crate::model::{EpochRecord, TrainedModel};
-use crate::rng::SplitMix64;
+use pushsense_shared::rng::SplitMix64;
 
 /// Why training stopped without a model.
 #[derive(Debug)]
