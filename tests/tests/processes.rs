@@ -223,7 +223,7 @@ fn two_pairs_in_two_domains_do_not_see_each_other() {
     // Different runs, so the truths differ.
     let _sims = [
         drive_sim(&domains[0], "5", "2", false),
-        drive_sim(&domains[1], "1", "3", false),
+        drive_sim(&domains[1], "6", "3", false),
     ];
     // Drain both domains together (a queue holds 256 samples).
     let end = std::time::Instant::now() + WAIT;
