@@ -11,8 +11,9 @@
 //! * `busy-poll`: spins on `receive()` for a dedicated core.
 //!
 //! Every estimate is published with `StreamPublisher` (send, then notify the force stream),
-//! so consumers can block too. SIGINT/SIGTERM: iceoryx2 records them; the loop checks after every wake-up (at
-//! least every fallback period, every 1024 polls when busy-polling) and returns, and
+//! so consumers can block too. SIGINT/SIGTERM: iceoryx2 records them (and they interrupt the listener wait); the loop
+//! checks after every timeout or interrupted wait and every 64th notified wake-up (every 1024
+//! polls when busy-polling) and returns, and
 //! dropping the ports and the node removes the process's iceoryx2 resources.
 //!
 //! Nothing in [`Live::process_pending`] or the wait allocates (tested with a counting
@@ -115,6 +116,7 @@ pub struct Live<'m> {
     session: Session<'m>,
     options: LiveOptions,
     published: u64,
+    wakeups: core::cell::Cell<u32>,
 }
 
 impl fmt::Debug for Live<'_> {
@@ -161,6 +163,7 @@ impl<'m> Live<'m> {
             session,
             options,
             published: 0,
+            wakeups: core::cell::Cell::new(0),
         })
     }
 
@@ -212,9 +215,17 @@ impl<'m> Live<'m> {
             .options
             .fallback_poll
             .min(Duration::from_nanos(until_stale));
-        match self.listener.timed_wait(|_| {}, timeout) {
-            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+        let notified = match self.listener.timed_wait(|_| {}, timeout) {
+            Ok(n) => n > 0,
+            Err(ListenerWaitError::InterruptSignal) => false,
             Err(e) => return Err(io("waiting for samples")(format!("{e:?}"))),
+        };
+        // The termination check costs a syscall (`node.wait(0)` sleeps 0 ns): do it after a
+        // timeout or a signal, and every 64th notified wake-up (≤ 64 ms at 1 kHz).
+        let wakeups = self.wakeups.get().wrapping_add(1);
+        self.wakeups.set(wakeups);
+        if notified && !wakeups.is_multiple_of(64) {
+            return Ok(true);
         }
         Ok(self.running())
     }
