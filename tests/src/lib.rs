@@ -39,8 +39,7 @@ fn profile_dir() -> Result<PathBuf> {
 /// target directory and profile (`release` for `target/release`, else `dev`), printing that
 /// it does so. `cargo test --workspace` builds both binaries anyway.
 pub fn binary(package: &str, name: &str) -> Result<PathBuf> {
-    let dir = profile_dir()?;
-    let path = dir.join(name);
+    let path = profile_dir()?.join(name);
     if path.exists() {
         return Ok(path);
     }
@@ -48,6 +47,19 @@ pub fn binary(package: &str, name: &str) -> Result<PathBuf> {
     if path.exists() {
         return Ok(path);
     }
+    build(package, name)
+}
+
+/// Like [`binary`], but always runs `cargo build` (a quick no-op when the binary is up to
+/// date), so a stale binary from an older build is never used. For the demo, which runs
+/// outside `cargo test` and so never contends for cargo's build lock.
+pub fn fresh_binary(package: &str, name: &str) -> Result<PathBuf> {
+    build(package, name)
+}
+
+fn build(package: &str, name: &str) -> Result<PathBuf> {
+    let dir = profile_dir()?;
+    let path = dir.join(name);
     let target = dir.parent().context("profile directory without a parent")?;
     let profile = match dir.file_name().and_then(|n| n.to_str()) {
         Some("release") => "release",
@@ -57,7 +69,7 @@ pub fn binary(package: &str, name: &str) -> Result<PathBuf> {
     };
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     eprintln!(
-        "{} is missing: building it (cargo build --profile {profile} -p {package} --bins)",
+        "building {} (cargo build --profile {profile} -p {package} --bins)",
         path.display()
     );
     let status = Command::new(cargo)

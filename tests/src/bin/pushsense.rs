@@ -10,7 +10,7 @@ use clap::{Parser, Subcommand};
 use pushsense_shared::ipc::event;
 use pushsense_shared::metrics::{ACTIVE_N, Estimates, MetricsAccumulator, RunSeries};
 use pushsense_shared::{DriveId, Stream};
-use pushsense_tests::{Collector, Proc, binary, wait_for_runtime};
+use pushsense_tests::{Collector, Proc, fresh_binary, wait_for_runtime};
 
 /// pushsense: push-force estimation for a hospital-robot wheel drive.
 #[derive(Debug, Parser)]
@@ -55,8 +55,8 @@ fn percentile(sorted: &[u64], p: f64) -> f64 {
 }
 
 fn demo(args: DemoArgs) -> Result<()> {
-    let runtime_bin = binary("pushsense-runtime", "pushsense-runtime")?;
-    let sim_bin = binary("drive-sim", "drive-sim")?;
+    let runtime_bin = fresh_binary("pushsense-runtime", "pushsense-runtime")?;
+    let sim_bin = fresh_binary("drive-sim", "drive-sim")?;
     let scenario = args.scenario.unwrap_or_else(|| {
         PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/demo.toml"))
     });
