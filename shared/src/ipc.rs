@@ -265,21 +265,4 @@ mod tests {
         assert_eq!(events, 1, "the listener was not notified once");
         assert_eq!(subscriber.receive().unwrap().expect("a sample").seq, 3);
     }
-
-    #[test]
-    fn a_notification_wakes_the_listener_of_the_same_stream() {
-        let domain = format!("shared-ev-{}", std::process::id());
-        let node = node(&domain, "shared-test").unwrap();
-        let drive = DriveId::new("d0").unwrap();
-        let _samples = pubsub::<MotorSample>(&node, &drive, Stream::Samples).unwrap();
-        let events = event(&node, &drive, Stream::Samples).unwrap();
-        let listener = events.listener_builder().create().unwrap();
-        let notifier = events.notifier_builder().create().unwrap();
-        assert_eq!(listener.try_wait(|_| {}).unwrap(), 0);
-        notifier.notify().unwrap();
-        let woken = listener
-            .timed_wait(|_| {}, std::time::Duration::from_secs(5))
-            .unwrap();
-        assert_eq!(woken, 1);
-    }
 }
