@@ -16,6 +16,7 @@
 
 use std::time::{Duration, Instant};
 
+use pushsense_shared::clock::{monotonic_ns, sleep_until};
 use pushsense_shared::ipc::{self, StreamPublisher};
 use pushsense_shared::{DriveId, GroundTruth, MotorChannel, MotorSample, Stream, motor_flags};
 
@@ -66,35 +67,6 @@ pub struct LiveReport {
     pub resyncs: u64,
     /// `true` if SIGINT/SIGTERM ended the run.
     pub stopped_by_signal: bool,
-}
-
-/// CLOCK_MONOTONIC in nanoseconds.
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: a valid clock id and a valid out pointer.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-/// Sleeps until CLOCK_MONOTONIC reaches `deadline_ns` (absolute); returns early only on a
-/// signal (EINTR), so the caller can check for termination.
-fn sleep_until(deadline_ns: u64) {
-    let ts = libc::timespec {
-        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
-    };
-    // SAFETY: valid pointers; a null remainder is allowed with TIMER_ABSTIME.
-    unsafe {
-        libc::clock_nanosleep(
-            libc::CLOCK_MONOTONIC,
-            libc::TIMER_ABSTIME,
-            &ts,
-            std::ptr::null_mut(),
-        );
-    }
 }
 
 /// Publishes `scenario` until its runs end (or forever with `repeat`) or a termination

@@ -7,9 +7,10 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::time::Duration;
 
+use pushsense_runtime::process::DEFAULT_MODEL;
 use pushsense_runtime::process::live::{Live, LiveOptions, WaitMode};
-use pushsense_runtime::process::{DEFAULT_MODEL, monotonic_ns};
 use pushsense_runtime::{Estimator, Kernel, Model};
+use pushsense_shared::clock::monotonic_ns;
 use pushsense_shared::ipc::{event, node, pubsub};
 use pushsense_shared::{DriveId, ForceEstimate, MotorChannel, MotorSample, Stream};
 

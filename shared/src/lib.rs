@@ -11,6 +11,8 @@
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![deny(missing_docs)]
 
+#[cfg(feature = "std")]
+pub mod clock;
 pub mod messages;
 pub mod rng;
 pub mod service;

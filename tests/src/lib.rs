@@ -15,7 +15,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
 use iceoryx2::service::port_factory::PortFactory as _;
 
-use pushsense_runtime::process::monotonic_ns;
+use pushsense_shared::clock::monotonic_ns;
 use pushsense_shared::ipc::{node, pubsub};
 use pushsense_shared::{DriveId, ForceEstimate, GroundTruth, Stream};
 

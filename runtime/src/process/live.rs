@@ -30,8 +30,8 @@ use iceoryx2::prelude::ipc;
 use pushsense_shared::ipc::{IpcError, StreamPublisher, event, node, pubsub};
 use pushsense_shared::{DriveId, ForceEstimate, MotorSample, Stream};
 
-use super::monotonic_ns;
 use crate::{Estimator, Session, SessionStats};
+use pushsense_shared::clock::monotonic_ns;
 
 /// How the loop waits for samples.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

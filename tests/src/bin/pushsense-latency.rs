@@ -16,7 +16,7 @@ use clap::Parser;
 use hdrhistogram::Histogram;
 
 use pushsense_runtime::process::live::WaitMode;
-use pushsense_runtime::process::monotonic_ns;
+use pushsense_shared::clock::{monotonic_ns, sleep_until};
 use pushsense_shared::ipc::{StreamPublisher, event, node, pubsub};
 use pushsense_shared::{
     DriveId, ForceEstimate, MotorChannel, MotorSample, Stream, estimate_flags, motor_flags,
@@ -197,22 +197,6 @@ fn realtime_setup(args: &Args) -> Vec<String> {
         });
     }
     notes
-}
-
-fn sleep_until(deadline_ns: u64) {
-    let ts = libc::timespec {
-        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
-    };
-    // SAFETY: valid pointers; a null remainder is allowed with TIMER_ABSTIME.
-    unsafe {
-        libc::clock_nanosleep(
-            libc::CLOCK_MONOTONIC,
-            libc::TIMER_ABSTIME,
-            &ts,
-            std::ptr::null_mut(),
-        )
-    };
 }
 
 fn main() -> Result<()> {
