@@ -149,6 +149,26 @@ pub fn partition<T>(items: &[T], threads: usize) -> Vec<&[T]> {
     out
 }
 
+/// Splits `items` into at most `threads` contiguous parts ([`partition`]), runs `work` on
+/// each part in its own scoped thread, and returns the results in part order.
+pub fn map_parts<T: Sync, R: Send>(
+    items: &[T],
+    threads: usize,
+    work: impl Fn(&[T]) -> R + Sync,
+) -> Vec<R> {
+    let work = &work;
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = partition(items, threads)
+            .into_iter()
+            .map(|part| scope.spawn(move || work(part)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("a worker thread panicked"))
+            .collect()
+    })
+}
+
 /// Packs sequences into a time-major `[steps][batch][n]` array: `seq(b)` gives sequence `b`'s
 /// `[steps][n]` values.
 pub fn time_major<'a>(
@@ -178,43 +198,33 @@ pub fn predict_streaming(
 ) -> Vec<Vec<f32>> {
     const BATCH: usize = 32;
     const CHUNK: usize = 250;
-    let parts = partition(sequences, threads);
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = parts
-            .into_iter()
-            .map(|part| {
-                scope.spawn(move || {
-                    let mut out = Vec::with_capacity(part.len());
-                    for group in part.chunks(BATCH) {
-                        let b = group.len();
-                        let mut state = State::zeros(shape, b);
-                        let mut y = vec![Vec::with_capacity(samples); b];
-                        let mut start = 0;
-                        while start < samples {
-                            let steps = CHUNK.min(samples - start);
-                            let n = shape.inputs;
-                            let x = time_major(b, steps, n, |k| &group[k][start * n..]);
-                            let tape =
-                                forward(shape, params, &x, steps, b, &state, Readout::AllSteps);
-                            for t in 0..steps {
-                                for (k, yk) in y.iter_mut().enumerate() {
-                                    yk.push(tape.y[(t * b + k) * shape.outputs]);
-                                }
-                            }
-                            state = tape.final_state(shape);
-                            start += steps;
-                        }
-                        out.extend(y);
+    map_parts(sequences, threads, |part| {
+        let mut out = Vec::with_capacity(part.len());
+        for group in part.chunks(BATCH) {
+            let b = group.len();
+            let mut state = State::zeros(shape, b);
+            let mut y = vec![Vec::with_capacity(samples); b];
+            let mut start = 0;
+            while start < samples {
+                let steps = CHUNK.min(samples - start);
+                let n = shape.inputs;
+                let x = time_major(b, steps, n, |k| &group[k][start * n..]);
+                let tape = forward(shape, params, &x, steps, b, &state, Readout::AllSteps);
+                for t in 0..steps {
+                    for (k, yk) in y.iter_mut().enumerate() {
+                        yk.push(tape.y[(t * b + k) * shape.outputs]);
                     }
-                    out
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().expect("a prediction worker panicked"))
-            .collect()
+                }
+                state = tape.final_state(shape);
+                start += steps;
+            }
+            out.extend(y);
+        }
+        out
     })
+    .into_iter()
+    .flatten()
+    .collect()
 }
 
 /// One prediction (first output) per window of `len` samples from a zero state; `windows`
@@ -227,36 +237,27 @@ pub fn predict_windows(
     threads: usize,
 ) -> Vec<f32> {
     const BATCH: usize = 256;
-    let parts = partition(windows, threads);
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = parts
-            .into_iter()
-            .map(|part| {
-                scope.spawn(move || {
-                    let mut out = Vec::with_capacity(part.len());
-                    for group in part.chunks(BATCH) {
-                        let b = group.len();
-                        let x = time_major(b, len, shape.inputs, |k| group[k]);
-                        let tape = forward(
-                            shape,
-                            params,
-                            &x,
-                            len,
-                            b,
-                            &State::zeros(shape, b),
-                            Readout::LastStep,
-                        );
-                        out.extend(tape.y.chunks_exact(shape.outputs).map(|o| o[0]));
-                    }
-                    out
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().expect("a prediction worker panicked"))
-            .collect()
+    map_parts(windows, threads, |part| {
+        let mut out = Vec::with_capacity(part.len());
+        for group in part.chunks(BATCH) {
+            let b = group.len();
+            let x = time_major(b, len, shape.inputs, |k| group[k]);
+            let tape = forward(
+                shape,
+                params,
+                &x,
+                len,
+                b,
+                &State::zeros(shape, b),
+                Readout::LastStep,
+            );
+            out.extend(tape.y.chunks_exact(shape.outputs).map(|o| o[0]));
+        }
+        out
     })
+    .into_iter()
+    .flatten()
+    .collect()
 }
 
 #[cfg(test)]

@@ -13,7 +13,7 @@ use pushsense_shared::metrics::{
 use pushsense_shared::weight_table::Mode;
 
 use crate::data::{Corpus, RunRef, windows};
-use crate::engine::{partition, predict_streaming, predict_windows};
+use crate::engine::{map_parts, predict_streaming, predict_windows};
 use crate::model::TrainedModel;
 
 /// Why an evaluation failed.
@@ -147,39 +147,27 @@ pub fn fixed_estimates(
     let streaming = model.architecture().mode == Mode::Streaming;
     let kernel = Kernel::detect();
     let n = corpus.signals.len();
-    let parts = partition(runs, threads);
-    let results: Vec<(RunEstimates, f64, usize)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = parts
-            .into_iter()
-            .map(|part| {
-                scope.spawn(move || {
-                    let mut est = Estimator::new(model, kernel);
-                    let mut out = Vec::with_capacity(part.len());
-                    let start = Instant::now();
-                    for &r in part {
-                        est.reset();
-                        let mut y = Vec::with_capacity(corpus.samples);
-                        for x in corpus.inputs(r).chunks_exact(n) {
-                            let e = est.push(x);
-                            // Window mode: the estimate at a window's last sample.
-                            if streaming || e.flags & estimate_flags::WINDOW_END != 0 {
-                                y.push(e.force_n());
-                            }
-                        }
-                        out.push(y);
-                    }
-                    (
-                        out,
-                        start.elapsed().as_secs_f64(),
-                        part.len() * corpus.samples,
-                    )
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("an evaluation worker panicked"))
-            .collect()
+    let results: Vec<(RunEstimates, f64, usize)> = map_parts(runs, threads, |part| {
+        let mut est = Estimator::new(model, kernel);
+        let mut out = Vec::with_capacity(part.len());
+        let start = Instant::now();
+        for &r in part {
+            est.reset();
+            let mut y = Vec::with_capacity(corpus.samples);
+            for x in corpus.inputs(r).chunks_exact(n) {
+                let e = est.push(x);
+                // Window mode: the estimate at a window's last sample.
+                if streaming || e.flags & estimate_flags::WINDOW_END != 0 {
+                    y.push(e.force_n());
+                }
+            }
+            out.push(y);
+        }
+        (
+            out,
+            start.elapsed().as_secs_f64(),
+            part.len() * corpus.samples,
+        )
     });
     let steps: usize = results.iter().map(|r| r.2).sum();
     let busy: f64 = results.iter().map(|r| r.1).sum();
