@@ -94,6 +94,18 @@ pub struct Proc {
 }
 
 impl Proc {
+    /// Records `child` for the watchdog and wraps it.
+    fn register(child: Child, name: &str) -> Self {
+        CHILDREN
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(child.id());
+        Self {
+            child,
+            name: name.to_owned(),
+        }
+    }
+
     /// Spawns `program` with `args`; stdout is captured, stderr inherited unless `quiet`.
     pub fn spawn(name: &str, program: &Path, args: &[&str], quiet: bool) -> Result<Self> {
         let child = Command::new(program)
@@ -107,14 +119,7 @@ impl Proc {
             })
             .spawn()
             .with_context(|| format!("cannot start {name} ({})", program.display()))?;
-        CHILDREN
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .push(child.id());
-        Ok(Self {
-            child,
-            name: name.to_owned(),
-        })
+        Ok(Self::register(child, name))
     }
 
     /// Spawns `program` with `args`, stderr appended to `log` (see [`Self::log_tail`]).
@@ -128,14 +133,7 @@ impl Proc {
             .stderr(file)
             .spawn()
             .with_context(|| format!("cannot start {name} ({})", program.display()))?;
-        CHILDREN
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .push(child.id());
-        Ok(Self {
-            child,
-            name: name.to_owned(),
-        })
+        Ok(Self::register(child, name))
     }
 
     /// The last `lines` lines of a log file written by a [`Self::spawn_logged`] child.
