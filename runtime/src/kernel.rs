@@ -7,9 +7,16 @@
 //!
 //! Dispatch: a [`Kernel`] value is chosen once, at construction. A SIMD variant holds a token
 //! that can only be made when the CPU feature is known to be present: [`Kernel::detect`]
-//! (feature `std`, runtime CPU detection), or [`Avx2::from_target_features`] when the crate is
-//! compiled with `-C target-feature=+avx2`, or the `unsafe` [`Avx2::new_unchecked`]. An
-//! aarch64 NEON kernel (a later issue) slots in as one more variant with the same signature.
+//! (feature `std`, runtime CPU detection), or `from_target_features` when the crate is
+//! compiled with the feature enabled (`-C target-feature=+avx2` on x86-64; NEON is part of
+//! every aarch64 Linux target), or the `unsafe` `new_unchecked`.
+//!
+//! On aarch64 (Cortex-A78AE on the Jetson Orin) `Kernel::Neon` runs the matrix-vector
+//! product (`smlal`/`smlal2` int16 × int16 → int32 multiply-accumulate, the hot loop) and the
+//! requantisation (`smull`, rounding shifts, saturating narrows) with `core::arch::aarch64`;
+//! its cell update is the portable one (NEON has no gather for the activation tables, and
+//! the cell is O(hidden) against the product's O(hidden²)). `scripts/check-neon.sh` checks
+//! the built kernel's disassembly.
 
 use crate::fixed::ROW_BLOCK;
 
@@ -44,6 +51,44 @@ impl Avx2 {
     }
 }
 
+/// Proof that the running CPU supports NEON (Advanced SIMD).
+#[cfg(target_arch = "aarch64")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Neon(());
+
+// The kernel reads the table's little-endian blobs with plain vector loads.
+#[cfg(target_arch = "aarch64")]
+const _: () = assert!(
+    cfg!(target_endian = "little"),
+    "the NEON kernel needs little-endian"
+);
+
+#[cfg(target_arch = "aarch64")]
+impl Neon {
+    /// Detects NEON at run time.
+    #[cfg(feature = "std")]
+    pub fn detect() -> Option<Self> {
+        std::arch::is_aarch64_feature_detected!("neon").then_some(Neon(()))
+    }
+
+    /// `Some` when the crate was compiled with NEON enabled (the default on aarch64 Linux).
+    pub const fn from_target_features() -> Option<Self> {
+        if cfg!(target_feature = "neon") {
+            Some(Neon(()))
+        } else {
+            None
+        }
+    }
+
+    /// A token without checking.
+    ///
+    /// # Safety
+    /// The CPU running the program must support NEON.
+    pub const unsafe fn new_unchecked() -> Self {
+        Neon(())
+    }
+}
+
 /// Which matrix-vector implementation an estimator uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kernel {
@@ -52,6 +97,9 @@ pub enum Kernel {
     /// AVX2 `vpmaddwd` kernel (x86-64).
     #[cfg(target_arch = "x86_64")]
     Avx2(Avx2),
+    /// NEON `smlal` kernel (aarch64).
+    #[cfg(target_arch = "aarch64")]
+    Neon(Neon),
 }
 
 impl Kernel {
@@ -62,6 +110,10 @@ impl Kernel {
         if let Some(token) = Avx2::detect() {
             return Kernel::Avx2(token);
         }
+        #[cfg(target_arch = "aarch64")]
+        if let Some(token) = Neon::detect() {
+            return Kernel::Neon(token);
+        }
         Kernel::Portable
     }
 
@@ -70,6 +122,10 @@ impl Kernel {
         #[cfg(target_arch = "x86_64")]
         if let Some(token) = Avx2::from_target_features() {
             return Kernel::Avx2(token);
+        }
+        #[cfg(target_arch = "aarch64")]
+        if let Some(token) = Neon::from_target_features() {
+            return Kernel::Neon(token);
         }
         Kernel::Portable
     }
@@ -80,6 +136,8 @@ impl Kernel {
             Kernel::Portable => "portable",
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2(_) => "avx2",
+            #[cfg(target_arch = "aarch64")]
+            Kernel::Neon(_) => "neon",
         }
     }
 
@@ -100,6 +158,9 @@ impl Kernel {
             // SAFETY: the token proves AVX2 is available; sizes were asserted above.
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2(_) => unsafe { matvec_avx2(weights, v, acc) },
+            // SAFETY: the token proves NEON is available; sizes were asserted above.
+            #[cfg(target_arch = "aarch64")]
+            Kernel::Neon(_) => unsafe { matvec_neon(weights, v, acc) },
         }
     }
 }
@@ -135,6 +196,9 @@ impl Kernel {
             // SAFETY: the token proves AVX2; sizes were asserted above.
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2(_) => unsafe { requantise_avx2(acc, scales, out) },
+            // SAFETY: the token proves NEON; sizes were asserted above.
+            #[cfg(target_arch = "aarch64")]
+            Kernel::Neon(_) => unsafe { requantise_neon(acc, scales, out) },
         }
     }
 }
@@ -209,6 +273,55 @@ unsafe fn requantise_avx2(acc: &[i32], scales: RowScales<'_>, out: &mut [i16]) {
     requantise_portable(&acc[full..], tail, &mut out[full..]);
 }
 
+/// # Safety
+/// NEON must be available; sizes as asserted in [`Kernel::requantise`].
+#[cfg(target_arch = "aarch64")]
+#[target_feature(enable = "neon")]
+unsafe fn requantise_neon(acc: &[i32], scales: RowScales<'_>, out: &mut [i16]) {
+    use core::arch::aarch64::*;
+    let n = out.len();
+    let full = n / 4 * 4;
+    // Two rows (i64 lanes): round_shift(a·m, s) + b, saturated to int16 by two saturating
+    // narrows (i64 → i32 → i16 clamps exactly like `saturate_i16`).
+    let two = |a: int32x2_t, m: int32x2_t, s: uint64x2_t, b: int32x2_t| -> int32x2_t {
+        // Exact signed 32 × 32 → 64 product (|·| < 2^62).
+        let p = vmull_s32(a, m);
+        // Sign-symmetric rounding like the scalar version: round |p|, restore the sign.
+        // `urshl` by −s adds 2^(s−1) before shifting right: (|p| + half) >> s.
+        let sign = vshrq_n_s64::<63>(p);
+        let magnitude = vreinterpretq_u64_s64(vabsq_s64(p));
+        let q = vrshlq_u64(magnitude, vnegq_s64(vreinterpretq_s64_u64(s)));
+        let q = vsubq_s64(veorq_s64(vreinterpretq_s64_u64(q), sign), sign);
+        vqmovn_s64(vaddq_s64(q, vmovl_s32(b)))
+    };
+    for r in (0..full).step_by(4) {
+        // SAFETY: r + 4 ≤ n, and every blob holds n rows; loads are unaligned-tolerant;
+        // the blobs are little-endian like the target (asserted at compile time).
+        let (a, m, b, s) = unsafe {
+            (
+                vld1q_s32(acc.as_ptr().add(r)),
+                vld1q_s32(scales.multipliers.as_ptr().add(4 * r).cast()),
+                vld1q_s32(scales.biases.as_ptr().add(4 * r).cast()),
+                scales.shifts.as_ptr().add(r).cast::<u32>().read_unaligned(),
+            )
+        };
+        // Four shift bytes widened to two u64x2.
+        let s = vmovl_u16(vget_low_u16(vmovl_u8(vcreate_u8(s as u64))));
+        let (s_lo, s_hi) = (vmovl_u32(vget_low_u32(s)), vmovl_high_u32(s));
+        let lo = two(vget_low_s32(a), vget_low_s32(m), s_lo, vget_low_s32(b));
+        let hi = two(vget_high_s32(a), vget_high_s32(m), s_hi, vget_high_s32(b));
+        let packed = vqmovn_s32(vcombine_s32(lo, hi));
+        // SAFETY: r + 4 ≤ n = out.len().
+        unsafe { vst1_s16(out.as_mut_ptr().add(r), packed) };
+    }
+    let tail = RowScales {
+        multipliers: &scales.multipliers[4 * full..],
+        shifts: &scales.shifts[full..],
+        biases: &scales.biases[4 * full..],
+    };
+    requantise_portable(&acc[full..], tail, &mut out[full..]);
+}
+
 impl Kernel {
     /// The LSTM cell update of one layer from its gate pre-activations `pre` (Q3.12, rows in
     /// gate order i, f, g, o: `4·h.len()` values), in place on `h` (Q0.15) and `c` (Q11.20):
@@ -232,6 +345,9 @@ impl Kernel {
             // SAFETY: the token proves AVX2; sizes were asserted above.
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2(_) => unsafe { cell_avx2(pre, h, c) },
+            // No gather for the activation tables: the portable update (see the module docs).
+            #[cfg(target_arch = "aarch64")]
+            Kernel::Neon(_) => cell_portable(pre, h, c),
         }
     }
 }
@@ -464,6 +580,58 @@ unsafe fn matvec_avx2(weights: &[u8], v: &[i16], acc: &mut [i32]) {
         for (k, sum) in sums.iter().enumerate() {
             // SAFETY: block_acc has ROW_BLOCK = 8·VECS entries; unaligned store.
             unsafe { _mm256_storeu_si256(block_acc.as_mut_ptr().add(8 * k).cast(), *sum) };
+        }
+    }
+}
+
+/// Rows per accumulator group in the NEON kernel: 32 rows = 16 int32x4 accumulators (of the
+/// 32 vector registers), each pair of registers holding 4 rows' two partial sums.
+#[cfg(target_arch = "aarch64")]
+const NEON_GROUP: usize = 32;
+
+/// # Safety
+/// NEON must be available; `weights.len() == 2·acc.len()·v.len()`, `acc.len()` a multiple of
+/// `ROW_BLOCK` and `v.len()` even.
+#[cfg(target_arch = "aarch64")]
+#[target_feature(enable = "neon")]
+unsafe fn matvec_neon(weights: &[u8], v: &[i16], acc: &mut [i32]) {
+    use core::arch::aarch64::*;
+    const VECS: usize = NEON_GROUP / 4;
+    const _: () = assert!(ROW_BLOCK.is_multiple_of(NEON_GROUP));
+    let block_bytes = CHUNK_BYTES * (v.len() / 2);
+    for (block, block_acc) in acc.chunks_exact_mut(ROW_BLOCK).enumerate() {
+        for (group, out) in block_acc.chunks_exact_mut(NEON_GROUP).enumerate() {
+            // lanes (2k, 2k+1) of sums[j] hold row 4j+k's Σ w0·v0 and Σ w1·v1 over the pairs
+            // of the low (j even) or high (j odd) half: added pairwise at the end. Each partial
+            // sum is a subset of the row's terms, so it obeys the MAX_ROW_ABS_SUM bound.
+            let mut lo = [vdupq_n_s32(0); VECS];
+            let mut hi = [vdupq_n_s32(0); VECS];
+            // SAFETY: the group lies inside the block, the block inside `weights`.
+            let mut chunk = unsafe {
+                weights
+                    .as_ptr()
+                    .add(block * block_bytes + group * 4 * NEON_GROUP)
+            };
+            for pair in v.chunks_exact(2) {
+                // (v[2p], v[2p+1]) repeated over the 8 int16 lanes.
+                let bits = (pair[0] as u16 as u32) | ((pair[1] as u16 as u32) << 16);
+                let x = vreinterpretq_s16_u32(vdupq_n_u32(bits));
+                for k in 0..VECS {
+                    // SAFETY: 16 bytes (4 rows × 2 int16) at 16k inside this group's part of
+                    // the (block, pair) chunk.
+                    let w = unsafe { vld1q_s16(chunk.add(16 * k).cast()) };
+                    lo[k] = vmlal_s16(lo[k], vget_low_s16(w), vget_low_s16(x));
+                    hi[k] = vmlal_high_s16(hi[k], w, x);
+                }
+                // SAFETY: stays within (or one past) the weights.
+                chunk = unsafe { chunk.add(CHUNK_BYTES) };
+            }
+            for k in 0..VECS {
+                // [r0 w0v0, r0 w1v1, r1 …] + [r2 …, r3 …] pairwise → rows 4k..4k+4.
+                let rows = vpaddq_s32(lo[k], hi[k]);
+                // SAFETY: out has NEON_GROUP = 4·VECS entries.
+                unsafe { vst1q_s32(out.as_mut_ptr().add(4 * k), rows) };
+            }
         }
     }
 }

@@ -8,23 +8,26 @@ use pushsense_runtime::fixed::{MAX_ROW_ABS_SUM, ROW_BLOCK};
 use pushsense_runtime::kernel::RowScales;
 use pushsense_runtime::{Estimator, Kernel, Model};
 
-/// The kernels to check against the portable one. On x86-64 AVX2 must be present (CI runs on
-/// an AVX2 machine): a missing kernel fails the test instead of skipping it silently.
+/// The kernels to check against the portable one: AVX2 on x86-64 (CI runs on an AVX2
+/// machine), NEON on aarch64 (every aarch64 Linux CPU; CI runs it under qemu). A missing
+/// kernel fails the test instead of skipping it silently.
 fn simd_kernels() -> Vec<Kernel> {
+    let k = Kernel::detect();
     #[cfg(target_arch = "x86_64")]
-    {
-        let k = Kernel::detect();
-        assert_eq!(
-            k.name(),
-            "avx2",
-            "AVX2 not detected: the SIMD kernel cannot be checked"
-        );
-        vec![k]
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        eprintln!("no SIMD kernel exists for this architecture yet (NEON is a later issue)");
+    let expected = "avx2";
+    #[cfg(target_arch = "aarch64")]
+    let expected = "neon";
+    #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
+    let expected = "portable";
+    assert_eq!(
+        k.name(),
+        expected,
+        "{expected} not detected: the SIMD kernel cannot be checked"
+    );
+    if k == Kernel::Portable {
         vec![]
+    } else {
+        vec![k]
     }
 }
 
