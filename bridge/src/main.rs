@@ -1,14 +1,454 @@
-//! `pushsense-bridge`: publishes samples from real drives and recorded logs on the same
-//! iceoryx2 services as drive-sim. (Being built: issue 7.)
+//! `pushsense-bridge`: publishes samples from real drives (SocketCAN: ODrive, VESC) and from
+//! recordings (CSV, `candump -l` logs, drive-sim datasets) on the same iceoryx2 services as
+//! drive-sim.
 
-use clap::Parser;
+use std::path::PathBuf;
+use std::time::Duration;
 
-/// pushsense bridge: real drives and recorded logs onto the runtime's sample service.
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use pushsense_bridge::can;
+use pushsense_bridge::candump::CandumpSource;
+use pushsense_bridge::csv::{
+    ColumnSpec, CsvOptions, CsvSource, CurrentUnit, ForceUnit, SpeedUnit, TimeBase, TimeUnit,
+    VoltageUnit,
+};
+use pushsense_bridge::decode::Protocol;
+use pushsense_bridge::publish::Publisher;
+use pushsense_bridge::replay::{self, DatasetSource, Pace, ReplayOptions, Report, TickSource};
+use pushsense_bridge::resample::{DEFAULT_STALE_MS, Resampler};
+use pushsense_bridge::signal::{Negate, Signal, SignalSet};
+use pushsense_bridge::timeline::Grid;
+use pushsense_shared::{DriveId, motor_flags};
+
+/// pushsense bridge: real drives and recorded logs onto the runtime's sample service
+/// (pushsense/<drive>/samples, and …/truth for logs with a force sensor).
 #[derive(Debug, Parser)]
-#[command(version, about)]
-struct Cli {}
+#[command(
+    version,
+    after_help = "Examples:\n  \
+    pushsense-bridge replay run.csv --time-col t_s --time-unit s --force-col load_cell_n\n  \
+    pushsense-bridge replay run.csv --rate 1000 --current-col ibus --current-unit mA\n  \
+    pushsense-bridge replay data/case6 --run 3 --pace max\n  \
+    pushsense-bridge can --iface can0 --protocol odrive --node 3\n  \
+    pushsense-bridge can --candump drive.log --protocol vesc --node 26 --pole-pairs 7\n\n\
+    Signal mapping, units and what to check on a real drive: bridge/README.md"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
 
-fn main() -> anyhow::Result<()> {
-    let _cli = Cli::parse();
-    anyhow::bail!("no source given: the replay and CAN sources are not built yet (issue 7)")
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Replay a CSV log or a drive-sim dataset directory.
+    Replay(ReplayArgs),
+    /// Read a drive over SocketCAN (--iface) or replay a `candump -l` log (--candump).
+    Can(CanArgs),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Format {
+    /// A CSV file with a header row.
+    Csv,
+    /// A drive-sim dataset directory (manifest.json, inputs.npy, truth.npy).
+    Dataset,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ProtocolArg {
+    /// ODrive CANSimple (11-bit ids, node << 5 | cmd).
+    Odrive,
+    /// VESC status messages (29-bit ids, packet << 8 | controller id).
+    Vesc,
+}
+
+/// Where and how to publish (every subcommand).
+#[derive(Debug, Args)]
+struct PublishArgs {
+    /// iceoryx2 domain (separates parallel instances and tests).
+    #[arg(long, default_value = pushsense_shared::ipc::DEFAULT_DOMAIN)]
+    domain: String,
+    /// Drive id used in the service names.
+    #[arg(long, default_value = DriveId::DEFAULT)]
+    drive: DriveId,
+    /// Sample grid rate, Hz (the model's rate; datasets use their own).
+    #[arg(long, default_value_t = 1000.0)]
+    sample_rate: f64,
+    /// A signal not refreshed within this many ms is stale: NaN and the STALE flag.
+    #[arg(long, default_value_t = DEFAULT_STALE_MS)]
+    stale_ms: u64,
+    /// Negate these signals (repeat or comma-separate), to match the model's sign
+    /// convention.
+    #[arg(long, value_enum, value_delimiter = ',')]
+    negate: Vec<Signal>,
+    /// Wait for this many subscribers on the samples (and truth) service before the first
+    /// sample.
+    #[arg(long, default_value_t = 0)]
+    wait_subscribers: usize,
+    /// Stay alive this long after the last sample so subscribers can drain their queues, ms.
+    #[arg(long, default_value_t = 200)]
+    linger_ms: u64,
+    /// A tick published later than this after its deadline counts as late, µs.
+    #[arg(long, default_value_t = 200)]
+    late_us: u64,
+    /// Log the counters at info level every this many seconds (0: never).
+    #[arg(long, default_value_t = 10)]
+    stats_s: u64,
+    /// Print the final report as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Pacing and looping of a recording.
+#[derive(Debug, Args)]
+struct PaceArgs {
+    /// realtime: one sample per period; max: as fast as possible.
+    #[arg(long, value_enum, default_value = "realtime")]
+    pace: Pace,
+    /// Start over at the end until stopped (sequence numbers keep rising).
+    #[arg(long = "loop")]
+    repeat: bool,
+}
+
+#[derive(Debug, Args)]
+struct ReplayArgs {
+    /// The CSV file or the dataset directory.
+    file: PathBuf,
+    /// The format (default: dataset for a directory, csv for a file).
+    #[arg(long, value_enum)]
+    format: Option<Format>,
+    /// CSV: DC-link current column.
+    #[arg(long, value_name = "NAME")]
+    current_col: Option<String>,
+    /// CSV: DC-link voltage column.
+    #[arg(long, value_name = "NAME")]
+    voltage_col: Option<String>,
+    /// CSV: rotor speed column.
+    #[arg(long, value_name = "NAME")]
+    speed_col: Option<String>,
+    /// CSV: motor (torque-producing) current column.
+    #[arg(long, value_name = "NAME")]
+    motor_current_col: Option<String>,
+    /// CSV: force sensor column, published on the truth service.
+    #[arg(long, value_name = "NAME")]
+    force_col: Option<String>,
+    /// CSV: timestamp column (any origin, non-decreasing).
+    #[arg(long, value_name = "NAME", conflicts_with = "rate")]
+    time_col: Option<String>,
+    /// CSV: unit of the timestamp column.
+    #[arg(long, value_enum, default_value = "s")]
+    time_unit: TimeUnit,
+    /// CSV: rows are at this fixed rate, Hz (instead of a time column).
+    #[arg(long, value_name = "HZ")]
+    rate: Option<f64>,
+    /// CSV: unit of both current columns.
+    #[arg(long, value_enum, default_value = "A")]
+    current_unit: CurrentUnit,
+    /// CSV: unit of the voltage column.
+    #[arg(long, value_enum, default_value = "V")]
+    voltage_unit: VoltageUnit,
+    /// CSV: unit of the speed column (rotor, not wheel, speed).
+    #[arg(long, value_enum, default_value = "rpm")]
+    speed_unit: SpeedUnit,
+    /// CSV: unit of the force column.
+    #[arg(long, value_enum, default_value = "N")]
+    force_unit: ForceUnit,
+    /// CSV: field separator.
+    #[arg(long, default_value_t = ',')]
+    delimiter: char,
+    /// Dataset: replay only this run (default: every run in order).
+    #[arg(long)]
+    run: Option<usize>,
+    #[command(flatten)]
+    pace: PaceArgs,
+    #[command(flatten)]
+    publish: PublishArgs,
+}
+
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("input").required(true).args(["iface", "candump"])))]
+struct CanArgs {
+    /// SocketCAN interface to read live (e.g. can0); with --candump: only replay the log's
+    /// frames of this interface.
+    #[arg(long)]
+    iface: Option<String>,
+    /// Replay a `candump -l` log instead of reading a live interface.
+    #[arg(long, value_name = "FILE")]
+    candump: Option<PathBuf>,
+    /// The drive's protocol.
+    #[arg(long, value_enum)]
+    protocol: ProtocolArg,
+    /// The drive's node: ODrive axis can_node_id (0-63) or VESC controller_id (0-255).
+    #[arg(long)]
+    node: u32,
+    /// VESC: motor pole pairs (mechanical rpm = ERPM / pole pairs).
+    #[arg(long)]
+    pole_pairs: Option<f32>,
+    /// The signals the drive sends (others are published as NaN and never make a sample
+    /// stale).
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "dc-current,dc-voltage,speed,motor-current"
+    )]
+    signals: Vec<Signal>,
+    #[command(flatten)]
+    pace: PaceArgs,
+    #[command(flatten)]
+    publish: PublishArgs,
+}
+
+impl PublishArgs {
+    fn period_ns(&self) -> Result<u64> {
+        if !(self.sample_rate.is_finite() && self.sample_rate > 0.0) {
+            bail!(
+                "--sample-rate {} must be a positive number",
+                self.sample_rate
+            );
+        }
+        Ok((1e9 / self.sample_rate).round() as u64)
+    }
+
+    fn negate(&self) -> Negate {
+        Negate(SignalSet::of(&self.negate))
+    }
+
+    fn stale_ns(&self) -> u64 {
+        self.stale_ms * 1_000_000
+    }
+
+    fn replay_options(&self, pace: &PaceArgs, period_ns: u64) -> ReplayOptions {
+        ReplayOptions {
+            pace: pace.pace,
+            period_ns,
+            repeat: pace.repeat,
+            wait_subscribers: self.wait_subscribers,
+            linger: Duration::from_millis(self.linger_ms),
+            late_ns: self.late_us * 1000,
+            stats_every: Duration::from_secs(self.stats_s),
+        }
+    }
+
+    fn open(&self, with_truth: bool) -> Result<Publisher> {
+        Ok(Publisher::open(&self.domain, &self.drive, with_truth)?)
+    }
+
+    fn finish(&self, report: &Report) -> Result<()> {
+        report.log(if report.stopped_by_signal {
+            "stopped by signal"
+        } else {
+            "done"
+        });
+        if report.published == 0 && !report.stopped_by_signal {
+            tracing::warn!("no sample was published: every signal was stale or absent");
+        }
+        if self.json {
+            println!("{}", serde_json::to_string(report)?);
+        }
+        Ok(())
+    }
+}
+
+fn column(
+    signal: Signal,
+    given: &Option<String>,
+    default: Option<&str>,
+    scale: f64,
+) -> Option<ColumnSpec> {
+    let (name, required) = match (given, default) {
+        (Some(name), _) => (name.clone(), true),
+        (None, Some(name)) => (name.to_owned(), false),
+        (None, None) => return None,
+    };
+    Some(ColumnSpec {
+        signal,
+        name,
+        scale,
+        required,
+    })
+}
+
+fn replay(args: ReplayArgs) -> Result<()> {
+    let format = args.format.unwrap_or(if args.file.is_dir() {
+        Format::Dataset
+    } else {
+        Format::Csv
+    });
+    let p = &args.publish;
+    let (mut source, period_ns, with_truth): (Box<dyn TickSource>, u64, bool) = match format {
+        Format::Dataset => {
+            let dataset = drive_sim::Dataset::open(&args.file)?;
+            tracing::info!(
+                dir = %args.file.display(),
+                runs = dataset.manifest.runs,
+                samples_per_run = dataset.manifest.samples_per_run,
+                rate_hz = dataset.manifest.sample_rate_hz,
+                "dataset opened"
+            );
+            let source = DatasetSource::new(dataset, args.run)?;
+            let period = source.period_ns();
+            (Box::new(source), period, true)
+        }
+        Format::Csv => {
+            let time = match (&args.time_col, args.rate) {
+                (Some(name), None) => TimeBase::Column {
+                    name: name.clone(),
+                    unit: args.time_unit,
+                },
+                (None, Some(hz)) => TimeBase::Rate(hz),
+                _ => bail!("a CSV replay needs --time-col NAME or --rate HZ"),
+            };
+            let current = args.current_unit.scale();
+            let columns = [
+                column(
+                    Signal::DcCurrent,
+                    &args.current_col,
+                    Some(Signal::DcCurrent.field()),
+                    current,
+                ),
+                column(
+                    Signal::DcVoltage,
+                    &args.voltage_col,
+                    Some(Signal::DcVoltage.field()),
+                    args.voltage_unit.scale(),
+                ),
+                column(
+                    Signal::Speed,
+                    &args.speed_col,
+                    Some(Signal::Speed.field()),
+                    args.speed_unit.scale(),
+                ),
+                column(
+                    Signal::MotorCurrent,
+                    &args.motor_current_col,
+                    Some(Signal::MotorCurrent.field()),
+                    current,
+                ),
+                column(
+                    Signal::Force,
+                    &args.force_col,
+                    None,
+                    args.force_unit.scale(),
+                ),
+            ]
+            .into_iter()
+            .flatten()
+            .collect();
+            let csv = CsvSource::open(
+                &args.file,
+                CsvOptions {
+                    columns,
+                    time,
+                    delimiter: args.delimiter,
+                    negate: p.negate(),
+                },
+            )?;
+            let provided: Vec<Signal> = csv.provided().map(|(s, _)| s).collect();
+            for (signal, name) in csv.provided() {
+                tracing::info!(column = name, signal = %signal, "column mapped");
+            }
+            let with_truth = provided.contains(&Signal::Force);
+            let period = p.period_ns()?;
+            let resampler = Resampler::new(
+                SignalSet::of(&provided),
+                p.stale_ns(),
+                motor_flags::REPLAYED,
+            );
+            (
+                Box::new(Grid::new(csv, resampler, period)),
+                period,
+                with_truth,
+            )
+        }
+    };
+    let mut publisher = p.open(with_truth)?;
+    let report = replay::run(
+        source.as_mut(),
+        &mut publisher,
+        &p.replay_options(&args.pace, period_ns),
+    )?;
+    p.finish(&report)
+}
+
+fn can_command(args: CanArgs) -> Result<()> {
+    let protocol = match args.protocol {
+        ProtocolArg::Odrive => {
+            if args.pole_pairs.is_some() {
+                bail!("--pole-pairs is for VESC (ODrive reports mechanical turns/s)");
+            }
+            Protocol::ODrive { node: args.node }
+        }
+        ProtocolArg::Vesc => Protocol::Vesc {
+            node: args.node,
+            pole_pairs: args
+                .pole_pairs
+                .context("VESC reports electrical rpm: give the motor's --pole-pairs")?,
+        },
+    }
+    .validate()?;
+    let p = &args.publish;
+    let period_ns = p.period_ns()?;
+    let provided = SignalSet::of(&args.signals);
+    match &args.candump {
+        Some(path) => {
+            let source = CandumpSource::open(path, protocol, p.negate(), args.iface.clone())?;
+            let resampler = Resampler::new(provided, p.stale_ns(), motor_flags::REPLAYED);
+            let mut grid = Grid::new(source, resampler, period_ns);
+            let mut publisher = p.open(false)?;
+            let report = replay::run(
+                &mut grid,
+                &mut publisher,
+                &p.replay_options(&args.pace, period_ns),
+            )?;
+            p.finish(&report)
+        }
+        None => {
+            let iface = args
+                .iface
+                .clone()
+                .context("clap requires --iface or --candump")?;
+            if args.pace.pace != Pace::Realtime || args.pace.repeat {
+                bail!("--pace and --loop are for --candump replays; a live bus is real time");
+            }
+            let socket = can::open(&iface)?;
+            let mut resampler = Resampler::new(provided, p.stale_ns(), 0);
+            let mut publisher = p.open(false)?;
+            if !publisher.wait_for_subscribers(p.wait_subscribers) {
+                return p.finish(&Report {
+                    stopped_by_signal: true,
+                    ..Report::default()
+                });
+            }
+            let report = can::run(
+                &socket,
+                &mut resampler,
+                &mut publisher,
+                &can::LiveCanOptions {
+                    iface,
+                    protocol,
+                    negate: p.negate(),
+                    period_ns,
+                    late_ns: p.late_us * 1000,
+                    stats_every: Duration::from_secs(p.stats_s),
+                },
+            )?;
+            p.finish(&report)
+        }
+    }
+}
+
+fn main() -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    match Cli::parse().command {
+        Command::Replay(args) => replay(args),
+        Command::Can(args) => can_command(args),
+    }
 }

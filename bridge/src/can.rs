@@ -1,0 +1,180 @@
+//! The live SocketCAN path: frames from a CAN interface, decoded by the same [`Protocol`] as
+//! the `candump` path, resampled onto the grid in real time and published.
+//!
+//! The socket is non-blocking and also receives error frames (all error classes). Each grid
+//! tick sleeps until its absolute deadline, drains every frame queued since the last tick
+//! (each stamped with CLOCK_MONOTONIC when read, so a frame's age is known to within one
+//! period), and publishes the resampled sample — or nothing when every signal is stale
+//! (bus silent), which the runtime answers with its own `STALE` heartbeats.
+
+use std::io::ErrorKind;
+use std::time::Duration;
+
+use pushsense_shared::clock::{monotonic_ns, sleep_until};
+use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame as _, Socket, SocketOptions};
+
+use crate::candump::CandumpCounters;
+use crate::decode::{Decoded, Protocol};
+use crate::frame::{Frame, FrameKind};
+use crate::publish::Publisher;
+use crate::replay::{Deadlines, ReplayError, Report};
+use crate::resample::Resampler;
+use crate::signal::Negate;
+
+/// A received SocketCAN frame as a [`Frame`].
+pub fn frame_from_socketcan(frame: &CanFrame) -> Frame {
+    let kind = match frame {
+        CanFrame::Data(_) => FrameKind::Data,
+        CanFrame::Remote(_) => FrameKind::Remote,
+        CanFrame::Error(_) => FrameKind::Error,
+    };
+    let data = frame.data();
+    let mut bytes = [0u8; 8];
+    let n = data.len().min(8);
+    bytes[..n].copy_from_slice(&data[..n]);
+    Frame {
+        id: frame.raw_id(),
+        extended: frame.is_extended(),
+        kind,
+        data: bytes,
+        len: match kind {
+            FrameKind::Remote => frame.dlc().min(8) as u8,
+            _ => n as u8,
+        },
+    }
+}
+
+/// Why the live CAN path failed.
+#[derive(Debug)]
+pub enum CanError {
+    /// The interface could not be opened or configured.
+    Open {
+        /// The interface.
+        iface: String,
+        /// The OS's reason.
+        source: std::io::Error,
+    },
+    /// Reading failed with something other than "no frame queued".
+    Read {
+        /// The interface.
+        iface: String,
+        /// The OS's reason.
+        source: std::io::Error,
+    },
+}
+
+impl core::fmt::Display for CanError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            CanError::Open { iface, source } => {
+                write!(f, "cannot open CAN interface '{iface}': {source}")
+            }
+            CanError::Read { iface, source } => write!(f, "reading '{iface}' failed: {source}"),
+        }
+    }
+}
+
+impl core::error::Error for CanError {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            CanError::Open { source, .. } | CanError::Read { source, .. } => Some(source),
+        }
+    }
+}
+
+/// How to run the live path.
+#[derive(Debug, Clone)]
+pub struct LiveCanOptions {
+    /// The SocketCAN interface (`can0`).
+    pub iface: String,
+    /// The drive protocol and node.
+    pub protocol: Protocol,
+    /// Sign flips.
+    pub negate: Negate,
+    /// The grid period, ns.
+    pub period_ns: u64,
+    /// Lateness above which a tick counts as late, ns.
+    pub late_ns: u64,
+    /// Period of the info-level counters log line (zero: never).
+    pub stats_every: Duration,
+}
+
+/// Opens `iface` non-blocking, receiving data, remote and error frames.
+pub fn open(iface: &str) -> Result<CanSocket, CanError> {
+    let fail = |source| CanError::Open {
+        iface: iface.to_owned(),
+        source,
+    };
+    let socket = CanSocket::open(iface).map_err(fail)?;
+    socket.set_nonblocking(true).map_err(fail)?;
+    socket.set_error_filter_accept_all().map_err(fail)?;
+    Ok(socket)
+}
+
+/// Runs until SIGINT/SIGTERM (or a read error).
+pub fn run(
+    socket: &CanSocket,
+    resampler: &mut Resampler,
+    publisher: &mut Publisher,
+    options: &LiveCanOptions,
+) -> Result<Report, ReplayError> {
+    let mut report = Report {
+        passes: 1,
+        ..Report::default()
+    };
+    let mut counters = CandumpCounters::default();
+    let stats_every = options.stats_every.as_nanos() as u64;
+    let mut next_stats = monotonic_ns().saturating_add(stats_every);
+    let mut deadlines = Deadlines::new(options.period_ns, options.late_ns, 0);
+    tracing::info!(iface = %options.iface, protocol = ?options.protocol, "reading CAN");
+    let mut index = 0u64;
+    loop {
+        let deadline = deadlines.of(index);
+        while monotonic_ns() < deadline {
+            sleep_until(deadline);
+            if !publisher.running() {
+                report.stopped_by_signal = true;
+                report.can = Some(counters);
+                return Ok(report);
+            }
+        }
+        loop {
+            match socket.read_frame() {
+                Ok(frame) => {
+                    let at = monotonic_ns();
+                    let frame = frame_from_socketcan(&frame);
+                    let decoded = options.protocol.decode(&frame);
+                    counters.frames.count(&frame, &decoded);
+                    if let Decoded::Signals(updates) = decoded {
+                        for &u in updates.as_slice() {
+                            resampler.update(options.negate.apply(u), at);
+                        }
+                    }
+                }
+                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
+                Err(e) if e.kind() == ErrorKind::Interrupted => continue,
+                Err(source) => {
+                    return Err(ReplayError::Can(CanError::Read {
+                        iface: options.iface.clone(),
+                        source,
+                    }));
+                }
+            }
+        }
+        match resampler.sample(deadline) {
+            Some(s) => {
+                publisher.publish(index, s.channel, None)?;
+                report.count(Some(&s.channel), false);
+            }
+            None => report.count(None, false),
+        }
+        let now = monotonic_ns();
+        deadlines.account(index, now, &mut report);
+        if stats_every > 0 && now >= next_stats {
+            next_stats = now.saturating_add(stats_every);
+            report.can = Some(counters);
+            report.log("counters");
+        }
+        index += 1;
+    }
+}

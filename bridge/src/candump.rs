@@ -1,0 +1,193 @@
+//! A `candump -l` log as [`Event`]s: each line parsed ([`parse_candump_line`]), decoded by the
+//! same [`Protocol`] as the live path, and counted.
+//!
+//! A malformed line is counted, logged with its line number (rate-limited: the 1st, 2nd,
+//! 4th, … one) and skipped, so one truncated line at the end of a recording does not lose
+//! the rest; a log with no parsable line at all is an error that names the first bad line.
+
+use std::fmt;
+use std::fs::File;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+
+use crate::decode::{Decoded, FrameCounters, Protocol};
+use crate::frame::{LineError, parse_candump_line};
+use crate::signal::Negate;
+use crate::timeline::{Event, EventSource};
+
+/// Why a `candump` log cannot be replayed.
+#[derive(Debug)]
+pub enum CandumpError {
+    /// The file could not be opened or read.
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS's reason.
+        source: std::io::Error,
+    },
+    /// Not one line of the file is a CAN frame.
+    NoFrames {
+        /// The file.
+        path: PathBuf,
+        /// Lines that were malformed.
+        bad_lines: u64,
+        /// The first of them and why (none for an empty file).
+        first: Option<(usize, LineError)>,
+    },
+}
+
+impl fmt::Display for CandumpError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CandumpError::Io { path, source } => write!(f, "{}: {source}", path.display()),
+            CandumpError::NoFrames {
+                path,
+                bad_lines,
+                first,
+            } => {
+                write!(f, "{}: no CAN frame in the log", path.display())?;
+                if let Some((line, why)) = first {
+                    write!(f, " ({bad_lines} malformed lines; line {line}: {why})")?;
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+impl core::error::Error for CandumpError {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            CandumpError::Io { source, .. } => Some(source),
+            CandumpError::NoFrames { .. } => None,
+        }
+    }
+}
+
+/// Counters of a `candump` replay.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct CandumpCounters {
+    /// Frames by class.
+    pub frames: FrameCounters,
+    /// Lines that are not a `candump -l` record.
+    pub bad_lines: u64,
+    /// Frames logged on another interface than `--iface` (not decoded).
+    pub other_interface: u64,
+}
+
+/// A `candump -l` log read frame by frame.
+#[derive(Debug)]
+pub struct CandumpSource {
+    path: PathBuf,
+    protocol: Protocol,
+    negate: Negate,
+    interface: Option<String>,
+    lines: std::io::Lines<BufReader<File>>,
+    line: usize,
+    parsed_in_pass: u64,
+    first_bad: Option<(usize, LineError)>,
+    counters: CandumpCounters,
+}
+
+impl CandumpSource {
+    /// Opens `path`; frames are decoded with `protocol`, only those of `interface` if given.
+    pub fn open(
+        path: &Path,
+        protocol: Protocol,
+        negate: Negate,
+        interface: Option<String>,
+    ) -> Result<Self, CandumpError> {
+        Ok(Self {
+            lines: Self::lines(path)?,
+            path: path.to_owned(),
+            protocol,
+            negate,
+            interface,
+            line: 0,
+            parsed_in_pass: 0,
+            first_bad: None,
+            counters: CandumpCounters::default(),
+        })
+    }
+
+    fn lines(path: &Path) -> Result<std::io::Lines<BufReader<File>>, CandumpError> {
+        let file = File::open(path).map_err(|source| CandumpError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        Ok(BufReader::new(file).lines())
+    }
+
+    /// The counters so far (all passes).
+    pub fn counters(&self) -> CandumpCounters {
+        self.counters
+    }
+}
+
+impl EventSource for CandumpSource {
+    type Error = CandumpError;
+
+    fn next_event(&mut self) -> Result<Option<Event>, CandumpError> {
+        while let Some(line) = self.lines.next() {
+            self.line += 1;
+            let line = line.map_err(|source| CandumpError::Io {
+                path: self.path.clone(),
+                source,
+            })?;
+            let record = match parse_candump_line(&line) {
+                Ok(Some(r)) => r,
+                Ok(None) => continue,
+                Err(why) => {
+                    self.counters.bad_lines += 1;
+                    self.first_bad.get_or_insert((self.line, why));
+                    if self.counters.bad_lines.is_power_of_two() {
+                        tracing::warn!(
+                            file = %self.path.display(),
+                            line = self.line,
+                            count = self.counters.bad_lines,
+                            "malformed candump line skipped: {why}"
+                        );
+                    }
+                    continue;
+                }
+            };
+            self.parsed_in_pass += 1;
+            if self
+                .interface
+                .as_deref()
+                .is_some_and(|want| want != record.interface)
+            {
+                self.counters.other_interface += 1;
+                continue;
+            }
+            let decoded = self.protocol.decode(&record.frame);
+            self.counters.frames.count(&record.frame, &decoded);
+            if let Decoded::Signals(mut updates) = decoded {
+                let mut negated = crate::signal::Updates::default();
+                for &u in updates.as_slice() {
+                    let _ = negated.push(self.negate.apply(u));
+                }
+                updates = negated;
+                return Ok(Some(Event {
+                    t_ns: record.time_ns,
+                    updates,
+                }));
+            }
+        }
+        if self.parsed_in_pass == 0 {
+            return Err(CandumpError::NoFrames {
+                path: self.path.clone(),
+                bad_lines: self.counters.bad_lines,
+                first: self.first_bad,
+            });
+        }
+        Ok(None)
+    }
+
+    fn rewind(&mut self) -> Result<(), CandumpError> {
+        self.lines = Self::lines(&self.path)?;
+        self.line = 0;
+        self.parsed_in_pass = 0;
+        Ok(())
+    }
+}

@@ -1,0 +1,27 @@
+//! pushsense bridge: publishes real drives' measurements — live from CAN (ODrive CANSimple,
+//! VESC) or replayed from recordings (CSV, `candump -l` logs, drive-sim datasets) — as
+//! [`pushsense_shared::MotorSample`]s on the same iceoryx2 services as drive-sim, so the
+//! runtime cannot tell the difference.
+//!
+//! * [`signal`]: the signals, their updates and sign flips.
+//! * [`frame`]: CAN frames and the `candump -l` line parser.
+//! * [`decode`]: ODrive and VESC frame decoding (shared by the live and the log path) and
+//!   the frame counters.
+//! * [`resample`]: zero-order hold onto the sample grid, staleness, no fabricated values.
+//! * [`timeline`]: timed log events onto the grid, pass by pass.
+//! * [`csv`], [`candump`]: the log readers.
+//! * [`replay`]: replay sources (logs, datasets), pacing and the run report.
+//! * [`publish`]: the iceoryx2 publisher.
+//! * [`can`]: the live SocketCAN path.
+#![deny(missing_docs)]
+
+pub mod can;
+pub mod candump;
+pub mod csv;
+pub mod decode;
+pub mod frame;
+pub mod publish;
+pub mod replay;
+pub mod resample;
+pub mod signal;
+pub mod timeline;
