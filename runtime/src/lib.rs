@@ -99,6 +99,12 @@
 //! [`Kernel::detect`] (feature `std`) checks the CPU at run time; without `std`, use
 //! [`Kernel::from_target_features`] or [`kernel::Avx2::new_unchecked`].
 //!
+//! # The disturbance-observer baseline
+//!
+//! [`dob`] is the classical alternative to the LSTM: a 1-D disturbance observer on the drive
+//! motor (f32, no allocation) whose friction model is identified by `trainer identify`. It goes
+//! through the same [`session`] policy ([`DobSession`]) and the same process code.
+//!
 //! # Features
 //!
 //! * default `std`: run-time CPU detection, the f32 reference ([`float`]) and the quantiser
@@ -109,6 +115,7 @@
 #![deny(missing_docs)]
 
 pub mod activation;
+pub mod dob;
 pub mod estimator;
 pub mod fixed;
 #[cfg(feature = "std")]
@@ -121,10 +128,11 @@ pub mod process;
 pub mod quantise;
 pub mod session;
 
+pub use dob::{Dob, DobParams};
 pub use estimator::{Estimate, Estimator, MAX_INPUT_Z, inputs_from_sample};
 pub use kernel::Kernel;
 pub use model::{Model, ModelError};
-pub use session::{Session, SessionStats};
+pub use session::{DobSession, EstimatorSession, SampleEstimator, Session, SessionStats};
 
 /// Most stacked LSTM layers a table may have.
 pub const MAX_LAYERS: usize = 3;

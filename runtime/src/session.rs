@@ -11,7 +11,8 @@
 //! 3. **Sequence gap**: a sequence number more than one ahead counts the missing samples in
 //!    [`SessionStats::lost`] and flags the estimate `SEQUENCE_GAP`. The state is kept: a few
 //!    lost milliseconds perturb a streaming LSTM far less than a cold start would.
-//! 4. **Invalid input** (NaN, ±∞, |z| > `MAX_INPUT_Z`): the estimator flags it
+//! 4. **Invalid input** (NaN, ±∞, |z| > `MAX_INPUT_Z`; for the observer, speed or current
+//!    beyond its table's bounds): the estimator flags it
 //!    `INVALID_INPUT` with a NaN force and leaves its state untouched; the sample still counts
 //!    as seen (sequence and timestamp advance).
 //! 5. **No data**: when no sample arrived for `stale_after_ns` (since the last sample, or since
@@ -19,11 +20,64 @@
 //!    (repeated every `stale_after_ns` while silence lasts), so a consumer can tell "no push"
 //!    (a valid estimate near 0 N) from "no data".
 //!
+//! The policy is the same for every estimator behind the [`SampleEstimator`] trait: the LSTM
+//! ([`Session`]) and the disturbance observer ([`DobSession`]).
+//!
 //! Nothing here allocates.
 
 use pushsense_shared::{ForceEstimate, MotorSample, estimate_flags};
 
+use crate::dob::Dob;
 use crate::{Estimator, MAX_INPUTS, inputs_from_sample};
+
+/// What a [`EstimatorSession`] needs from an estimator.
+pub trait SampleEstimator {
+    /// The `model_id` put on every estimate (the parameter table's checksum).
+    fn model_id(&self) -> u32;
+    /// Forgets the state (a publisher restart).
+    fn reset(&mut self);
+    /// The force (N, NaN when invalid) for one sample, and its [`estimate_flags`].
+    fn estimate(&mut self, sample: &MotorSample) -> (f32, u32);
+}
+
+impl SampleEstimator for Estimator<'_> {
+    fn model_id(&self) -> u32 {
+        self.model().checksum()
+    }
+
+    fn reset(&mut self) {
+        Estimator::reset(self);
+    }
+
+    fn estimate(&mut self, sample: &MotorSample) -> (f32, u32) {
+        let mut x = [0.0; MAX_INPUTS];
+        let e = self.push(inputs_from_sample(
+            sample,
+            self.model().input_signals(),
+            &mut x,
+        ));
+        (e.force_n(), e.flags)
+    }
+}
+
+impl SampleEstimator for Dob {
+    fn model_id(&self) -> u32 {
+        self.id()
+    }
+
+    fn reset(&mut self) {
+        Dob::reset(self);
+    }
+
+    fn estimate(&mut self, sample: &MotorSample) -> (f32, u32) {
+        self.push(sample)
+    }
+}
+
+/// The session of the fixed-point LSTM.
+pub type Session<'a> = EstimatorSession<Estimator<'a>>;
+/// The session of the disturbance observer.
+pub type DobSession = EstimatorSession<Dob>;
 
 /// Counters of a [`Session`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -46,10 +100,10 @@ pub struct SessionStats {
     pub stale_heartbeats: u64,
 }
 
-/// The runtime's per-sample state machine around an [`Estimator`].
+/// The runtime's per-sample state machine around an estimator.
 #[derive(Debug, Clone)]
-pub struct Session<'a> {
-    estimator: Estimator<'a>,
+pub struct EstimatorSession<E> {
+    estimator: E,
     model_id: u32,
     stale_after_ns: u64,
     last: Option<(u64, u64)>,
@@ -58,11 +112,11 @@ pub struct Session<'a> {
     stats: SessionStats,
 }
 
-impl<'a> Session<'a> {
+impl<E: SampleEstimator> EstimatorSession<E> {
     /// A session over `estimator`, starting at `now_ns`; heartbeats after `stale_after_ns` of
     /// silence (at least 1 ns).
-    pub fn new(estimator: Estimator<'a>, stale_after_ns: u64, now_ns: u64) -> Self {
-        let model_id = estimator.model().checksum();
+    pub fn new(estimator: E, stale_after_ns: u64, now_ns: u64) -> Self {
+        let model_id = estimator.model_id();
         Self {
             estimator,
             model_id,
@@ -104,21 +158,17 @@ impl<'a> Session<'a> {
         }
         self.last = Some((sample.seq, sample.timestamp_ns));
         self.quiet_since_ns = now_ns;
-        let mut x = [0.0; MAX_INPUTS];
-        let signals = self.estimator.model().input_signals();
-        let e = self
-            .estimator
-            .push(inputs_from_sample(sample, signals, &mut x));
+        let (force_n, answer_flags) = self.estimator.estimate(sample);
         self.stats.answered += 1;
-        if !e.is_valid() {
+        if answer_flags & estimate_flags::INVALID_INPUT != 0 {
             self.stats.invalid += 1;
         }
         Some(ForceEstimate {
             sample_seq: sample.seq,
             sample_timestamp_ns: sample.timestamp_ns,
             estimate_timestamp_ns: now_ns,
-            force_n: e.force_n(),
-            flags: flags | e.flags,
+            force_n,
+            flags: flags | answer_flags,
             model_id: self.model_id,
             reserved: 0,
         })

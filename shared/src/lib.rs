@@ -4,6 +4,8 @@
 //!   [`ForceEstimate`]), each with a versioned iceoryx2 type name.
 //! * [`service`]: service names (`pushsense/<drive>/samples`, `…/truth`, `…/force`) built by one
 //!   function, and the iceoryx2 service settings next to them.
+//! * [`observer_table`]: the disturbance observer's parameter table (mechanics, identified
+//!   friction, filter), checksummed like the weight table.
 //! * [`ipc`] (feature `iceoryx2`): the iceoryx2 config for a `--domain`, so parallel instances
 //!   never see each other.
 //!
@@ -14,6 +16,7 @@
 #[cfg(feature = "std")]
 pub mod clock;
 pub mod messages;
+pub mod observer_table;
 pub mod rng;
 pub mod service;
 pub mod weight_table;

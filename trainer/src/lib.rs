@@ -1,6 +1,7 @@
 //! pushsense trainer: loads drive-sim datasets, trains a stacked LSTM force estimator
 //! (forward, BPTT and Adam written here over `matrixmultiply`), quantises it with the
-//! runtime's quantiser and scores float and fixed point with the shared metrics.
+//! runtime's quantiser and scores float and fixed point with the shared metrics; identifies
+//! the disturbance observer's friction model ([`identify`]).
 #![deny(missing_docs)]
 
 pub mod config;
@@ -8,6 +9,7 @@ pub mod data;
 pub mod engine;
 pub mod evaluate;
 pub mod export;
+pub mod identify;
 pub mod layout;
 pub mod lstm;
 pub mod model;

@@ -1,0 +1,525 @@
+//! Friction identification for the disturbance observer: linear least squares `A·m = b` over
+//! push-free drive-sim runs (the reference work's "dynamic parameter identification").
+//!
+//! Per sample `k` (away from a run's ends) the shaft balance with no external force is
+//!
+//! ```text
+//! K_t·i_k − [J·ω̇_k] = T_c·sign(ω_k) + b·ω_k + c·ω_k·|ω_k| + noise
+//! ```
+//!
+//! with `ω̇_k = (ω_{k+1} − ω_{k−1}) / 2T_s` (central difference of the sampled speed) and `i`
+//! signed as the observer signs it ([`CurrentSign::FromDcCurrent`] for drive-sim). The
+//! unknowns `m` are the chosen [`Term`]s; a term that is not fitted is taken as known (the
+//! inertia from the drive parameters) or zero (Coulomb friction). The normal equations are
+//! accumulated in f64 and solved after scaling every column to unit norm (Cholesky); the
+//! condition number reported is that of the scaled `A` (√ of the eigenvalue ratio of the scaled
+//! `AᵀA`, by Jacobi rotations), the residual is the RMS of `b − A·m` in N·m.
+
+use std::fmt;
+use std::sync::atomic::AtomicBool;
+
+use drive_sim::dataset::simulate_family;
+use drive_sim::{DatasetError, DriveParams, Scenario};
+use pushsense_shared::observer_table::{
+    self, CurrentSign, Filter, Friction, Identification, Mechanics, ObserverBody,
+};
+use serde::{Deserialize, Serialize};
+
+/// The default identification experiment (`models/dob/identify.toml`).
+pub const DEFAULT_SCENARIO: &str = include_str!("../../models/dob/identify.toml");
+/// Default observer low-pass time constant, s.
+pub const DEFAULT_TIME_CONSTANT_S: f64 = 0.005;
+/// Samples of a gap the observer integrates over before it restarts.
+pub const DEFAULT_MAX_GAP_SAMPLES: u32 = 50;
+/// Input bounds written into the table (well beyond what the drive can do).
+pub const MAX_SPEED_RPM: f32 = 10_000.0;
+/// See [`MAX_SPEED_RPM`].
+pub const MAX_CURRENT_A: f32 = 1_000.0;
+/// How drive-sim's current is signed (its `motor_current_a` is a magnitude).
+pub const SIGN: CurrentSign = CurrentSign::FromDcCurrent;
+/// rad/s per rpm.
+const RAD_S_PER_RPM: f64 = std::f64::consts::TAU / 60.0;
+
+/// A column of the regression.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Term {
+    /// Shaft inertia J (regressor ω̇), kg·m².
+    Inertia,
+    /// Coulomb friction T_c (regressor sign ω), N·m.
+    Coulomb,
+    /// Viscous friction b (regressor ω), N·m per rad/s.
+    Linear,
+    /// Quadratic friction c (regressor ω·|ω|), N·m per (rad/s)².
+    Quadratic,
+}
+
+/// The default terms: viscous and quadratic friction, the drive-sim model.
+pub const DEFAULT_TERMS: [Term; 2] = [Term::Linear, Term::Quadratic];
+
+/// Why an identification failed.
+#[derive(Debug)]
+pub enum IdentifyError {
+    /// The scenario is not a valid push-free experiment (the reason names the key).
+    Scenario(String),
+    /// Simulating it failed.
+    Simulation(DatasetError),
+    /// The least-squares problem is singular or has fewer rows than unknowns.
+    Singular {
+        /// Rows.
+        rows: usize,
+        /// Unknowns.
+        unknowns: usize,
+    },
+    /// No term was chosen, or one twice.
+    Terms(String),
+    /// A fitted value is outside the table's bounds (e.g. a negative friction coefficient).
+    Table(observer_table::ObserverTableError),
+}
+
+impl fmt::Display for IdentifyError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            IdentifyError::Scenario(why) => write!(f, "identification scenario: {why}"),
+            IdentifyError::Simulation(e) => write!(f, "simulating the experiment: {e}"),
+            IdentifyError::Singular { rows, unknowns } => write!(
+                f,
+                "the least-squares problem ({rows} rows, {unknowns} unknowns) is singular: \
+                 the runs do not excite every term (vary the speed)"
+            ),
+            IdentifyError::Terms(why) => write!(f, "terms: {why}"),
+            IdentifyError::Table(e) => write!(f, "identified parameters refused: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for IdentifyError {}
+
+/// Normal equations of a least-squares problem with up to four unknowns, accumulated row by row.
+#[derive(Debug, Clone)]
+pub struct LeastSquares {
+    n: usize,
+    ata: [[f64; 4]; 4],
+    atb: [f64; 4],
+    btb: f64,
+    rows: usize,
+}
+
+/// The solution of a [`LeastSquares`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solution {
+    /// The unknowns, in column order.
+    pub x: Vec<f64>,
+    /// RMS of `b − A·x`.
+    pub residual_rms: f64,
+    /// 2-norm condition number of `A` with unit-norm columns.
+    pub condition_number: f64,
+    /// Rows.
+    pub rows: usize,
+}
+
+impl LeastSquares {
+    /// An empty problem with `n` (1..=4) unknowns.
+    pub fn new(n: usize) -> Self {
+        assert!((1..=4).contains(&n), "1 to 4 unknowns, not {n}");
+        Self {
+            n,
+            ata: [[0.0; 4]; 4],
+            atb: [0.0; 4],
+            btb: 0.0,
+            rows: 0,
+        }
+    }
+
+    /// Adds the row `a · x = b` (`a` has `n` entries).
+    pub fn add(&mut self, a: &[f64], b: f64) {
+        for i in 0..self.n {
+            for j in 0..self.n {
+                self.ata[i][j] += a[i] * a[j];
+            }
+            self.atb[i] += a[i] * b;
+        }
+        self.btb += b * b;
+        self.rows += 1;
+    }
+
+    /// Solves the problem; `None` when it is singular (or has fewer rows than unknowns).
+    pub fn solve(&self) -> Option<Solution> {
+        let n = self.n;
+        if self.rows < n {
+            return None;
+        }
+        let scale: Vec<f64> = (0..n).map(|i| self.ata[i][i].sqrt()).collect();
+        if scale.iter().any(|&s| !(s > 0.0 && s.is_finite())) {
+            return None;
+        }
+        // Scaled normal matrix S = D⁻¹ AᵀA D⁻¹ (unit diagonal) and right side D⁻¹ Aᵀb.
+        let mut s = [[0.0; 4]; 4];
+        let mut r = [0.0; 4];
+        for i in 0..n {
+            for j in 0..n {
+                s[i][j] = self.ata[i][j] / (scale[i] * scale[j]);
+            }
+            r[i] = self.atb[i] / scale[i];
+        }
+        let eig = jacobi_eigenvalues(s, n);
+        let (lo, hi) = eig
+            .iter()
+            .fold((f64::INFINITY, 0f64), |(lo, hi), &e| (lo.min(e), hi.max(e)));
+        if lo.is_nan() || lo <= 1e-14 * hi {
+            return None;
+        }
+        let y = cholesky_solve(s, r, n)?;
+        let x: Vec<f64> = (0..n).map(|i| y[i] / scale[i]).collect();
+        // ‖b − Ax‖² = bᵀb − 2xᵀAᵀb + xᵀAᵀAx.
+        let mut quad = 0.0;
+        let mut lin = 0.0;
+        for i in 0..n {
+            lin += x[i] * self.atb[i];
+            for j in 0..n {
+                quad += x[i] * self.ata[i][j] * x[j];
+            }
+        }
+        let sse = (self.btb - 2.0 * lin + quad).max(0.0);
+        Some(Solution {
+            x,
+            residual_rms: (sse / self.rows as f64).sqrt(),
+            condition_number: (hi / lo).sqrt(),
+            rows: self.rows,
+        })
+    }
+}
+
+/// Eigenvalues of the symmetric `n × n` leading block of `a` (cyclic Jacobi rotations).
+fn jacobi_eigenvalues(mut a: [[f64; 4]; 4], n: usize) -> Vec<f64> {
+    for _sweep in 0..50 {
+        let off: f64 = (0..n)
+            .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
+            .map(|(i, j)| a[i][j] * a[i][j])
+            .sum();
+        if off < 1e-30 {
+            break;
+        }
+        for p in 0..n {
+            for q in p + 1..n {
+                if a[p][q] == 0.0 {
+                    continue;
+                }
+                let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for row in a.iter_mut().take(n) {
+                    let (akp, akq) = (row[p], row[q]);
+                    row[p] = c * akp - s * akq;
+                    row[q] = s * akp + c * akq;
+                }
+                let (row_p, row_q) = (a[p], a[q]);
+                for k in 0..n {
+                    a[p][k] = c * row_p[k] - s * row_q[k];
+                    a[q][k] = s * row_p[k] + c * row_q[k];
+                }
+            }
+        }
+    }
+    (0..n).map(|i| a[i][i]).collect()
+}
+
+/// Solves `s·y = r` for symmetric positive definite `s` (leading `n × n` block).
+fn cholesky_solve(s: [[f64; 4]; 4], r: [f64; 4], n: usize) -> Option<[f64; 4]> {
+    let mut l = [[0.0; 4]; 4];
+    for i in 0..n {
+        for j in 0..=i {
+            let sum: f64 = (0..j).map(|k| l[i][k] * l[j][k]).sum();
+            if i == j {
+                let d = s[i][i] - sum;
+                if d.is_nan() || d <= 0.0 {
+                    return None;
+                }
+                l[i][i] = d.sqrt();
+            } else {
+                l[i][j] = (s[i][j] - sum) / l[j][j];
+            }
+        }
+    }
+    let mut y = [0.0; 4];
+    for i in 0..n {
+        y[i] = (r[i] - (0..i).map(|k| l[i][k] * y[k]).sum::<f64>()) / l[i][i];
+    }
+    let mut x = [0.0; 4];
+    for i in (0..n).rev() {
+        x[i] = (y[i] - (i + 1..n).map(|k| l[k][i] * x[k]).sum::<f64>()) / l[i][i];
+    }
+    Some(x)
+}
+
+/// What one identification found (also written next to the table as JSON).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Identified {
+    /// The terms fitted.
+    pub terms: Vec<Term>,
+    /// Torque constant used (sector-average K_t of the drive parameters), N·m/A.
+    pub torque_constant_nm_per_a: f64,
+    /// Shaft inertia: fitted, or the drive parameters' total inertia, kg·m².
+    pub inertia_kg_m2: f64,
+    /// Coulomb friction (0 unless fitted), N·m.
+    pub coulomb_nm: f64,
+    /// Viscous friction, N·m per rad/s.
+    pub linear_nm_per_rad_s: f64,
+    /// Quadratic friction, N·m per (rad/s)².
+    pub quadratic_nm_per_rad_s2: f64,
+    /// Wheel radius, m.
+    pub wheel_radius_m: f64,
+    /// Gear ratio.
+    pub gear_ratio: f64,
+    /// Sample period, s.
+    pub sample_period_s: f64,
+    /// Least-squares rows.
+    pub samples: usize,
+    /// RMS torque residual, N·m.
+    pub residual_rms_nm: f64,
+    /// Condition number of the column-scaled regressor matrix.
+    pub condition_number: f64,
+    /// Runs simulated.
+    pub runs: usize,
+    /// What the experiment was (scenario source and seed).
+    pub source: String,
+}
+
+impl Identified {
+    /// The observer table body with low-pass time constant `time_constant_s`.
+    pub fn body<'a>(&'a self, time_constant_s: f64, tool: &'a str) -> ObserverBody<'a> {
+        ObserverBody {
+            mechanics: Mechanics {
+                torque_constant_nm_per_a: self.torque_constant_nm_per_a as f32,
+                current_sign: SIGN,
+                inertia_kg_m2: self.inertia_kg_m2 as f32,
+                wheel_radius_m: self.wheel_radius_m as f32,
+                gear_ratio: self.gear_ratio as f32,
+            },
+            friction: Friction {
+                coulomb_nm: self.coulomb_nm as f32,
+                linear_nm_per_rad_s: self.linear_nm_per_rad_s as f32,
+                quadratic_nm_per_rad_s2: self.quadratic_nm_per_rad_s2 as f32,
+            },
+            filter: Filter {
+                time_constant_s: time_constant_s as f32,
+                sample_period_s: self.sample_period_s as f32,
+                max_gap_samples: DEFAULT_MAX_GAP_SAMPLES,
+                max_speed_rpm: MAX_SPEED_RPM,
+                max_current_a: MAX_CURRENT_A,
+            },
+            identification: Identification {
+                source: &self.source,
+                tool,
+                samples: self.samples.min(u32::MAX as usize) as u32,
+                residual_rms_nm: self.residual_rms_nm as f32,
+                condition_number: self.condition_number as f32,
+            },
+        }
+    }
+
+    /// The encoded observer table (validated).
+    pub fn table(&self, time_constant_s: f64, tool: &str) -> Result<Vec<u8>, IdentifyError> {
+        let mut out = vec![0u8; 1024];
+        let n = observer_table::encode(&self.body(time_constant_s, tool), &mut out)
+            .map_err(IdentifyError::Table)?;
+        out.truncate(n);
+        Ok(out)
+    }
+}
+
+/// One push-free run's sampled signals.
+#[derive(Debug, Clone, Copy)]
+pub struct RunSignals<'a> {
+    /// Rotor speed, rpm.
+    pub speed_rpm: &'a [f32],
+    /// Motor current, A (signed or magnitude, see [`CurrentSign`]).
+    pub motor_current_a: &'a [f32],
+    /// DC-link current, A.
+    pub dc_current_a: &'a [f32],
+}
+
+/// The signed torque current of a sample, as the observer computes it.
+pub fn signed_current(sign: CurrentSign, motor_current_a: f32, dc_current_a: f32) -> f64 {
+    let i = motor_current_a as f64;
+    match sign {
+        CurrentSign::Signed => i,
+        CurrentSign::FromDcCurrent if dc_current_a < 0.0 => -i,
+        CurrentSign::FromDcCurrent => i,
+    }
+}
+
+/// Fits `terms` on push-free runs. `drive` gives K_t, and J when the inertia is not fitted.
+pub fn fit<'a>(
+    runs: impl IntoIterator<Item = RunSignals<'a>>,
+    drive: &DriveParams,
+    sample_rate_hz: f64,
+    sign: CurrentSign,
+    terms: &[Term],
+) -> Result<Solution, IdentifyError> {
+    check_terms(terms)?;
+    let kt = drive.mean_torque_constant_nm_per_a();
+    let known_j = drive.total_inertia_kg_m2();
+    let fit_j = terms.contains(&Term::Inertia);
+    let mut ls = LeastSquares::new(terms.len());
+    let mut row = [0.0; 4];
+    for run in runs {
+        let speed = run.speed_rpm;
+        let w = |k: usize| speed[k] as f64 * RAD_S_PER_RPM;
+        for k in 1..speed.len().saturating_sub(1) {
+            let wk = w(k);
+            let accel = (w(k + 1) - w(k - 1)) * sample_rate_hz / 2.0;
+            for (slot, term) in row.iter_mut().zip(terms) {
+                *slot = match term {
+                    Term::Inertia => accel,
+                    Term::Coulomb => wk.signum(),
+                    Term::Linear => wk,
+                    Term::Quadratic => wk * wk.abs(),
+                };
+            }
+            let mut b = kt * signed_current(sign, run.motor_current_a[k], run.dc_current_a[k]);
+            if !fit_j {
+                b -= known_j * accel;
+            }
+            ls.add(&row[..terms.len()], b);
+        }
+    }
+    ls.solve().ok_or(IdentifyError::Singular {
+        rows: ls.rows,
+        unknowns: terms.len(),
+    })
+}
+
+fn check_terms(terms: &[Term]) -> Result<(), IdentifyError> {
+    if terms.is_empty() {
+        return Err(IdentifyError::Terms("choose at least one".into()));
+    }
+    for (i, t) in terms.iter().enumerate() {
+        if terms[..i].contains(t) {
+            return Err(IdentifyError::Terms(format!("{t:?} given twice")));
+        }
+    }
+    Ok(())
+}
+
+/// Simulates the push-free `scenario` (`runs` runs, `jobs` threads) and identifies `terms`.
+pub fn identify_scenario(
+    scenario: &Scenario,
+    runs: usize,
+    jobs: usize,
+    terms: &[Term],
+) -> Result<Identified, IdentifyError> {
+    check_terms(terms)?;
+    if !scenario.file.push.is_empty() {
+        return Err(IdentifyError::Scenario(format!(
+            "{}: push: an identification experiment must be push-free ({} pushes)",
+            scenario.source.display(),
+            scenario.file.push.len()
+        )));
+    }
+    let never = AtomicBool::new(false);
+    let (inputs, _truth) =
+        simulate_family(scenario, runs, jobs, &never, &|| {}).map_err(IdentifyError::Simulation)?;
+    let samples = scenario.samples_per_run();
+    let channels = drive_sim::sim::INPUT_CHANNELS.len();
+    let index = |name: &str| {
+        drive_sim::sim::INPUT_CHANNELS
+            .iter()
+            .position(|c| c.0 == name)
+            .expect("drive-sim has the channel")
+    };
+    let (speed_ch, current_ch, dc_ch) = (
+        index("speed_rpm"),
+        index("motor_current_a"),
+        index("dc_current_a"),
+    );
+    let column = |run: usize, c: usize| -> Vec<f32> {
+        (0..samples)
+            .map(|k| inputs.data[(run * samples + k) * channels + c])
+            .collect()
+    };
+    let series: Vec<[Vec<f32>; 3]> = (0..runs)
+        .map(|r| [column(r, speed_ch), column(r, current_ch), column(r, dc_ch)])
+        .collect();
+    let drive = scenario.file.drive;
+    let rate = scenario.file.sample_rate_hz;
+    let sol = fit(
+        series.iter().map(|[s, i, dc]| RunSignals {
+            speed_rpm: s,
+            motor_current_a: i,
+            dc_current_a: dc,
+        }),
+        &drive,
+        rate,
+        SIGN,
+        terms,
+    )?;
+    let value = |t: Term| terms.iter().position(|&x| x == t).map(|i| sol.x[i]);
+    Ok(Identified {
+        terms: terms.to_vec(),
+        torque_constant_nm_per_a: drive.mean_torque_constant_nm_per_a(),
+        inertia_kg_m2: value(Term::Inertia).unwrap_or(drive.total_inertia_kg_m2()),
+        coulomb_nm: value(Term::Coulomb).unwrap_or(0.0),
+        linear_nm_per_rad_s: value(Term::Linear).unwrap_or(0.0),
+        quadratic_nm_per_rad_s2: value(Term::Quadratic).unwrap_or(0.0),
+        wheel_radius_m: drive.wheel_radius_m,
+        gear_ratio: drive.gear_ratio,
+        sample_period_s: 1.0 / rate,
+        samples: sol.rows,
+        residual_rms_nm: sol.residual_rms,
+        condition_number: sol.condition_number,
+        runs,
+        source: format!(
+            "{} (seed {}, {runs} runs)",
+            scenario.source.display(),
+            scenario.file.seed
+        ),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn least_squares_recovers_an_exact_linear_model() {
+        let mut ls = LeastSquares::new(3);
+        for k in 0..50 {
+            let x = k as f64 * 0.1;
+            let a = [1.0, x, x * x];
+            ls.add(&a, 2.0 - 0.5 * x + 0.25 * x * x);
+        }
+        let s = ls.solve().unwrap();
+        for (got, want) in s.x.iter().zip([2.0, -0.5, 0.25]) {
+            assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+        }
+        assert!(s.residual_rms < 1e-6);
+        assert!(s.condition_number > 1.0);
+    }
+
+    #[test]
+    fn a_collinear_problem_is_singular() {
+        let mut ls = LeastSquares::new(2);
+        for k in 0..10 {
+            let x = k as f64;
+            ls.add(&[x, 2.0 * x], x);
+        }
+        assert!(ls.solve().is_none());
+        assert!(LeastSquares::new(2).solve().is_none());
+    }
+
+    #[test]
+    fn eigenvalues_of_a_known_matrix() {
+        let mut a = [[0.0; 4]; 4];
+        a[0] = [2.0, 1.0, 0.0, 0.0];
+        a[1] = [1.0, 2.0, 0.0, 0.0];
+        a[2][2] = 5.0;
+        let mut e = jacobi_eigenvalues(a, 3);
+        e.sort_by(f64::total_cmp);
+        for (got, want) in e.iter().zip([1.0, 3.0, 5.0]) {
+            assert!((got - want).abs() < 1e-12);
+        }
+    }
+}
