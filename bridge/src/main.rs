@@ -167,7 +167,7 @@ struct ReplayArgs {
 }
 
 #[derive(Debug, Args)]
-#[command(group(clap::ArgGroup::new("input").required(true).args(["iface", "candump"])))]
+#[command(group(clap::ArgGroup::new("input").required(true).multiple(true).args(["iface", "candump"])))]
 struct CanArgs {
     /// SocketCAN interface to read live (e.g. can0); with --candump: only replay the log's
     /// frames of this interface.

@@ -1,0 +1,303 @@
+//! Real processes over real iceoryx2: `pushsense-bridge` replays (CSV, candump) →
+//! `pushsense-runtime run` → this test. Each test has its own domain and a watchdog; no
+//! timing assertions.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use pushsense_runtime::process::DEFAULT_MODEL;
+use pushsense_runtime::{Estimator, Kernel, Model, inputs_from_sample};
+use pushsense_shared::{DriveId, MotorChannel, MotorSample, estimate_flags as f};
+use pushsense_tests::{Collector, Proc, binary, private_domain, wait_for_runtime, watchdog};
+
+const LIMIT: Duration = Duration::from_secs(60);
+const WAIT: Duration = Duration::from_secs(30);
+
+fn drive() -> DriveId {
+    DriveId::new(DriveId::DEFAULT).unwrap()
+}
+
+fn runtime(domain: &str) -> Proc {
+    let bin = binary("pushsense-runtime", "pushsense-runtime").unwrap();
+    Proc::spawn(
+        "pushsense-runtime",
+        &bin,
+        &["run", "--domain", domain, "--stats-s", "0"],
+        true,
+    )
+    .unwrap()
+}
+
+fn bridge(args: &[&str]) -> Proc {
+    let bin = binary("pushsense-bridge", "pushsense-bridge").unwrap();
+    Proc::spawn("pushsense-bridge", &bin, args, true).unwrap()
+}
+
+/// The bridge's `--json` report (its stdout) once it has exited with status 0.
+fn report(mut p: Proc) -> serde_json::Value {
+    use std::io::Read;
+    assert_eq!(p.wait_exit(WAIT).unwrap(), 0, "the bridge exits cleanly");
+    let mut out = String::new();
+    p.child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut out)
+        .unwrap();
+    serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out:?}"))
+}
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../bridge/tests/fixtures")
+        .join(name)
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("pushsense-bridge-e2e-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// Starts a runtime and a collector in a fresh domain and waits for the runtime.
+fn runtime_and_collector(tag: &str) -> (String, Proc, Collector) {
+    let domain = private_domain(tag);
+    let c = Collector::open(&domain, &drive(), "test").unwrap();
+    let rt = runtime(&domain);
+    wait_for_runtime(&c, WAIT).unwrap();
+    (domain, rt, c)
+}
+
+fn stop(mut rt: Proc) {
+    rt.signal(libc::SIGTERM);
+    assert_eq!(rt.wait_exit(WAIT).unwrap(), 0, "runtime exits on SIGTERM");
+}
+
+/// The estimates sorted by sequence number; each of 0..n exactly once.
+fn answers(c: &Collector, n: u64) -> Vec<pushsense_shared::ForceEstimate> {
+    let mut e = c.estimates.clone();
+    e.sort_by_key(|e| e.sample_seq);
+    let seqs: Vec<u64> = e.iter().map(|e| e.sample_seq).collect();
+    assert_eq!(
+        seqs,
+        (0..n).collect::<Vec<_>>(),
+        "every sample answered once"
+    );
+    e
+}
+
+#[test]
+fn csv_replay_drives_the_runtime_bit_exactly_and_publishes_the_force_as_truth() {
+    let _watchdog = watchdog("csv_replay", LIMIT);
+    // A 1 s recording: case 5 run 0 of the simulator, written as a robot log would be, with
+    // the push force as a load-cell column and columns the bridge has to be told about.
+    let scenario = drive_sim::Scenario::case(5).unwrap();
+    let mut sim = scenario.simulation(0).unwrap();
+    let path = scratch("robot.csv");
+    let mut text = String::from("t_ms,vbus,ibus,wheel_rpm,load_cell_n,note\n");
+    let mut channels = Vec::new();
+    let mut forces = Vec::new();
+    let mut k = 0u64;
+    while let Some(x) = sim.next_sample() {
+        let ch = MotorChannel {
+            dc_current_a: x.dc_current_a as f32,
+            dc_voltage_v: x.dc_voltage_v as f32,
+            speed_rpm: x.speed_rpm as f32,
+            motor_current_a: f32::NAN,
+            flags: 0,
+        };
+        // f32 → f64 text → f64 → f32 is exact.
+        text += &format!(
+            "{},{},{},{},{},\"ok, fine\"\n",
+            100 + k,
+            ch.dc_voltage_v as f64,
+            ch.dc_current_a as f64,
+            ch.speed_rpm as f64,
+            x.external_force_n as f32 as f64
+        );
+        channels.push(ch);
+        forces.push(x.external_force_n as f32);
+        k += 1;
+    }
+    let n = channels.len() as u64;
+    assert_eq!(n, 1000);
+    std::fs::write(&path, text).unwrap();
+
+    let (domain, rt, mut c) = runtime_and_collector("csv");
+    let p = path.to_str().unwrap();
+    #[rustfmt::skip]
+    let b = bridge(&[
+        "replay", p, "--time-col", "t_ms", "--time-unit", "ms",
+        "--current-col", "ibus", "--voltage-col", "vbus", "--speed-col", "wheel_rpm",
+        "--force-col", "load_cell_n", "--domain", &domain, "--wait-subscribers", "1", "--json",
+    ]);
+    c.until("1000 estimates and truths", WAIT, |c| {
+        c.estimates.len() as u64 >= n && c.truth_by_seq.len() as u64 >= n
+    })
+    .unwrap();
+    let r = report(b);
+    assert_eq!(r["published"], 1000);
+    assert_eq!(r["truths"], 1000);
+    assert_eq!(r["stale_samples"], 0);
+    c.drain().unwrap();
+    let got = answers(&c, n);
+
+    // The same inputs through the estimator in this process give the same bits.
+    let model = Model::from_bytes(DEFAULT_MODEL).unwrap();
+    let mut est = Estimator::new(model, Kernel::detect());
+    let mut x = [0.0; pushsense_runtime::MAX_INPUTS];
+    for (k, (e, ch)) in got.iter().zip(&channels).enumerate() {
+        let sample = MotorSample::single(k as u64, 1, *ch);
+        let want = est.push(inputs_from_sample(&sample, model.input_signals(), &mut x));
+        assert_eq!(
+            e.force_n.to_bits(),
+            want.force_n().to_bits(),
+            "seq {k}: {} vs {}",
+            e.force_n,
+            want.force_n()
+        );
+        assert_eq!(
+            e.flags & (f::INVALID_INPUT | f::SEQUENCE_GAP | f::PUBLISHER_RESTART),
+            0
+        );
+    }
+    for (k, force) in forces.iter().enumerate() {
+        let t = c.truth_by_seq[&(k as u64)];
+        assert_eq!(t.external_force_n, *force, "truth {k}");
+        assert_eq!(t.label_n, *force);
+        assert!(t.load_torque_nm.is_nan(), "not recorded, not invented");
+    }
+    assert!(
+        forces.iter().any(|&f| f > 50.0),
+        "the run has a push to compare"
+    );
+    stop(rt);
+}
+
+/// Replays a candump fixture into a runtime; returns the estimates by sequence number and the
+/// bridge's report.
+fn candump_replay(
+    tag: &str,
+    args: &[&str],
+    n: u64,
+) -> (Vec<pushsense_shared::ForceEstimate>, serde_json::Value) {
+    let (domain, rt, mut c) = runtime_and_collector(tag);
+    let mut all = vec!["can"];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&["--domain", &domain, "--wait-subscribers", "1", "--json"]);
+    let b = bridge(&all);
+    c.until("every sample answered", WAIT, |c| {
+        c.estimates.len() as u64 >= n
+    })
+    .unwrap();
+    let r = report(b);
+    c.drain().unwrap();
+    assert!(
+        c.truth_by_seq.is_empty(),
+        "a CAN log has no truth: {:?}",
+        c.truth_by_seq.len()
+    );
+    let got = answers(&c, n);
+    stop(rt);
+    (got, r)
+}
+
+/// Estimates of `stale` sequence numbers are refused as invalid input (NaN force), all others
+/// are valid.
+fn check_validity(got: &[pushsense_shared::ForceEstimate], stale: std::ops::RangeInclusive<u64>) {
+    for e in got {
+        let invalid = e.flags & f::INVALID_INPUT != 0;
+        if stale.contains(&e.sample_seq) {
+            assert!(invalid && e.force_n.is_nan(), "seq {}: {e:?}", e.sample_seq);
+        } else {
+            assert!(
+                !invalid && e.force_n.is_finite(),
+                "seq {}: {e:?}",
+                e.sample_seq
+            );
+        }
+        assert_eq!(e.flags & (f::SEQUENCE_GAP | f::PUBLISHER_RESTART), 0);
+    }
+}
+
+#[test]
+fn odrive_candump_replay_drives_the_runtime_and_a_stalled_bus_signal_is_refused() {
+    let _watchdog = watchdog("odrive_candump", LIMIT);
+    let log = fixture("odrive.log");
+    #[rustfmt::skip]
+    let (got, r) = candump_replay("odrive", &[
+        "--candump", log.to_str().unwrap(), "--iface", "can0",
+        "--protocol", "odrive", "--node", "3",
+    ], 300);
+    // The bus voltage/current frame stalls at 150 ms: held to 174, stale from 175 to 199.
+    check_validity(&got, 175..=199);
+    assert_eq!(r["published"], 300);
+    // Tick 0 (speed and Iq not yet seen) and ticks 175..=199.
+    assert_eq!(r["stale_samples"], 26);
+    let can = &r["can"];
+    assert_eq!(can["frames"]["decoded"], 853);
+    assert_eq!(can["frames"]["unknown_id"], 2);
+    assert_eq!(can["frames"]["malformed"], 2);
+    assert_eq!(can["bad_lines"], 2);
+    assert_eq!(can["other_interface"], 1);
+}
+
+#[test]
+fn vesc_candump_replay_drives_the_runtime_and_a_stalled_voltage_is_refused() {
+    let _watchdog = watchdog("vesc_candump", LIMIT);
+    let log = fixture("vesc.log");
+    #[rustfmt::skip]
+    let (got, r) = candump_replay("vesc", &[
+        "--candump", log.to_str().unwrap(),
+        "--protocol", "vesc", "--node", "26", "--pole-pairs", "7",
+    ], 200);
+    // Tick 0 has no DC-link value yet; STATUS_5 (voltage) is stale from 125 to 160.
+    assert!(got[0].force_n.is_nan() && got[0].flags & f::INVALID_INPUT != 0);
+    check_validity(&got[1..], 125..=160);
+    assert_eq!(r["published"], 200);
+    assert_eq!(r["stale_samples"], 37);
+    let can = &r["can"];
+    assert_eq!(can["frames"]["decoded"], 540);
+    assert_eq!(can["frames"]["unknown_id"], 2);
+    assert_eq!(can["frames"]["malformed"], 1);
+    assert_eq!(can["frames"]["error_frames"], 1);
+    assert_eq!(can["frames"]["unsupported"], 1);
+    assert_eq!(can["bad_lines"], 1);
+}
+
+#[test]
+fn looped_candump_replay_keeps_counting_and_stops_cleanly_on_sigterm() {
+    let _watchdog = watchdog("looped_candump", LIMIT);
+    let (domain, rt, mut c) = runtime_and_collector("loop");
+    let log = fixture("vesc.log");
+    #[rustfmt::skip]
+    let b = bridge(&[
+        "can", "--candump", log.to_str().unwrap(), "--protocol", "vesc", "--node", "26",
+        "--pole-pairs", "7", "--loop", "--domain", &domain, "--wait-subscribers", "1", "--json",
+    ]);
+    // Three passes of 200 ticks: sequence numbers 0..600 with no restart and no gap.
+    c.until("three passes answered", WAIT, |c| {
+        c.estimates.iter().any(|e| e.sample_seq >= 600)
+    })
+    .unwrap();
+    b.signal(libc::SIGTERM);
+    let r = report(b);
+    assert_eq!(r["stopped_by_signal"], true);
+    assert!(r["passes"].as_u64().unwrap() >= 4, "{r}");
+    c.drain().unwrap();
+    let seqs: Vec<u64> = c.estimates.iter().map(|e| e.sample_seq).collect();
+    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "rising by one");
+    assert_eq!(seqs[0], 0);
+    for e in &c.estimates {
+        assert_eq!(
+            e.flags & (f::SEQUENCE_GAP | f::PUBLISHER_RESTART),
+            0,
+            "{e:?}"
+        );
+        // Each pass starts without DC-link values (they are forgotten at the wrap).
+        let tick = e.sample_seq % 200;
+        let stale = tick == 0 || (125..=160).contains(&tick);
+        assert_eq!(e.flags & f::INVALID_INPUT != 0, stale, "{e:?}");
+    }
+    stop(rt);
+}
