@@ -1,5 +1,5 @@
-//! `pushsense-runtime`: live push-force estimates over iceoryx2 (`run`) and offline scoring of
-//! a weight table on a drive-sim dataset (`eval`).
+//! `pushsense-runtime`: live push-force estimates over iceoryx2 (`run`) and offline scoring on
+//! a drive-sim dataset (`eval`), with the fixed-point LSTM or the disturbance observer.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -8,13 +8,14 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 
 use pushsense_runtime::process::live::{Live, LiveOptions, WaitMode};
-use pushsense_runtime::process::{DEFAULT_MODEL, eval};
-use pushsense_runtime::{Estimator, Kernel, Model};
+use pushsense_runtime::process::{DEFAULT_DOB, DEFAULT_MODEL, eval};
+use pushsense_runtime::{Dob, Estimator, Kernel, Model};
 use pushsense_shared::DriveId;
+use pushsense_shared::observer_table::Friction;
 use pushsense_shared::weight_table::Mode;
 
 /// pushsense runtime: estimates the external push force on a wheel from its drive's samples
-/// with the fixed-point LSTM.
+/// with the fixed-point LSTM or the classical disturbance observer.
 #[derive(Debug, Parser)]
 #[command(version, about)]
 struct Cli {
@@ -28,7 +29,7 @@ enum Command {
     /// pushsense/<drive>/force (STALE heartbeats when samples stop). Stops cleanly on
     /// SIGINT/SIGTERM.
     Run(RunArgs),
-    /// Run the fixed-point core over a drive-sim dataset and print the accuracy metrics.
+    /// Run the estimator over a drive-sim dataset and print the accuracy metrics.
     Eval(EvalArgs),
 }
 
@@ -40,14 +41,94 @@ enum ModeArg {
     Window,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum EstimatorArg {
+    /// The fixed-point LSTM (weight table).
+    Lstm,
+    /// The disturbance observer (observer parameter table).
+    Dob,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum FrictionArg {
+    /// The table's identified friction model.
+    Identified,
+    /// No friction compensation (the textbook observer without a friction model).
+    Ignored,
+}
+
 #[derive(Debug, clap::Args)]
 struct ModelArgs {
-    /// Weight table (.pstable); default: the shipped model embedded in this binary.
+    /// Which estimator answers the samples.
+    #[arg(long, value_enum, default_value = "lstm")]
+    estimator: EstimatorArg,
+    /// LSTM: weight table (.pstable); default: the shipped model embedded in this binary.
     #[arg(long, value_name = "FILE")]
     model: Option<PathBuf>,
-    /// Override the table's mode (window = reset every 100 samples).
+    /// LSTM: override the table's mode (window = reset every 100 samples).
     #[arg(long, value_enum)]
     mode: Option<ModeArg>,
+    /// Observer: parameter table (.psdob, `trainer identify`); default: the shipped table
+    /// identified on drive-sim's default drive, embedded in this binary.
+    #[arg(long, value_name = "FILE")]
+    dob_params: Option<PathBuf>,
+    /// Observer: use the table's friction model or ignore friction.
+    #[arg(long, value_enum, default_value = "identified")]
+    dob_friction: FrictionArg,
+}
+
+/// The estimator chosen on the command line, validated before any IPC (one lives per process,
+/// so the size difference of the variants does not matter).
+#[allow(clippy::large_enum_variant)]
+enum Chosen<'b> {
+    Lstm(Model<'b>),
+    Dob(Dob),
+}
+
+fn choose<'b>(args: &ModelArgs, bytes: &'b mut Vec<u8>) -> Result<Chosen<'b>> {
+    match args.estimator {
+        EstimatorArg::Lstm => {
+            if args.dob_params.is_some() || args.dob_friction != FrictionArg::Identified {
+                bail!("--dob-params and --dob-friction need --estimator dob");
+            }
+            Ok(Chosen::Lstm(load(args, bytes)?))
+        }
+        EstimatorArg::Dob => {
+            if args.model.is_some() || args.mode.is_some() {
+                bail!("--model and --mode are for --estimator lstm");
+            }
+            Ok(Chosen::Dob(load_dob(args)?))
+        }
+    }
+}
+
+/// Reads and validates the observer table.
+fn load_dob(args: &ModelArgs) -> Result<Dob> {
+    let bytes;
+    let (source, table): (&Path, &[u8]) = match &args.dob_params {
+        Some(path) => {
+            bytes = std::fs::read(path)
+                .with_context(|| format!("cannot read the observer table {}", path.display()))?;
+            (path, &bytes)
+        }
+        None => (Path::new("<embedded default observer table>"), DEFAULT_DOB),
+    };
+    let dob = Dob::from_table(table)
+        .with_context(|| format!("invalid observer table {}", source.display()))?;
+    let dob = match args.dob_friction {
+        FrictionArg::Identified => dob,
+        FrictionArg::Ignored => dob.with_friction(Friction::NONE),
+    };
+    let p = dob.params();
+    tracing::info!(
+        table = %source.display(),
+        checksum = format_args!("{:08x}", dob.id()),
+        time_constant_s = p.time_constant_s,
+        linear_nm_per_rad_s = p.friction.linear_nm_per_rad_s,
+        quadratic_nm_per_rad_s2 = p.friction.quadratic_nm_per_rad_s2,
+        "observer loaded"
+    );
+    Ok(dob)
 }
 
 #[derive(Debug, clap::Args)]
@@ -130,7 +211,7 @@ fn main() -> Result<()> {
     let mut bytes = Vec::new();
     match cli.command {
         Command::Run(args) => {
-            let model = load(&args.model, &mut bytes)?;
+            let chosen = choose(&args.model, &mut bytes)?;
             let options = LiveOptions {
                 domain: args.domain,
                 drive: args.drive,
@@ -139,13 +220,21 @@ fn main() -> Result<()> {
                 fallback_poll: Duration::from_micros(args.fallback_poll_us.max(1)),
                 stats_every: Duration::from_secs(args.stats_s),
             };
-            let mut live = Live::open(Estimator::new(model, Kernel::detect()), options)?;
-            live.run()?;
+            match chosen {
+                Chosen::Lstm(model) => {
+                    Live::open(Estimator::new(model, Kernel::detect()), options)?.run()?;
+                }
+                Chosen::Dob(dob) => {
+                    Live::open(dob, options)?.run()?;
+                }
+            }
         }
         Command::Eval(args) => {
-            let model = load(&args.model, &mut bytes)?;
-            let m = eval::evaluate_dir(model, &args.data)
-                .with_context(|| format!("evaluating on {}", args.data.display()))?;
+            let m = match choose(&args.model, &mut bytes)? {
+                Chosen::Lstm(model) => eval::evaluate_dir(model, &args.data),
+                Chosen::Dob(dob) => eval::evaluate_dob_dir(&dob, &args.data),
+            }
+            .with_context(|| format!("evaluating on {}", args.data.display()))?;
             if args.json {
                 println!("{}", eval::metrics_json(&m));
             } else {

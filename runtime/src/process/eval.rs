@@ -1,7 +1,12 @@
-//! `pushsense-runtime eval`: runs the fixed-point core offline over a drive-sim dataset,
-//! sample by sample through the same [`Session`] the live loop uses (one `MotorSample` per
-//! dataset row, sequence = row index), and scores it with [`pushsense_shared::metrics`] — the
-//! definitions the trainer reports, so both print the same numbers for the same table.
+//! `pushsense-runtime eval`: runs an estimator — the fixed-point LSTM or the disturbance
+//! observer — offline over a drive-sim dataset, sample by sample through the same
+//! [`EstimatorSession`] the live loop uses (one `MotorSample` per dataset row, sequence = row
+//! index), and scores it with [`pushsense_shared::metrics`] — the definitions the trainer
+//! reports, so both print the same numbers for the same table.
+//!
+//! The normalised window MSE divides by the label's standard deviation: the LSTM table's
+//! training statistic for the LSTM, the dataset's own label standard deviation for the
+//! observer (it has no training statistics).
 
 use std::fmt;
 
@@ -10,7 +15,7 @@ use pushsense_shared::metrics::{Estimates, Metrics, MetricsAccumulator, MetricsE
 use pushsense_shared::weight_table::Mode;
 use pushsense_shared::{MotorChannel, MotorSample, estimate_flags};
 
-use crate::{Estimator, Kernel, Model, Session};
+use crate::{Dob, Estimator, EstimatorSession, Kernel, Model, SampleEstimator};
 
 /// Why an evaluation failed.
 #[derive(Debug)]
@@ -24,6 +29,8 @@ pub enum EvalError {
     },
     /// The model's output standard deviation (for the normalised MSE) is missing.
     NoOutput,
+    /// The dataset's labels are constant, so the normalised MSE is undefined.
+    ConstantLabel,
     /// A run could not be scored (e.g. a non-finite estimate; the message names run and index).
     Metrics(MetricsError),
 }
@@ -36,6 +43,7 @@ impl fmt::Display for EvalError {
                 write!(f, "the dataset has no channel '{name}'")
             }
             EvalError::NoOutput => write!(f, "the model has no output"),
+            EvalError::ConstantLabel => write!(f, "the dataset's labels are all equal"),
             EvalError::Metrics(e) => write!(f, "{e}"),
         }
     }
@@ -57,6 +65,60 @@ pub fn evaluate_dir(model: Model<'_>, dir: &std::path::Path) -> Result<Metrics, 
 
 /// Evaluates `model` on every run of `dataset` (state reset at each run's start).
 pub fn evaluate(model: Model<'_>, dataset: &Dataset) -> Result<Metrics, EvalError> {
+    let label_std = model.output_std(0).ok_or(EvalError::NoOutput)? as f64;
+    let streaming = model.architecture().mode == Mode::Streaming;
+    evaluate_with(dataset, label_std, streaming, || {
+        Estimator::new(model, Kernel::detect())
+    })
+}
+
+/// Opens `dir` and evaluates the observer `dob` on every run of it.
+pub fn evaluate_dob_dir(dob: &Dob, dir: &std::path::Path) -> Result<Metrics, EvalError> {
+    let dataset = Dataset::open(dir).map_err(EvalError::Dataset)?;
+    evaluate_dob(dob, &dataset)
+}
+
+/// Evaluates the observer `dob` (a fresh copy per run) on every run of `dataset`.
+pub fn evaluate_dob(dob: &Dob, dataset: &Dataset) -> Result<Metrics, EvalError> {
+    let label_std = label_std(dataset)?;
+    evaluate_with(dataset, label_std, true, || {
+        let mut fresh = dob.clone();
+        fresh.reset();
+        fresh
+    })
+}
+
+/// Standard deviation of the dataset's `label_n` over every sample (f64).
+pub fn label_std(dataset: &Dataset) -> Result<f64, EvalError> {
+    let ch = dataset
+        .truth_channel("label_n")
+        .ok_or(EvalError::MissingChannel { name: "label_n" })?;
+    let (runs, samples) = (dataset.manifest.runs, dataset.manifest.samples_per_run);
+    let (mut n, mut sum, mut sq) = (0f64, 0f64, 0f64);
+    for run in 0..runs {
+        for k in 0..samples {
+            let y = dataset.truth.get(run, k, ch) as f64;
+            n += 1.0;
+            sum += y;
+            sq += y * y;
+        }
+    }
+    let var = (sq / n.max(1.0) - (sum / n.max(1.0)).powi(2)).max(0.0);
+    if var.sqrt() > 0.0 {
+        Ok(var.sqrt())
+    } else {
+        Err(EvalError::ConstantLabel)
+    }
+}
+
+/// Evaluates a fresh estimator from `make` on every run of `dataset` through an
+/// [`EstimatorSession`]; `streaming`: one estimate per sample, else one per `WINDOW_END`.
+pub fn evaluate_with<E: SampleEstimator>(
+    dataset: &Dataset,
+    label_std: f64,
+    streaming: bool,
+    mut make: impl FnMut() -> E,
+) -> Result<Metrics, EvalError> {
     let input = |name: &'static str| {
         dataset
             .input_channel(name)
@@ -73,8 +135,6 @@ pub fn evaluate(model: Model<'_>, dataset: &Dataset) -> Result<Metrics, EvalErro
     let motor = input("motor_current_a")?;
     let force_ch = truth("external_force_n")?;
     let label_ch = truth("label_n")?;
-    let label_std = model.output_std(0).ok_or(EvalError::NoOutput)? as f64;
-    let streaming = model.architecture().mode == Mode::Streaming;
     let rate = dataset.manifest.sample_rate_hz;
     let period_ns = (1e9 / rate).round() as u64;
     let (runs, samples) = (dataset.manifest.runs, dataset.manifest.samples_per_run);
@@ -85,7 +145,7 @@ pub fn evaluate(model: Model<'_>, dataset: &Dataset) -> Result<Metrics, EvalErro
     let mut estimates = Vec::with_capacity(samples);
     for run in 0..runs {
         // A fresh session per run: the runs are independent recordings.
-        let mut session = Session::new(Estimator::new(model, Kernel::detect()), u64::MAX, 0);
+        let mut session = EstimatorSession::new(make(), u64::MAX, 0);
         force.clear();
         label.clear();
         estimates.clear();

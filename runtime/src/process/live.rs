@@ -1,5 +1,5 @@
 //! `pushsense-runtime run`: subscribes to `pushsense/<drive>/samples`, answers every sample
-//! with one [`Session::on_sample`] and publishes the [`ForceEstimate`] on `…/force`.
+//! with one [`EstimatorSession::on_sample`] (LSTM or disturbance observer) and publishes the [`ForceEstimate`] on `…/force`.
 //!
 //! Waiting (`--wait`):
 //! * `blocking` (default): a listener on the samples stream's event service
@@ -30,7 +30,7 @@ use iceoryx2::prelude::ipc;
 use pushsense_shared::ipc::{IpcError, StreamPublisher, event, node, pubsub};
 use pushsense_shared::{DriveId, ForceEstimate, MotorSample, Stream};
 
-use crate::{Estimator, Session, SessionStats};
+use crate::{EstimatorSession, SampleEstimator, SessionStats};
 use pushsense_shared::clock::monotonic_ns;
 
 /// How the loop waits for samples.
@@ -107,19 +107,20 @@ pub struct LiveReport {
     pub published: u64,
 }
 
-/// The runtime's iceoryx2 ports around a [`Session`].
-pub struct Live<'m> {
+/// The runtime's iceoryx2 ports around a session of any estimator (the LSTM's
+/// [`crate::Estimator`] or the disturbance observer [`crate::Dob`]).
+pub struct Live<E> {
     node: Node<ipc::Service>,
     subscriber: Subscriber<ipc::Service, MotorSample, ()>,
     listener: Listener<ipc::Service>,
     publisher: StreamPublisher<ForceEstimate>,
-    session: Session<'m>,
+    session: EstimatorSession<E>,
     options: LiveOptions,
     published: u64,
     wakeups: core::cell::Cell<u32>,
 }
 
-impl fmt::Debug for Live<'_> {
+impl<E: SampleEstimator> fmt::Debug for Live<E> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Live")
             .field("options", &self.options)
@@ -133,10 +134,10 @@ fn io(operation: &'static str) -> impl FnOnce(String) -> LiveError {
     move |reason| LiveError::Io { operation, reason }
 }
 
-impl<'m> Live<'m> {
+impl<E: SampleEstimator> Live<E> {
     /// Opens the node, the samples subscriber and listener, the force publisher and notifier.
-    /// The estimator's model must already be validated (the caller loads it before any IPC).
-    pub fn open(estimator: Estimator<'m>, options: LiveOptions) -> Result<Self, LiveError> {
+    /// The estimator's table must already be validated (the caller loads it before any IPC).
+    pub fn open(estimator: E, options: LiveOptions) -> Result<Self, LiveError> {
         let node = node(&options.domain, "pushsense-runtime")?;
         let samples = pubsub::<MotorSample>(&node, &options.drive, Stream::Samples)?;
         let samples_event = event(&node, &options.drive, Stream::Samples)?;
@@ -150,7 +151,7 @@ impl<'m> Live<'m> {
             .create()
             .map_err(|e| port("samples listener")(format!("{e:?}")))?;
         let publisher = StreamPublisher::create(&node, &options.drive, Stream::Force)?;
-        let session = Session::new(
+        let session = EstimatorSession::new(
             estimator,
             options.stale_after.as_nanos() as u64,
             monotonic_ns(),
@@ -168,7 +169,7 @@ impl<'m> Live<'m> {
     }
 
     /// The session (counters, model id).
-    pub fn session(&self) -> &Session<'m> {
+    pub fn session(&self) -> &EstimatorSession<E> {
         &self.session
     }
 
