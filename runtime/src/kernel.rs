@@ -12,11 +12,11 @@
 //! every aarch64 Linux target), or the `unsafe` `new_unchecked`.
 //!
 //! On aarch64 (Cortex-A78AE on the Jetson Orin) `Kernel::Neon` runs the matrix-vector
-//! product (`smlal`/`smlal2` int16 × int16 → int32 multiply-accumulate, the hot loop) and the
+//! product (`smlal` int16 × int16 → int32 multiply-accumulate, the hot loop) and the
 //! requantisation (`smull`, rounding shifts, saturating narrows) with `core::arch::aarch64`;
 //! its cell update is the portable one (NEON has no gather for the activation tables, and
 //! the cell is O(hidden) against the product's O(hidden²)). `scripts/check-neon.sh` checks
-//! the built kernel's disassembly.
+//! the disassembly of both NEON functions in the built binary.
 
 use crate::fixed::ROW_BLOCK;
 
@@ -275,8 +275,11 @@ unsafe fn requantise_avx2(acc: &[i32], scales: RowScales<'_>, out: &mut [i16]) {
 
 /// # Safety
 /// NEON must be available; sizes as asserted in [`Kernel::requantise`].
+// Never inlined: a symbol of its own whose disassembly `scripts/check-neon.sh` checks (one
+// call per layer and step).
 #[cfg(target_arch = "aarch64")]
 #[target_feature(enable = "neon")]
+#[inline(never)]
 unsafe fn requantise_neon(acc: &[i32], scales: RowScales<'_>, out: &mut [i16]) {
     use core::arch::aarch64::*;
     let n = out.len();
@@ -585,27 +588,28 @@ unsafe fn matvec_avx2(weights: &[u8], v: &[i16], acc: &mut [i32]) {
 }
 
 /// Rows per accumulator group in the NEON kernel: 32 rows = 16 int32x4 accumulators (of the
-/// 32 vector registers), each pair of registers holding 4 rows' two partial sums.
+/// 32 vector registers), each holding 2 rows' two partial sums.
 #[cfg(target_arch = "aarch64")]
 const NEON_GROUP: usize = 32;
 
 /// # Safety
 /// NEON must be available; `weights.len() == 2·acc.len()·v.len()`, `acc.len()` a multiple of
 /// `ROW_BLOCK` and `v.len()` even.
+// Never inlined, like `requantise_neon`.
 #[cfg(target_arch = "aarch64")]
 #[target_feature(enable = "neon")]
+#[inline(never)]
 unsafe fn matvec_neon(weights: &[u8], v: &[i16], acc: &mut [i32]) {
     use core::arch::aarch64::*;
-    const VECS: usize = NEON_GROUP / 4;
+    const SUMS: usize = NEON_GROUP / 2;
     const _: () = assert!(ROW_BLOCK.is_multiple_of(NEON_GROUP));
     let block_bytes = CHUNK_BYTES * (v.len() / 2);
     for (block, block_acc) in acc.chunks_exact_mut(ROW_BLOCK).enumerate() {
         for (group, out) in block_acc.chunks_exact_mut(NEON_GROUP).enumerate() {
-            // lanes (2k, 2k+1) of sums[j] hold row 4j+k's Σ w0·v0 and Σ w1·v1 over the pairs
-            // of the low (j even) or high (j odd) half: added pairwise at the end. Each partial
-            // sum is a subset of the row's terms, so it obeys the MAX_ROW_ABS_SUM bound.
-            let mut lo = [vdupq_n_s32(0); VECS];
-            let mut hi = [vdupq_n_s32(0); VECS];
+            // sums[j] = [Σ w0·v0, Σ w1·v1] of row 2j, then of row 2j+1, over the pairs: added
+            // pairwise at the end. Each partial sum is a subset of the row's terms, so it
+            // obeys the MAX_ROW_ABS_SUM bound.
+            let mut sums = [vdupq_n_s32(0); SUMS];
             // SAFETY: the group lies inside the block, the block inside `weights`.
             let mut chunk = unsafe {
                 weights
@@ -613,23 +617,24 @@ unsafe fn matvec_neon(weights: &[u8], v: &[i16], acc: &mut [i32]) {
                     .add(block * block_bytes + group * 4 * NEON_GROUP)
             };
             for pair in v.chunks_exact(2) {
-                // (v[2p], v[2p+1]) repeated over the 8 int16 lanes.
+                // (v[2p], v[2p+1]) twice: one `ld1r`.
                 let bits = (pair[0] as u16 as u32) | ((pair[1] as u16 as u32) << 16);
-                let x = vreinterpretq_s16_u32(vdupq_n_u32(bits));
-                for k in 0..VECS {
-                    // SAFETY: 16 bytes (4 rows × 2 int16) at 16k inside this group's part of
-                    // the (block, pair) chunk.
-                    let w = unsafe { vld1q_s16(chunk.add(16 * k).cast()) };
-                    lo[k] = vmlal_s16(lo[k], vget_low_s16(w), vget_low_s16(x));
-                    hi[k] = vmlal_high_s16(hi[k], w, x);
+                let x = vreinterpret_s16_u32(vdup_n_u32(bits));
+                for (j, sum) in sums.iter_mut().enumerate() {
+                    // SAFETY: 8 bytes (2 rows × 2 int16) at 8j inside this group's part of the
+                    // (block, pair) chunk. 64-bit loads (paired into `ldp d, d`) feed `smlal`
+                    // directly (with 128-bit loads and `smlal2`, LLVM narrowed the broadcast to
+                    // 64 bits and split every load with an `ext`).
+                    let w = unsafe { vld1_s16(chunk.add(8 * j).cast()) };
+                    *sum = vmlal_s16(*sum, w, x);
                 }
                 // SAFETY: stays within (or one past) the weights.
                 chunk = unsafe { chunk.add(CHUNK_BYTES) };
             }
-            for k in 0..VECS {
+            for (k, pairs) in sums.chunks_exact(2).enumerate() {
                 // [r0 w0v0, r0 w1v1, r1 …] + [r2 …, r3 …] pairwise → rows 4k..4k+4.
-                let rows = vpaddq_s32(lo[k], hi[k]);
-                // SAFETY: out has NEON_GROUP = 4·VECS entries.
+                let rows = vpaddq_s32(pairs[0], pairs[1]);
+                // SAFETY: out has NEON_GROUP = 2·SUMS entries.
                 unsafe { vst1q_s32(out.as_mut_ptr().add(4 * k), rows) };
             }
         }
