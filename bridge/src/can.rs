@@ -21,20 +21,21 @@ use crate::replay::{Deadlines, ReplayError, Report};
 use crate::resample::Resampler;
 use crate::signal::Negate;
 
-/// A received SocketCAN frame as a [`Frame`].
+/// A received SocketCAN frame as a [`Frame`] — the same value [`crate::frame`] parses from
+/// the frame's `candump -l` line (error frames: the error class bits as an extended id).
 pub fn frame_from_socketcan(frame: &CanFrame) -> Frame {
-    let kind = match frame {
-        CanFrame::Data(_) => FrameKind::Data,
-        CanFrame::Remote(_) => FrameKind::Remote,
-        CanFrame::Error(_) => FrameKind::Error,
+    let (kind, id, extended) = match frame {
+        CanFrame::Data(f) => (FrameKind::Data, f.raw_id(), f.is_extended()),
+        CanFrame::Remote(f) => (FrameKind::Remote, f.raw_id(), f.is_extended()),
+        CanFrame::Error(f) => (FrameKind::Error, f.error_bits(), true),
     };
     let data = frame.data();
     let mut bytes = [0u8; 8];
     let n = data.len().min(8);
     bytes[..n].copy_from_slice(&data[..n]);
     Frame {
-        id: frame.raw_id(),
-        extended: frame.is_extended(),
+        id,
+        extended,
         kind,
         data: bytes,
         len: match kind {
@@ -176,5 +177,71 @@ pub fn run(
             report.log("counters");
         }
         index += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The live path's conversion gives the frames the `candump` parser gives for the same
+    //! traffic, so both paths decode alike. (Receiving from a real interface is not tested
+    //! here: this machine's kernel has no CAN support.)
+    use super::*;
+    use crate::frame::parse_candump_line;
+    use socketcan::{CanErrorFrame, CanRemoteFrame, ExtendedId, StandardId};
+
+    fn parsed(line: &str) -> Frame {
+        parse_candump_line(line).unwrap().unwrap().frame
+    }
+
+    #[test]
+    fn socketcan_frames_convert_like_their_candump_lines() {
+        let std_id = StandardId::new(0x077).unwrap();
+        let data = [0, 0, 0xC4, 0x41, 0, 0, 0x50, 0x40];
+        let live = CanFrame::new(std_id, &data).unwrap();
+        assert_eq!(
+            frame_from_socketcan(&live),
+            parsed("(1.000000) can0 077#0000C44100005040")
+        );
+        let ext = ExtendedId::new(0x091A).unwrap();
+        let live = CanFrame::new(ext, &[0, 0, 0x1B, 0x58, 0, 0x7B, 1, 0xF4]).unwrap();
+        assert_eq!(
+            frame_from_socketcan(&live),
+            parsed("(1.000000) can0 0000091A#00001B58007B01F4")
+        );
+        let remote = CanFrame::Remote(CanRemoteFrame::new_remote(std_id, 8).unwrap());
+        assert_eq!(
+            frame_from_socketcan(&remote),
+            parsed("(1.000000) can0 077#R8")
+        );
+        let error = CanFrame::Error(CanErrorFrame::new_error(0x4, &[0; 8]).unwrap());
+        assert_eq!(
+            frame_from_socketcan(&error),
+            parsed("(1.000000) can0 20000004#0000000000000000")
+        );
+    }
+
+    #[test]
+    fn decoding_a_live_frame_equals_decoding_its_log_line() {
+        let vesc = Protocol::Vesc {
+            node: 0x1A,
+            pole_pairs: 7.0,
+        };
+        let ext = ExtendedId::new(0x101A).unwrap();
+        let live = CanFrame::new(ext, &[0x01, 0x60, 0x01, 0x90, 0x00, 0x37, 0, 0]).unwrap();
+        let from_log = parsed("(1.000000) can0 0000101A#0160019000370000");
+        assert_eq!(
+            vesc.decode(&frame_from_socketcan(&live)),
+            vesc.decode(&from_log)
+        );
+        assert!(matches!(vesc.decode(&from_log), Decoded::Signals(_)));
+    }
+
+    #[test]
+    fn a_missing_interface_is_an_error_naming_it() {
+        let e = open("pscan-missing9").unwrap_err().to_string();
+        assert!(
+            e.starts_with("cannot open CAN interface 'pscan-missing9': "),
+            "{e}"
+        );
     }
 }

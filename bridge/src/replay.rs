@@ -156,10 +156,19 @@ impl DatasetSource {
             Some(r) => r..r + 1,
             None => 0..n,
         };
-        let input = |name: &str| dataset.input_channel(name);
-        let truth = |name: &str| dataset.truth_channel(name);
-        // Channel positions by name (the reader checked the arrays against the schema).
-        let found = [
+        // Positions in drive-sim's channel schema (which `Dataset::open` checked the arrays
+        // against); the names are that schema's, so the look-ups cannot fail.
+        let input = |name: &str| {
+            dataset
+                .input_channel(name)
+                .expect("drive-sim input channel")
+        };
+        let truth = |name: &str| {
+            dataset
+                .truth_channel(name)
+                .expect("drive-sim truth channel")
+        };
+        let channels = [
             input("dc_current_a"),
             input("dc_voltage_v"),
             input("speed_rpm"),
@@ -169,10 +178,6 @@ impl DatasetSource {
             truth("noise_torque_nm"),
             truth("label_n"),
         ];
-        let mut channels = [0; 8];
-        for (slot, c) in channels.iter_mut().zip(found) {
-            *slot = c.ok_or(ReplayError::Empty)?;
-        }
         Ok(Self {
             run: runs.start,
             runs,

@@ -174,6 +174,74 @@ fn csv_replay_drives_the_runtime_bit_exactly_and_publishes_the_force_as_truth() 
     stop(rt);
 }
 
+#[test]
+fn dataset_replay_drives_the_runtime_with_the_datasets_truth() {
+    let _watchdog = watchdog("dataset_replay", LIMIT);
+    let out = scratch("case5");
+    let _ = std::fs::remove_dir_all(&out);
+    let scenario = drive_sim::Scenario::case(5).unwrap();
+    drive_sim::dataset::generate(
+        &drive_sim::dataset::GenerateOptions {
+            scenario: &scenario,
+            runs: 1,
+            jobs: 1,
+            out: &out,
+        },
+        &std::sync::atomic::AtomicBool::new(false),
+        &|| {},
+    )
+    .unwrap();
+    let d = drive_sim::Dataset::open(&out).unwrap();
+    let n = d.manifest.samples_per_run as u64;
+
+    let (domain, rt, mut c) = runtime_and_collector("dataset");
+    #[rustfmt::skip]
+    let b = bridge(&[
+        "replay", out.to_str().unwrap(), "--domain", &domain, "--wait-subscribers", "1", "--json",
+    ]);
+    c.until("every sample and truth", WAIT, |c| {
+        c.estimates.len() as u64 >= n && c.truth_by_seq.len() as u64 >= n
+    })
+    .unwrap();
+    let r = report(b);
+    assert_eq!(
+        (r["published"].as_u64(), r["truths"].as_u64()),
+        (Some(n), Some(n))
+    );
+    c.drain().unwrap();
+    let got = answers(&c, n);
+    let model = Model::from_bytes(DEFAULT_MODEL).unwrap();
+    let mut est = Estimator::new(model, Kernel::detect());
+    let mut x = [0.0; pushsense_runtime::MAX_INPUTS];
+    for (k, e) in got.iter().enumerate() {
+        let ch = MotorChannel {
+            dc_current_a: d.inputs.get(0, k, 0),
+            dc_voltage_v: d.inputs.get(0, k, 1),
+            speed_rpm: d.inputs.get(0, k, 2),
+            motor_current_a: d.inputs.get(0, k, 3),
+            flags: 0,
+        };
+        let want = est.push(inputs_from_sample(
+            &MotorSample::single(k as u64, 1, ch),
+            model.input_signals(),
+            &mut x,
+        ));
+        assert_eq!(e.force_n.to_bits(), want.force_n().to_bits(), "seq {k}");
+        let t = c.truth_by_seq[&(k as u64)];
+        assert_eq!(
+            [
+                t.external_force_n,
+                t.load_torque_nm,
+                t.noise_torque_nm,
+                t.label_n
+            ],
+            [0, 1, 2, 3].map(|ch| d.truth.get(0, k, ch)),
+            "truth {k}"
+        );
+    }
+    stop(rt);
+}
+
 /// Replays a candump fixture into a runtime; returns the estimates by sequence number and the
 /// bridge's report.
 fn candump_replay(
