@@ -1,9 +1,11 @@
 //! pushsense trainer: loads drive-sim datasets, trains a stacked LSTM force estimator
 //! (forward, BPTT and Adam written here over `matrixmultiply`), quantises it with the
 //! runtime's quantiser and scores float and fixed point with the shared metrics; identifies
-//! the disturbance observer's friction model ([`identify`]).
+//! the disturbance observer's friction model ([`identify`]) and compares the observer with the
+//! LSTM on held-out data ([`compare`]).
 #![deny(missing_docs)]
 
+pub mod compare;
 pub mod config;
 pub mod data;
 pub mod engine;

@@ -136,6 +136,29 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Compare the disturbance observer (identified friction, and friction ignored) with the
+    /// LSTM (float and fixed point) on freshly simulated held-out sets — cases 1–6 and
+    /// out-of-range pushes and speeds — with the shared metrics; writes Markdown and JSON.
+    Compare {
+        /// The LSTM model directory (model.json + model.pstable).
+        #[arg(long, default_value = "models/default")]
+        model: PathBuf,
+        /// The observer table (default: the runtime's embedded models/dob/default.psdob).
+        #[arg(long, value_name = "FILE")]
+        dob_params: Option<PathBuf>,
+        /// Runs per set.
+        #[arg(long, default_value_t = trainer::compare::DEFAULT_RUNS)]
+        runs: usize,
+        /// Directory for the temporary datasets (removed afterwards).
+        #[arg(long, default_value = "target/compare-data")]
+        work: PathBuf,
+        /// The Markdown file to write (and the same path with .json).
+        #[arg(long, default_value = "models/dob/comparison.md")]
+        out: PathBuf,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -538,6 +561,72 @@ fn identify(
     Ok(())
 }
 
+fn compare_estimators(
+    model_dir: PathBuf,
+    dob_params: Option<PathBuf>,
+    runs: usize,
+    work: PathBuf,
+    out: PathBuf,
+    threads_opt: Option<usize>,
+) -> Result<()> {
+    use trainer::compare::{Contenders, compare, default_sets, markdown};
+    if runs == 0 {
+        bail!("--runs must be at least 1");
+    }
+    let model = TrainedModel::load(&model_dir)?;
+    let path = model_dir.join(TABLE_FILE);
+    let table = std::fs::read(&path)
+        .with_context(|| format!("reading {} (run `trainer export` first)", path.display()))?;
+    let dob_bytes = match &dob_params {
+        Some(p) => std::fs::read(p).with_context(|| format!("reading {}", p.display()))?,
+        None => pushsense_runtime::process::DEFAULT_DOB.to_vec(),
+    };
+    let dob = pushsense_runtime::Dob::from_table(&dob_bytes).with_context(|| {
+        format!(
+            "invalid observer table {}",
+            dob_params
+                .as_deref()
+                .map_or("<embedded default>".into(), |p| p.display().to_string())
+        )
+    })?;
+    let sets = default_sets()?;
+    let started = std::time::Instant::now();
+    let contenders = Contenders {
+        model: &model,
+        table: &table,
+        dob: &dob,
+    };
+    let comparison = compare(
+        contenders,
+        &sets,
+        runs,
+        &work,
+        threads(threads_opt),
+        &|what| info!("scoring {what}"),
+    )?;
+    let mut command = format!("cargo run --release -p trainer -- compare --runs {runs}");
+    if let Some(p) = &dob_params {
+        command.push_str(&format!(" --dob-params {}", p.display()));
+    }
+    if model_dir != Path::new("models/default") {
+        command.push_str(&format!(" --model {}", model_dir.display()));
+    }
+    let text = markdown(&comparison, &command);
+    write_atomic(&out, text.as_bytes()).with_context(|| format!("writing {}", out.display()))?;
+    let json = out.with_extension("json");
+    let mut bytes = serde_json::to_vec_pretty(&comparison)?;
+    bytes.push(b'\n');
+    write_atomic(&json, &bytes).with_context(|| format!("writing {}", json.display()))?;
+    print!("{text}");
+    info!(
+        wall_s = started.elapsed().as_secs_f64(),
+        "wrote {} and {}",
+        out.display(),
+        json.display()
+    );
+    Ok(())
+}
+
 fn main() -> Result<()> {
     tracing_subscriber::fmt()
         .with_env_filter(
@@ -589,5 +678,13 @@ fn main() -> Result<()> {
             time_constant_ms,
             threads,
         } => identify(out, scenario, runs, terms, time_constant_ms, threads),
+        Command::Compare {
+            model,
+            dob_params,
+            runs,
+            work,
+            out,
+            threads,
+        } => compare_estimators(model, dob_params, runs, work, out, threads),
     }
 }
