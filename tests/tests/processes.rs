@@ -397,3 +397,51 @@ fn eval_scores_a_dataset_with_the_shared_metrics() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("/nonexistent/dataset"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn runtime_with_the_disturbance_observer_answers_every_sample_live() {
+    let _watchdog = watchdog("runtime_dob", LIMIT);
+    let domain = private_domain("dob");
+    let mut c = Collector::open(&domain, &drive(), "test").unwrap();
+    let mut rt = Proc::spawn(
+        "pushsense-runtime",
+        &runtime_bin(),
+        &[
+            "run",
+            "--estimator",
+            "dob",
+            "--domain",
+            &domain,
+            "--stats-s",
+            "0",
+        ],
+        true,
+    )
+    .unwrap();
+    wait_for_runtime(&c, WAIT).unwrap();
+    // Case 3: speed step and a 0.25 s push, outside the LSTM's training family; the observer
+    // scores about 2 N window RMSE there offline (models/dob/comparison.md).
+    let mut sim = drive_sim(&domain, "3", "0", false);
+    c.until("1000 estimates", WAIT, |c| c.estimates.len() >= 1000)
+        .unwrap();
+    assert_eq!(sim.wait_exit(WAIT).unwrap(), 0);
+    c.drain().unwrap();
+    check_answers(&c, 1000);
+    // One table id on every estimate; the samples before the 15th (3 τ = 15 ms) are flagged
+    // warming up.
+    let ids: BTreeSet<u32> = c.estimates.iter().map(|e| e.model_id).collect();
+    assert_eq!(ids.len(), 1);
+    let warming = c
+        .estimates
+        .iter()
+        .filter(|e| e.flags & f::WARMING_UP != 0)
+        .count();
+    assert_eq!(warming, 14);
+    assert!(
+        c.estimates
+            .iter()
+            .all(|e| e.flags & (f::SEQUENCE_GAP | f::PUBLISHER_RESTART | f::INVALID_INPUT) == 0)
+    );
+    rt.signal(libc::SIGTERM);
+    assert_eq!(rt.wait_exit(WAIT).unwrap(), 0, "clean exit on SIGTERM");
+}
