@@ -279,6 +279,11 @@ fn replay(args: ReplayArgs) -> Result<()> {
     let p = &args.publish;
     let (mut source, period_ns, with_truth): (Box<dyn TickSource>, u64, bool) = match format {
         Format::Dataset => {
+            if !p.negate.is_empty() {
+                bail!(
+                    "--negate is for CSV and CAN sources: a dataset is in the model's convention"
+                );
+            }
             let dataset = drive_sim::Dataset::open(&args.file)?;
             tracing::info!(
                 dir = %args.file.display(),
@@ -390,6 +395,9 @@ fn can_command(args: CanArgs) -> Result<()> {
     .validate()?;
     let p = &args.publish;
     let period_ns = p.period_ns()?;
+    if args.signals.contains(&Signal::Force) {
+        bail!("--signals: a drive sends no force; a force sensor is replayed from a CSV log");
+    }
     let provided = SignalSet::of(&args.signals);
     match &args.candump {
         Some(path) => {
