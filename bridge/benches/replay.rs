@@ -54,7 +54,13 @@ fn main() {
     let csv = dir.join("bench.csv");
     let mut text = String::from("t,dc_current_a,dc_voltage_v,speed_rpm,f\n");
     for k in 0..TICKS {
-        text += &format!("{},{},24.25,{},{}\n", k, 1.0 + (k % 100) as f32 * 0.01, k % 600, k % 90);
+        text += &format!(
+            "{},{},24.25,{},{}\n",
+            k,
+            1.0 + (k % 100) as f32 * 0.01,
+            k % 600,
+            k % 90
+        );
     }
     std::fs::write(&csv, &text).unwrap();
     let col = |signal, name: &str| ColumnSpec {
