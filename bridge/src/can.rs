@@ -126,7 +126,7 @@ pub fn run(
     let mut counters = CandumpCounters::default();
     let stats_every = options.stats_every.as_nanos() as u64;
     let mut next_stats = monotonic_ns().saturating_add(stats_every);
-    let mut deadlines = Deadlines::new(options.period_ns, options.late_ns, 0);
+    let mut deadlines = Deadlines::new(options.period_ns, options.late_ns, 0, monotonic_ns());
     tracing::info!(iface = %options.iface, protocol = ?options.protocol, "reading CAN");
     let mut index = 0u64;
     loop {

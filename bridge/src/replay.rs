@@ -335,12 +335,12 @@ pub struct Deadlines {
 }
 
 impl Deadlines {
-    /// Deadlines of `period_ns` whose tick `first_index` is one period from now.
-    pub fn new(period_ns: u64, late_ns: u64, first_index: u64) -> Self {
+    /// Deadlines of `period_ns` whose tick `first_index` is one period after `now_ns`.
+    pub fn new(period_ns: u64, late_ns: u64, first_index: u64, now_ns: u64) -> Self {
         Self {
             period_ns,
             late_ns,
-            anchor_ns: monotonic_ns() + period_ns,
+            anchor_ns: now_ns + period_ns,
             anchor_index: first_index,
         }
     }
@@ -397,7 +397,12 @@ pub fn run(
             ticks_in_pass += 1;
             if options.pace == Pace::Realtime {
                 let d = deadlines.get_or_insert_with(|| {
-                    Deadlines::new(options.period_ns, options.late_ns, tick.index)
+                    Deadlines::new(
+                        options.period_ns,
+                        options.late_ns,
+                        tick.index,
+                        monotonic_ns(),
+                    )
                 });
                 if tick.channel.is_none() {
                     report.count(None, false);
@@ -448,4 +453,43 @@ pub fn run(
         report.stopped_by_signal = true;
     }
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn deadlines_count_late_ticks_and_resync_far_behind() {
+        const MS: u64 = 1_000_000;
+        let mut d = Deadlines::new(MS, MS / 5, 10, 0);
+        assert_eq!((d.of(10), d.of(12)), (MS, 3 * MS));
+        let mut r = Report::default();
+        d.account(10, MS + MS / 10, &mut r);
+        assert_eq!(r.late_ticks, 0, "100 µs late is within 200 µs");
+        d.account(11, 2 * MS + MS / 2, &mut r);
+        assert_eq!((r.late_ticks, r.resyncs), (1, 0));
+        assert_eq!(r.max_late_us, 500.0);
+        // 150 periods behind: re-anchored one period after now.
+        d.account(12, 153 * MS, &mut r);
+        assert_eq!((r.late_ticks, r.resyncs), (2, 1));
+        assert_eq!(d.of(13), 154 * MS);
+    }
+
+    #[test]
+    fn report_counts_published_stale_and_silent_ticks() {
+        let mut r = Report::default();
+        let fresh = MotorChannel::default();
+        let stale = MotorChannel {
+            flags: motor_flags::STALE,
+            ..MotorChannel::default()
+        };
+        r.count(Some(&fresh), true);
+        r.count(Some(&stale), false);
+        r.count(None, false);
+        assert_eq!(
+            (r.published, r.truths, r.stale_samples, r.silent_ticks),
+            (2, 1, 1, 1)
+        );
+    }
 }
