@@ -2,7 +2,10 @@
 # Cross-builds the deployable binaries for the Jetson (aarch64 Linux, JetPack 5 and 6) into
 # dist/aarch64/ and checks that none needs a glibc newer than the robot's.
 #
-#   scripts/jetson-dist.sh            # → dist/aarch64/{pushsense-runtime,drive-sim,pushsense-bridge}
+#   scripts/jetson-dist.sh     # → dist/aarch64/{pushsense-runtime,drive-sim,pushsense-bridge,pushsense-latency}
+#
+# The deployables (runtime, simulated drive, hardware bridge) and the latency harness, to
+# measure on the robot (tests/README.md, "Latency harness").
 #
 # The glibc trap: Debian 12's cross glibc is 2.36, so a plain `cargo build --target
 # aarch64-unknown-linux-gnu` links symbols versioned up to GLIBC_2.34, and the binary refuses to
@@ -12,7 +15,7 @@
 #
 # Needs: rustup target aarch64-unknown-linux-gnu, `pip install ziglang cargo-zigbuild`,
 # `rustup component add llvm-tools` (llvm-strip) and binutils' readelf (any ELF). One cargo
-# invocation builds the three packages, so the fat-LTO release dependencies are built once.
+# invocation builds all four binaries, so the fat-LTO release dependencies are built once.
 # The copies in dist/ have their debug info stripped (symbols kept, for backtraces); the
 # unstripped binaries stay in target/aarch64-unknown-linux-gnu/release/.
 set -euo pipefail
@@ -20,8 +23,8 @@ cd "$(dirname "$0")/.."
 
 GLIBC_MAX=2.31 # JetPack 5 (Ubuntu 20.04); JetPack 6 has 2.35.
 TRIPLE=aarch64-unknown-linux-gnu
-PACKAGES=(pushsense-runtime drive-sim pushsense-bridge)
-BINARIES=(pushsense-runtime drive-sim pushsense-bridge)
+PACKAGES=(pushsense-runtime drive-sim pushsense-bridge pushsense-tests)
+BINARIES=(pushsense-runtime drive-sim pushsense-bridge pushsense-latency)
 OUT=dist/aarch64
 
 die() {
@@ -41,11 +44,12 @@ STRIP="$TOOLS/llvm-strip"
 TARGET_DIR=$(cargo metadata --format-version 1 --no-deps |
     python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')
 
-package_args=()
-for p in "${PACKAGES[@]}"; do package_args+=(-p "$p"); done
-echo "== cargo zigbuild --release --target $TRIPLE.$GLIBC_MAX ${package_args[*]} --bins"
+select=()
+for p in "${PACKAGES[@]}"; do select+=(-p "$p"); done
+for b in "${BINARIES[@]}"; do select+=(--bin "$b"); done
+echo "== cargo zigbuild --release --locked --target $TRIPLE.$GLIBC_MAX ${select[*]}"
 start=$(date +%s)
-cargo zigbuild --release --locked --target "$TRIPLE.$GLIBC_MAX" "${package_args[@]}" --bins
+cargo zigbuild --release --locked --target "$TRIPLE.$GLIBC_MAX" "${select[@]}"
 echo "   built in $(($(date +%s) - start)) s"
 
 # Assemble in a temporary directory, check, then replace dist/aarch64 in one rename.
