@@ -24,7 +24,9 @@ static mut ESTIMATOR: MaybeUninit<Estimator<'static>> = MaybeUninit::uninit();
 /// The entry point (the reset handler on a real board).
 #[unsafe(no_mangle)]
 pub extern "C" fn _start() -> ! {
-    let Ok(model) = Model::from_bytes(TABLE) else {
+    // Opaque to the optimiser, like a table in a flash region written separately: no
+    // specialisation on the known table's sizes.
+    let Ok(model) = Model::from_bytes(core::hint::black_box(TABLE)) else {
         halt()
     };
     // SAFETY: the only reference to ESTIMATOR, made once.
