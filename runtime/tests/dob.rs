@@ -74,7 +74,8 @@ fn a_constant_force_on_a_friction_free_run_is_recovered_within_1_n() {
         }
         // Per 100-sample window (the project's scoring window, see shared::metrics) the mean
         // error is within 1 N; single samples carry the six-step torque ripple (the torque per
-        // ampere varies ±4 % around the sector mean K_t over each 60° sector).
+        // ampere varies from 11/6 to 2 × K_e over each 60° sector, ±4.3 % around the sector
+        // mean K_t the observer uses), which τ = 2 ms barely filters: bound 6 % of the force.
         let worst_window = settled
             .chunks(100)
             .map(|w| (w.iter().sum::<f64>() / w.len() as f64).abs())
@@ -89,7 +90,7 @@ fn a_constant_force_on_a_friction_free_run_is_recovered_within_1_n() {
             "{rpm} rpm: window error {worst_window} N"
         );
         assert!(
-            worst_sample <= 0.04 * peak,
+            worst_sample <= 0.06 * peak,
             "{rpm} rpm: sample error {worst_sample} N"
         );
         assert!(
@@ -134,7 +135,7 @@ fn steady() -> MotorChannel {
 fn session_policy_applies_to_the_observer() {
     let dob = default_dob();
     let warmup = dob.warmup_samples() as u64;
-    assert_eq!(warmup, 15); // ⌈3 · 5 ms / 1 ms⌉
+    assert_eq!(warmup, 6); // ⌈3 · 2 ms / 1 ms⌉
     let mut s = DobSession::new(dob.clone(), 50 * MS, 0);
     assert_eq!(s.model_id(), dob.id());
     // Static load 3 A · 0.134 N·m/A = 0.4 N·m, less 0.05 N·m friction at 400 rpm, / 0.05 m.
@@ -312,6 +313,6 @@ fn the_shipped_table_is_the_identified_drive_sim_friction() {
     let rel = |a: f32, b: f32| ((a - b) / b).abs();
     assert!(rel(t.friction.linear_nm_per_rad_s, 1e-3) < 0.05);
     assert!(rel(t.friction.quadratic_nm_per_rad_s2, 2e-5) < 0.05);
-    assert_eq!(t.filter.time_constant_s, 0.005);
+    assert_eq!(t.filter.time_constant_s, 0.002);
     assert_eq!(t.mechanics.wheel_radius_m, 0.05);
 }

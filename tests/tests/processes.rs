@@ -427,7 +427,7 @@ fn runtime_with_the_disturbance_observer_answers_every_sample_live() {
     assert_eq!(sim.wait_exit(WAIT).unwrap(), 0);
     c.drain().unwrap();
     check_answers(&c, 1000);
-    // One table id on every estimate; the samples before the 15th (3 τ = 15 ms) are flagged
+    // One table id on every estimate; the samples before the 6th (3 τ = 6 ms) are flagged
     // warming up.
     let ids: BTreeSet<u32> = c.estimates.iter().map(|e| e.model_id).collect();
     assert_eq!(ids.len(), 1);
@@ -436,7 +436,7 @@ fn runtime_with_the_disturbance_observer_answers_every_sample_live() {
         .iter()
         .filter(|e| e.flags & f::WARMING_UP != 0)
         .count();
-    assert_eq!(warming, 14);
+    assert_eq!(warming, 5);
     assert!(
         c.estimates
             .iter()

@@ -28,7 +28,7 @@ use serde::{Deserialize, Serialize};
 /// The default identification experiment (`models/dob/identify.toml`).
 pub const DEFAULT_SCENARIO: &str = include_str!("../../models/dob/identify.toml");
 /// Default observer low-pass time constant, s.
-pub const DEFAULT_TIME_CONSTANT_S: f64 = 0.005;
+pub const DEFAULT_TIME_CONSTANT_S: f64 = 0.002;
 /// Samples of a gap the observer integrates over before it restarts.
 pub const DEFAULT_MAX_GAP_SAMPLES: u32 = 50;
 /// Input bounds written into the table (well beyond what the drive can do).
