@@ -147,8 +147,8 @@ pub fn run(
                     let decoded = options.protocol.decode(&frame);
                     counters.frames.count(&frame, &decoded);
                     if let Decoded::Signals(updates) = decoded {
-                        for &u in updates.as_slice() {
-                            resampler.update(options.negate.apply(u), at);
+                        for &u in updates.negated(options.negate).as_slice() {
+                            resampler.update(u, at);
                         }
                     }
                 }

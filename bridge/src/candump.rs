@@ -162,15 +162,10 @@ impl EventSource for CandumpSource {
             }
             let decoded = self.protocol.decode(&record.frame);
             self.counters.frames.count(&record.frame, &decoded);
-            if let Decoded::Signals(mut updates) = decoded {
-                let mut negated = crate::signal::Updates::default();
-                for &u in updates.as_slice() {
-                    let _ = negated.push(self.negate.apply(u));
-                }
-                updates = negated;
+            if let Decoded::Signals(updates) = decoded {
                 return Ok(Some(Event {
                     t_ns: record.time_ns,
-                    updates,
+                    updates: updates.negated(self.negate),
                 }));
             }
         }

@@ -244,6 +244,20 @@ impl PublishArgs {
         if report.published == 0 && !report.stopped_by_signal {
             tracing::warn!("no sample was published: every signal was stale or absent");
         }
+        if let Some(c) = &report.can {
+            if c.frames.decoded == 0 && c.frames.unknown_id > 0 {
+                tracing::warn!(
+                    unknown_id = c.frames.unknown_id,
+                    "no frame carried a signal of the configured node: check --protocol and --node"
+                );
+            }
+            if c.frames.frames == 0 && c.other_interface > 0 {
+                tracing::warn!(
+                    other_interface = c.other_interface,
+                    "every frame was on another interface than --iface"
+                );
+            }
+        }
         if self.json {
             println!("{}", serde_json::to_string(report)?);
         }

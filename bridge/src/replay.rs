@@ -53,6 +53,8 @@ pub enum ReplayError {
     Can(crate::can::CanError),
     /// A `--loop` pass produced no tick (nothing to replay).
     Empty,
+    /// The dataset's sample rate is not a positive number.
+    Rate(f64),
 }
 
 impl fmt::Display for ReplayError {
@@ -67,6 +69,12 @@ impl fmt::Display for ReplayError {
             ReplayError::Ipc(e) => write!(f, "{e}"),
             ReplayError::Can(e) => write!(f, "{e}"),
             ReplayError::Empty => f.write_str("the log has no sample to replay"),
+            ReplayError::Rate(r) => {
+                write!(
+                    f,
+                    "the dataset's sample_rate_hz {r} is not a positive number"
+                )
+            }
         }
     }
 }
@@ -79,7 +87,7 @@ impl core::error::Error for ReplayError {
             ReplayError::Dataset(e) => Some(e),
             ReplayError::Ipc(e) => Some(e),
             ReplayError::Can(e) => Some(e),
-            ReplayError::Run { .. } | ReplayError::Empty => None,
+            ReplayError::Run { .. } | ReplayError::Empty | ReplayError::Rate(_) => None,
         }
     }
 }
@@ -150,6 +158,10 @@ pub struct DatasetSource {
 impl DatasetSource {
     /// Replays `run` of `dataset`, or all its runs in order.
     pub fn new(dataset: Dataset, run: Option<usize>) -> Result<Self, ReplayError> {
+        let rate = dataset.manifest.sample_rate_hz;
+        if !(rate.is_finite() && rate > 0.0) {
+            return Err(ReplayError::Rate(rate));
+        }
         let n = dataset.manifest.runs;
         let runs = match run {
             Some(r) if r >= n => return Err(ReplayError::Run { run: r, runs: n }),

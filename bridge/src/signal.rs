@@ -152,6 +152,15 @@ impl Updates {
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }
+
+    /// The same updates with `negate` applied.
+    pub fn negated(&self, negate: Negate) -> Self {
+        let mut out = *self;
+        for u in &mut out.items[..out.len] {
+            *u = negate.apply(*u);
+        }
+        out
+    }
 }
 
 impl<const N: usize> From<[Update; N]> for Updates {
@@ -221,5 +230,16 @@ mod tests {
             Update::Value(Signal::DcCurrent, 3.0)
         );
         assert_eq!(n.apply(Update::Fault(true)), Update::Fault(true));
+        let u = Updates::from([
+            Update::Value(Signal::Speed, 1.0),
+            Update::Value(Signal::DcCurrent, 2.0),
+        ]);
+        assert_eq!(
+            u.negated(n).as_slice(),
+            [
+                Update::Value(Signal::Speed, -1.0),
+                Update::Value(Signal::DcCurrent, 2.0)
+            ]
+        );
     }
 }
