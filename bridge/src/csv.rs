@@ -332,6 +332,16 @@ impl CsvSource {
         self.rows
     }
 
+    /// Reads the whole file once, so that a bad row is reported before anything is
+    /// published, then rewinds; returns the number of data rows.
+    pub fn check_all(&mut self) -> Result<u64, CsvError> {
+        while self.next_event()?.is_some() {}
+        let rows = self.pass_rows;
+        self.rewind()?;
+        self.rows = 0;
+        Ok(rows)
+    }
+
     fn error(&self, column: Option<&str>, kind: CsvErrorKind) -> CsvError {
         CsvError {
             path: self.path.clone(),
@@ -629,6 +639,22 @@ mod tests {
             .retain(|c| !c.required || c.signal == Signal::Force);
         let e = CsvSource::open(&p, o).unwrap_err().to_string();
         assert!(e.contains("none of the signal columns"), "{e}");
+    }
+
+    #[test]
+    fn check_all_finds_a_late_bad_row_and_rewinds() {
+        let p = file("late.csv", "t,i,v,f\n0,1,2,3\n1,1,2,3\n2,1,x,3\n");
+        let mut s = CsvSource::open(&p, options(time_col())).unwrap();
+        let e = s.check_all().unwrap_err().to_string();
+        assert!(
+            e.ends_with("line 4, column 'v': 'x' is not a number"),
+            "{e}"
+        );
+        let p = file("good.csv", "t,i,v,f\n0,1,2,3\n1,1,2,3\n");
+        let mut s = CsvSource::open(&p, options(time_col())).unwrap();
+        assert_eq!(s.check_all().unwrap(), 2);
+        assert_eq!(s.rows(), 0);
+        assert_eq!(s.next_event().unwrap().unwrap().t_ns, 0, "rewound");
     }
 
     #[test]

@@ -355,7 +355,7 @@ fn replay(args: ReplayArgs) -> Result<()> {
             .into_iter()
             .flatten()
             .collect();
-            let csv = CsvSource::open(
+            let mut csv = CsvSource::open(
                 &args.file,
                 CsvOptions {
                     columns,
@@ -364,6 +364,8 @@ fn replay(args: ReplayArgs) -> Result<()> {
                     negate: p.negate(),
                 },
             )?;
+            let rows = csv.check_all()?;
+            tracing::info!(file = %args.file.display(), rows, "CSV checked");
             let provided: Vec<Signal> = csv.provided().map(|(s, _)| s).collect();
             for (signal, name) in csv.provided() {
                 tracing::info!(column = name, signal = %signal, "column mapped");

@@ -369,3 +369,48 @@ fn looped_candump_replay_keeps_counting_and_stops_cleanly_on_sigterm() {
     }
     stop(rt);
 }
+
+#[test]
+fn a_bad_csv_row_fails_the_replay_before_any_sample_is_published() {
+    let _watchdog = watchdog("bad_csv", LIMIT);
+    let domain = private_domain("badcsv");
+    let node = pushsense_shared::ipc::node(&domain, "test").unwrap();
+    let samples = pushsense_shared::ipc::pubsub::<MotorSample>(
+        &node,
+        &drive(),
+        pushsense_shared::Stream::Samples,
+    )
+    .unwrap()
+    .subscriber_builder()
+    .create()
+    .unwrap();
+    let mut text = String::from("dc_current_a,dc_voltage_v\n");
+    for k in 0..500 {
+        text += &format!("{},24\n", k % 7);
+    }
+    text += "1.0,24,extra\n";
+    let path = scratch("bad.csv");
+    std::fs::write(&path, text).unwrap();
+    let log = scratch("bad.log");
+    let bin = binary("pushsense-bridge", "pushsense-bridge").unwrap();
+    #[rustfmt::skip]
+    let mut b = Proc::spawn_logged("pushsense-bridge", &bin, &[
+        "replay", path.to_str().unwrap(), "--rate", "1000", "--domain", &domain,
+    ], &log).unwrap();
+    assert_eq!(
+        b.wait_exit(WAIT).unwrap(),
+        1,
+        "{}",
+        Proc::log_tail(&log, 30)
+    );
+    // The whole log: a backtrace follows the message when RUST_BACKTRACE is set.
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(
+        text.contains("bad.csv, line 502: 3 fields, the header has 2"),
+        "{text}"
+    );
+    assert!(
+        samples.receive().unwrap().is_none(),
+        "nothing was published"
+    );
+}
