@@ -112,9 +112,22 @@ pub fn open(iface: &str) -> Result<CanSocket, CanError> {
     Ok(socket)
 }
 
-/// Runs until SIGINT/SIGTERM (or a read error).
+/// Where the live loop gets its frames: a non-blocking [`CanSocket`], or a test double.
+pub trait FrameReader {
+    /// The next queued frame; `ErrorKind::WouldBlock` when none is queued.
+    fn read(&mut self) -> std::io::Result<Frame>;
+}
+
+impl FrameReader for CanSocket {
+    fn read(&mut self) -> std::io::Result<Frame> {
+        self.read_frame().map(|f| frame_from_socketcan(&f))
+    }
+}
+
+/// Runs until SIGINT/SIGTERM, or until reading fails with anything but `WouldBlock` (no
+/// frame queued) or `Interrupted`.
 pub fn run(
-    socket: &CanSocket,
+    socket: &mut dyn FrameReader,
     resampler: &mut Resampler,
     publisher: &mut Publisher,
     options: &LiveCanOptions,
@@ -140,10 +153,9 @@ pub fn run(
             }
         }
         loop {
-            match socket.read_frame() {
+            match socket.read() {
                 Ok(frame) => {
                     let at = monotonic_ns();
-                    let frame = frame_from_socketcan(&frame);
                     let decoded = options.protocol.decode(&frame);
                     counters.frames.count(&frame, &decoded);
                     if let Decoded::Signals(updates) = decoded {

@@ -436,7 +436,7 @@ fn can_command(args: CanArgs) -> Result<()> {
             if args.pace.pace != Pace::Realtime || args.pace.repeat {
                 bail!("--pace and --loop are for --candump replays; a live bus is real time");
             }
-            let socket = can::open(&iface)?;
+            let mut socket = can::open(&iface)?;
             let mut resampler = Resampler::new(provided, p.stale_ns(), 0);
             let mut publisher = p.open(false)?;
             if !publisher.wait_for_subscribers(p.wait_subscribers) {
@@ -446,7 +446,7 @@ fn can_command(args: CanArgs) -> Result<()> {
                 });
             }
             let report = can::run(
-                &socket,
+                &mut socket,
                 &mut resampler,
                 &mut publisher,
                 &can::LiveCanOptions {
