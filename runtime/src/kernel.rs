@@ -13,10 +13,11 @@
 //!
 //! On aarch64 (Cortex-A78AE on the Jetson Orin) `Kernel::Neon` runs the matrix-vector
 //! product (`smlal` int16 × int16 → int32 multiply-accumulate, the hot loop) and the
-//! requantisation (`smull`, rounding shifts, saturating narrows) with `core::arch::aarch64`;
-//! its cell update is the portable one (NEON has no gather for the activation tables, and
-//! the cell is O(hidden) against the product's O(hidden²)). `scripts/check-neon.sh` checks
-//! the disassembly of both NEON functions in the built binary.
+//! requantisation (`smull`, rounding shifts, saturating narrows) and the cell update with
+//! `core::arch::aarch64` (NEON has no gather: the activation-table knots are fetched with four
+//! scalar loads per vector, the interpolation and the cell arithmetic are vectorised).
+//! `scripts/check-neon.sh` checks the disassembly of the matrix-vector and requantisation
+//! functions in the built binary.
 
 use crate::fixed::ROW_BLOCK;
 
@@ -348,9 +349,9 @@ impl Kernel {
             // SAFETY: the token proves AVX2; sizes were asserted above.
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2(_) => unsafe { cell_avx2(pre, h, c) },
-            // No gather for the activation tables: the portable update (see the module docs).
+            // SAFETY: the token proves NEON; sizes were asserted above.
             #[cfg(target_arch = "aarch64")]
-            Kernel::Neon(_) => cell_portable(pre, h, c),
+            Kernel::Neon(_) => unsafe { cell_neon(pre, h, c) },
         }
     }
 }
@@ -511,6 +512,130 @@ unsafe fn cell_avx2(pre: &[i16], h: &mut [i16], c: &mut [i32]) {
         unsafe { _mm_storeu_si128(h.as_mut_ptr().add(u).cast(), _mm256_castsi256_si128(packed)) };
     }
     // The tail (hidden not a multiple of 8) on the portable path: gather its gate slices.
+    for u in full..n {
+        let gates = [pre[u], pre[n + u], pre[2 * n + u], pre[3 * n + u]];
+        cell_portable(&gates, &mut h[u..u + 1], &mut c[u..u + 1]);
+    }
+}
+
+/// 4 lanes of an interpolated table look-up (the NEON twin of `activation::interpolate`):
+/// `x` holds Q3.12 values sign-extended to i32.
+///
+/// # Safety
+/// NEON must be available; `table` has `2^segment_bits + 1` entries; every lane of `x` is in
+/// the int16 range.
+#[cfg(target_arch = "aarch64")]
+#[target_feature(enable = "neon")]
+#[inline]
+unsafe fn lut_neon<const N: usize>(
+    table: &[i16; N],
+    segment_bits: u32,
+    x: core::arch::aarch64::int32x4_t,
+) -> core::arch::aarch64::int32x4_t {
+    use core::arch::aarch64::*;
+    let frac_bits = 16 - segment_bits as i32;
+    let u = vreinterpretq_u32_s32(vaddq_s32(x, vdupq_n_s32(32768)));
+    let k = vshlq_u32(u, vdupq_n_s32(-frac_bits));
+    let frac = vreinterpretq_s32_u32(vandq_u32(u, vdupq_n_u32((1 << frac_bits) - 1)));
+    // No gather: one 4-byte load per lane fetches both knots T[k] (low half) and T[k+1].
+    let mut index = [0u32; 4];
+    // SAFETY: `index` holds 4 lanes.
+    unsafe { vst1q_u32(index.as_mut_ptr(), k) };
+    // SAFETY: k ≤ 2^segment_bits − 1, so the 4 bytes at 2k are T[k], T[k+1], inside `table`;
+    // the table is little-endian like the target.
+    let knots = index.map(|k| unsafe {
+        table
+            .as_ptr()
+            .add(k as usize)
+            .cast::<i32>()
+            .read_unaligned()
+    });
+    // SAFETY: `knots` holds 4 lanes.
+    let knots = unsafe { vld1q_s32(knots.as_ptr()) };
+    let y0 = vshrq_n_s32::<16>(vshlq_n_s32::<16>(knots));
+    let y1 = vshrq_n_s32::<16>(knots);
+    // |y1 − y0| < 2^16 and frac < 2^7: no overflow; arithmetic shift (floor) as in the scalar.
+    let d = vmlaq_s32(vdupq_n_s32(1 << (frac_bits - 1)), vsubq_s32(y1, y0), frac);
+    vaddq_s32(y0, vshlq_s32(d, vdupq_n_s32(-frac_bits)))
+}
+
+/// `round_shift` on 4 i32 lanes (any i32: the magnitude is taken as u32 and `urshr` rounds
+/// without overflow).
+#[cfg(target_arch = "aarch64")]
+#[target_feature(enable = "neon")]
+#[inline]
+fn round_shift_s32<const SHIFT: i32>(
+    x: core::arch::aarch64::int32x4_t,
+) -> core::arch::aarch64::int32x4_t {
+    use core::arch::aarch64::*;
+    let sign = vshrq_n_s32::<31>(x);
+    let magnitude = vreinterpretq_u32_s32(vabsq_s32(x));
+    let q = vreinterpretq_s32_u32(vrshrq_n_u32::<SHIFT>(magnitude));
+    vsubq_s32(veorq_s32(q, sign), sign)
+}
+
+/// `round_shift` on 2 i64 lanes (|x| < 2^62).
+#[cfg(target_arch = "aarch64")]
+#[target_feature(enable = "neon")]
+#[inline]
+fn round_shift_s64<const SHIFT: i32>(
+    x: core::arch::aarch64::int64x2_t,
+) -> core::arch::aarch64::int64x2_t {
+    use core::arch::aarch64::*;
+    let sign = vshrq_n_s64::<63>(x);
+    let magnitude = vreinterpretq_u64_s64(vabsq_s64(x));
+    let q = vreinterpretq_s64_u64(vrshrq_n_u64::<SHIFT>(magnitude));
+    vsubq_s64(veorq_s64(q, sign), sign)
+}
+
+/// # Safety
+/// NEON must be available; sizes as asserted in [`Kernel::cell_update`].
+#[cfg(target_arch = "aarch64")]
+#[target_feature(enable = "neon")]
+unsafe fn cell_neon(pre: &[i16], h: &mut [i16], c: &mut [i32]) {
+    use crate::activation::{SIGMOID_SEGMENT_BITS, SIGMOID_TABLE, TANH_SEGMENT_BITS, TANH_TABLE};
+    use crate::fixed::{CELL_FRAC_BITS, PREACTIVATION_FRAC_BITS};
+    use core::arch::aarch64::*;
+    // The shifts below are the formats' (see `Kernel::cell_update`).
+    const _: () =
+        assert!(30 - CELL_FRAC_BITS == 10 && CELL_FRAC_BITS - PREACTIVATION_FRAC_BITS == 8);
+    let n = h.len();
+    let full = n / 4 * 4;
+    for u in (0..full).step_by(4) {
+        // SAFETY (loads and stores below): u + 4 ≤ n, pre has 4n entries, c and h n.
+        let load = |gate: usize| unsafe { vmovl_s16(vld1_s16(pre.as_ptr().add(gate * n + u))) };
+        // SAFETY: the tables have 2^bits + 1 entries; the pre-activations are int16.
+        let (i, f, g, o) = unsafe {
+            (
+                lut_neon(&SIGMOID_TABLE, SIGMOID_SEGMENT_BITS, load(0)),
+                lut_neon(&SIGMOID_TABLE, SIGMOID_SEGMENT_BITS, load(1)),
+                lut_neon(&TANH_TABLE, TANH_SEGMENT_BITS, load(2)),
+                lut_neon(&SIGMOID_TABLE, SIGMOID_SEGMENT_BITS, load(3)),
+            )
+        };
+        let cv = unsafe { vld1q_s32(c.as_ptr().add(u)) };
+        // f·c in i64 (|·| < 2^46), i·g in i32 (|·| < 2^30).
+        let fc_lo = round_shift_s64::<15>(vmull_s32(vget_low_s32(f), vget_low_s32(cv)));
+        let fc_hi = round_shift_s64::<15>(vmull_high_s32(f, cv));
+        let ig = round_shift_s32::<10>(vmulq_s32(i, g));
+        let lo = vaddw_s32(fc_lo, vget_low_s32(ig));
+        let hi = vaddw_high_s32(fc_hi, ig);
+        // sat32 (symmetric): saturating narrows clamp to [−2^31, 2^31 − 1], then −2^31 is
+        // raised to −(2^31 − 1).
+        let c_new = vmaxq_s32(
+            vcombine_s32(vqmovn_s64(lo), vqmovn_s64(hi)),
+            vdupq_n_s32(-i32::MAX),
+        );
+        unsafe { vst1q_s32(c.as_mut_ptr().add(u), c_new) };
+        // tanh(c): Q11.20 → Q3.12, saturated to int16.
+        let c_pre = vmovl_s16(vqmovn_s32(round_shift_s32::<8>(c_new)));
+        // SAFETY: the table has 2^bits + 1 entries; c_pre is int16.
+        let t = unsafe { lut_neon(&TANH_TABLE, TANH_SEGMENT_BITS, c_pre) };
+        // |o·t| < 2^30, so h is in the int16 range: the narrow is exact.
+        let hv = round_shift_s32::<15>(vmulq_s32(o, t));
+        unsafe { vst1_s16(h.as_mut_ptr().add(u), vmovn_s32(hv)) };
+    }
+    // The tail (hidden not a multiple of 4) on the portable path: gather its gate slices.
     for u in full..n {
         let gates = [pre[u], pre[n + u], pre[2 * n + u], pre[3 * n + u]];
         cell_portable(&gates, &mut h[u..u + 1], &mut c[u..u + 1]);
