@@ -18,7 +18,8 @@ pub const MAX_MOTOR_CHANNELS: usize = 2;
 pub mod motor_flags {
     /// The drive reported a fault for this motor; its values must not be trusted.
     pub const DRIVE_FAULT: u32 = 1 << 0;
-    /// At least one signal was not refreshed within its staleness bound (held value).
+    /// At least one signal was not refreshed within its staleness bound; the bridge sends such
+    /// a signal as NaN (never a held value), and the runtime answers `INVALID_INPUT`.
     pub const STALE: u32 = 1 << 1;
     /// The sample was replayed from a recording, not measured live.
     pub const REPLAYED: u32 = 1 << 2;
