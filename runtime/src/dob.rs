@@ -1,6 +1,17 @@
 //! The classical baseline: a 1-D disturbance observer (DOB) on the drive motor's shaft, f32,
 //! constant work per sample, no allocation.
 //!
+//! ```no_run
+//! # fn demo(table: &[u8], samples: &[pushsense_shared::MotorSample]) -> Result<(), pushsense_shared::observer_table::ObserverTableError> {
+//! use pushsense_runtime::Dob;
+//! let mut dob = Dob::from_table(table)?; // a `trainer identify` table, validated
+//! for sample in samples {
+//!     let (newtons, flags) = dob.push(sample); // NaN + INVALID_INPUT on bad input
+//!     # let _ = (newtons, flags);
+//! }
+//! # Ok(()) }
+//! ```
+//!
 //! # Model
 //!
 //! Shaft dynamics with the drive-sim sign convention (a positive push force is a load that
@@ -96,7 +107,8 @@ pub struct DobParams {
 }
 
 impl DobParams {
-    /// The parameters of a validated table body.
+    /// The parameters of a table body ([`ObserverBody::validate`]d: [`observer_table::decode`]
+    /// does it; other values give meaningless but never panicking estimates).
     pub fn from_body(body: &ObserverBody<'_>) -> Self {
         let m = &body.mechanics;
         let f = &body.filter;
@@ -176,7 +188,8 @@ impl Dob {
         Ok(Self::new(DobParams::from_body(&table.body), table.checksum))
     }
 
-    /// The same observer with another friction model (e.g. [`Friction::NONE`]), reset.
+    /// The same observer with another friction model (e.g. [`Friction::NONE`]), reset; it keeps
+    /// the table's id.
     pub fn with_friction(&self, friction: Friction) -> Self {
         Self::new(
             DobParams {

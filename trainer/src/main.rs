@@ -115,7 +115,8 @@ enum Command {
         threads: Option<usize>,
     },
     /// Identify the disturbance observer's friction by least squares over simulated push-free
-    /// runs and write its parameter table (.psdob) and OUT.json with the fit's details.
+    /// runs and write its parameter table (.psdob) and, at the same path with the extension
+    /// .json, the fit's details.
     Identify {
         /// The table to write (e.g. models/dob/default.psdob).
         #[arg(long, value_name = "FILE")]
