@@ -1,7 +1,7 @@
 //! `trainer compare`: the disturbance observer side by side with the LSTM on the same held-out
 //! data and the same metrics ([`pushsense_shared::metrics`]).
 //!
-//! For each data set (cases 1–6 and three out-of-range families, each simulated with a seed
+//! For each data set (cases 1–6 and four out-of-range families, each simulated with a seed
 //! no training or report used) it scores four estimators:
 //! * **LSTM float**: the trained f32 model (the trainer's forward pass);
 //! * **LSTM fixed**: the weight table in the runtime's fixed-point estimator;
@@ -56,7 +56,8 @@ pub struct DataSet {
 }
 
 /// The default data sets: cases 1–6 with seeds 90001–90006, pushes of 100–200 N (seed 90007),
-/// speeds 100–250 → 700–1000 rpm (90008) and 1500–2000 → 2000–2400 rpm (90009).
+/// speeds 100–250 → 700–1000 rpm (90008), assisting pushes of −100…−60 N (90010) and speeds
+/// 1500–2000 → 2000–2400 rpm (90009).
 pub fn default_sets() -> Result<Vec<DataSet>, ScenarioError> {
     let mut sets = Vec::new();
     for case in 1..=6u32 {
@@ -90,6 +91,13 @@ pub fn default_sets() -> Result<Vec<DataSet>, ScenarioError> {
             include_str!("../scenarios/speed-outside.toml"),
             "trainer/scenarios/speed-outside.toml",
             90_008,
+        ),
+        (
+            "assisting pushes −100…−60 N",
+            "case 6 with pushes along the motion (the trained pushes all load the motor)",
+            include_str!("../../models/dob/push-assist.toml"),
+            "models/dob/push-assist.toml",
+            90_010,
         ),
         (
             "speeds 1500–2400 rpm",
@@ -382,7 +390,7 @@ fn time_steps(
 /// set in bold, and the compute table.
 pub fn markdown(c: &Comparison, command: &str) -> String {
     let mut s = format!(
-        "Held-out runs: {} per set (seeds 90001–90009, never used for training or the reports). \
+        "Held-out runs: {} per set (seeds 90001–90010, never used for training or the reports). \
          Regenerate with `{command}`.\n\n\
          | set | estimator | sample RMSE (N) | window RMSE (N) | max window error (N) | \
          windows within 20 N | false alarms | latency p50 (ms) | missed pushes |\n\

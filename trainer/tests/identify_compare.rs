@@ -17,9 +17,9 @@ fn compare_scores_four_estimators_on_the_same_runs() {
     let table = std::fs::read(dir.join(TABLE_FILE)).unwrap();
     let dob = Dob::from_table(DEFAULT_DOB).unwrap();
     let all = default_sets().unwrap();
-    assert_eq!(all.len(), 9);
+    assert_eq!(all.len(), 10);
     // Case 6 (the LSTM's training family) and the high-speed set.
-    let sets = vec![all[5].clone(), all[8].clone()];
+    let sets = vec![all[5].clone(), all[9].clone()];
     let work = std::env::temp_dir().join(format!("pushsense-compare-{}", std::process::id()));
     let c = compare(
         Contenders {
