@@ -10,7 +10,8 @@
 //!    estimate `PUBLISHER_RESTART`.
 //! 3. **Sequence gap**: a sequence number more than one ahead counts the missing samples in
 //!    [`SessionStats::lost`] and flags the estimate `SEQUENCE_GAP`. The state is kept: a few
-//!    lost milliseconds perturb a streaming LSTM far less than a cold start would.
+//!    lost milliseconds perturb a streaming LSTM far less than a cold start would; the
+//!    disturbance observer integrates over the gap (and restarts after a long one).
 //! 4. **Invalid input** (NaN, ±∞, |z| > `MAX_INPUT_Z`; for the observer, speed or current
 //!    beyond its table's bounds): the estimator flags it
 //!    `INVALID_INPUT` with a NaN force and leaves its state untouched; the sample still counts
@@ -30,7 +31,7 @@ use pushsense_shared::{ForceEstimate, MotorSample, estimate_flags};
 use crate::dob::Dob;
 use crate::{Estimator, MAX_INPUTS, inputs_from_sample};
 
-/// What a [`EstimatorSession`] needs from an estimator.
+/// What an [`EstimatorSession`] needs from an estimator.
 pub trait SampleEstimator {
     /// The `model_id` put on every estimate (the parameter table's checksum).
     fn model_id(&self) -> u32;
