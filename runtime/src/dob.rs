@@ -65,9 +65,11 @@
 //!
 //! # Bad input and restarts
 //!
-//! A sample whose speed or current is NaN, ±∞ or beyond the table's bounds is invalid: the
-//! estimate is NaN, flagged `INVALID_INPUT`, and the state is untouched (the next valid sample
-//! integrates over the whole time since the last accepted one). The first sample after
+//! A sample whose speed or current is NaN, ±∞ or beyond the table's bounds, or whose channel is
+//! flagged `DRIVE_FAULT` or `STALE` (a held value: its speed difference would be a false
+//! acceleration when it is refreshed), is invalid: the estimate is NaN, flagged
+//! `INVALID_INPUT`, and the state is untouched (the next valid sample integrates over the whole
+//! time since the last accepted one). The first sample after
 //! [`Dob::reset`] — or after a gap longer than `max_gap_samples` — seeds the state with the
 //! static estimate `K_t·i − T_friction(ω)` (no acceleration term), and the estimates are
 //! flagged `WARMING_UP` until `⌈3τ/period⌉` samples have been accepted (95 % of a step).
@@ -76,7 +78,7 @@ use pushsense_shared::estimate_flags;
 use pushsense_shared::observer_table::{
     self, CurrentSign, Friction, ObserverBody, ObserverTableError,
 };
-use pushsense_shared::{MotorChannel, MotorSample};
+use pushsense_shared::{MotorChannel, MotorSample, motor_flags};
 
 /// rad/s per rpm.
 const RAD_S_PER_RPM: f32 = core::f32::consts::TAU / 60.0;
@@ -234,7 +236,8 @@ impl Dob {
             CurrentSign::FromDcCurrent => channel.motor_current_a,
         };
         // NaN fails both comparisons.
-        if !(w.abs() <= p.max_speed_rad_s && i.abs() <= p.max_current_a) {
+        let untrusted = channel.flags & (motor_flags::DRIVE_FAULT | motor_flags::STALE) != 0;
+        if untrusted || !(w.abs() <= p.max_speed_rad_s && i.abs() <= p.max_current_a) {
             return (f32::NAN, estimate_flags::INVALID_INPUT);
         }
         let static_torque = p.torque_constant_nm_per_a * i - p.friction_nm(w);
@@ -366,7 +369,7 @@ mod tests {
     }
 
     #[test]
-    fn bad_input_leaves_the_state_alone() {
+    fn bad_input_and_untrusted_channels_leave_the_state_alone() {
         let mut dob = Dob::new(params(Friction::NONE), 0);
         let mut twin = dob.clone();
         for k in 0..20 {
@@ -381,6 +384,15 @@ mod tests {
         ] {
             assert_eq!(dob.step(20, &bad).1, estimate_flags::INVALID_INPUT);
             assert!(dob.step(20, &bad).0.is_nan());
+        }
+        for flag in [motor_flags::STALE, motor_flags::DRIVE_FAULT] {
+            let held = MotorChannel {
+                flags: flag,
+                ..channel(300.0, 5.0)
+            };
+            let (f, flags) = dob.step(20, &held);
+            assert!(f.is_nan());
+            assert_eq!(flags, estimate_flags::INVALID_INPUT);
         }
         // The twin saw sample 20 missing too: both integrate over 2 periods alike.
         assert_eq!(
