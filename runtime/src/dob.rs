@@ -65,11 +65,12 @@
 //!
 //! # Bad input and restarts
 //!
-//! A sample whose speed or current is NaN, ±∞ or beyond the table's bounds, or whose channel is
-//! flagged `DRIVE_FAULT` or `STALE` (a held value: its speed difference would be a false
-//! acceleration when it is refreshed), is invalid: the estimate is NaN, flagged
-//! `INVALID_INPUT`, and the state is untouched (the next valid sample integrates over the whole
-//! time since the last accepted one). The first sample after
+//! A sample whose speed or current (or, with `FromDcCurrent`, DC-link current) is NaN, ±∞ or
+//! beyond the table's bounds, or whose channel is flagged `DRIVE_FAULT`, is invalid: the
+//! estimate is NaN, flagged `INVALID_INPUT`, and the state is untouched (the next valid sample
+//! integrates over the whole time since the last accepted one). A `STALE` channel carries its
+//! stale signals as NaN (never held values), so it is invalid exactly when a signal the
+//! observer reads is stale. The first sample after
 //! [`Dob::reset`] — or after a gap longer than `max_gap_samples` — seeds the state with the
 //! static estimate `K_t·i − T_friction(ω)` (no acceleration term), and the estimates are
 //! flagged `WARMING_UP` until `⌈3τ/period⌉` samples have been accepted (95 % of a step).
@@ -236,7 +237,7 @@ impl Dob {
             CurrentSign::FromDcCurrent => channel.motor_current_a,
         };
         // NaN fails both comparisons.
-        let untrusted = channel.flags & (motor_flags::DRIVE_FAULT | motor_flags::STALE) != 0;
+        let untrusted = channel.flags & motor_flags::DRIVE_FAULT != 0;
         if untrusted || !(w.abs() <= p.max_speed_rad_s && i.abs() <= p.max_current_a) {
             return (f32::NAN, estimate_flags::INVALID_INPUT);
         }
@@ -385,15 +386,27 @@ mod tests {
             assert_eq!(dob.step(20, &bad).1, estimate_flags::INVALID_INPUT);
             assert!(dob.step(20, &bad).0.is_nan());
         }
-        for flag in [motor_flags::STALE, motor_flags::DRIVE_FAULT] {
-            let held = MotorChannel {
-                flags: flag,
-                ..channel(300.0, 5.0)
-            };
-            let (f, flags) = dob.step(20, &held);
-            assert!(f.is_nan());
-            assert_eq!(flags, estimate_flags::INVALID_INPUT);
-        }
+        let fault = MotorChannel {
+            flags: motor_flags::DRIVE_FAULT,
+            ..channel(300.0, 5.0)
+        };
+        let (f, flags) = dob.step(20, &fault);
+        assert!(f.is_nan());
+        assert_eq!(flags, estimate_flags::INVALID_INPUT);
+        // STALE with the stale signal as NaN (the bridge's convention): invalid when it is one
+        // the observer reads, accepted when it is not (here the DC-link voltage).
+        let stale_speed = MotorChannel {
+            flags: motor_flags::STALE,
+            ..channel(f32::NAN, 5.0)
+        };
+        assert_eq!(dob.step(20, &stale_speed).1, estimate_flags::INVALID_INPUT);
+        let stale_voltage = MotorChannel {
+            flags: motor_flags::STALE,
+            dc_voltage_v: f32::NAN,
+            ..channel(300.0, 5.0)
+        };
+        let mut probe = dob.clone();
+        assert!(probe.step(20, &stale_voltage).0.is_finite());
         // The twin saw sample 20 missing too: both integrate over 2 periods alike.
         assert_eq!(
             dob.step(21, &channel(310.0, 6.0)),
