@@ -1,17 +1,21 @@
 //! `trainer compare`: the disturbance observer side by side with the LSTM on the same held-out
 //! data and the same metrics ([`pushsense_shared::metrics`]).
 //!
-//! For each data set (cases 1–6 and four out-of-range families, each simulated with a seed
-//! no training or report used) it scores four estimators:
-//! * **LSTM float**: the trained f32 model (the trainer's forward pass);
-//! * **LSTM fixed**: the weight table in the runtime's fixed-point estimator;
+//! For each data set (cases 1–6 and four families outside the default model's training range,
+//! each simulated with a seed no training or report used) it scores, for each LSTM model given
+//! (the default model, and e.g. the wide model of `trainer/scripts/train_wide.sh`), two
+//! estimators, then the observer twice:
+//! * **⟨name⟩ float**: the trained f32 model (the trainer's forward pass);
+//! * **⟨name⟩ fixed**: the weight table in the runtime's fixed-point estimator;
 //! * **DOB identified**: the observer with the table's identified friction, run through
 //!   `pushsense-runtime eval`'s code path ([`pushsense_runtime::process::eval::evaluate_dob`]:
 //!   the same session policy as live);
 //! * **DOB no friction**: the same observer with friction set to zero.
 //!
 //! Compute per sample is the mean single-thread time of one streaming step over every sample
-//! of the first data set (inputs already in memory), for each estimator.
+//! of the first data set (inputs already in memory), for each estimator. For each LSTM and set
+//! it also counts the samples whose input z-score leaves the fixed-point input range (±8,
+//! `2^INPUT_RANGE_LOG2`: beyond it the runtime saturates the input).
 
 use std::fmt;
 use std::hint::black_box;
@@ -21,6 +25,7 @@ use std::time::Instant;
 
 use drive_sim::dataset::{GenerateOptions, generate};
 use drive_sim::{Dataset, DatasetError, Scenario, ScenarioError};
+use pushsense_runtime::fixed::INPUT_RANGE_LOG2;
 use pushsense_runtime::float::FloatState;
 use pushsense_runtime::process::eval::{self as runtime_eval, evaluate_dob};
 use pushsense_runtime::{Dob, Estimator, Kernel, Model};
@@ -36,13 +41,18 @@ use crate::model::TrainedModel;
 /// Runs per data set by default.
 pub const DEFAULT_RUNS: usize = 300;
 
-/// The estimators compared, in table order.
-pub const ESTIMATORS: [&str; 4] = [
-    "LSTM float",
-    "LSTM fixed",
-    "DOB identified",
-    "DOB no friction",
-];
+/// The observer's two estimators, after the LSTMs' in table order.
+pub const DOB_ESTIMATORS: [&str; 2] = ["DOB identified", "DOB no friction"];
+
+/// The estimators compared, in table order: `⟨name⟩ float` and `⟨name⟩ fixed` per LSTM, then
+/// [`DOB_ESTIMATORS`].
+pub fn estimator_names(lstms: &[Lstm<'_>]) -> Vec<String> {
+    lstms
+        .iter()
+        .flat_map(|l| [format!("{} float", l.name), format!("{} fixed", l.name)])
+        .chain(DOB_ESTIMATORS.map(String::from))
+        .collect()
+}
 
 /// One family of held-out runs.
 #[derive(Debug, Clone)]
@@ -68,8 +78,10 @@ pub fn default_sets() -> Result<Vec<DataSet>, ScenarioError> {
             2 => "as case 1, label = push + noise torque",
             3 => "speed step to 500–600 rpm at 0.3 s, push at 0.5 s for 0.25 s, label = push",
             4 => "as case 3, label = push + noise torque",
-            5 => "speed step, push 0.125 s at a random time, label = push (LSTM trained here)",
-            _ => "as case 5, label = push + noise torque (LSTM trained here)",
+            5 => {
+                "speed step, push 0.125 s at a random time, label = push (default LSTM trained here)"
+            }
+            _ => "as case 5, label = push + noise torque (default LSTM trained here)",
         };
         sets.push(DataSet {
             name: format!("case {case}"),
@@ -80,21 +92,21 @@ pub fn default_sets() -> Result<Vec<DataSet>, ScenarioError> {
     let extra = [
         (
             "pushes 100–200 N",
-            "case 6 with pushes of 100–200 N (outside the trained 60–100 N)",
+            "case 6 with pushes of 100–200 N (outside the default LSTM's 60–100 N)",
             include_str!("../scenarios/push-100-200.toml"),
             "trainer/scenarios/push-100-200.toml",
             90_007,
         ),
         (
             "speeds 100–1000 rpm",
-            "case 6 at 100–250 → 700–1000 rpm (outside the trained 300–600 rpm)",
+            "case 6 at 100–250 → 700–1000 rpm (outside the default LSTM's 300–600 rpm)",
             include_str!("../scenarios/speed-outside.toml"),
             "trainer/scenarios/speed-outside.toml",
             90_008,
         ),
         (
             "assisting pushes −100…−60 N",
-            "case 6 with pushes along the motion (the trained pushes all load the motor)",
+            "case 6 with pushes along the motion (the default LSTM's pushes all load the motor)",
             include_str!("../../models/dob/push-assist.toml"),
             "models/dob/push-assist.toml",
             90_010,
@@ -156,7 +168,7 @@ impl fmt::Display for CompareError {
 
 impl core::error::Error for CompareError {}
 
-/// The four estimators' metrics on one data set.
+/// The estimators' metrics on one data set.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SetResult {
     /// The set's name.
@@ -165,11 +177,16 @@ pub struct SetResult {
     pub description: String,
     /// The family seed.
     pub seed: u64,
-    /// Metrics in [`ESTIMATORS`] order.
+    /// Metrics in [`Comparison::estimators`] order.
     pub metrics: Vec<Metrics>,
+    /// Per LSTM (in [`Comparison::lstms`] order): the share of samples with an input z-score
+    /// beyond the fixed-point input range ±8 (saturated by the runtime).
+    pub saturated_share: Vec<f64>,
+    /// Per LSTM: the largest |input z-score| of any sample.
+    pub max_abs_z: Vec<f32>,
 }
 
-/// Mean single-thread time of one streaming step, ns, in [`ESTIMATORS`] order.
+/// Mean single-thread time of one streaming step, ns, in [`Comparison::estimators`] order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Timing {
     /// ns per sample.
@@ -180,13 +197,30 @@ pub struct Timing {
     pub set: String,
 }
 
+/// One compared LSTM model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LstmInfo {
+    /// Its name (the prefix of its estimators' names).
+    pub name: String,
+    /// Multiply-accumulates per step.
+    pub macs_per_step: usize,
+    /// The datasets it was trained on (their identities).
+    pub trained_on: Vec<String>,
+    /// Per-input z-score mean (training split), in its input order.
+    pub input_mean: Vec<f32>,
+    /// Per-input z-score standard deviation (training split).
+    pub input_std: Vec<f32>,
+}
+
 /// The whole comparison.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Comparison {
     /// Runs per set.
     pub runs_per_set: usize,
-    /// The LSTM's multiply-accumulates per step.
-    pub lstm_macs_per_step: usize,
+    /// The estimators, in the order of every metrics and timing list.
+    pub estimators: Vec<String>,
+    /// The LSTM models, in estimator order.
+    pub lstms: Vec<LstmInfo>,
     /// The observer table's checksum.
     pub dob_table_id: String,
     /// The observer's low-pass time constant, s.
@@ -204,19 +238,28 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CompareError + '_ {
     }
 }
 
-/// What is compared.
+/// One LSTM model to compare.
 #[derive(Debug, Clone, Copy)]
-pub struct Contenders<'a> {
-    /// The trained LSTM (float).
+pub struct Lstm<'a> {
+    /// The name its estimators carry (`LSTM` gives "LSTM float" and "LSTM fixed").
+    pub name: &'a str,
+    /// The trained model (float).
     pub model: &'a TrainedModel,
     /// Its weight table (fixed point).
     pub table: &'a [u8],
+}
+
+/// What is compared.
+#[derive(Debug, Clone, Copy)]
+pub struct Contenders<'a> {
+    /// The LSTM models (at least one), in table order.
+    pub lstms: &'a [Lstm<'a>],
     /// The observer with its identified friction (the friction-free one is derived).
     pub dob: &'a Dob,
 }
 
 /// Generates every set (`runs` runs, `threads` jobs) into a fresh directory under `work`,
-/// scores the four estimators on each, and removes the generated data again.
+/// scores every estimator on each, and removes the generated data again.
 pub fn compare(
     contenders: Contenders<'_>,
     sets: &[DataSet],
@@ -243,7 +286,7 @@ fn compare_in(
     threads: usize,
     progress: &dyn Fn(&str),
 ) -> Result<Comparison, CompareError> {
-    let Contenders { model, table, dob } = contenders;
+    let Contenders { lstms, dob } = contenders;
     let unfriendly = dob.with_friction(Friction::NONE);
     let mut results = Vec::with_capacity(sets.len());
     let mut timing = None;
@@ -261,39 +304,63 @@ fn compare_in(
             &|| {},
         )
         .map_err(CompareError::Dataset)?;
-        let corpus = Corpus::load(std::slice::from_ref(&out), &model.config.signals())
-            .map_err(CompareError::Data)?;
-        let all = corpus.all_runs();
-        let (_, float) =
-            float_estimates(model, &corpus, &all, threads).map_err(CompareError::Lstm)?;
-        let label_std = model.normalisation.label_std as f64;
-        let (_, fixed, _) = fixed_estimates(table, label_std, &corpus, &all, threads)
-            .map_err(CompareError::Lstm)?;
+        let mut metrics = Vec::with_capacity(2 * lstms.len() + DOB_ESTIMATORS.len());
+        let mut saturated_share = Vec::with_capacity(lstms.len());
+        let mut max_abs_z = Vec::with_capacity(lstms.len());
+        let mut ns_per_sample = Vec::with_capacity(metrics.capacity());
+        for lstm in lstms {
+            let corpus = Corpus::load(std::slice::from_ref(&out), &lstm.model.config.signals())
+                .map_err(CompareError::Data)?;
+            let all = corpus.all_runs();
+            let (_, float) =
+                float_estimates(lstm.model, &corpus, &all, threads).map_err(CompareError::Lstm)?;
+            let label_std = lstm.model.normalisation.label_std as f64;
+            let (_, fixed, _) = fixed_estimates(lstm.table, label_std, &corpus, &all, threads)
+                .map_err(CompareError::Lstm)?;
+            metrics.extend([float, fixed]);
+            let (share, max_z) = z_range(lstm.model, &corpus);
+            saturated_share.push(share);
+            max_abs_z.push(max_z);
+            if timing.is_none() {
+                let (float_ns, fixed_ns) = time_lstm(lstm, &corpus)?;
+                ns_per_sample.extend([float_ns, fixed_ns]);
+            }
+        }
         let dataset = Dataset::open(&out).map_err(CompareError::Dataset)?;
-        let identified = evaluate_dob(dob, &dataset).map_err(CompareError::Dob)?;
-        let ignored = evaluate_dob(&unfriendly, &dataset).map_err(CompareError::Dob)?;
+        metrics.push(evaluate_dob(dob, &dataset).map_err(CompareError::Dob)?);
+        metrics.push(evaluate_dob(&unfriendly, &dataset).map_err(CompareError::Dob)?);
         if timing.is_none() {
-            timing = Some(time_steps(
-                model,
-                table,
-                dob,
-                &unfriendly,
-                &corpus,
-                &dataset,
-                &set.name,
-            )?);
+            let (dob_ns, unfriendly_ns, timed) = time_dobs(dob, &unfriendly, &dataset)?;
+            ns_per_sample.extend([dob_ns, unfriendly_ns]);
+            timing = Some(Timing {
+                ns_per_sample,
+                samples: timed,
+                set: set.name.clone(),
+            });
         }
         results.push(SetResult {
             name: set.name.clone(),
             description: set.description.clone(),
             seed: set.scenario.file.seed,
-            metrics: vec![float, fixed, identified, ignored],
+            metrics,
+            saturated_share,
+            max_abs_z,
         });
         std::fs::remove_dir_all(&out).map_err(io(&out))?;
     }
     Ok(Comparison {
         runs_per_set: runs,
-        lstm_macs_per_step: model.shape.macs_per_step(),
+        estimators: estimator_names(lstms),
+        lstms: lstms
+            .iter()
+            .map(|l| LstmInfo {
+                name: l.name.into(),
+                macs_per_step: l.model.shape.macs_per_step(),
+                trained_on: l.model.data.iter().map(|d| d.id.clone()).collect(),
+                input_mean: l.model.normalisation.input_mean.clone(),
+                input_std: l.model.normalisation.input_std.clone(),
+            })
+            .collect(),
         dob_table_id: format!("{:08x}", dob.id()),
         dob_time_constant_s: dob.params().time_constant_s,
         sets: results,
@@ -305,22 +372,43 @@ fn compare_in(
     })
 }
 
-/// Single-thread streaming step times over every sample of one set.
-fn time_steps(
-    model: &TrainedModel,
-    table: &[u8],
-    dob: &Dob,
-    unfriendly: &Dob,
-    corpus: &Corpus,
-    dataset: &Dataset,
-    name: &str,
-) -> Result<Timing, CompareError> {
+/// Over the samples of `corpus` with the model's normalisation: the share with some input
+/// z-score beyond the fixed-point input range ±2^[`INPUT_RANGE_LOG2`], and the largest
+/// |z-score|.
+fn z_range(model: &TrainedModel, corpus: &Corpus) -> (f64, f32) {
+    let range = f32::from(1u8 << INPUT_RANGE_LOG2);
+    let n_in = corpus.signals.len();
+    let runs = corpus.all_runs();
+    let (mut beyond, mut max_z) = (0usize, 0.0f32);
+    for &r in &runs {
+        for z in model
+            .normalisation
+            .inputs(corpus.inputs(r))
+            .chunks_exact(n_in)
+        {
+            let largest = z.iter().fold(0.0f32, |a, v| a.max(v.abs()));
+            beyond += usize::from(largest > range);
+            max_z = max_z.max(largest);
+        }
+    }
+    let total = runs.len() * corpus.samples;
+    let share = if total == 0 {
+        0.0
+    } else {
+        beyond as f64 / total as f64
+    };
+    (share, max_z)
+}
+
+/// Single-thread streaming step times (float, fixed; ns) of one LSTM over every sample of
+/// `corpus`.
+fn time_lstm(lstm: &Lstm<'_>, corpus: &Corpus) -> Result<(f64, f64), CompareError> {
     let runs = corpus.all_runs();
     let n_in = corpus.signals.len();
     let samples = runs.len() * corpus.samples;
     let per_sample = |start: Instant| start.elapsed().as_secs_f64() * 1e9 / samples as f64;
 
-    let float = model.float_model();
+    let float = lstm.model.float_model();
     let mut state = FloatState::new(&float);
     let mut out = vec![0.0f32; float.outputs];
     let start = Instant::now();
@@ -333,7 +421,7 @@ fn time_steps(
     }
     let float_ns = per_sample(start);
 
-    let fixed_model = Model::from_bytes(table).map_err(CompareError::Table)?;
+    let fixed_model = Model::from_bytes(lstm.table).map_err(CompareError::Table)?;
     let mut est = Estimator::new(fixed_model, Kernel::detect());
     let start = Instant::now();
     for &r in &runs {
@@ -342,8 +430,16 @@ fn time_steps(
             black_box(est.push(x));
         }
     }
-    let fixed_ns = per_sample(start);
+    Ok((float_ns, per_sample(start)))
+}
 
+/// Single-thread streaming step times (ns) of the two observers over every sample of
+/// `dataset`, and the number of samples.
+fn time_dobs(
+    dob: &Dob,
+    unfriendly: &Dob,
+    dataset: &Dataset,
+) -> Result<(f64, f64, usize), CompareError> {
     let ch = |name: &'static str| {
         dataset.input_channel(name).ok_or(CompareError::Dob(
             runtime_eval::EvalError::MissingChannel { name },
@@ -377,13 +473,7 @@ fn time_steps(
         }
         start.elapsed().as_secs_f64() * 1e9 / channels.len() as f64
     };
-    let dob_ns = time_dob(dob);
-    let unfriendly_ns = time_dob(unfriendly);
-    Ok(Timing {
-        ns_per_sample: vec![float_ns, fixed_ns, dob_ns, unfriendly_ns],
-        samples,
-        set: name.into(),
-    })
+    Ok((time_dob(dob), time_dob(unfriendly), channels.len()))
 }
 
 /// The comparison as Markdown: one table over every set and estimator, the best value of each
@@ -430,7 +520,7 @@ pub fn markdown(c: &Comparison, command: &str) -> String {
                 text
             }
         };
-        for (k, (name, x)) in ESTIMATORS.iter().zip(m).enumerate() {
+        for (k, (name, x)) in c.estimators.iter().zip(m).enumerate() {
             let label = if k == 0 {
                 format!("{} ({})", set.name, set.description)
             } else {
@@ -475,14 +565,43 @@ pub fn markdown(c: &Comparison, command: &str) -> String {
          |---|---:|---|\n",
         t.samples, t.set
     ));
-    let work = [
-        format!("{} MACs (f32)", c.lstm_macs_per_step),
-        format!("{} MACs (int16 × int16 → int32)", c.lstm_macs_per_step),
-        "≈ 15 f32 operations".to_owned(),
-        "≈ 10 f32 operations".to_owned(),
-    ];
-    for ((name, ns), work) in ESTIMATORS.iter().zip(&t.ns_per_sample).zip(work) {
+    let work = c
+        .lstms
+        .iter()
+        .flat_map(|l| {
+            [
+                format!("{} MACs (f32)", l.macs_per_step),
+                format!("{} MACs (int16 × int16 → int32)", l.macs_per_step),
+            ]
+        })
+        .chain([
+            "≈ 15 f32 operations".to_owned(),
+            "≈ 10 f32 operations".to_owned(),
+        ]);
+    for ((name, ns), work) in c.estimators.iter().zip(&t.ns_per_sample).zip(work) {
         s.push_str(&format!("| {name} | {ns:.1} | {work} |\n"));
+    }
+    if !c.lstms.is_empty() {
+        s.push_str(
+            "\nFixed-point input range: share of samples with an input z-score beyond ±8 (the \
+             runtime saturates it there; z uses each model's training-split mean and std), and \
+             the largest |z|:\n\n| set |",
+        );
+        for l in &c.lstms {
+            s.push_str(&format!(" {} |", l.name));
+        }
+        s.push_str(&format!("\n|---|{}\n", "---:|".repeat(c.lstms.len())));
+        for set in &c.sets {
+            s.push_str(&format!("| {} |", set.name));
+            for (share, z) in set.saturated_share.iter().zip(&set.max_abs_z) {
+                s.push_str(&format!(" {:.2} % (max {z:.1}) |", 100.0 * share));
+            }
+            s.push('\n');
+        }
+        s.push_str("\nTraining data of each LSTM (dataset identities):\n\n");
+        for l in &c.lstms {
+            s.push_str(&format!("* {}: {}\n", l.name, l.trained_on.join(", ")));
+        }
     }
     s.push_str(&format!(
         "\nObserver table {} (τ = {} ms). False alarms: quiet samples (> 50 ms from any \

@@ -141,9 +141,14 @@ enum Command {
     /// LSTM (float and fixed point) on freshly simulated held-out sets — cases 1–6 and
     /// out-of-range pushes and speeds — with the shared metrics; writes Markdown and JSON.
     Compare {
-        /// The LSTM model directory (model.json + model.pstable).
+        /// The LSTM model directory (model.json + model.pstable); its rows are "LSTM float"
+        /// and "LSTM fixed".
         #[arg(long, default_value = "models/default")]
         model: PathBuf,
+        /// A further LSTM model directory, scored as its own rows "LSTM <directory name>
+        /// float" and "… fixed" (repeatable), e.g. `--extra-model models/wide`.
+        #[arg(long, value_name = "DIR")]
+        extra_model: Vec<PathBuf>,
         /// The observer table (default: the runtime's embedded models/dob/default.psdob).
         #[arg(long, value_name = "FILE")]
         dob_params: Option<PathBuf>,
@@ -562,22 +567,46 @@ fn identify(
     Ok(())
 }
 
+/// A model directory's trained model and weight table.
+fn load_lstm(dir: &Path) -> Result<(TrainedModel, Vec<u8>)> {
+    let model = TrainedModel::load(dir)?;
+    let path = dir.join(TABLE_FILE);
+    let table = std::fs::read(&path)
+        .with_context(|| format!("reading {} (run `trainer export` first)", path.display()))?;
+    Ok((model, table))
+}
+
 fn compare_estimators(
     model_dir: PathBuf,
+    extra_models: Vec<PathBuf>,
     dob_params: Option<PathBuf>,
     runs: usize,
     work: PathBuf,
     out: PathBuf,
     threads_opt: Option<usize>,
 ) -> Result<()> {
-    use trainer::compare::{Contenders, compare, default_sets, markdown};
+    use trainer::compare::{Contenders, Lstm, compare, default_sets, markdown};
     if runs == 0 {
         bail!("--runs must be at least 1");
     }
-    let model = TrainedModel::load(&model_dir)?;
-    let path = model_dir.join(TABLE_FILE);
-    let table = std::fs::read(&path)
-        .with_context(|| format!("reading {} (run `trainer export` first)", path.display()))?;
+    let mut loaded = vec![("LSTM".to_owned(), load_lstm(&model_dir)?)];
+    for dir in &extra_models {
+        let base = dir
+            .file_name()
+            .with_context(|| format!("--extra-model {}: no directory name", dir.display()))?;
+        let name = format!("LSTM {}", base.to_string_lossy());
+        if loaded.iter().any(|(n, _)| *n == name) {
+            bail!(
+                "--extra-model {}: a second model named {name}",
+                dir.display()
+            );
+        }
+        loaded.push((name, load_lstm(dir)?));
+    }
+    let lstms: Vec<Lstm<'_>> = loaded
+        .iter()
+        .map(|(name, (model, table))| Lstm { name, model, table })
+        .collect();
     let dob_bytes = match &dob_params {
         Some(p) => std::fs::read(p).with_context(|| format!("reading {}", p.display()))?,
         None => pushsense_runtime::process::DEFAULT_DOB.to_vec(),
@@ -593,8 +622,7 @@ fn compare_estimators(
     let sets = default_sets()?;
     let started = std::time::Instant::now();
     let contenders = Contenders {
-        model: &model,
-        table: &table,
+        lstms: &lstms,
         dob: &dob,
     };
     let comparison = compare(
@@ -611,6 +639,9 @@ fn compare_estimators(
     }
     if model_dir != Path::new("models/default") {
         command.push_str(&format!(" --model {}", model_dir.display()));
+    }
+    for dir in &extra_models {
+        command.push_str(&format!(" --extra-model {}", dir.display()));
     }
     let text = markdown(&comparison, &command);
     write_atomic(&out, text.as_bytes()).with_context(|| format!("writing {}", out.display()))?;
@@ -681,11 +712,12 @@ fn main() -> Result<()> {
         } => identify(out, scenario, runs, terms, time_constant_ms, threads),
         Command::Compare {
             model,
+            extra_model,
             dob_params,
             runs,
             work,
             out,
             threads,
-        } => compare_estimators(model, dob_params, runs, work, out, threads),
+        } => compare_estimators(model, extra_model, dob_params, runs, work, out, threads),
     }
 }

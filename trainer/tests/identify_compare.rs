@@ -1,20 +1,38 @@
-//! `trainer compare` on a few runs: the four estimators are scored on the same runs with the
-//! same metrics, and the Markdown carries every set and estimator.
+//! `trainer compare` on a few runs with the default and the wide LSTM: the six estimators are
+//! scored on the same runs with the same metrics, and the Markdown carries every set and
+//! estimator.
 
 use std::path::Path;
 
 use pushsense_runtime::Dob;
 use pushsense_runtime::process::DEFAULT_DOB;
-use trainer::compare::{Contenders, ESTIMATORS, compare, default_sets, markdown};
+use trainer::compare::{Contenders, Lstm, compare, default_sets, markdown};
 use trainer::export::TABLE_FILE;
 use trainer::model::TrainedModel;
 
 #[test]
-fn compare_scores_four_estimators_on_the_same_runs() {
+fn compare_scores_every_estimator_on_the_same_runs() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let dir = root.join("models/default");
-    let model = TrainedModel::load(&dir).unwrap();
-    let table = std::fs::read(dir.join(TABLE_FILE)).unwrap();
+    let load = |name: &str| {
+        let dir = root.join("models").join(name);
+        let model = TrainedModel::load(&dir).unwrap();
+        let table = std::fs::read(dir.join(TABLE_FILE)).unwrap();
+        (model, table)
+    };
+    let (model, table) = load("default");
+    let (wide, wide_table) = load("wide");
+    let lstms = [
+        Lstm {
+            name: "LSTM",
+            model: &model,
+            table: &table,
+        },
+        Lstm {
+            name: "LSTM wide",
+            model: &wide,
+            table: &wide_table,
+        },
+    ];
     let dob = Dob::from_table(DEFAULT_DOB).unwrap();
     let all = default_sets().unwrap();
     assert_eq!(all.len(), 10);
@@ -23,8 +41,7 @@ fn compare_scores_four_estimators_on_the_same_runs() {
     let work = std::env::temp_dir().join(format!("pushsense-compare-{}", std::process::id()));
     let c = compare(
         Contenders {
-            model: &model,
-            table: &table,
+            lstms: &lstms,
             dob: &dob,
         },
         &sets,
@@ -35,13 +52,24 @@ fn compare_scores_four_estimators_on_the_same_runs() {
     )
     .unwrap();
     assert_eq!(c.sets.len(), 2);
+    let names = [
+        "LSTM float",
+        "LSTM fixed",
+        "LSTM wide float",
+        "LSTM wide fixed",
+        "DOB identified",
+        "DOB no friction",
+    ];
+    assert_eq!(c.estimators, names);
+    assert_eq!(c.lstms.len(), 2);
     for set in &c.sets {
-        assert_eq!(set.metrics.len(), ESTIMATORS.len());
+        assert_eq!(set.metrics.len(), names.len());
+        assert_eq!((set.saturated_share.len(), set.max_abs_z.len()), (2, 2));
         for m in &set.metrics {
             assert_eq!((m.runs, m.samples, m.pushes), (6, 6000, 6));
         }
     }
-    let [float, fixed, identified, ignored] = &c.sets[0].metrics[..] else {
+    let [float, fixed, _, wide_fixed, identified, ignored] = &c.sets[0].metrics[..] else {
         panic!()
     };
     // In its training family the LSTM is accurate and fixed point tracks float.
@@ -49,14 +77,29 @@ fn compare_scores_four_estimators_on_the_same_runs() {
     assert!((fixed.window_rmse_n - float.window_rmse_n).abs() < 0.2);
     assert!(identified.window_rmse_n < 5.0, "{identified:?}");
     assert!(ignored.window_rmse_n < 6.0, "{ignored:?}");
-    // At 1500–2400 rpm friction is 12–30 N at the wheel: ignoring it is visible.
-    let high = &c.sets[1].metrics;
-    assert!(high[2].window_rmse_n < 5.0, "{:?}", high[2]);
-    assert!(high[3].window_rmse_n > 10.0, "{:?}", high[3]);
-    assert_eq!(c.timing.ns_per_sample.len(), 4);
+    assert!(wide_fixed.window_rmse_n < 2.0, "{wide_fixed:?}");
+    // At 1500–2400 rpm friction is 12–30 N at the wheel: ignoring it is visible. The wide
+    // model, trained up to 2400 rpm, tracks it; the default's inputs leave the fixed-point
+    // range (|z| > 8) there, the wide model's do not.
+    let high = &c.sets[1];
+    assert!(high.metrics[3].window_rmse_n < 5.0, "{:?}", high.metrics[3]);
+    assert!(high.metrics[4].window_rmse_n < 5.0, "{:?}", high.metrics[4]);
+    assert!(
+        high.metrics[5].window_rmse_n > 10.0,
+        "{:?}",
+        high.metrics[5]
+    );
+    assert!(high.saturated_share[0] > 0.1, "{:?}", high.saturated_share);
+    assert_eq!(high.saturated_share[1], 0.0);
+    assert!(
+        high.max_abs_z[0] > 8.0 && high.max_abs_z[1] < 8.0,
+        "{:?}",
+        high.max_abs_z
+    );
+    assert_eq!(c.timing.ns_per_sample.len(), names.len());
     assert!(c.timing.ns_per_sample.iter().all(|&t| t > 0.0));
     let md = markdown(&c, "trainer compare");
-    for name in ESTIMATORS {
+    for name in names {
         assert_eq!(
             md.matches(&format!("| {name} |")).count(),
             2 + 1,
