@@ -1,8 +1,8 @@
 //! `trainer compare`: the disturbance observer side by side with the LSTM on the same held-out
 //! data and the same metrics ([`pushsense_shared::metrics`]).
 //!
-//! For each data set (cases 1–6 and four families outside the default model's training range,
-//! each simulated with a seed no training or report used) it scores, for each LSTM model given
+//! For each data set (cases 1–6, four families outside the default model's training range and
+//! two beyond the wide model's, each simulated with a seed no training or report used) it scores, for each LSTM model given
 //! (the default model, and e.g. the wide model of `trainer/scripts/train_wide.sh`), two
 //! estimators, then the observer twice:
 //! * **⟨name⟩ float**: the trained f32 model (the trainer's forward pass);
@@ -66,8 +66,9 @@ pub struct DataSet {
 }
 
 /// The default data sets: cases 1–6 with seeds 90001–90006, pushes of 100–200 N (seed 90007),
-/// speeds 100–250 → 700–1000 rpm (90008), assisting pushes of −100…−60 N (90010) and speeds
-/// 1500–2000 → 2000–2400 rpm (90009).
+/// speeds 100–250 → 700–1000 rpm (90008), assisting pushes of −100…−60 N (90010), speeds
+/// 1500–2000 → 2000–2400 rpm (90009), and beyond every LSTM's training range pushes of
+/// 250–400 N (90011) and speeds 2400–2800 → 2600–3000 rpm (90012).
 pub fn default_sets() -> Result<Vec<DataSet>, ScenarioError> {
     let mut sets = Vec::new();
     for case in 1..=6u32 {
@@ -117,6 +118,20 @@ pub fn default_sets() -> Result<Vec<DataSet>, ScenarioError> {
             include_str!("../../models/dob/speed-high.toml"),
             "models/dob/speed-high.toml",
             90_009,
+        ),
+        (
+            "pushes 250–400 N",
+            "case 6 with pushes of 250–400 N (beyond the wide LSTM's 40–220 N too)",
+            include_str!("../scenarios/wide-beyond-push.toml"),
+            "trainer/scenarios/wide-beyond-push.toml",
+            90_011,
+        ),
+        (
+            "speeds 2400–3000 rpm",
+            "case 6 at 2400–2800 → 2600–3000 rpm (beyond the wide LSTM's 100–2400 rpm too)",
+            include_str!("../scenarios/wide-beyond-speed.toml"),
+            "trainer/scenarios/wide-beyond-speed.toml",
+            90_012,
         ),
     ];
     for (name, description, text, source, seed) in extra {
@@ -480,7 +495,7 @@ fn time_dobs(
 /// set in bold, and the compute table.
 pub fn markdown(c: &Comparison, command: &str) -> String {
     let mut s = format!(
-        "Held-out runs: {} per set (seeds 90001–90010, never used for training or the reports). \
+        "Held-out runs: {} per set (seeds 90001–90012, never used for training or the reports). \
          Regenerate with `{command}`.\n\n\
          | set | estimator | sample RMSE (N) | window RMSE (N) | max window error (N) | \
          windows within 20 N | false alarms | latency p50 (ms) | missed pushes |\n\

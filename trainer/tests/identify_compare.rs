@@ -35,7 +35,7 @@ fn compare_scores_every_estimator_on_the_same_runs() {
     ];
     let dob = Dob::from_table(DEFAULT_DOB).unwrap();
     let all = default_sets().unwrap();
-    assert_eq!(all.len(), 10);
+    assert_eq!(all.len(), 12);
     // Case 6 (the LSTM's training family) and the high-speed set.
     let sets = vec![all[5].clone(), all[9].clone()];
     let work = std::env::temp_dir().join(format!("pushsense-compare-{}", std::process::id()));
