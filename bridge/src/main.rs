@@ -464,13 +464,7 @@ fn can_command(args: CanArgs) -> Result<()> {
 }
 
 fn main() -> Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    pushsense_shared::logging::init("info");
     match Cli::parse().command {
         Command::Replay(args) => replay(args),
         Command::Can(args) => can_command(args),

@@ -260,13 +260,7 @@ fn generate(args: GenerateArgs) -> Result<()> {
 }
 
 fn main() -> Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    pushsense_shared::logging::init("info");
     let cli = Cli::parse();
     match cli.command {
         Command::Generate(args) => generate(args),

@@ -200,13 +200,7 @@ fn load<'b>(args: &ModelArgs, bytes: &'b mut Vec<u8>) -> Result<Model<'b>> {
 }
 
 fn main() -> Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    pushsense_shared::logging::init("info");
     let cli = Cli::parse();
     let mut bytes = Vec::new();
     match cli.command {

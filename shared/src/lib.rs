@@ -8,6 +8,7 @@
 //!   friction, filter), checksummed like the weight table.
 //! * [`ipc`] (feature `iceoryx2`): the iceoryx2 config for a `--domain`, so parallel instances
 //!   never see each other.
+//! * [`logging`] (feature `logging`): the one `tracing` set-up every binary starts with.
 //!
 //! The crate is `no_std`; the iceoryx2 derives and config sit behind the `iceoryx2` feature.
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
@@ -25,6 +26,8 @@ pub mod weight_table;
 pub mod dataset;
 #[cfg(feature = "iceoryx2")]
 pub mod ipc;
+#[cfg(feature = "logging")]
+pub mod logging;
 #[cfg(feature = "std")]
 pub mod metrics;
 

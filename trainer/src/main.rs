@@ -660,13 +660,7 @@ fn compare_estimators(
 }
 
 fn main() -> Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    pushsense_shared::logging::init("info");
     match Cli::parse().command {
         Command::Train {
             data,

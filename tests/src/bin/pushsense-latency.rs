@@ -200,13 +200,7 @@ fn realtime_setup(args: &Args) -> Vec<String> {
 }
 
 fn main() -> Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    pushsense_shared::logging::init("warn");
     let args = Args::parse();
     if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 100_000.0) {
         bail!("--rate must be in (0, 100000] Hz");
