@@ -10,7 +10,7 @@
 //! # fn demo(table_bytes: &[u8], samples: &[pushsense_shared::MotorSample]) -> Result<(), pushsense_runtime::ModelError> {
 //! use pushsense_runtime::{Estimator, Kernel, Model, inputs_from_sample};
 //! let model = Model::from_bytes(table_bytes)?; // validated; weights stay borrowed
-//! let mut estimator = Estimator::new(model, Kernel::detect()); // AVX2 when present
+//! let mut estimator = Estimator::new(model, Kernel::detect()); // AVX2 / NEON when present
 //! let mut x = [0.0; pushsense_runtime::MAX_INPUTS];
 //! for sample in samples {
 //!     let estimate = estimator.push(inputs_from_sample(sample, model.input_signals(), &mut x));
@@ -95,9 +95,11 @@
 //! # Kernels and dispatch
 //!
 //! [`Kernel`] selects the implementation once: [`Kernel::Portable`] (the reference, any target)
-//! or the AVX2 kernels (x86-64), which compute the same integers bit for bit (property-tested).
+//! or the SIMD kernels — AVX2 on x86-64, NEON on aarch64 — which compute the same integers bit
+//! for bit (property-tested, and checked against committed golden vectors on both targets).
 //! [`Kernel::detect`] (feature `std`) checks the CPU at run time; without `std`, use
-//! [`Kernel::from_target_features`] or [`kernel::Avx2::new_unchecked`].
+//! [`Kernel::from_target_features`] or the `unsafe` `new_unchecked` of `kernel::Avx2`
+//! (x86-64) / `kernel::Neon` (aarch64).
 //!
 //! # The disturbance-observer baseline
 //!

@@ -216,7 +216,9 @@ fn main() -> Result<()> {
             };
             match chosen {
                 Chosen::Lstm(model) => {
-                    Live::open(Estimator::new(model, Kernel::detect()), options)?.run()?;
+                    let kernel = Kernel::detect();
+                    tracing::info!(kernel = kernel.name(), "fixed-point kernel selected");
+                    Live::open(Estimator::new(model, kernel), options)?.run()?;
                 }
                 Chosen::Dob(dob) => {
                     Live::open(dob, options)?.run()?;
