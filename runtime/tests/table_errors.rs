@@ -4,6 +4,7 @@ use pushsense_runtime::fixed::{MAX_ROW_ABS_SUM, ROW_BLOCK};
 use pushsense_runtime::float::FloatModel;
 use pushsense_runtime::quantise::{QuantiseError, quantise};
 use pushsense_runtime::{MAX_HIDDEN, Model, ModelError};
+use pushsense_shared::table_frame::FrameError;
 use pushsense_shared::weight_table::{
     self, CHECKSUM_LEN, DecodeError, FORMAT_VERSION, HEADER_LEN, InputSignal, Mode, Provenance,
     TableBody, crc32, decode, encode,
@@ -72,27 +73,27 @@ fn truncated() {
     let e = Model::from_bytes(&bytes[..n - 1]).unwrap_err();
     assert_eq!(
         e,
-        ModelError::Table(DecodeError::Truncated {
+        ModelError::Table(DecodeError::Frame(FrameError::Truncated {
             needed: n,
             found: n - 1
-        })
+        }))
     );
     assert_message(&e, &[&format!("{}", n - 1), &format!("expected {n}")]);
     let e = Model::from_bytes(&bytes[..5]).unwrap_err();
     assert_eq!(
         e,
-        ModelError::Table(DecodeError::Truncated {
+        ModelError::Table(DecodeError::Frame(FrameError::Truncated {
             needed: HEADER_LEN,
             found: 5
-        })
+        }))
     );
     let e = Model::from_bytes(&bytes[..11]).unwrap_err();
     assert_eq!(
         e,
-        ModelError::Table(DecodeError::Truncated {
+        ModelError::Table(DecodeError::Frame(FrameError::Truncated {
             needed: HEADER_LEN,
             found: 11
-        })
+        }))
     );
 }
 
@@ -103,9 +104,10 @@ fn bad_magic() {
     let e = Model::from_bytes(&bytes).unwrap_err();
     assert_eq!(
         e,
-        ModelError::Table(DecodeError::BadMagic {
-            found: *b"GIF89a\0\0"
-        })
+        ModelError::Table(DecodeError::Frame(FrameError::BadMagic {
+            found: *b"GIF89a\0\0",
+            expected: weight_table::MAGIC
+        }))
     );
     assert_message(&e, &["GIF89a", "PSWTBL"]);
 }
@@ -118,10 +120,10 @@ fn newer_and_older_versions() {
     let found = FORMAT_VERSION + 1;
     assert_eq!(
         e,
-        ModelError::Table(DecodeError::UnsupportedVersion {
+        ModelError::Table(DecodeError::Frame(FrameError::UnsupportedVersion {
             found,
             supported: FORMAT_VERSION
-        })
+        }))
     );
     assert_message(&e, &["version 2", "newer", "supported version 1"]);
     bytes[8..10].copy_from_slice(&0u16.to_le_bytes());
@@ -139,10 +141,10 @@ fn trailing_bytes() {
     let e = Model::from_bytes(&bytes).unwrap_err();
     assert_eq!(
         e,
-        ModelError::Table(DecodeError::TrailingBytes {
+        ModelError::Table(DecodeError::Frame(FrameError::TrailingBytes {
             expected: n,
             found: n + 1
-        })
+        }))
     );
 }
 
@@ -155,7 +157,10 @@ fn checksum_mismatch() {
     let e = Model::from_bytes(&bytes).unwrap_err();
     assert_eq!(
         e,
-        ModelError::Table(DecodeError::ChecksumMismatch { stored, computed })
+        ModelError::Table(DecodeError::Frame(FrameError::ChecksumMismatch {
+            stored,
+            computed
+        }))
     );
     assert_message(
         &e,

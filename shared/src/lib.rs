@@ -20,6 +20,7 @@ pub mod messages;
 pub mod observer_table;
 pub mod rng;
 pub mod service;
+pub mod table_frame;
 pub mod weight_table;
 
 #[cfg(feature = "std")]

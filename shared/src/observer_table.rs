@@ -3,16 +3,11 @@
 //!
 //! # File layout (format version 1)
 //!
-//! ```text
-//! offset  size  field
-//! 0       8     MAGIC  b"PSDOBT\r\n"
-//! 8       2     format version, u16 little-endian
-//! 10      4     body length n, u32 little-endian
-//! 14      n     body: postcard encoding of [`ObserverBody`]
-//! 14+n    4     CRC-32 ([`crate::weight_table::crc32`]) of bytes 0..14+n, LE
-//! ```
+//! The [`crate::table_frame`] framing with magic [`MAGIC`] (`b"PSDOBT\r\n"`): a 14-byte header
+//! (magic, version, body length), the body — the postcard encoding of [`ObserverBody`] — and a
+//! CRC-32 over both.
 //!
-//! [`decode`] checks the header, the checksum and then every field against its bounds
+//! [`decode`] checks the framing and then every field against its bounds
 //! ([`ObserverBody::validate`]); an error names the field. [`encode`] validates too, so no
 //! table that the reader would refuse is ever written.
 
@@ -20,16 +15,18 @@ use core::fmt;
 
 use serde::{Deserialize, Serialize};
 
-use crate::weight_table::crc32;
+pub use crate::table_frame::{CHECKSUM_LEN, HEADER_LEN};
+use crate::table_frame::{Frame, FrameError};
 
 /// First eight bytes of every observer table.
 pub const MAGIC: [u8; 8] = *b"PSDOBT\r\n";
 /// The table format version this crate reads and writes.
 pub const FORMAT_VERSION: u16 = 1;
-/// Bytes before the body: magic, version, body length.
-pub const HEADER_LEN: usize = 14;
-/// Bytes after the body: the CRC-32.
-pub const CHECKSUM_LEN: usize = 4;
+
+const FRAME: Frame = Frame {
+    magic: MAGIC,
+    version: FORMAT_VERSION,
+};
 
 /// How the sign of the torque current is obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -135,37 +132,9 @@ pub struct ObserverTable<'a> {
 /// Why an observer table was refused.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ObserverTableError {
-    /// Fewer bytes than the header (or the header's length) needs.
-    Truncated {
-        /// Bytes needed.
-        needed: usize,
-        /// Bytes present.
-        found: usize,
-    },
-    /// The first eight bytes are not [`MAGIC`].
-    BadMagic {
-        /// The bytes found.
-        found: [u8; 8],
-    },
-    /// The format version is not [`FORMAT_VERSION`].
-    UnsupportedVersion {
-        /// Version in the file.
-        found: u16,
-    },
-    /// Bytes follow the checksum.
-    TrailingBytes {
-        /// Bytes the header says the table has.
-        expected: usize,
-        /// Bytes present.
-        found: usize,
-    },
-    /// The stored CRC-32 does not match the bytes.
-    ChecksumMismatch {
-        /// CRC-32 stored in the table.
-        stored: u32,
-        /// CRC-32 computed over the table.
-        computed: u32,
-    },
+    /// The header, length or checksum is wrong (truncated, magic, version, trailing bytes,
+    /// checksum).
+    Frame(FrameError),
     /// The body is not a valid postcard [`ObserverBody`] of the declared length.
     Malformed {
         /// postcard's reason, or "trailing body bytes".
@@ -190,32 +159,10 @@ pub enum ObserverTableError {
 impl fmt::Display for ObserverTableError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::Truncated { needed, found } => {
-                write!(
-                    f,
-                    "observer table truncated: {found} bytes, expected {needed}"
-                )
+            Self::Frame(e @ FrameError::BadMagic { .. }) => {
+                write!(f, "not an observer table: {e}")
             }
-            Self::BadMagic { found } => write!(
-                f,
-                "not an observer table: magic is b\"{}\", expected b\"{}\"",
-                found.escape_ascii(),
-                MAGIC.escape_ascii()
-            ),
-            Self::UnsupportedVersion { found } => write!(
-                f,
-                "observer table format version {found} is not the supported version \
-                 {FORMAT_VERSION}"
-            ),
-            Self::TrailingBytes { expected, found } => write!(
-                f,
-                "observer table has {found} bytes, the header says {expected}: trailing bytes"
-            ),
-            Self::ChecksumMismatch { stored, computed } => write!(
-                f,
-                "observer table checksum mismatch: stored {stored:#010x}, computed \
-                 {computed:#010x}"
-            ),
+            Self::Frame(e) => write!(f, "observer table {e}"),
             Self::Malformed { reason } => write!(f, "observer table body is malformed: {reason}"),
             Self::Field {
                 field,
@@ -234,6 +181,12 @@ impl fmt::Display for ObserverTableError {
 }
 
 impl core::error::Error for ObserverTableError {}
+
+impl From<FrameError> for ObserverTableError {
+    fn from(e: FrameError) -> Self {
+        Self::Frame(e)
+    }
+}
 
 fn check(
     field: &'static str,
@@ -349,45 +302,15 @@ impl ObserverBody<'_> {
     }
 }
 
-/// Decodes and validates a table, borrowing its strings from `bytes`. Checks, in this order:
-/// header length, magic, version, total length, checksum, body, field bounds.
+/// Decodes and validates a table, borrowing its strings from `bytes`. Checks the framing first
+/// ([`Frame::decode`]: header, total length, checksum), then the body, then the field bounds.
 pub fn decode(bytes: &[u8]) -> Result<ObserverTable<'_>, ObserverTableError> {
-    let found = bytes.len();
-    let truncated = |needed| ObserverTableError::Truncated { needed, found };
-    if found < MAGIC.len() {
-        return Err(truncated(HEADER_LEN));
-    }
-    let mut magic = [0u8; 8];
-    magic.copy_from_slice(&bytes[..8]);
-    if magic != MAGIC {
-        return Err(ObserverTableError::BadMagic { found: magic });
-    }
-    if found < HEADER_LEN {
-        return Err(truncated(HEADER_LEN));
-    }
-    let version = u16::from_le_bytes([bytes[8], bytes[9]]);
-    if version != FORMAT_VERSION {
-        return Err(ObserverTableError::UnsupportedVersion { found: version });
-    }
-    let body_len = u32::from_le_bytes([bytes[10], bytes[11], bytes[12], bytes[13]]) as usize;
-    let expected = HEADER_LEN
-        .saturating_add(body_len)
-        .saturating_add(CHECKSUM_LEN);
-    if found < expected {
-        return Err(truncated(expected));
-    }
-    if found > expected {
-        return Err(ObserverTableError::TrailingBytes { expected, found });
-    }
-    let (covered, stored) = bytes.split_at(HEADER_LEN + body_len);
-    let stored = u32::from_le_bytes([stored[0], stored[1], stored[2], stored[3]]);
-    let computed = crc32(covered);
-    if stored != computed {
-        return Err(ObserverTableError::ChecksumMismatch { stored, computed });
-    }
-    let (body, rest) = postcard::take_from_bytes::<ObserverBody<'_>>(&covered[HEADER_LEN..])
-        .map_err(|_| ObserverTableError::Malformed {
-            reason: "not a postcard ObserverBody",
+    let framed = FRAME.decode(bytes)?;
+    let (body, rest) =
+        postcard::take_from_bytes::<ObserverBody<'_>>(framed.body).map_err(|_| {
+            ObserverTableError::Malformed {
+                reason: "not a postcard ObserverBody",
+            }
         })?;
     if !rest.is_empty() {
         return Err(ObserverTableError::Malformed {
@@ -397,7 +320,7 @@ pub fn decode(bytes: &[u8]) -> Result<ObserverTable<'_>, ObserverTableError> {
     body.validate()?;
     Ok(ObserverTable {
         body,
-        checksum: stored,
+        checksum: framed.checksum,
     })
 }
 
@@ -406,26 +329,17 @@ pub fn decode(bytes: &[u8]) -> Result<ObserverTable<'_>, ObserverTableError> {
 pub fn encode(body: &ObserverBody<'_>, out: &mut [u8]) -> Result<usize, ObserverTableError> {
     body.validate()?;
     let capacity = out.len();
-    let too_small = ObserverTableError::BufferTooSmall { capacity };
-    if capacity < HEADER_LEN + CHECKSUM_LEN {
-        return Err(too_small);
-    }
-    let body_space = capacity - HEADER_LEN - CHECKSUM_LEN;
-    let body_len = postcard::to_slice(body, &mut out[HEADER_LEN..HEADER_LEN + body_space])
-        .map_err(|_| too_small.clone())?
-        .len();
-    out[..8].copy_from_slice(&MAGIC);
-    out[8..10].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
-    out[10..14].copy_from_slice(&(body_len as u32).to_le_bytes());
-    let end = HEADER_LEN + body_len;
-    let crc = crc32(&out[..end]);
-    out[end..end + CHECKSUM_LEN].copy_from_slice(&crc.to_le_bytes());
-    Ok(end + CHECKSUM_LEN)
+    FRAME
+        .encode(out, |space| {
+            postcard::to_slice(body, space).ok().map(|b| b.len())
+        })
+        .ok_or(ObserverTableError::BufferTooSmall { capacity })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::table_frame::crc32;
 
     fn body() -> ObserverBody<'static> {
         ObserverBody {
@@ -480,30 +394,59 @@ mod tests {
         flipped[20] ^= 1;
         assert!(matches!(
             decode(&flipped),
-            Err(ObserverTableError::ChecksumMismatch { .. })
+            Err(ObserverTableError::Frame(
+                FrameError::ChecksumMismatch { .. }
+            ))
         ));
         assert!(matches!(
             decode(&bytes[..bytes.len() - 1]),
-            Err(ObserverTableError::Truncated { .. })
+            Err(ObserverTableError::Frame(FrameError::Truncated { .. }))
         ));
         let mut magic = bytes.clone();
         magic[0] = b'X';
         assert!(matches!(
             decode(&magic),
-            Err(ObserverTableError::BadMagic { .. })
+            Err(ObserverTableError::Frame(FrameError::BadMagic { .. }))
         ));
         let mut version = bytes.clone();
         version[8] = 9;
         assert_eq!(
             decode(&version),
-            Err(ObserverTableError::UnsupportedVersion { found: 9 })
+            Err(ObserverTableError::Frame(FrameError::UnsupportedVersion {
+                found: 9,
+                supported: FORMAT_VERSION
+            }))
         );
         let mut longer = bytes.clone();
         longer.push(0);
         assert!(matches!(
             decode(&longer),
-            Err(ObserverTableError::TrailingBytes { .. })
+            Err(ObserverTableError::Frame(FrameError::TrailingBytes { .. }))
         ));
+    }
+
+    #[test]
+    fn the_committed_table_re_encodes_byte_for_byte() {
+        let bytes = include_bytes!("../../models/dob/default.psdob");
+        let table = decode(bytes).unwrap();
+        let mut out = std::vec![0u8; bytes.len()];
+        assert_eq!(encode(&table.body, &mut out), Ok(bytes.len()));
+        assert_eq!(out, bytes);
+    }
+
+    #[test]
+    fn framing_errors_name_the_observer_table() {
+        let mut bytes = encoded(&body());
+        bytes[8] = 0;
+        assert_eq!(
+            decode(&bytes).unwrap_err().to_string(),
+            "observer table format version 0 is older than the supported version 1"
+        );
+        bytes[..6].copy_from_slice(b"PSWTBL");
+        assert_eq!(
+            decode(&bytes).unwrap_err().to_string(),
+            "not an observer table: magic is b\"PSWTBL\\r\\n\", expected b\"PSDOBT\\r\\n\""
+        );
     }
 
     #[test]

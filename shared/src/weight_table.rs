@@ -2,17 +2,9 @@
 //!
 //! # File layout (format version 1)
 //!
-//! ```text
-//! offset  size  field
-//! 0       8     MAGIC  b"PSWTBL\r\n"  (the CR LF catches text-mode mangling, as in PNG)
-//! 8       2     format version, u16 little-endian
-//! 10      4     body length n, u32 little-endian
-//! 14      n     body: postcard encoding of [`TableBody`]
-//! 14+n    4     CRC-32 (IEEE 802.3, reflected, init/xorout 0xFFFF_FFFF) of bytes 0..14+n, LE
-//! ```
-//!
-//! The header is fixed-layout, not postcard, so a reader identifies any table — including one
-//! from a future version whose body it cannot decode — before touching the body.
+//! The [`crate::table_frame`] framing with magic [`MAGIC`] (`b"PSWTBL\r\n"`): a 14-byte header
+//! (magic, version, body length), the body — the postcard encoding of [`TableBody`] — and a
+//! CRC-32 over both.
 //!
 //! # Borrowed blobs
 //!
@@ -26,14 +18,18 @@ use core::fmt;
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::table_frame::{CHECKSUM_LEN, HEADER_LEN, crc32};
+use crate::table_frame::{Frame, FrameError};
+
 /// First eight bytes of every weight table.
 pub const MAGIC: [u8; 8] = *b"PSWTBL\r\n";
 /// The table format version this crate reads and writes.
 pub const FORMAT_VERSION: u16 = 1;
-/// Bytes before the body: magic, version, body length.
-pub const HEADER_LEN: usize = 14;
-/// Bytes after the body: the CRC-32.
-pub const CHECKSUM_LEN: usize = 4;
+
+const FRAME: Frame = Frame {
+    magic: MAGIC,
+    version: FORMAT_VERSION,
+};
 
 /// When the estimator resets its state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -239,39 +235,9 @@ fn as_bytes<S: serde::Serializer>(bytes: &&[u8], serializer: S) -> Result<S::Ok,
 /// Why bytes are not a weight table (structure only; the runtime checks the contents).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum DecodeError {
-    /// The bytes end before the header, body or checksum does.
-    Truncated {
-        /// Bytes the header says the table has (or the header length).
-        needed: usize,
-        /// Bytes present.
-        found: usize,
-    },
-    /// The first eight bytes are not [`MAGIC`].
-    BadMagic {
-        /// The first eight bytes found.
-        found: [u8; 8],
-    },
-    /// The format version is not [`FORMAT_VERSION`].
-    UnsupportedVersion {
-        /// Version in the header.
-        found: u16,
-        /// Version this reader supports.
-        supported: u16,
-    },
-    /// Bytes follow the checksum.
-    TrailingBytes {
-        /// Bytes the header says the table has.
-        expected: usize,
-        /// Bytes present.
-        found: usize,
-    },
-    /// The stored CRC-32 does not match the bytes.
-    ChecksumMismatch {
-        /// CRC-32 stored in the table.
-        stored: u32,
-        /// CRC-32 computed over the table.
-        computed: u32,
-    },
+    /// The header, length or checksum is wrong (truncated, magic, version, trailing bytes,
+    /// checksum).
+    Frame(FrameError),
     /// The body is not a valid postcard [`TableBody`].
     Malformed {
         /// postcard's reason.
@@ -289,34 +255,10 @@ pub enum DecodeError {
 impl fmt::Display for DecodeError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            DecodeError::Truncated { needed, found } => {
-                write!(
-                    f,
-                    "weight table truncated: {found} bytes, expected {needed}"
-                )
+            DecodeError::Frame(e @ FrameError::BadMagic { .. }) => {
+                write!(f, "not a weight table: {e}")
             }
-            DecodeError::BadMagic { found } => write!(
-                f,
-                "not a weight table: magic is b\"{}\", expected b\"{}\"",
-                found.escape_ascii(),
-                MAGIC.escape_ascii()
-            ),
-            DecodeError::UnsupportedVersion { found, supported } => {
-                let age = if found > supported { "newer" } else { "older" };
-                write!(
-                    f,
-                    "weight table format version {found} is {age} than the supported version \
-                     {supported}"
-                )
-            }
-            DecodeError::TrailingBytes { expected, found } => write!(
-                f,
-                "weight table has {found} bytes, the header says {expected}: trailing bytes"
-            ),
-            DecodeError::ChecksumMismatch { stored, computed } => write!(
-                f,
-                "weight table checksum mismatch: stored {stored:#010x}, computed {computed:#010x}"
-            ),
+            DecodeError::Frame(e) => write!(f, "weight table {e}"),
             DecodeError::Malformed { error } => {
                 write!(f, "weight table body is malformed: {error}")
             }
@@ -330,65 +272,28 @@ impl fmt::Display for DecodeError {
 
 impl core::error::Error for DecodeError {}
 
-/// Decodes a table, borrowing every blob from `bytes`. Checks, in this order: length of the
-/// header, magic, version, total length, checksum, body.
+impl From<FrameError> for DecodeError {
+    fn from(e: FrameError) -> Self {
+        DecodeError::Frame(e)
+    }
+}
+
+/// Decodes a table, borrowing every blob from `bytes`. Checks the framing first
+/// ([`Frame::decode`]: header, total length, checksum), then the body.
 pub fn decode(bytes: &[u8]) -> Result<WeightTable<'_>, DecodeError> {
-    let found = bytes.len();
-    if found < MAGIC.len() {
-        return Err(DecodeError::Truncated {
-            needed: HEADER_LEN,
-            found,
-        });
-    }
-    let mut magic = [0u8; 8];
-    magic.copy_from_slice(&bytes[..8]);
-    if magic != MAGIC {
-        return Err(DecodeError::BadMagic { found: magic });
-    }
-    if found < HEADER_LEN {
-        return Err(DecodeError::Truncated {
-            needed: HEADER_LEN,
-            found,
-        });
-    }
-    let version = u16::from_le_bytes([bytes[8], bytes[9]]);
-    if version != FORMAT_VERSION {
-        return Err(DecodeError::UnsupportedVersion {
-            found: version,
-            supported: FORMAT_VERSION,
-        });
-    }
-    let body_len = u32::from_le_bytes([bytes[10], bytes[11], bytes[12], bytes[13]]) as usize;
-    let expected = HEADER_LEN
-        .saturating_add(body_len)
-        .saturating_add(CHECKSUM_LEN);
-    if found < expected {
-        return Err(DecodeError::Truncated {
-            needed: expected,
-            found,
-        });
-    }
-    if found > expected {
-        return Err(DecodeError::TrailingBytes { expected, found });
-    }
-    let (covered, stored) = bytes.split_at(HEADER_LEN + body_len);
-    let stored = u32::from_le_bytes([stored[0], stored[1], stored[2], stored[3]]);
-    let computed = crc32(covered);
-    if stored != computed {
-        return Err(DecodeError::ChecksumMismatch { stored, computed });
-    }
-    let (body, rest) = postcard::take_from_bytes::<TableBody<'_>>(&covered[HEADER_LEN..])
+    let framed = FRAME.decode(bytes)?;
+    let (body, rest) = postcard::take_from_bytes::<TableBody<'_>>(framed.body)
         .map_err(|error| DecodeError::Malformed { error })?;
     if !rest.is_empty() {
         return Err(DecodeError::BodyLengthMismatch {
-            declared: body_len,
-            decoded: body_len - rest.len(),
+            declared: framed.body.len(),
+            decoded: framed.body.len() - rest.len(),
         });
     }
     Ok(WeightTable {
-        format_version: version,
+        format_version: FRAME.version,
         body,
-        checksum: stored,
+        checksum: framed.checksum,
     })
 }
 
@@ -422,52 +327,11 @@ impl core::error::Error for EncodeError {}
 /// the blob lengths plus 512 bytes always suffices for strings under 100 bytes.
 pub fn encode(body: &TableBody<'_>, out: &mut [u8]) -> Result<usize, EncodeError> {
     let capacity = out.len();
-    let too_small = EncodeError::BufferTooSmall { capacity };
-    if capacity < HEADER_LEN + CHECKSUM_LEN {
-        return Err(too_small);
-    }
-    let body_space = capacity - HEADER_LEN - CHECKSUM_LEN;
-    let body_len = postcard::to_slice(body, &mut out[HEADER_LEN..HEADER_LEN + body_space])
-        .map_err(|_| too_small.clone())?
-        .len();
-    let body_len_u32 = u32::try_from(body_len).map_err(|_| too_small)?;
-    out[..8].copy_from_slice(&MAGIC);
-    out[8..10].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
-    out[10..14].copy_from_slice(&body_len_u32.to_le_bytes());
-    let end = HEADER_LEN + body_len;
-    let crc = crc32(&out[..end]);
-    out[end..end + CHECKSUM_LEN].copy_from_slice(&crc.to_le_bytes());
-    Ok(end + CHECKSUM_LEN)
-}
-
-const CRC32_TABLE: [u32; 256] = {
-    let mut table = [0u32; 256];
-    let mut n = 0;
-    while n < 256 {
-        let mut c = n as u32;
-        let mut k = 0;
-        while k < 8 {
-            c = if c & 1 != 0 {
-                0xEDB8_8320 ^ (c >> 1)
-            } else {
-                c >> 1
-            };
-            k += 1;
-        }
-        table[n] = c;
-        n += 1;
-    }
-    table
-};
-
-/// CRC-32 (IEEE 802.3 / zlib / PNG: reflected polynomial 0xEDB88320, init and final xor
-/// 0xFFFF_FFFF).
-pub fn crc32(bytes: &[u8]) -> u32 {
-    let mut crc = 0xFFFF_FFFFu32;
-    for &b in bytes {
-        crc = CRC32_TABLE[((crc ^ b as u32) & 0xFF) as usize] ^ (crc >> 8);
-    }
-    crc ^ 0xFFFF_FFFF
+    FRAME
+        .encode(out, |space| {
+            postcard::to_slice(body, space).ok().map(|b| b.len())
+        })
+        .ok_or(EncodeError::BufferTooSmall { capacity })
 }
 
 #[cfg(test)]
@@ -518,11 +382,6 @@ mod tests {
     }
 
     #[test]
-    fn crc32_matches_the_standard_check_value() {
-        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
-    }
-
-    #[test]
     fn encode_then_decode_round_trips_and_borrows() {
         let mut buf = [0u8; 256];
         let n = encode(&body(), &mut buf).unwrap();
@@ -535,6 +394,35 @@ mod tests {
         assert!(
             range.contains(&blob.as_ptr()),
             "blob is not borrowed from the input"
+        );
+    }
+
+    #[test]
+    fn the_committed_models_re_encode_byte_for_byte() {
+        let models: [&[u8]; 2] = [
+            include_bytes!("../../models/default.pstable"),
+            include_bytes!("../../models/wide/model.pstable"),
+        ];
+        for bytes in models {
+            let table = decode(bytes).unwrap();
+            let mut out = std::vec![0u8; bytes.len()];
+            assert_eq!(encode(&table.body, &mut out), Ok(bytes.len()));
+            assert_eq!(out, bytes);
+        }
+    }
+
+    #[test]
+    fn framing_errors_name_the_weight_table() {
+        let mut buf = [0u8; 256];
+        let n = encode(&body(), &mut buf).unwrap();
+        assert_eq!(
+            decode(&buf[..5]).unwrap_err().to_string(),
+            "weight table truncated: 5 bytes, expected 14"
+        );
+        buf[..6].copy_from_slice(b"GIF89a");
+        assert_eq!(
+            decode(&buf[..n]).unwrap_err().to_string(),
+            "not a weight table: magic is b\"GIF89a\\r\\n\", expected b\"PSWTBL\\r\\n\""
         );
     }
 
