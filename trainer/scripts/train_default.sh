@@ -2,17 +2,10 @@
 # Reproduces models/default.*: generates cases 5 and 6 (their scenario seeds), trains the
 # default configuration, exports the weight table, and writes the report with held-out and
 # generalisation datasets. Usage: sh trainer/scripts/train_default.sh
-# Data go to $PUSHSENSE_DATA (default target/pushsense-data); existing datasets are reused.
+# Data go to $PUSHSENSE_DATA (default target/pushsense-data); existing datasets are reused
+# (trainer/scripts/common.sh).
 set -eu
-ROOT=$(cd "$(dirname "$0")/../.." && pwd)
-cd "$ROOT"
-DATA=${PUSHSENSE_DATA:-$ROOT/target/pushsense-data}
-cargo build --release -p drive-sim -p trainer
-BIN=${CARGO_TARGET_DIR:-$ROOT/target}/release
-gen() { # NAME ARGS...: generate a dataset unless it exists
-    name=$1; shift
-    [ -d "$DATA/$name" ] || "$BIN/drive-sim" generate "$@" --out "$DATA/$name"
-}
+. "$(dirname "$0")/common.sh"
 gen case5 --case 5
 gen case6 --case 6
 # Held-out and generalisation sets: seeds never used in training.

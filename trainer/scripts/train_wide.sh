@@ -5,19 +5,12 @@
 # (loading pushes up to 220 N, assisting pushes, 100-2400 rpm; seeds 11001-11004). Then
 # exports the weight table and writes the report with the default model's held-out and
 # generalisation datasets. None of these seeds is one of `trainer compare`'s held-out seeds
-# (90001-90010). Not the runtime default: models/default stays that (issue 4).
+# (90001-90012). Not the runtime default: models/default stays that (issue 4).
 # Usage: sh trainer/scripts/train_wide.sh
-# Data go to $PUSHSENSE_DATA (default target/pushsense-data); existing datasets are reused.
+# Data go to $PUSHSENSE_DATA (default target/pushsense-data); existing datasets are reused
+# (trainer/scripts/common.sh).
 set -eu
-ROOT=$(cd "$(dirname "$0")/../.." && pwd)
-cd "$ROOT"
-DATA=${PUSHSENSE_DATA:-$ROOT/target/pushsense-data}
-cargo build --release -p drive-sim -p trainer
-BIN=${CARGO_TARGET_DIR:-$ROOT/target}/release
-gen() { # NAME ARGS...: generate a dataset unless it exists
-    name=$1; shift
-    [ -d "$DATA/$name" ] || "$BIN/drive-sim" generate "$@" --out "$DATA/$name"
-}
+. "$(dirname "$0")/common.sh"
 TRAIN=""
 for c in 1 2 3 4 5 6; do
     gen "wide-case$c" --case "$c" --runs 800
