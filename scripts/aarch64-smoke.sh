@@ -43,7 +43,7 @@ echo "== aarch64 smoke test under qemu: domain $DOMAIN, logs in $LOGS"
 
 # Plain log lines (no ANSI colours) so the report can be parsed.
 export NO_COLOR=1 RUST_LOG=info
-"${QEMU[@]}" "$DIR/pushsense-runtime" run --domain "$DOMAIN" --stats-s 0 \
+"${QEMU[@]}" "$DIR/pushsense-runtime" run --domain "$DOMAIN" --stats-s 1 \
     >"$LOGS/runtime.log" 2>&1 &
 runtime_pid=$!
 
@@ -56,14 +56,25 @@ for _ in $(seq 300); do
 done
 grep -q ' running' "$LOGS/runtime.log" || die "the runtime did not start within 30 s"
 
-"${QEMU[@]}" "$DIR/drive-sim" run --case 5 --run 0 --domain "$DOMAIN" --linger-ms 500 --json \
-    >"$LOGS/drive-sim.json" 2>"$LOGS/drive-sim.log" || die "drive-sim failed"
+timeout 120 "${QEMU[@]}" "$DIR/drive-sim" run --case 5 --run 0 --domain "$DOMAIN" --linger-ms 500 \
+    --json >"$LOGS/drive-sim.json" 2>"$LOGS/drive-sim.log" || die "drive-sim failed or timed out ($?)"
 published=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["published"])' \
     "$LOGS/drive-sim.json") || die "no JSON report from drive-sim"
 
-# Let the runtime drain its queue and publish a few STALE heartbeats, then stop it.
-sleep 0.5
+# Wait (at most 30 s) until the runtime's once-a-second stats line counts every sample, so a
+# slow emulation host cannot stop it early; its STALE heartbeats accrue meanwhile. Then stop it.
+for _ in $(seq 300); do
+    seen=$(grep -o 'received=[0-9]*' "$LOGS/runtime.log" | tail -n 1 | cut -d= -f2 || true)
+    [[ -n $seen ]] && ((seen >= published)) && break
+    kill -0 "$runtime_pid" 2>/dev/null || die "the runtime exited before SIGTERM"
+    sleep 0.1
+done
 kill -TERM "$runtime_pid"
+for _ in $(seq 100); do
+    kill -0 "$runtime_pid" 2>/dev/null || break
+    sleep 0.1
+done
+kill -0 "$runtime_pid" 2>/dev/null && die "the runtime did not stop within 10 s of SIGTERM"
 status=0
 wait "$runtime_pid" || status=$?
 runtime_pid=

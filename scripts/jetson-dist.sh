@@ -55,6 +55,7 @@ echo "   built in $(($(date +%s) - start)) s"
 # Assemble in a temporary directory, check, then replace dist/aarch64 in one rename.
 staging="$OUT.tmp"
 rm -rf "$staging"
+trap 'rm -rf "$staging"' EXIT
 mkdir -p "$staging"
 for b in "${BINARIES[@]}"; do
     src="$TARGET_DIR/$TRIPLE/release/$b"
@@ -73,7 +74,8 @@ for b in "${BINARIES[@]}"; do
     versions=$(readelf -W --version-info "$f" | sed -n 's/.*Name: GLIBC_\([0-9.]*\).*/\1/p' | sort -uV)
     [[ -n $versions ]] || die "$b needs no GLIBC version at all: not a glibc binary?"
     max=$(tail -n 1 <<<"$versions")
-    symbols=$(readelf -W --dyn-syms "$f" | grep -o "[A-Za-z0-9_]*@GLIBC_$max\b" | sort -u | tr '\n' ' ')
+    symbols=$(readelf -W --dyn-syms "$f" | { grep -o "[A-Za-z0-9_]*@GLIBC_$max\b" || true; } |
+        sort -u | tr '\n' ' ')
     size=$(stat -c %s "$f")
     printf '%-20s %-10s GLIBC_%-7s %12s  %s\n' "$b" "$machine" "$max" "$size" "$symbols"
     if [[ $(printf '%s\n%s\n' "$max" "$GLIBC_MAX" | sort -V | tail -n 1) != "$GLIBC_MAX" ]]; then
