@@ -1,9 +1,9 @@
 //! A `candump -l` log as [`Event`]s: each line parsed ([`parse_candump_line`]), decoded by the
 //! same [`Protocol`] as the live path, and counted.
 //!
-//! A malformed line is counted, logged with its line number (rate-limited: the 1st, 2nd,
-//! 4th, … one) and skipped, so one truncated line at the end of a recording does not lose
-//! the rest; a log with no parsable line at all is an error that names the first bad line.
+//! A malformed line (also one that is not UTF-8) is counted, logged with its line number
+//! (rate-limited: the 1st, 2nd, 4th, … one) and skipped, so one truncated or corrupted line
+//! at the end of a recording does not lose the rest; a log with no parsable line at all is an error that names the first bad line.
 
 use std::fmt;
 use std::fs::File;
@@ -82,7 +82,8 @@ pub struct CandumpSource {
     protocol: Protocol,
     negate: Negate,
     interface: Option<String>,
-    lines: std::io::Lines<BufReader<File>>,
+    reader: BufReader<File>,
+    buf: Vec<u8>,
     line: usize,
     parsed_in_pass: u64,
     first_bad: Option<(usize, LineError)>,
@@ -98,7 +99,8 @@ impl CandumpSource {
         interface: Option<String>,
     ) -> Result<Self, CandumpError> {
         Ok(Self {
-            lines: Self::lines(path)?,
+            reader: Self::reader(path)?,
+            buf: Vec::new(),
             path: path.to_owned(),
             protocol,
             negate,
@@ -110,12 +112,12 @@ impl CandumpSource {
         })
     }
 
-    fn lines(path: &Path) -> Result<std::io::Lines<BufReader<File>>, CandumpError> {
+    fn reader(path: &Path) -> Result<BufReader<File>, CandumpError> {
         let file = File::open(path).map_err(|source| CandumpError::Io {
             path: path.to_owned(),
             source,
         })?;
-        Ok(BufReader::new(file).lines())
+        Ok(BufReader::new(file))
     }
 
     /// The counters so far (all passes).
@@ -128,13 +130,23 @@ impl EventSource for CandumpSource {
     type Error = CandumpError;
 
     fn next_event(&mut self) -> Result<Option<Event>, CandumpError> {
-        while let Some(line) = self.lines.next() {
+        loop {
+            self.buf.clear();
+            let read = self
+                .reader
+                .read_until(b'\n', &mut self.buf)
+                .map_err(|source| CandumpError::Io {
+                    path: self.path.clone(),
+                    source,
+                })?;
+            if read == 0 {
+                break;
+            }
             self.line += 1;
-            let line = line.map_err(|source| CandumpError::Io {
-                path: self.path.clone(),
-                source,
-            })?;
-            let record = match parse_candump_line(&line) {
+            let parsed = std::str::from_utf8(&self.buf)
+                .map_err(|_| LineError::Utf8)
+                .and_then(parse_candump_line);
+            let record = match parsed {
                 Ok(Some(r)) => r,
                 Ok(None) => continue,
                 Err(why) => {
@@ -180,7 +192,7 @@ impl EventSource for CandumpSource {
     }
 
     fn rewind(&mut self) -> Result<(), CandumpError> {
-        self.lines = Self::lines(&self.path)?;
+        self.reader = Self::reader(&self.path)?;
         self.line = 0;
         self.parsed_in_pass = 0;
         Ok(())

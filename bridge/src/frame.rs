@@ -99,6 +99,8 @@ pub struct CandumpRecord<'a> {
 /// Why a `candump -l` line is malformed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LineError {
+    /// The line is not valid UTF-8 (a `candump -l` line is ASCII).
+    Utf8,
     /// The line does not start with `(<seconds>.<microseconds>)`.
     Timestamp,
     /// No interface field after the timestamp.
@@ -127,6 +129,7 @@ pub enum LineError {
 impl fmt::Display for LineError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
+            LineError::Utf8 => "the line is not valid UTF-8 (a candump line is ASCII)",
             LineError::Timestamp => "expected '(<seconds>.<microseconds>)' first",
             LineError::Interface => "no interface name after the timestamp",
             LineError::MissingFrame => "no '<id>#<data>' frame after the interface",

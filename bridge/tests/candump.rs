@@ -194,3 +194,54 @@ fn a_log_without_frames_is_an_error_naming_the_first_bad_line() {
     .unwrap_err();
     assert!(missing.to_string().contains("missing.log"), "{missing}");
 }
+
+fn events(path: &Path) -> (Vec<pushsense_bridge::timeline::Event>, CandumpCounters) {
+    use pushsense_bridge::timeline::EventSource;
+    let mut source =
+        CandumpSource::open(path, Protocol::ODrive { node: 3 }, Negate::default(), None).unwrap();
+    let events: Vec<_> = std::iter::from_fn(|| source.next_event().unwrap()).collect();
+    (events, source.counters())
+}
+
+#[test]
+fn an_invalid_utf8_line_is_counted_and_skipped() {
+    let dir = std::env::temp_dir().join(format!("bridge-candump-utf8-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read(fixture("odrive.log")).unwrap();
+    let lines: Vec<&[u8]> = text.split_inclusive(|&b| b == b'\n').take(40).collect();
+    let clean = dir.join("clean.log");
+    std::fs::write(&clean, lines.concat()).unwrap();
+    let mut corrupted_text = lines[..20].concat();
+    corrupted_text.extend_from_slice(b"(1700000000.005010) can0 077#\xff\xfe\x80\n");
+    corrupted_text.extend_from_slice(&lines[20..].concat());
+    let corrupted = dir.join("corrupted.log");
+    std::fs::write(&corrupted, corrupted_text).unwrap();
+
+    let (clean_events, clean_counters) = events(&clean);
+    let (events_after, counters) = events(&corrupted);
+    assert_eq!(clean_counters.bad_lines, 0);
+    assert_eq!(counters.bad_lines, 1);
+    assert_eq!(counters.frames, clean_counters.frames);
+    assert!(!clean_events.is_empty());
+    assert_eq!(events_after.len(), clean_events.len());
+    let last = |e: &[pushsense_bridge::timeline::Event]| e.last().map(|e| e.t_ns);
+    assert_eq!(last(&events_after), last(&clean_events));
+
+    let only_bad = dir.join("only_bad.log");
+    std::fs::write(&only_bad, b"\n(1.0) can0 \xc3\x28#00\n").unwrap();
+    let mut source = CandumpSource::open(
+        &only_bad,
+        Protocol::ODrive { node: 3 },
+        Negate::default(),
+        None,
+    )
+    .unwrap();
+    use pushsense_bridge::timeline::EventSource;
+    let e = source.next_event().unwrap_err();
+    assert!(
+        e.to_string().ends_with(
+            "only_bad.log: no CAN frame in the log (1 malformed lines; line 2: the line is not valid UTF-8 (a candump line is ASCII))"
+        ),
+        "{e}"
+    );
+}
