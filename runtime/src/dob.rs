@@ -129,17 +129,9 @@ impl DobParams {
         }
     }
 
-    /// Friction torque at `w` rad/s, N·m (`sign(0)` = 0).
+    /// Friction torque at `w` rad/s, N·m ([`Friction::torque_nm`]; `sign(0)` = 0).
     pub fn friction_nm(&self, w: f32) -> f32 {
-        let f = &self.friction;
-        let sign = if w > 0.0 {
-            1.0
-        } else if w < 0.0 {
-            -1.0
-        } else {
-            0.0
-        };
-        f.coulomb_nm * sign + f.linear_nm_per_rad_s * w + f.quadratic_nm_per_rad_s2 * w * w.abs()
+        self.friction.torque_nm(w)
     }
 }
 
@@ -230,12 +222,9 @@ impl Dob {
     pub fn step(&mut self, seq: u64, channel: &MotorChannel) -> (f32, u32) {
         let p = &self.params;
         let w = channel.speed_rpm * RAD_S_PER_RPM;
-        let i = match p.current_sign {
-            CurrentSign::Signed => channel.motor_current_a,
-            CurrentSign::FromDcCurrent if !channel.dc_current_a.is_finite() => f32::NAN,
-            CurrentSign::FromDcCurrent if channel.dc_current_a < 0.0 => -channel.motor_current_a,
-            CurrentSign::FromDcCurrent => channel.motor_current_a,
-        };
+        let i = p
+            .current_sign
+            .apply(channel.motor_current_a, channel.dc_current_a);
         // NaN fails both comparisons.
         let untrusted = channel.flags & motor_flags::DRIVE_FAULT != 0;
         if untrusted || !(w.abs() <= p.max_speed_rad_s && i.abs() <= p.max_current_a) {

@@ -12,6 +12,7 @@
 //! table that the reader would refuse is ever written.
 
 use core::fmt;
+use core::ops::{Mul, Neg};
 
 use serde::{Deserialize, Serialize};
 
@@ -38,6 +39,21 @@ pub enum CurrentSign {
     /// pair's current); the sign is that of the DC-link current `dc_current_a` (negative when
     /// the motor brakes and returns energy to the link; 0 A counts as positive).
     FromDcCurrent,
+}
+
+impl CurrentSign {
+    /// The signed torque current of a sample from its `motor_current_a` and `dc_current_a`
+    /// (the rule the observer and the identification share). With
+    /// [`CurrentSign::FromDcCurrent`], a DC-link current that is NaN or ±∞ gives NaN: the sign
+    /// is unknown, so the sample is invalid. A NaN motor current stays NaN.
+    pub fn apply(self, motor_current_a: f32, dc_current_a: f32) -> f32 {
+        match self {
+            CurrentSign::Signed => motor_current_a,
+            CurrentSign::FromDcCurrent if !dc_current_a.is_finite() => f32::NAN,
+            CurrentSign::FromDcCurrent if dc_current_a < 0.0 => -motor_current_a,
+            CurrentSign::FromDcCurrent => motor_current_a,
+        }
+    }
 }
 
 /// The drive's mechanics as the observer sees them (all at the motor shaft).
@@ -74,6 +90,36 @@ impl Friction {
         linear_nm_per_rad_s: 0.0,
         quadratic_nm_per_rad_s2: 0.0,
     };
+
+    /// The regressors of the three coefficients at shaft speed `w` rad/s, in field order:
+    /// `[sign(ω), ω, ω·|ω|]`, with `sign(0) = 0` and NaN for a NaN speed. Generic so that the
+    /// observer (f32) and the identification (f64) share one rule.
+    pub fn regressors<T>(w: T) -> [T; 3]
+    where
+        T: Copy + PartialOrd + From<f32> + Neg<Output = T> + Mul<Output = T>,
+    {
+        let zero = T::from(0.0);
+        let sign = if w > zero {
+            T::from(1.0)
+        } else if w < zero {
+            T::from(-1.0)
+        } else if w == zero {
+            zero
+        } else {
+            w
+        };
+        let abs = if w < zero { -w } else { w };
+        [sign, w, w * abs]
+    }
+
+    /// Friction torque at shaft speed `w` rad/s, N·m: the coefficients times
+    /// [`Friction::regressors`].
+    pub fn torque_nm(&self, w: f32) -> f32 {
+        let [sign, linear, quadratic] = Self::regressors(w);
+        self.coulomb_nm * sign
+            + self.linear_nm_per_rad_s * linear
+            + self.quadratic_nm_per_rad_s2 * quadratic
+    }
 }
 
 /// The observer's filter and input bounds.
@@ -377,6 +423,34 @@ mod tests {
         let n = encode(b, &mut out).unwrap();
         out.truncate(n);
         out
+    }
+
+    #[test]
+    fn the_current_sign_rule() {
+        let s = CurrentSign::FromDcCurrent;
+        assert_eq!(s.apply(3.0, 1.0), 3.0);
+        assert_eq!(s.apply(3.0, 0.0), 3.0);
+        assert_eq!(s.apply(3.0, -0.5), -3.0);
+        assert!(s.apply(3.0, f32::NAN).is_nan());
+        assert!(s.apply(3.0, f32::NEG_INFINITY).is_nan());
+        assert!(s.apply(f32::NAN, 1.0).is_nan());
+        assert_eq!(CurrentSign::Signed.apply(-3.0, f32::NAN), -3.0);
+    }
+
+    #[test]
+    fn friction_regressors_count_standstill_as_zero() {
+        assert_eq!(Friction::regressors(0.0f32), [0.0, 0.0, 0.0]);
+        assert_eq!(Friction::regressors(-2.0f64), [-1.0, -2.0, -4.0]);
+        assert_eq!(Friction::regressors(3.0f32), [1.0, 3.0, 9.0]);
+        assert!(Friction::regressors(f64::NAN).iter().all(|r| r.is_nan()));
+        let f = Friction {
+            coulomb_nm: 0.5,
+            linear_nm_per_rad_s: 0.1,
+            quadratic_nm_per_rad_s2: 0.01,
+        };
+        assert_eq!(f.torque_nm(0.0), 0.0);
+        assert!((f.torque_nm(10.0) - 2.5).abs() < 1e-6);
+        assert!((f.torque_nm(-10.0) + 2.5).abs() < 1e-6);
     }
 
     #[test]

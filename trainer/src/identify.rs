@@ -71,6 +71,13 @@ pub enum IdentifyError {
         /// Unknowns.
         unknowns: usize,
     },
+    /// A sample gives a non-finite row (NaN or infinite speed, current or DC-link current).
+    InvalidSample {
+        /// The run (0-based, in the order given).
+        run: usize,
+        /// The sample within the run (0-based).
+        sample: usize,
+    },
     /// No term was chosen, or one twice.
     Terms(String),
     /// A fitted value is outside the table's bounds (e.g. a negative friction coefficient).
@@ -86,6 +93,11 @@ impl fmt::Display for IdentifyError {
                 f,
                 "the least-squares problem ({rows} rows, {unknowns} unknowns) is singular: \
                  the runs do not excite every term (vary the speed)"
+            ),
+            IdentifyError::InvalidSample { run, sample } => write!(
+                f,
+                "run {run}, sample {sample}: speed, motor current or DC-link current is not \
+                 finite (the row would poison the fit)"
             ),
             IdentifyError::Terms(why) => write!(f, "terms: {why}"),
             IdentifyError::Table(e) => write!(f, "identified parameters refused: {e}"),
@@ -341,17 +353,10 @@ pub struct RunSignals<'a> {
     pub dc_current_a: &'a [f32],
 }
 
-/// The signed torque current of a sample, as the observer computes it.
-pub fn signed_current(sign: CurrentSign, motor_current_a: f32, dc_current_a: f32) -> f64 {
-    let i = motor_current_a as f64;
-    match sign {
-        CurrentSign::Signed => i,
-        CurrentSign::FromDcCurrent if dc_current_a < 0.0 => -i,
-        CurrentSign::FromDcCurrent => i,
-    }
-}
-
-/// Fits `terms` on push-free runs. `drive` gives K_t, and J when the inertia is not fitted.
+/// Fits `terms` on push-free runs. `drive` gives K_t, and J when the inertia is not fitted. The
+/// current is signed by [`CurrentSign::apply`] and the friction regressors are
+/// [`Friction::regressors`], the observer's own rules; a sample whose row is not finite is
+/// refused ([`IdentifyError::InvalidSample`]).
 pub fn fit<'a>(
     runs: impl IntoIterator<Item = RunSignals<'a>>,
     drive: &DriveParams,
@@ -365,23 +370,31 @@ pub fn fit<'a>(
     let fit_j = terms.contains(&Term::Inertia);
     let mut ls = LeastSquares::new(terms.len());
     let mut row = [0.0; 4];
-    for run in runs {
+    for (run_index, run) in runs.into_iter().enumerate() {
         let speed = run.speed_rpm;
         let w = |k: usize| speed[k] as f64 * RAD_S_PER_RPM;
         for k in 1..speed.len().saturating_sub(1) {
             let wk = w(k);
             let accel = (w(k + 1) - w(k - 1)) * sample_rate_hz / 2.0;
+            let [coulomb, linear, quadratic] = Friction::regressors(wk);
             for (slot, term) in row.iter_mut().zip(terms) {
                 *slot = match term {
                     Term::Inertia => accel,
-                    Term::Coulomb => wk.signum(),
-                    Term::Linear => wk,
-                    Term::Quadratic => wk * wk.abs(),
+                    Term::Coulomb => coulomb,
+                    Term::Linear => linear,
+                    Term::Quadratic => quadratic,
                 };
             }
-            let mut b = kt * signed_current(sign, run.motor_current_a[k], run.dc_current_a[k]);
+            let current = sign.apply(run.motor_current_a[k], run.dc_current_a[k]);
+            let mut b = kt * f64::from(current);
             if !fit_j {
                 b -= known_j * accel;
+            }
+            if !(b.is_finite() && row[..terms.len()].iter().all(|r| r.is_finite())) {
+                return Err(IdentifyError::InvalidSample {
+                    run: run_index,
+                    sample: k,
+                });
             }
             ls.add(&row[..terms.len()], b);
         }
@@ -508,6 +521,37 @@ mod tests {
         }
         assert!(ls.solve().is_none());
         assert!(LeastSquares::new(2).solve().is_none());
+    }
+
+    #[test]
+    fn a_non_finite_sample_is_named_not_called_singular() {
+        let speed: Vec<f32> = (0..200).map(|k| 100.0 + k as f32).collect();
+        let current = vec![2.0f32; 200];
+        let mut dc = vec![1.0f32; 200];
+        dc[57] = f32::NAN;
+        let run = |dc: &[f32]| {
+            let (s, i) = (speed.clone(), current.clone());
+            fit(
+                [RunSignals {
+                    speed_rpm: &s,
+                    motor_current_a: &i,
+                    dc_current_a: dc,
+                }],
+                &DriveParams::default(),
+                1000.0,
+                CurrentSign::FromDcCurrent,
+                &DEFAULT_TERMS,
+            )
+            .map(|_| ())
+        };
+        let e = run(&dc).unwrap_err();
+        assert!(
+            matches!(e, IdentifyError::InvalidSample { run: 0, sample: 57 }),
+            "{e}"
+        );
+        assert!(e.to_string().starts_with("run 0, sample 57:"), "{e}");
+        dc[57] = 1.0;
+        assert!(run(&dc).is_ok());
     }
 
     #[test]
