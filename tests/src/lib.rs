@@ -17,6 +17,7 @@ use iceoryx2::service::port_factory::PortFactory as _;
 
 use pushsense_shared::clock::monotonic_ns;
 use pushsense_shared::ipc::{node, pubsub};
+use pushsense_shared::metrics::{Estimates, Metrics, MetricsAccumulator, RunSeries};
 use pushsense_shared::{DriveId, ForceEstimate, GroundTruth, Stream};
 
 /// PIDs of every child started by [`Proc::spawn`] and still alive (for the watchdog).
@@ -357,4 +358,87 @@ pub fn wait_for_runtime(collector: &Collector, timeout: Duration) -> Result<()> 
         std::thread::sleep(Duration::from_millis(5));
     }
     Ok(())
+}
+
+/// What a consumer of one drive's force and truth streams can say about a run.
+#[derive(Debug, Clone)]
+pub struct RunSummary {
+    /// Samples published, from the first truth's sequence number to the last.
+    pub sent: u64,
+    /// Distinct samples answered with an estimate.
+    pub answered: u64,
+    /// Sample → estimate latency (sample timestamp to receipt here) of each answer, ns, sorted.
+    pub latencies_ns: Vec<u64>,
+    /// The shared accuracy metrics, when every sample from the first truth to the last has its
+    /// truth and its estimate (a run with losses is not scored).
+    pub metrics: Option<Metrics>,
+}
+
+impl RunSummary {
+    /// The latency at quantile `p` (0..=1), µs; NaN without answers.
+    pub fn latency_us(&self, p: f64) -> f64 {
+        if self.latencies_ns.is_empty() {
+            return f64::NAN;
+        }
+        let i = ((self.latencies_ns.len() - 1) as f64 * p).round() as usize;
+        self.latencies_ns[i] as f64 / 1e3
+    }
+}
+
+/// Summarises what `c` collected: counts, latencies and, for a complete run, the shared
+/// metrics at `sample_rate_hz`.
+pub fn summarise(c: &Collector, sample_rate_hz: f64) -> Result<RunSummary> {
+    let (first, last) = match (
+        c.truth_by_seq.keys().next(),
+        c.truth_by_seq.keys().next_back(),
+    ) {
+        (Some(&f), Some(&l)) => (f, l),
+        _ => (0, 0),
+    };
+    let sent = if c.truth_by_seq.is_empty() {
+        0
+    } else {
+        last - first + 1
+    };
+    let mut answers: Vec<(u64, f32, u64)> = c
+        .estimates
+        .iter()
+        .zip(&c.received_ns)
+        .filter(|(e, _)| (first..=last).contains(&e.sample_seq))
+        .map(|(e, &r)| {
+            (
+                e.sample_seq,
+                e.force_n,
+                r.saturating_sub(e.sample_timestamp_ns),
+            )
+        })
+        .collect();
+    answers.sort_by_key(|a| a.0);
+    answers.dedup_by_key(|a| a.0);
+    let answered = answers.len() as u64;
+    let mut latencies_ns: Vec<u64> = answers.iter().map(|a| a.2).collect();
+    latencies_ns.sort_unstable();
+    let complete = sent > 0 && answered == sent && c.truth_by_seq.len() as u64 == sent;
+    let metrics = if complete {
+        let truths: Vec<&GroundTruth> = c.truth_by_seq.values().collect();
+        let force: Vec<f32> = truths.iter().map(|t| t.external_force_n).collect();
+        let label: Vec<f32> = truths.iter().map(|t| t.label_n).collect();
+        let est: Vec<f32> = answers.iter().map(|a| a.1).collect();
+        let mut acc = MetricsAccumulator::new(sample_rate_hz, 1.0)?;
+        acc.add_run(&RunSeries {
+            force: &force,
+            label: &label,
+            estimates: Estimates::PerSample(&est),
+        })
+        .context("scoring the run")?;
+        Some(acc.finish())
+    } else {
+        None
+    };
+    Ok(RunSummary {
+        sent,
+        answered,
+        latencies_ns,
+        metrics,
+    })
 }

@@ -445,3 +445,36 @@ fn runtime_with_the_disturbance_observer_answers_every_sample_live() {
     rt.signal(libc::SIGTERM);
     assert_eq!(rt.wait_exit(WAIT).unwrap(), 0, "clean exit on SIGTERM");
 }
+
+#[test]
+fn score_prints_the_shared_metrics_of_a_live_run() {
+    let _watchdog = watchdog("score", LIMIT);
+    let domain = private_domain("score");
+    let c = Collector::open(&domain, &drive(), "test").unwrap();
+    let mut rt = runtime(&domain);
+    wait_for_runtime(&c, WAIT).unwrap();
+    // drive-sim waits for one truth subscriber: `pushsense score`, once this one is gone.
+    drop(c);
+    let score_bin = binary("pushsense-tests", "pushsense").unwrap();
+    let args = [
+        "score", "--domain", &domain, "--idle-s", "1", "--wait-s", "30", "--json",
+    ];
+    let mut score = Proc::spawn("pushsense score", &score_bin, &args, false).unwrap();
+    let mut sim = drive_sim(&domain, "5", "0", false);
+    assert_eq!(sim.wait_exit(WAIT).unwrap(), 0);
+    assert_eq!(score.wait_exit(WAIT).unwrap(), 0);
+    let mut out = String::new();
+    std::io::Read::read_to_string(score.child.stdout.as_mut().unwrap(), &mut out).unwrap();
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(v["sent"], 1000, "{v}");
+    assert_eq!(v["answered"], 1000, "{v}");
+    let m = &v["metrics"];
+    // The same bounds as the live LSTM test above (offline ≈ 0.5 N window RMSE on case 5).
+    assert!(m["window_rmse_n"].as_f64().unwrap() < 5.0, "{v}");
+    assert!(m["window_max_abs_error_n"].as_f64().unwrap() < 15.0, "{v}");
+    assert!(m["pushes"].as_u64().unwrap() >= 1, "{v}");
+    assert_eq!(m["missed_pushes"], 0, "{v}");
+    assert_eq!(m["false_alarms"], 0, "{v}");
+    rt.signal(libc::SIGTERM);
+    assert_eq!(rt.wait_exit(WAIT).unwrap(), 0);
+}

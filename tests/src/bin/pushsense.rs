@@ -1,16 +1,18 @@
 //! `pushsense demo`: the simulated drive and the runtime as two OS processes over iceoryx2,
 //! the true and estimated force printed live around each push, then a summary.
+//! `pushsense score`: the same summary for any run on a domain — e.g. a bridge replay of a
+//! robot log with a force sensor — from the force and truth streams.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::{Parser, Subcommand};
 
 use pushsense_shared::ipc::event;
-use pushsense_shared::metrics::{ACTIVE_N, Estimates, MetricsAccumulator, RunSeries};
+use pushsense_shared::metrics::ACTIVE_N;
 use pushsense_shared::{DriveId, Stream};
-use pushsense_tests::{Collector, Proc, fresh_binary, wait_for_runtime};
+use pushsense_tests::{Collector, Proc, RunSummary, fresh_binary, summarise, wait_for_runtime};
 
 /// pushsense: push-force estimation for a hospital-robot wheel drive.
 #[derive(Debug, Parser)]
@@ -26,6 +28,35 @@ enum Cmd {
     /// play a drive with several pushes at random times, print true vs estimated force live,
     /// then a summary.
     Demo(DemoArgs),
+    /// Listen to a drive's force and truth streams (e.g. while `pushsense-bridge replay
+    /// --force-col …` feeds a running runtime), and when the estimates stop, print the
+    /// counts, latencies and the shared accuracy metrics of the run.
+    Score(ScoreArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct ScoreArgs {
+    /// iceoryx2 domain of the runtime and the sample publisher.
+    #[arg(long, default_value = pushsense_shared::ipc::DEFAULT_DOMAIN)]
+    domain: String,
+    /// Drive id used in the service names.
+    #[arg(long, default_value = DriveId::DEFAULT)]
+    drive: DriveId,
+    /// Sample rate of the run, Hz (for the detection latency).
+    #[arg(long, default_value_t = 1000.0)]
+    sample_rate: f64,
+    /// How long to wait for the first estimate, s.
+    #[arg(long, default_value_t = 60.0)]
+    wait_s: f64,
+    /// The run has ended when no estimate arrived for this long, s.
+    #[arg(long, default_value_t = 2.0)]
+    idle_s: f64,
+    /// Give up after this long in all, s.
+    #[arg(long, default_value_t = 3600.0)]
+    max_s: f64,
+    /// Print the summary as one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -44,14 +75,6 @@ struct DemoArgs {
 fn bar(force: f32) -> String {
     let n = (force.abs() / 5.0).round().clamp(0.0, 24.0) as usize;
     format!("{:<24}", "#".repeat(n))
-}
-
-fn percentile(sorted: &[u64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i] as f64 / 1e3
 }
 
 fn demo(args: DemoArgs) -> Result<()> {
@@ -171,78 +194,8 @@ fn demo(args: DemoArgs) -> Result<()> {
     runtime.signal(libc::SIGTERM);
     let rt_code = runtime.wait_exit(Duration::from_secs(10))?;
 
-    // Summary.
-    let sent = collector
-        .truth_by_seq
-        .keys()
-        .next_back()
-        .map_or(0, |s| s + 1);
-    let mut by_seq: Vec<_> = collector
-        .estimates
-        .iter()
-        .zip(&collector.received_ns)
-        .map(|(e, &r)| {
-            (
-                e.sample_seq,
-                e.force_n,
-                r.saturating_sub(e.sample_timestamp_ns),
-            )
-        })
-        .collect();
-    by_seq.sort_by_key(|x| x.0);
-    by_seq.dedup_by_key(|x| x.0);
-    let answered = by_seq.len() as u64;
-    let complete = answered == sent && (0..sent).all(|s| collector.truth_by_seq.contains_key(&s));
-    let mut lat: Vec<u64> = by_seq.iter().map(|x| x.2).collect();
-    lat.sort_unstable();
-    println!();
-    println!("summary");
-    println!(
-        "  samples sent {sent}, answered {answered}, lost {}",
-        sent.saturating_sub(answered)
-    );
-    println!(
-        "  sample→estimate latency (drive-sim publish → demo receive): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
-        percentile(&lat, 0.5),
-        percentile(&lat, 0.99),
-        percentile(&lat, 1.0)
-    );
-    if complete {
-        let force: Vec<f32> = (0..sent)
-            .map(|s| collector.truth_by_seq[&s].external_force_n)
-            .collect();
-        let label: Vec<f32> = (0..sent)
-            .map(|s| collector.truth_by_seq[&s].label_n)
-            .collect();
-        let est: Vec<f32> = by_seq.iter().map(|x| x.1).collect();
-        let mut acc = MetricsAccumulator::new(1000.0, 1.0)?;
-        acc.add_run(&RunSeries {
-            force: &force,
-            label: &label,
-            estimates: Estimates::PerSample(&est),
-        })
-        .context("scoring the run")?;
-        let m = acc.finish();
-        println!(
-            "  estimate error: per-sample RMSE {:.2} N, 100 ms window RMSE {:.2} N, worst window {:.2} N",
-            m.sample_rmse_n.unwrap_or(f64::NAN),
-            m.window_rmse_n,
-            m.window_max_abs_error_n
-        );
-        println!(
-            "  pushes {}, detected {}, detection latency p50 {} (estimate reaching half the peak, vs the true force)",
-            m.pushes,
-            m.pushes - m.missed_pushes,
-            m.latency_p50_ms
-                .map_or("n/a".to_owned(), |v| format!("{v:.1} ms"))
-        );
-        println!(
-            "  false alarms {} of {} quiet samples",
-            m.false_alarms, m.quiet_samples
-        );
-    } else {
-        println!("  (samples were lost: accuracy over the full run is not scored)");
-    }
+    let summary = summarise(&collector, 1000.0)?;
+    print_summary(&summary, "drive-sim publish → demo receive");
     println!(
         "  runtime exit code {rt_code} (SIGTERM); logs in {}",
         logs.display()
@@ -253,8 +206,87 @@ fn demo(args: DemoArgs) -> Result<()> {
     Ok(())
 }
 
+fn print_summary(s: &RunSummary, latency_path: &str) {
+    println!();
+    println!("summary");
+    println!(
+        "  samples sent {}, answered {}, lost {}",
+        s.sent,
+        s.answered,
+        s.sent.saturating_sub(s.answered)
+    );
+    println!(
+        "  sample→estimate latency ({latency_path}): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+        s.latency_us(0.5),
+        s.latency_us(0.99),
+        s.latency_us(1.0)
+    );
+    let Some(m) = &s.metrics else {
+        println!("  (samples were lost: accuracy over the full run is not scored)");
+        return;
+    };
+    println!(
+        "  estimate error: per-sample RMSE {:.2} N, 100 ms window RMSE {:.2} N, worst window {:.2} N",
+        m.sample_rmse_n.unwrap_or(f64::NAN),
+        m.window_rmse_n,
+        m.window_max_abs_error_n
+    );
+    println!(
+        "  pushes {}, detected {}, detection latency p50 {} (estimate reaching half the peak, vs the true force)",
+        m.pushes,
+        m.pushes - m.missed_pushes,
+        m.latency_p50_ms
+            .map_or("n/a".to_owned(), |v| format!("{v:.1} ms"))
+    );
+    println!(
+        "  false alarms {} of {} quiet samples",
+        m.false_alarms, m.quiet_samples
+    );
+}
+
+fn score(args: ScoreArgs) -> Result<()> {
+    let secs = |name: &str, v: f64| {
+        if v.is_finite() && v > 0.0 {
+            Ok(Duration::from_secs_f64(v))
+        } else {
+            Err(anyhow::anyhow!(
+                "--{name} must be a positive number of seconds, got {v}"
+            ))
+        }
+    };
+    let (wait, idle, max) = (
+        secs("wait-s", args.wait_s)?,
+        secs("idle-s", args.idle_s)?,
+        secs("max-s", args.max_s)?,
+    );
+    let mut collector = Collector::open(&args.domain, &args.drive, "score")?;
+    collector.until("the first estimate", wait, |c| !c.estimates.is_empty())?;
+    let mut seen = (0, Instant::now());
+    collector.until("the estimates to stop", max, |c| {
+        if c.estimates.len() != seen.0 {
+            seen = (c.estimates.len(), Instant::now());
+        }
+        seen.1.elapsed() >= idle
+    })?;
+    let summary = summarise(&collector, args.sample_rate)?;
+    if args.json {
+        let json = serde_json::json!({
+            "sent": summary.sent,
+            "answered": summary.answered,
+            "latency_p50_us": summary.latency_us(0.5),
+            "latency_p99_us": summary.latency_us(0.99),
+            "metrics": summary.metrics,
+        });
+        println!("{json}");
+    } else {
+        print_summary(&summary, "sample timestamp → receipt here");
+    }
+    Ok(())
+}
+
 fn main() -> Result<()> {
     match Cli::parse().command {
         Cmd::Demo(args) => demo(args),
+        Cmd::Score(args) => score(args),
     }
 }
