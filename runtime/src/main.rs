@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 
 use pushsense_runtime::process::live::{Live, LiveOptions, WaitMode};
-use pushsense_runtime::process::{DEFAULT_DOB, DEFAULT_MODEL, eval};
+use pushsense_runtime::process::{DEFAULT_MODEL, EMBEDDED_DOB_NAME, eval, load_dob};
 use pushsense_runtime::{Dob, Estimator, Kernel, Model};
 use pushsense_shared::DriveId;
 use pushsense_shared::observer_table::Friction;
@@ -97,31 +97,25 @@ fn choose<'b>(args: &ModelArgs, bytes: &'b mut Vec<u8>) -> Result<Chosen<'b>> {
             if args.model.is_some() || args.mode.is_some() {
                 bail!("--model and --mode are for --estimator lstm");
             }
-            Ok(Chosen::Dob(load_dob(args)?))
+            Ok(Chosen::Dob(dob_from_args(args)?))
         }
     }
 }
 
 /// Reads and validates the observer table.
-fn load_dob(args: &ModelArgs) -> Result<Dob> {
-    let bytes;
-    let (source, table): (&Path, &[u8]) = match &args.dob_params {
-        Some(path) => {
-            bytes = std::fs::read(path)
-                .with_context(|| format!("cannot read the observer table {}", path.display()))?;
-            (path, &bytes)
-        }
-        None => (Path::new("<embedded default observer table>"), DEFAULT_DOB),
-    };
-    let dob = Dob::from_table(table)
-        .with_context(|| format!("invalid observer table {}", source.display()))?;
+fn dob_from_args(args: &ModelArgs) -> Result<Dob> {
+    let source = args
+        .dob_params
+        .as_deref()
+        .map_or(EMBEDDED_DOB_NAME.into(), |p| p.display().to_string());
+    let dob = load_dob(args.dob_params.as_deref())?;
     let dob = match args.dob_friction {
         FrictionArg::Identified => dob,
         FrictionArg::Ignored => dob.with_friction(Friction::NONE),
     };
     let p = dob.params();
     tracing::info!(
-        table = %source.display(),
+        table = %source,
         checksum = format_args!("{:08x}", dob.id()),
         time_constant_s = p.time_constant_s,
         linear_nm_per_rad_s = p.friction.linear_nm_per_rad_s,

@@ -7,7 +7,7 @@ use std::sync::atomic::AtomicBool;
 
 use drive_sim::Scenario;
 use drive_sim::dataset::{GenerateOptions, generate};
-use pushsense_runtime::process::DEFAULT_DOB;
+use pushsense_runtime::process::{DEFAULT_DOB, LoadDobError, load_dob};
 use pushsense_runtime::{Dob, DobSession};
 use pushsense_shared::observer_table::{self, Friction};
 use pushsense_shared::{ForceEstimate, MotorChannel, MotorSample, estimate_flags as f};
@@ -315,4 +315,26 @@ fn the_shipped_table_is_the_identified_drive_sim_friction() {
     assert!(rel(t.friction.quadratic_nm_per_rad_s2, 2e-5) < 0.05);
     assert_eq!(t.filter.time_constant_s, 0.002);
     assert_eq!(t.mechanics.wheel_radius_m, 0.05);
+}
+
+#[test]
+fn load_dob_reads_the_file_or_the_embedded_table_and_names_the_file() {
+    let embedded = load_dob(None).unwrap();
+    assert_eq!(embedded.id(), default_dob().id());
+    let missing = Path::new("/nonexistent/pushsense/missing.psdob");
+    let e = load_dob(Some(missing)).unwrap_err();
+    assert!(matches!(e, LoadDobError::Read { .. }), "{e}");
+    assert!(
+        e.to_string()
+            .starts_with("cannot read the observer table /nonexistent/pushsense/missing.psdob: "),
+        "{e}"
+    );
+    let dir = std::env::temp_dir().join(format!("pushsense-load-dob-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("short.psdob");
+    std::fs::write(&bad, &DEFAULT_DOB[..10]).unwrap();
+    let e = load_dob(Some(&bad)).unwrap_err();
+    assert!(matches!(e, LoadDobError::Invalid { .. }), "{e}");
+    assert!(e.to_string().contains("short.psdob"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }

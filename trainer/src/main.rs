@@ -607,18 +607,7 @@ fn compare_estimators(
         .iter()
         .map(|(name, (model, table))| Lstm { name, model, table })
         .collect();
-    let dob_bytes = match &dob_params {
-        Some(p) => std::fs::read(p).with_context(|| format!("reading {}", p.display()))?,
-        None => pushsense_runtime::process::DEFAULT_DOB.to_vec(),
-    };
-    let dob = pushsense_runtime::Dob::from_table(&dob_bytes).with_context(|| {
-        format!(
-            "invalid observer table {}",
-            dob_params
-                .as_deref()
-                .map_or("<embedded default>".into(), |p| p.display().to_string())
-        )
-    })?;
+    let dob = pushsense_runtime::process::load_dob(dob_params.as_deref())?;
     let sets = default_sets()?;
     let started = std::time::Instant::now();
     let contenders = Contenders {
