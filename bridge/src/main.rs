@@ -16,7 +16,7 @@ use pushsense_bridge::csv::{
 use pushsense_bridge::decode::Protocol;
 use pushsense_bridge::publish::Publisher;
 use pushsense_bridge::replay::{self, DatasetSource, Pace, ReplayOptions, Report, TickSource};
-use pushsense_bridge::resample::{DEFAULT_STALE_MS, Resampler};
+use pushsense_bridge::resample::{DEFAULT_FAULT_STALE_MS, DEFAULT_STALE_MS, Resampler};
 use pushsense_bridge::signal::{Negate, Signal, SignalSet};
 use pushsense_bridge::timeline::Grid;
 use pushsense_shared::{DriveId, motor_flags};
@@ -194,6 +194,10 @@ struct CanArgs {
         default_value = "dc-current,dc-voltage,speed,motor-current"
     )]
     signals: Vec<Signal>,
+    /// A drive fault state (ODrive heartbeat) older than this many ms is unknown: the STALE
+    /// flag, not DRIVE_FAULT.
+    #[arg(long, default_value_t = DEFAULT_FAULT_STALE_MS)]
+    fault_stale_ms: u64,
     #[command(flatten)]
     pace: PaceArgs,
     #[command(flatten)]
@@ -415,10 +419,12 @@ fn can_command(args: CanArgs) -> Result<()> {
         bail!("--signals: a drive sends no force; a force sensor is replayed from a CSV log");
     }
     let provided = SignalSet::of(&args.signals);
+    let fault_stale_ns = args.fault_stale_ms * 1_000_000;
     match &args.candump {
         Some(path) => {
             let source = CandumpSource::open(path, protocol, p.negate(), args.iface.clone())?;
-            let resampler = Resampler::new(provided, p.stale_ns(), motor_flags::REPLAYED);
+            let resampler = Resampler::new(provided, p.stale_ns(), motor_flags::REPLAYED)
+                .with_fault_stale_after(fault_stale_ns);
             let mut grid = Grid::new(source, resampler, period_ns);
             let mut publisher = p.open(false)?;
             let report = replay::run(
@@ -437,7 +443,8 @@ fn can_command(args: CanArgs) -> Result<()> {
                 bail!("--pace and --loop are for --candump replays; a live bus is real time");
             }
             let mut socket = can::open(&iface)?;
-            let mut resampler = Resampler::new(provided, p.stale_ns(), 0);
+            let mut resampler =
+                Resampler::new(provided, p.stale_ns(), 0).with_fault_stale_after(fault_stale_ns);
             let mut publisher = p.open(false)?;
             if !publisher.wait_for_subscribers(p.wait_subscribers) {
                 return p.finish(&Report {

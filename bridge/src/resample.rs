@@ -13,6 +13,11 @@
 //! is no sample: [`Resampler::sample`] returns `None` and the bridge publishes nothing, so the
 //! runtime's own "no data" heartbeat (`STALE`, NaN force) takes over.
 //!
+//! The drive's fault state (ODrive's heartbeat) is held the same way with its own bound,
+//! [`DEFAULT_FAULT_STALE_MS`]: once reported, a fault state older than that is unknown, so
+//! the channel is flagged `STALE` (and not `DRIVE_FAULT`: neither "fault" nor "no fault" is
+//! claimed). A source that never reports a fault state (VESC, CSV) is not flagged for it.
+//!
 //! Signals the source does not provide (not in [`Resampler::new`]'s set) are NaN and never
 //! make a sample stale.
 
@@ -24,6 +29,16 @@ use crate::signal::{Signal, SignalSet, Update};
 /// drive streaming at ≥ 50 Hz (VESC's default status rate, 20 ms) passes, and a lost signal
 /// is flagged within a quarter of the model's 100-sample window.
 pub const DEFAULT_STALE_MS: u64 = 25;
+
+/// Default staleness bound of the drive's fault state, ms: 3 × ODrive's default heartbeat
+/// period (100 ms), so two missed heartbeats pass and a third flags the channel.
+pub const DEFAULT_FAULT_STALE_MS: u64 = 300;
+
+#[derive(Debug, Clone, Copy)]
+struct HeldFault {
+    fault: bool,
+    at_ns: u64,
+}
 
 #[derive(Debug, Clone, Copy)]
 struct Held {
@@ -46,29 +61,38 @@ pub struct Resampled {
 #[derive(Debug, Clone)]
 pub struct Resampler {
     held: [Option<Held>; Signal::ALL.len()],
-    fault: bool,
+    fault: Option<HeldFault>,
     provided: SignalSet,
     stale_after_ns: u64,
+    fault_stale_after_ns: u64,
     base_flags: u32,
 }
 
 impl Resampler {
     /// A resampler for the `provided` signals with staleness bound `stale_after_ns`; every
-    /// channel gets `base_flags` (e.g. [`motor_flags::REPLAYED`]) in addition.
+    /// channel gets `base_flags` (e.g. [`motor_flags::REPLAYED`]) in addition. The fault
+    /// state's bound is [`DEFAULT_FAULT_STALE_MS`].
     pub fn new(provided: SignalSet, stale_after_ns: u64, base_flags: u32) -> Self {
         Self {
             held: [None; Signal::ALL.len()],
-            fault: false,
+            fault: None,
             provided,
             stale_after_ns,
+            fault_stale_after_ns: DEFAULT_FAULT_STALE_MS * 1_000_000,
             base_flags,
         }
+    }
+
+    /// The same with staleness bound `fault_stale_after_ns` for the drive's fault state.
+    pub fn with_fault_stale_after(mut self, fault_stale_after_ns: u64) -> Self {
+        self.fault_stale_after_ns = fault_stale_after_ns;
+        self
     }
 
     /// Forgets every value (a replay starting over).
     pub fn reset(&mut self) {
         self.held = [None; Signal::ALL.len()];
-        self.fault = false;
+        self.fault = None;
     }
 
     /// Records `update`, which arrived at `at_ns`. Updates of signals not provided are
@@ -79,7 +103,7 @@ impl Resampler {
                 self.held[signal.index()] = Some(Held { value, at_ns });
             }
             Update::Value(..) => {}
-            Update::Fault(fault) => self.fault = fault,
+            Update::Fault(fault) => self.fault = Some(HeldFault { fault, at_ns }),
         }
     }
 
@@ -119,8 +143,12 @@ impl Resampler {
         if Signal::CHANNEL.iter().any(|&s| stale.contains(s)) {
             flags |= motor_flags::STALE;
         }
-        if self.fault {
-            flags |= motor_flags::DRIVE_FAULT;
+        match self.fault {
+            Some(f) if t_ns.saturating_sub(f.at_ns) > self.fault_stale_after_ns => {
+                flags |= motor_flags::STALE;
+            }
+            Some(HeldFault { fault: true, .. }) => flags |= motor_flags::DRIVE_FAULT,
+            Some(HeldFault { fault: false, .. }) | None => {}
         }
         Some(Resampled {
             channel: MotorChannel {
@@ -228,6 +256,51 @@ mod tests {
         assert_eq!(
             s.channel.flags, 0,
             "a stale force does not flag the channel"
+        );
+    }
+
+    #[test]
+    fn a_fault_state_goes_stale_after_its_own_bound() {
+        let mut r = Resampler::new(SignalSet::of(&[Signal::DcCurrent]), 5 * MS, 0)
+            .with_fault_stale_after(300 * MS);
+        r.update(Update::Fault(true), 0);
+        for t in [0, 300 * MS, 301 * MS] {
+            r.update(Update::Value(Signal::DcCurrent, 1.0), t);
+        }
+        assert_eq!(
+            r.sample(300 * MS).unwrap().channel.flags,
+            motor_flags::DRIVE_FAULT
+        );
+        let s = r.sample(301 * MS).unwrap();
+        assert_eq!(
+            s.channel.flags,
+            motor_flags::STALE,
+            "an old fault is unknown: stale, neither fault nor no fault"
+        );
+        assert_eq!(
+            s.channel.dc_current_a, 1.0,
+            "the fresh signal is still held"
+        );
+        assert!(s.stale.is_empty(), "no signal is stale");
+        r.update(Update::Fault(false), 302 * MS);
+        r.update(Update::Value(Signal::DcCurrent, 1.0), 302 * MS);
+        assert_eq!(
+            r.sample(302 * MS).unwrap().channel.flags,
+            0,
+            "a heartbeat clears it"
+        );
+        r.update(Update::Value(Signal::DcCurrent, 1.0), 603 * MS);
+        assert_eq!(
+            r.sample(603 * MS).unwrap().channel.flags,
+            motor_flags::STALE,
+            "an old \"no fault\" is not held either"
+        );
+        r.reset();
+        r.update(Update::Value(Signal::DcCurrent, 1.0), 700 * MS);
+        assert_eq!(
+            r.sample(700 * MS).unwrap().channel.flags,
+            0,
+            "without a fault report (VESC, CSV, a new pass) there is nothing to go stale"
         );
     }
 }
