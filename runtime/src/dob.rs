@@ -79,6 +79,7 @@ use pushsense_shared::estimate_flags;
 use pushsense_shared::observer_table::{
     self, CurrentSign, Friction, ObserverBody, ObserverTableError,
 };
+use pushsense_shared::table_frame::crc32;
 use pushsense_shared::{MotorChannel, MotorSample, motor_flags};
 
 /// rad/s per rpm.
@@ -183,15 +184,31 @@ impl Dob {
         Ok(Self::new(DobParams::from_body(&table.body), table.checksum))
     }
 
-    /// The same observer with another friction model (e.g. [`Friction::NONE`]), reset; it keeps
-    /// the table's id.
+    /// The same observer with another friction model (e.g. [`Friction::NONE`]), reset. Its
+    /// estimates must not pass for the table's, so unless `friction` is the one it already has,
+    /// its id is derived: the CRC-32 of this observer's id followed by the three coefficients
+    /// (`coulomb_nm`, `linear_nm_per_rad_s`, `quadratic_nm_per_rad_s2`), all little-endian.
     pub fn with_friction(&self, friction: Friction) -> Self {
+        let id = if friction == self.params.friction {
+            self.id
+        } else {
+            let mut bytes = [0u8; 16];
+            bytes[..4].copy_from_slice(&self.id.to_le_bytes());
+            for (chunk, c) in bytes[4..].chunks_exact_mut(4).zip([
+                friction.coulomb_nm,
+                friction.linear_nm_per_rad_s,
+                friction.quadratic_nm_per_rad_s2,
+            ]) {
+                chunk.copy_from_slice(&c.to_le_bytes());
+            }
+            crc32(&bytes)
+        };
         Self::new(
             DobParams {
                 friction,
                 ..self.params
             },
-            self.id,
+            id,
         )
     }
 
@@ -337,6 +354,30 @@ mod tests {
             last = dob.step(k, &channel(100.0 + k as f32 * rpm_per_ms, 1.0)).0;
         }
         assert!(last.abs() < 0.01, "{last}");
+    }
+
+    #[test]
+    fn another_friction_model_has_its_own_id() {
+        let fr = Friction {
+            coulomb_nm: 0.01,
+            linear_nm_per_rad_s: 1e-3,
+            quadratic_nm_per_rad_s2: 1e-5,
+        };
+        let dob = Dob::new(params(fr), 0x1234_5678);
+        let ignored = dob.with_friction(Friction::NONE);
+        assert_ne!(ignored.id(), dob.id());
+        assert_eq!(ignored.params().friction, Friction::NONE);
+        let mut bytes = [0u8; 16];
+        bytes[..4].copy_from_slice(&0x1234_5678u32.to_le_bytes());
+        assert_eq!(ignored.id(), crc32(&bytes));
+        assert_eq!(dob.with_friction(fr).id(), dob.id());
+        // Deterministic, and the id follows the coefficients.
+        assert_eq!(dob.with_friction(Friction::NONE).id(), ignored.id());
+        let other = Friction {
+            linear_nm_per_rad_s: 2e-3,
+            ..fr
+        };
+        assert_ne!(dob.with_friction(other).id(), ignored.id());
     }
 
     #[test]

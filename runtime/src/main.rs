@@ -116,7 +116,7 @@ fn dob_from_args(args: &ModelArgs) -> Result<Dob> {
     let p = dob.params();
     tracing::info!(
         table = %source,
-        checksum = format_args!("{:08x}", dob.id()),
+        model_id = format_args!("{:08x}", dob.id()),
         time_constant_s = p.time_constant_s,
         linear_nm_per_rad_s = p.friction.linear_nm_per_rad_s,
         quadratic_nm_per_rad_s2 = p.friction.quadratic_nm_per_rad_s2,

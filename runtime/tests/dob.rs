@@ -338,3 +338,14 @@ fn load_dob_reads_the_file_or_the_embedded_table_and_names_the_file() {
     assert!(e.to_string().contains("short.psdob"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_friction_ignored_observer_does_not_publish_the_identified_id() {
+    let identified = default_dob();
+    let ignored = identified.with_friction(Friction::NONE);
+    assert_ne!(ignored.id(), identified.id());
+    assert_eq!(
+        identified.id(),
+        observer_table::decode(DEFAULT_DOB).unwrap().checksum
+    );
+}
