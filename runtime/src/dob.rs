@@ -106,7 +106,8 @@ pub struct DobParams {
     pub max_gap_samples: u32,
     /// Largest accepted |speed|, rad/s.
     pub max_speed_rad_s: f32,
-    /// Largest accepted |current|, A.
+    /// Largest accepted |motor current| (and, with [`CurrentSign::FromDcCurrent`],
+    /// |DC-link current|), A.
     pub max_current_a: f32,
 }
 
@@ -242,9 +243,14 @@ impl Dob {
         let i = p
             .current_sign
             .apply(channel.motor_current_a, channel.dc_current_a);
-        // NaN fails both comparisons.
+        // The DC-link current is read (for the sign) only with `FromDcCurrent`.
+        let dc_in_bounds =
+            p.current_sign == CurrentSign::Signed || channel.dc_current_a.abs() <= p.max_current_a;
+        // NaN fails every comparison.
         let untrusted = channel.flags & motor_flags::DRIVE_FAULT != 0;
-        if untrusted || !(w.abs() <= p.max_speed_rad_s && i.abs() <= p.max_current_a) {
+        if untrusted
+            || !(w.abs() <= p.max_speed_rad_s && i.abs() <= p.max_current_a && dc_in_bounds)
+        {
             return (f32::NAN, estimate_flags::INVALID_INPUT);
         }
         let static_torque = p.torque_constant_nm_per_a * i - p.friction_nm(w);
@@ -378,6 +384,32 @@ mod tests {
             ..fr
         };
         assert_ne!(dob.with_friction(other).id(), ignored.id());
+    }
+
+    #[test]
+    fn a_dc_link_current_beyond_the_bound_is_invalid_when_it_gives_the_sign() {
+        let p = DobParams {
+            current_sign: CurrentSign::FromDcCurrent,
+            ..params(Friction::NONE)
+        };
+        let with_dc = |dc: f32| MotorChannel {
+            dc_current_a: dc,
+            ..channel(300.0, 5.0)
+        };
+        let mut dob = Dob::new(p, 0);
+        assert!(dob.step(0, &with_dc(100.0)).0.is_finite());
+        assert!(dob.step(1, &with_dc(-100.0)).0.is_finite());
+        for bad in [100.5, -101.0, f32::NAN, f32::INFINITY] {
+            assert_eq!(
+                dob.step(2, &with_dc(bad)).1,
+                estimate_flags::INVALID_INPUT,
+                "{bad}"
+            );
+        }
+        // A signed drive does not read the DC-link current.
+        let mut signed = Dob::new(params(Friction::NONE), 0);
+        assert!(signed.step(0, &with_dc(500.0)).0.is_finite());
+        assert!(signed.step(1, &with_dc(f32::NAN)).0.is_finite());
     }
 
     #[test]

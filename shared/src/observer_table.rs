@@ -133,7 +133,8 @@ pub struct Filter {
     pub max_gap_samples: u32,
     /// |speed| above this is invalid input, rpm (> 0).
     pub max_speed_rpm: f32,
-    /// |motor current| above this is invalid input, A (> 0).
+    /// |motor current| above this is invalid input, A (> 0); with
+    /// [`CurrentSign::FromDcCurrent`], so is |DC-link current| above it.
     pub max_current_a: f32,
 }
 
