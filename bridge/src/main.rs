@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use clap::parser::ValueSource;
+use clap::{ArgMatches, Args, CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
 use pushsense_bridge::can;
 use pushsense_bridge::candump::CandumpSource;
 use pushsense_bridge::csv::{
@@ -288,7 +289,37 @@ fn column(
     })
 }
 
-fn replay(args: ReplayArgs) -> Result<()> {
+/// The `replay` flags a dataset replay has no use for: a dataset has its own rate, is on its
+/// own grid (nothing to hold or go stale) and its own columns and units. (`--negate` has its
+/// own message.)
+const CSV_ONLY_FLAGS: [&str; 15] = [
+    "sample_rate",
+    "stale_ms",
+    "current_col",
+    "voltage_col",
+    "speed_col",
+    "motor_current_col",
+    "force_col",
+    "time_col",
+    "time_unit",
+    "rate",
+    "current_unit",
+    "voltage_unit",
+    "speed_unit",
+    "force_unit",
+    "delimiter",
+];
+
+/// The [`CSV_ONLY_FLAGS`] given on the command line of `replay` (`matches`), as `--flag`s.
+fn csv_only_flags_given(matches: &ArgMatches) -> Vec<String> {
+    CSV_ONLY_FLAGS
+        .iter()
+        .filter(|id| matches.value_source(id) == Some(ValueSource::CommandLine))
+        .map(|id| format!("--{}", id.replace('_', "-")))
+        .collect()
+}
+
+fn replay(args: ReplayArgs, matches: &ArgMatches) -> Result<()> {
     let format = args.format.unwrap_or(if args.file.is_dir() {
         Format::Dataset
     } else {
@@ -300,6 +331,14 @@ fn replay(args: ReplayArgs) -> Result<()> {
             if !p.negate.is_empty() {
                 bail!(
                     "--negate is for CSV and CAN sources: a dataset is in the model's convention"
+                );
+            }
+            let refused = csv_only_flags_given(matches);
+            if !refused.is_empty() {
+                bail!(
+                    "{}: not for a dataset replay, which has its own sample rate, grid, \
+                     columns and units",
+                    refused.join(", ")
                 );
             }
             let dataset = drive_sim::Dataset::open(&args.file)?;
@@ -472,8 +511,49 @@ fn can_command(args: CanArgs) -> Result<()> {
 
 fn main() -> Result<()> {
     pushsense_shared::logging::init("info");
-    match Cli::parse().command {
-        Command::Replay(args) => replay(args),
+    let matches = Cli::command().get_matches();
+    match Cli::from_arg_matches(&matches)?.command {
+        Command::Replay(args) => replay(
+            args,
+            matches
+                .subcommand_matches("replay")
+                .context("clap parsed the replay subcommand")?,
+        ),
         Command::Can(args) => can_command(args),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn given(args: &[&str]) -> Vec<String> {
+        let matches = Cli::command()
+            .try_get_matches_from(["pushsense-bridge", "replay", "data"].iter().chain(args))
+            .unwrap();
+        csv_only_flags_given(matches.subcommand_matches("replay").unwrap())
+    }
+
+    #[test]
+    fn csv_only_flags_are_found_when_given_and_not_by_default() {
+        assert!(given(&["--pace", "max", "--run", "1"]).is_empty());
+        assert_eq!(
+            given(&[
+                "--sample-rate",
+                "500",
+                "--stale-ms",
+                "25",
+                "--current-unit",
+                "A",
+                "--force-col",
+                "f"
+            ]),
+            [
+                "--sample-rate",
+                "--stale-ms",
+                "--force-col",
+                "--current-unit"
+            ]
+        );
     }
 }
