@@ -455,26 +455,10 @@ fn time_dobs(
     unfriendly: &Dob,
     dataset: &Dataset,
 ) -> Result<(f64, f64, usize), CompareError> {
-    let ch = |name: &'static str| {
-        dataset.input_channel(name).ok_or(CompareError::Dob(
-            runtime_eval::EvalError::MissingChannel { name },
-        ))
-    };
-    let (dc, v, w, i) = (
-        ch("dc_current_a")?,
-        ch("dc_voltage_v")?,
-        ch("speed_rpm")?,
-        ch("motor_current_a")?,
-    );
+    let columns = runtime_eval::ChannelColumns::of(dataset).map_err(CompareError::Dob)?;
     let channels: Vec<MotorChannel> = (0..dataset.manifest.runs)
         .flat_map(|run| (0..dataset.manifest.samples_per_run).map(move |k| (run, k)))
-        .map(|(run, k)| MotorChannel {
-            dc_current_a: dataset.inputs.get(run, k, dc),
-            dc_voltage_v: dataset.inputs.get(run, k, v),
-            speed_rpm: dataset.inputs.get(run, k, w),
-            motor_current_a: dataset.inputs.get(run, k, i),
-            flags: 0,
-        })
+        .map(|(run, k)| columns.channel(dataset, run, k))
         .collect();
     let per_run = dataset.manifest.samples_per_run;
     let time_dob = |template: &Dob| {

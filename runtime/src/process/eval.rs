@@ -119,20 +119,12 @@ pub fn evaluate_with<E: SampleEstimator>(
     streaming: bool,
     mut make: impl FnMut() -> E,
 ) -> Result<Metrics, EvalError> {
-    let input = |name: &'static str| {
-        dataset
-            .input_channel(name)
-            .ok_or(EvalError::MissingChannel { name })
-    };
     let truth = |name: &'static str| {
         dataset
             .truth_channel(name)
             .ok_or(EvalError::MissingChannel { name })
     };
-    let current = input("dc_current_a")?;
-    let voltage = input("dc_voltage_v")?;
-    let speed = input("speed_rpm")?;
-    let motor = input("motor_current_a")?;
+    let columns = ChannelColumns::of(dataset)?;
     let force_ch = truth("external_force_n")?;
     let label_ch = truth("label_n")?;
     let rate = dataset.manifest.sample_rate_hz;
@@ -150,14 +142,7 @@ pub fn evaluate_with<E: SampleEstimator>(
         label.clear();
         estimates.clear();
         for k in 0..samples {
-            let x = |c| dataset.inputs.get(run, k, c);
-            let channel = MotorChannel {
-                dc_current_a: x(current),
-                dc_voltage_v: x(voltage),
-                speed_rpm: x(speed),
-                motor_current_a: x(motor),
-                flags: 0,
-            };
+            let channel = columns.channel(dataset, run, k);
             let t = (k as u64 + 1) * period_ns;
             let sample = MotorSample::single(k as u64, t, channel);
             // Strictly increasing seq and timestamp: never ignored.
@@ -179,6 +164,44 @@ pub fn evaluate_with<E: SampleEstimator>(
         })?;
     }
     Ok(acc.finish())
+}
+
+/// The dataset columns of the four [`MotorChannel`] signals, looked up once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ChannelColumns {
+    dc_current_a: usize,
+    dc_voltage_v: usize,
+    speed_rpm: usize,
+    motor_current_a: usize,
+}
+
+impl ChannelColumns {
+    /// Looks the four input channels up in `dataset` (an error names a missing one).
+    pub fn of(dataset: &Dataset) -> Result<Self, EvalError> {
+        let input = |name: &'static str| {
+            dataset
+                .input_channel(name)
+                .ok_or(EvalError::MissingChannel { name })
+        };
+        Ok(Self {
+            dc_current_a: input("dc_current_a")?,
+            dc_voltage_v: input("dc_voltage_v")?,
+            speed_rpm: input("speed_rpm")?,
+            motor_current_a: input("motor_current_a")?,
+        })
+    }
+
+    /// The drive channel of row `k` of run `run` (no flags: a dataset row is never stale).
+    pub fn channel(&self, dataset: &Dataset, run: usize, k: usize) -> MotorChannel {
+        let x = |c| dataset.inputs.get(run, k, c);
+        MotorChannel {
+            dc_current_a: x(self.dc_current_a),
+            dc_voltage_v: x(self.dc_voltage_v),
+            speed_rpm: x(self.speed_rpm),
+            motor_current_a: x(self.motor_current_a),
+            flags: 0,
+        }
+    }
 }
 
 /// The `--json` object of `eval` (keys fixed by the issue).
