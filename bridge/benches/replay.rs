@@ -36,7 +36,7 @@ fn main() {
     let lines = 3 * u64::from(TICKS);
     let start = Instant::now();
     let source = CandumpSource::open(&log, vesc, Negate::default(), None).unwrap();
-    let resampler = Resampler::new(SignalSet::CHANNEL, 25_000_000, 0);
+    let resampler = Resampler::new(SignalSet::of(&Signal::CHANNEL), 25_000_000, 0);
     let mut grid = Grid::new(source, resampler, 1_000_000);
     let mut ticks = 0u64;
     while let Some(t) = grid.next_tick().unwrap() {

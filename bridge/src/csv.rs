@@ -285,7 +285,6 @@ pub struct CsvSource {
     first_time: Option<f64>,
     last_t_ns: u64,
     pass_rows: u64,
-    rows: u64,
     fields: Vec<String>,
 }
 
@@ -315,7 +314,6 @@ impl CsvSource {
             first_time: None,
             last_t_ns: 0,
             pass_rows: 0,
-            rows: 0,
             fields: Vec::new(),
         };
         source.read_header()?;
@@ -327,18 +325,12 @@ impl CsvSource {
         self.mapped.iter().map(|m| (m.signal, m.name.as_str()))
     }
 
-    /// Data rows read so far (all passes).
-    pub fn rows(&self) -> u64 {
-        self.rows
-    }
-
     /// Reads the whole file once, so that a bad row is reported before anything is
     /// published, then rewinds; returns the number of data rows.
     pub fn check_all(&mut self) -> Result<u64, CsvError> {
         while self.next_event()?.is_some() {}
         let rows = self.pass_rows;
         self.rewind()?;
-        self.rows = 0;
         Ok(rows)
     }
 
@@ -486,7 +478,6 @@ impl EventSource for CsvSource {
         }
         self.last_t_ns = t_ns;
         self.pass_rows += 1;
-        self.rows += 1;
         Ok(Some(Event { t_ns, updates }))
     }
 
@@ -653,7 +644,6 @@ mod tests {
         let p = file("good.csv", "t,i,v,f\n0,1,2,3\n1,1,2,3\n");
         let mut s = CsvSource::open(&p, options(time_col())).unwrap();
         assert_eq!(s.check_all().unwrap(), 2);
-        assert_eq!(s.rows(), 0);
         assert_eq!(s.next_event().unwrap().unwrap().t_ns, 0, "rewound");
     }
 
@@ -664,7 +654,6 @@ mod tests {
         while s.next_event().unwrap().is_some() {}
         s.rewind().unwrap();
         assert_eq!(s.next_event().unwrap().unwrap().t_ns, 0);
-        assert_eq!(s.rows(), 3);
         assert_eq!(
             s.provided().collect::<Vec<_>>(),
             [

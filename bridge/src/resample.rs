@@ -53,8 +53,6 @@ pub struct Resampled {
     pub channel: MotorChannel,
     /// The force signal: `None` if the source has none, NaN if stale.
     pub force_n: Option<f32>,
-    /// The provided signals that were stale.
-    pub stale: SignalSet,
 }
 
 /// Holds the latest value of each signal (see the module docs).
@@ -116,7 +114,7 @@ impl Resampler {
     /// The sample at `t_ns`, or `None` if no provided channel signal is fresh.
     pub fn sample(&self, t_ns: u64) -> Option<Resampled> {
         let mut values = [f32::NAN; 4];
-        let mut stale = SignalSet::EMPTY;
+        let mut any_stale = false;
         let mut any_fresh = false;
         for (slot, signal) in values.iter_mut().zip(Signal::CHANNEL) {
             if !self.provided.contains(signal) {
@@ -127,20 +125,18 @@ impl Resampler {
                     *slot = v;
                     any_fresh = true;
                 }
-                None => stale.insert(signal),
+                None => any_stale = true,
             }
         }
         if !any_fresh {
             return None;
         }
-        let force_n = self.provided.contains(Signal::Force).then(|| {
-            self.fresh(Signal::Force, t_ns).unwrap_or_else(|| {
-                stale.insert(Signal::Force);
-                f32::NAN
-            })
-        });
+        let force_n = self
+            .provided
+            .contains(Signal::Force)
+            .then(|| self.fresh(Signal::Force, t_ns).unwrap_or(f32::NAN));
         let mut flags = self.base_flags;
-        if Signal::CHANNEL.iter().any(|&s| stale.contains(s)) {
+        if any_stale {
             flags |= motor_flags::STALE;
         }
         match self.fault {
@@ -159,7 +155,6 @@ impl Resampler {
                 flags,
             },
             force_n,
-            stale,
         })
     }
 }
@@ -206,7 +201,6 @@ mod tests {
         assert_eq!(s.channel.dc_current_a, 1.5);
         assert!(s.channel.dc_voltage_v.is_nan(), "never the old 24 V");
         assert_eq!(s.channel.flags, motor_flags::REPLAYED | motor_flags::STALE);
-        assert_eq!(s.stale, SignalSet::of(&[Signal::DcVoltage]));
         // A fresh value clears it.
         r.update(Update::Value(Signal::DcVoltage, 23.0), 6 * MS);
         assert_eq!(
@@ -222,7 +216,7 @@ mod tests {
         r.update(Update::Value(Signal::DcVoltage, 24.0), 0);
         let s = r.sample(MS).unwrap();
         assert!(s.channel.dc_current_a.is_nan(), "current never arrived");
-        assert_eq!(s.stale, SignalSet::of(&[Signal::DcCurrent]));
+        assert_eq!(s.channel.flags, motor_flags::REPLAYED | motor_flags::STALE);
         assert_eq!(r.sample(6 * MS), None, "everything stale: no sample");
         r.update(Update::Value(Signal::DcCurrent, 9.0), 7 * MS);
         r.reset();
@@ -237,7 +231,11 @@ mod tests {
         r.update(Update::Value(Signal::DcVoltage, 24.0), 0);
         let s = r.sample(0).unwrap();
         assert!(s.channel.speed_rpm.is_nan());
-        assert!(s.stale.is_empty());
+        assert_eq!(
+            s.channel.flags,
+            motor_flags::REPLAYED,
+            "the absent speed is not stale"
+        );
     }
 
     #[test]
@@ -281,7 +279,6 @@ mod tests {
             s.channel.dc_current_a, 1.0,
             "the fresh signal is still held"
         );
-        assert!(s.stale.is_empty(), "no signal is stale");
         r.update(Update::Fault(false), 302 * MS);
         r.update(Update::Value(Signal::DcCurrent, 1.0), 302 * MS);
         assert_eq!(

@@ -73,9 +73,6 @@ impl SignalSet {
     /// No signal.
     pub const EMPTY: SignalSet = SignalSet(0);
 
-    /// The four [`Signal::CHANNEL`] signals.
-    pub const CHANNEL: SignalSet = SignalSet(0b0_1111);
-
     /// The set of `signals`.
     pub fn of(signals: &[Signal]) -> Self {
         let mut set = Self::EMPTY;
@@ -93,16 +90,6 @@ impl SignalSet {
     /// Whether `signal` is in the set.
     pub const fn contains(self, signal: Signal) -> bool {
         self.0 & (1 << signal.index()) != 0
-    }
-
-    /// Whether the set is empty.
-    pub const fn is_empty(self) -> bool {
-        self.0 == 0
-    }
-
-    /// The members, in [`Signal::ALL`] order.
-    pub fn iter(self) -> impl Iterator<Item = Signal> {
-        Signal::ALL.into_iter().filter(move |&s| self.contains(s))
     }
 }
 
@@ -146,11 +133,6 @@ impl Updates {
     /// The updates, in order.
     pub fn as_slice(&self) -> &[Update] {
         &self.items[..self.len]
-    }
-
-    /// Whether there is none.
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
     }
 
     /// The same updates with `negate` applied.
@@ -199,9 +181,8 @@ mod tests {
         let s = SignalSet::of(&[Signal::Speed, Signal::Force]);
         assert!(s.contains(Signal::Speed) && s.contains(Signal::Force));
         assert!(!s.contains(Signal::DcCurrent));
-        assert_eq!(s.iter().collect::<Vec<_>>(), [Signal::Speed, Signal::Force]);
-        assert!(SignalSet::CHANNEL.iter().eq(Signal::CHANNEL));
-        assert!(SignalSet::EMPTY.is_empty());
+        assert!(!s.contains(Signal::DcVoltage) && !s.contains(Signal::MotorCurrent));
+        assert!(Signal::ALL.iter().all(|&x| !SignalSet::EMPTY.contains(x)));
     }
 
     #[test]

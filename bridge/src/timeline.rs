@@ -108,11 +108,6 @@ impl<S: EventSource> Grid<S> {
         &self.source
     }
 
-    /// Ticks of the current pass so far.
-    pub fn ticks_in_pass(&self) -> u64 {
-        self.k
-    }
-
     fn fetch(&mut self) -> Result<Option<Event>, S::Error> {
         if let Some(e) = self.pending.take() {
             return Ok(Some(e));

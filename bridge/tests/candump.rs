@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use pushsense_bridge::candump::{CandumpCounters, CandumpError, CandumpSource};
 use pushsense_bridge::decode::{FrameCounters, Protocol};
 use pushsense_bridge::resample::Resampler;
-use pushsense_bridge::signal::{Negate, SignalSet};
+use pushsense_bridge::signal::{Negate, Signal, SignalSet};
 use pushsense_bridge::timeline::{Grid, Tick};
 use pushsense_shared::{MotorChannel, motor_flags};
 
@@ -38,7 +38,11 @@ fn replay(name: &str, protocol: Protocol, iface: Option<&str>) -> (Vec<Tick>, Ca
         iface.map(str::to_owned),
     )
     .unwrap();
-    let resampler = Resampler::new(SignalSet::CHANNEL, 25 * MS, motor_flags::REPLAYED);
+    let resampler = Resampler::new(
+        SignalSet::of(&Signal::CHANNEL),
+        25 * MS,
+        motor_flags::REPLAYED,
+    );
     let mut grid = Grid::new(source, resampler, MS);
     let ticks: Vec<Tick> = std::iter::from_fn(|| grid.next_tick().unwrap()).collect();
     (ticks, grid.source().counters())
