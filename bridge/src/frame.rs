@@ -2,7 +2,7 @@
 //!
 //! The live SocketCAN path converts each received frame into a [`Frame`]
 //! ([`crate::can::frame_from_socketcan`]), the log path parses each line into one
-//! ([`parse_candump_line`]); both then go through the same [`crate::decode::Decoder`].
+//! ([`parse_candump_line`]); both then go through the same [`crate::decode::Protocol`].
 //!
 //! # The `candump -l` line format
 //!

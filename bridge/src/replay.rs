@@ -408,7 +408,7 @@ pub fn run(
         while let Some(tick) = source.next_tick()? {
             ticks_in_pass += 1;
             if options.pace == Pace::Realtime {
-                let d = deadlines.get_or_insert_with(|| {
+                deadlines.get_or_insert_with(|| {
                     Deadlines::new(
                         options.period_ns,
                         options.late_ns,
@@ -416,18 +416,6 @@ pub fn run(
                         monotonic_ns(),
                     )
                 });
-                if tick.channel.is_none() {
-                    report.count(None, false);
-                    continue;
-                }
-                let deadline = d.of(tick.index);
-                while monotonic_ns() < deadline {
-                    sleep_until(deadline);
-                    if !publisher.running() {
-                        report.stopped_by_signal = true;
-                        break 'passes;
-                    }
-                }
             } else {
                 // A termination check costs a syscall: every 64th tick at full speed.
                 checks = checks.wrapping_add(1);
@@ -436,10 +424,22 @@ pub fn run(
                     break 'passes;
                 }
             }
+            // A silent tick is counted and not waited for.
             let Some(channel) = tick.channel else {
                 report.count(None, false);
                 continue;
             };
+            // Deadlines exist only at real-time pace.
+            if let Some(d) = &deadlines {
+                let deadline = d.of(tick.index);
+                while monotonic_ns() < deadline {
+                    sleep_until(deadline);
+                    if !publisher.running() {
+                        report.stopped_by_signal = true;
+                        break 'passes;
+                    }
+                }
+            }
             let truth_sent = publisher.publish(tick.index, channel, tick.truth)?;
             report.count(Some(&channel), truth_sent);
             let now = monotonic_ns();
