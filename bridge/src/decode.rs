@@ -8,9 +8,9 @@
 //! | cmd | message | bytes | used as |
 //! |---|---|---|---|
 //! | `0x01` | Heartbeat | 0–3 `Axis_Error` u32, 4 state, … (8) | fault ⇔ `Axis_Error ≠ 0` |
-//! | `0x09` | Get_Encoder_Estimates | 0–3 `Pos_Estimate` f32 [rev], 4–7 `Vel_Estimate` f32 [rev/s] (8) | speed = vel · 60 rpm |
-//! | `0x14` | Get_Iq | 0–3 `Iq_Setpoint` f32 [A], 4–7 `Iq_Measured` f32 [A] (8) | motor current = `Iq_Measured` |
-//! | `0x17` | Get_Bus_Voltage_Current | 0–3 `Bus_Voltage` f32 [V], 4–7 `Bus_Current` f32 [A] (8; firmware ≤ 0.5.4 sends only the voltage, 4) | DC-link voltage, DC-link current |
+//! | `0x09` | Get_Encoder_Estimates | 0–3 `Pos_Estimate` f32 \[rev\], 4–7 `Vel_Estimate` f32 \[rev/s\] (8) | speed = vel · 60 rpm |
+//! | `0x14` | Get_Iq | 0–3 `Iq_Setpoint` f32 \[A\], 4–7 `Iq_Measured` f32 \[A\] (8) | motor current = `Iq_Measured` |
+//! | `0x17` | Get_Bus_Voltage_Current | 0–3 `Bus_Voltage` f32 \[V\], 4–7 `Bus_Current` f32 \[A\] (8; firmware ≤ 0.5.4 sends only the voltage, 4) | DC-link voltage, DC-link current |
 //!
 //! # VESC
 //! Extended 29-bit ids, `id = packet << 8 | controller_id`, payloads big-endian scaled
