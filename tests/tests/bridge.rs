@@ -414,3 +414,29 @@ fn a_bad_csv_row_fails_the_replay_before_any_sample_is_published() {
         "nothing was published"
     );
 }
+
+#[test]
+fn a_dataset_replay_refuses_the_csv_and_grid_flags_it_would_ignore() {
+    let _watchdog = watchdog("dataset_flags", LIMIT);
+    let domain = private_domain("dsflags");
+    let dir = scratch("not-read-dataset");
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = scratch("dataset-flags.log");
+    let bin = binary("pushsense-bridge", "pushsense-bridge").unwrap();
+    #[rustfmt::skip]
+    let mut b = Proc::spawn_logged("pushsense-bridge", &bin, &[
+        "replay", dir.to_str().unwrap(), "--domain", &domain,
+        "--sample-rate", "500", "--speed-unit", "rpm",
+    ], &log).unwrap();
+    assert_eq!(
+        b.wait_exit(WAIT).unwrap(),
+        1,
+        "{}",
+        Proc::log_tail(&log, 30)
+    );
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(
+        text.contains("--sample-rate, --speed-unit: not for a dataset replay"),
+        "{text}"
+    );
+}
