@@ -4,7 +4,7 @@
 //! CLOCK_MONOTONIC at publication. SIGINT/SIGTERM are recorded by the iceoryx2 node and
 //! seen by [`Publisher::running`].
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use iceoryx2::node::Node;
 use iceoryx2::prelude::ipc;
@@ -59,17 +59,13 @@ impl Publisher {
             return true;
         }
         tracing::info!(count, "waiting for subscribers");
-        while self.samples.subscriber_count() < count
-            || self
-                .truth
-                .as_ref()
-                .is_some_and(|t| t.subscriber_count() < count)
-        {
-            if self.node.wait(Duration::from_millis(1)).is_err() {
-                return false;
-            }
-        }
-        true
+        pushsense_shared::ipc::wait_until(&self.node, || {
+            self.samples.subscriber_count() >= count
+                && self
+                    .truth
+                    .as_ref()
+                    .is_none_or(|t| t.subscriber_count() >= count)
+        })
     }
 
     /// Publishes sample `seq` (and its truth, if there is a truth publisher and a value),
@@ -103,12 +99,6 @@ impl Publisher {
     /// Stays alive for `linger` so subscribers can drain their queues; `false` if a
     /// termination signal ended it.
     pub fn linger(&self, linger: Duration) -> bool {
-        let until = Instant::now() + linger;
-        while Instant::now() < until {
-            if self.node.wait(Duration::from_millis(1)).is_err() {
-                return false;
-            }
-        }
-        true
+        pushsense_shared::ipc::linger(&self.node, linger)
     }
 }

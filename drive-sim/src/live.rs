@@ -14,7 +14,7 @@
 //! before the first sample) and `linger` (stay alive after the last sample) make short,
 //! as-fast-as-possible runs complete for their consumers.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use pushsense_shared::clock::{monotonic_ns, sleep_until};
 use pushsense_shared::ipc::{self, StreamPublisher};
@@ -80,15 +80,14 @@ pub fn run(scenario: &Scenario, options: &LiveOptions) -> anyhow::Result<LiveRep
 
     if options.wait_subscribers > 0 {
         tracing::info!(count = options.wait_subscribers, "waiting for subscribers");
-        while sample_pub.subscriber_count() < options.wait_subscribers
-            || truth_pub.subscriber_count() < options.wait_subscribers
-        {
-            if node.wait(Duration::from_millis(1)).is_err() {
-                return Ok(LiveReport {
-                    stopped_by_signal: true,
-                    ..LiveReport::default()
-                });
-            }
+        let count = options.wait_subscribers;
+        if !ipc::wait_until(&node, || {
+            sample_pub.subscriber_count() >= count && truth_pub.subscriber_count() >= count
+        }) {
+            return Ok(LiveReport {
+                stopped_by_signal: true,
+                ..LiveReport::default()
+            });
         }
     }
 
@@ -169,14 +168,8 @@ pub fn run(scenario: &Scenario, options: &LiveOptions) -> anyhow::Result<LiveRep
         }
         run_index = (run_index + 1) % family;
     }
-    if !report.stopped_by_signal {
-        let until = Instant::now() + options.linger;
-        while Instant::now() < until {
-            if node.wait(Duration::from_millis(1)).is_err() {
-                report.stopped_by_signal = true;
-                break;
-            }
-        }
+    if !report.stopped_by_signal && !ipc::linger(&node, options.linger) {
+        report.stopped_by_signal = true;
     }
     tracing::info!(
         published = report.published,

@@ -7,6 +7,7 @@
 
 use core::fmt::Debug;
 use std::fmt;
+use std::time::{Duration, Instant};
 
 use iceoryx2::config::Config;
 use iceoryx2::node::{Node, NodeBuilder, node_name::NodeName};
@@ -88,6 +89,24 @@ pub fn node(domain: &str, name: &str) -> Result<Node<ipc::Service>, IpcError> {
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<ipc::Service>()
         .map_err(|e| IpcError::Node(format!("{e:?}")))
+}
+
+/// Polls `done` every millisecond until it holds; `false` if SIGINT/SIGTERM (recorded by
+/// `node`) came first.
+pub fn wait_until(node: &Node<ipc::Service>, mut done: impl FnMut() -> bool) -> bool {
+    while !done() {
+        if node.wait(Duration::from_millis(1)).is_err() {
+            return false;
+        }
+    }
+    true
+}
+
+/// Stays alive for `linger`, so subscribers can drain their queues before a publisher goes;
+/// `false` if a termination signal ended it.
+pub fn linger(node: &Node<ipc::Service>, linger: Duration) -> bool {
+    let until = Instant::now() + linger;
+    wait_until(node, || Instant::now() >= until)
 }
 
 /// Opens (or creates) the publish-subscribe service of `stream` for `drive`, with the
