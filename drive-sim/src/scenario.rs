@@ -8,7 +8,8 @@
 //! Run `k` of a family seeded with `seed` uses the RNG stream [`rng::run_seed`]`(seed, k)`
 //! ([`crate::rng`]). Its first draws are the run's parameters, one uniform per number *whether
 //! fixed or a range* (so turning one number into a range does not change the others), in this
-//! order: initial angle, `speed.initial_rpm`, each step's `t_s` then `rpm`, each push's
+//! order: initial angle, `speed.initial_rpm`, each step's `t_s`, `rpm` and (only when given)
+//! `ramp_s`, each push's
 //! `start_s`, `duration_s`, `peak_n`, `rise_s`, then `friction.linear_nm_per_rad_s`,
 //! `quadratic_nm_per_rad_s2`, `noise_std_nm`, `noise_bandwidth_hz`. The simulation's noise
 //! continues on the same stream.
@@ -153,6 +154,9 @@ pub struct StepSection {
     pub t_s: Value,
     /// New reference, rpm.
     pub rpm: Value,
+    /// Ramp length, s: the reference moves linearly to `rpm` over it (absent: a step).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ramp_s: Option<Value>,
 }
 
 /// One `[[push]]`.
@@ -438,6 +442,9 @@ impl Scenario {
         for (n, s) in f.speed.steps.iter().enumerate() {
             self.check_value(&format!("speed.steps[{n}].t_s"), &s.t_s, 0.0, f.duration_s)?;
             self.check_value(&format!("speed.steps[{n}].rpm"), &s.rpm, 0.0, MAX_RPM)?;
+            if let Some(ramp) = &s.ramp_s {
+                self.check_value(&format!("speed.steps[{n}].ramp_s"), ramp, 0.0, f.duration_s)?;
+            }
         }
         for (n, p) in f.push.iter().enumerate() {
             let key = |k: &str| format!("push[{n}].{k}");
@@ -506,6 +513,7 @@ impl Scenario {
             .map(|s| SpeedStep {
                 t_s: s.t_s.draw(&mut r),
                 rpm: s.rpm.draw(&mut r),
+                ramp_s: s.ramp_s.map_or(0.0, |v| v.draw(&mut r)),
             })
             .collect();
         speed_steps.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));

@@ -32,7 +32,7 @@
 //! is simulated at the initial reference and discarded, so sample 0 starts on the drive's
 //! limit cycle rather than on the analytical approximation.
 
-use pushsense_shared::dataset::{Push, RunParameters};
+use pushsense_shared::dataset::{Push, RunParameters, SpeedStep};
 use serde::{Deserialize, Serialize};
 
 use crate::params::DriveParams;
@@ -309,6 +309,25 @@ impl Controller {
     }
 }
 
+/// The speed reference at time `t`, rpm: `initial_rpm` until the first change, then each
+/// change (sorted by `t_s`) steps to its `rpm`, or ramps linearly to it over `ramp_s` from
+/// the reference in force when it starts.
+pub fn speed_reference_rpm(initial_rpm: f64, steps: &[SpeedStep], t: f64) -> f64 {
+    let at = |from: f64, s: &SpeedStep, t: f64| {
+        if s.ramp_s > 0.0 {
+            from + (s.rpm - from) * ((t - s.t_s) / s.ramp_s).clamp(0.0, 1.0)
+        } else {
+            s.rpm
+        }
+    };
+    let mut current: Option<(f64, &SpeedStep)> = None;
+    for s in steps.iter().take_while(|s| s.t_s <= t) {
+        let from = current.map_or(initial_rpm, |(from, prev)| at(from, prev, s.t_s));
+        current = Some((from, s));
+    }
+    current.map_or(initial_rpm, |(from, s)| at(from, s, t))
+}
+
 /// The trapezoidal push force at time `t`.
 pub fn push_force_n(pushes: &[Push], t: f64) -> f64 {
     pushes
@@ -516,13 +535,7 @@ impl Simulation {
     #[inline(always)]
     fn begin_tick(&mut self) -> Tick {
         let t = self.tick as f64 * self.controller.period_s;
-        let ref_rpm = self
-            .run
-            .speed_steps
-            .iter()
-            .rev()
-            .find(|s| s.t_s <= t)
-            .map_or(self.run.initial_rpm, |s| s.rpm);
+        let ref_rpm = speed_reference_rpm(self.run.initial_rpm, &self.run.speed_steps, t);
         let force = if t >= 0.0 {
             push_force_n(&self.run.pushes, t)
         } else {

@@ -187,3 +187,61 @@ proptest! {
         prop_assert_eq!(n, 200);
     }
 }
+
+#[test]
+fn a_ramp_moves_the_reference_linearly_and_a_step_still_jumps() {
+    use drive_sim::sim::speed_reference_rpm;
+    use pushsense_shared::dataset::SpeedStep;
+    let steps = [
+        SpeedStep {
+            t_s: 0.2,
+            rpm: 1000.0,
+            ramp_s: 0.4,
+        },
+        // Starts mid-ramp (at 800 rpm) and steps.
+        SpeedStep {
+            t_s: 0.5,
+            rpm: 300.0,
+            ramp_s: 0.0,
+        },
+        SpeedStep {
+            t_s: 0.7,
+            rpm: 0.0,
+            ramp_s: 0.1,
+        },
+    ];
+    let at = |t: f64| speed_reference_rpm(200.0, &steps, t);
+    assert_eq!(at(0.0), 200.0);
+    assert_eq!(at(0.2), 200.0);
+    assert!((at(0.3) - 400.0).abs() < 1e-9);
+    assert!((at(0.45) - 700.0).abs() < 1e-9);
+    assert_eq!(at(0.5), 300.0);
+    assert!((at(0.75) - 150.0).abs() < 1e-9);
+    assert_eq!(at(0.8), 0.0);
+    assert_eq!(at(5.0), 0.0);
+}
+
+#[test]
+fn the_simulated_speed_follows_a_ramp() {
+    let text = r#"
+duration_s = 1.0
+fidelity = "averaged"
+[speed]
+initial_rpm = 500
+steps = [ { t_s = 0.2, rpm = 1500, ramp_s = 0.5 } ]
+[friction]
+noise_std_nm = 0.0
+"#;
+    let s = Scenario::parse(text, Path::new("ramp.toml")).unwrap();
+    assert_eq!(s.draw_run(0).0.speed_steps[0].ramp_s, 0.5);
+    let speeds: Vec<f64> = std::iter::from_fn({
+        let mut sim = s.simulation(0).unwrap();
+        move || sim.next_sample().map(|x| x.speed_rpm)
+    })
+    .collect();
+    // Halfway up the ramp (t = 0.45 s) the speed is near 1000 rpm, not at either end.
+    assert!((speeds[450] - 1000.0).abs() < 60.0, "{}", speeds[450]);
+    assert!((speeds[990] - 1500.0).abs() < 30.0, "{}", speeds[990]);
+    let refused = refused(&text.replace("ramp_s = 0.5", "ramp_s = -1"));
+    assert!(refused.contains("speed.steps[0].ramp_s"), "{refused}");
+}

@@ -92,14 +92,22 @@ pub struct NamedValue {
     pub value: f64,
 }
 
-/// A speed reference step.
+/// A speed reference change: a step, or a linear ramp when `ramp_s` > 0.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SpeedStep {
-    /// When the reference changes, seconds from sample 0.
+    /// When the reference starts to change, seconds from sample 0.
     pub t_s: f64,
     /// The new reference in rpm.
     pub rpm: f64,
+    /// How long the reference takes to get there, s (0: a step). Omitted from the manifest
+    /// when 0, so step-only datasets keep their bytes.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub ramp_s: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// A push: a trapezoid of external force along the wheel's direction of travel.
