@@ -5,10 +5,10 @@
 #
 #   scripts/check-neon.sh [BINARY]    # default dist/aarch64/pushsense-runtime
 #
-# * kernel::matvec_neon (the hot loop, O(hidden²)): at least 16 smlal (int16 × int16 → int32
+# * kernel::neon::matvec (the hot loop, O(hidden²)): at least 16 smlal (int16 × int16 → int32
 #   multiply-accumulate, 4 lanes each: the group of 32 rows unrolled) and addp (the final
 #   pairwise sums).
-# * kernel::requantise_neon: smull/smull2 (32 × 32 → 64), urshl (rounding shift), sqxtn
+# * kernel::neon::requantise: smull/smull2 (32 × 32 → 64), urshl (rounding shift), sqxtn
 #   (saturating narrow).
 # Both are #[inline(never)], so they keep their symbols (dist/ strips debug info only).
 # Needs: rustup component add llvm-tools (llvm-objdump).
@@ -35,7 +35,7 @@ check() {
     local name=$1
     shift
     local mnemonics
-    mnemonics=$(body "pushsense_runtime::kernel::$name") || die "no $name symbol in $BIN"
+    mnemonics=$(body "pushsense_core::kernel::neon::$name") || die "no $name symbol in $BIN"
     local report="$name: $(wc -l <<<"$mnemonics") instructions"
     for spec in "$@"; do
         # INSN or INSN:MIN_COUNT
@@ -47,6 +47,6 @@ check() {
     done
     echo "$report"
 }
-check matvec_neon smlal:16 addp
-check requantise_neon smull smull2 urshl sqxtn
+check matvec smlal:16 addp
+check requantise smull smull2 urshl sqxtn
 echo "check-neon: the NEON kernels in $BIN are vectorised"

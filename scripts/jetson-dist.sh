@@ -5,7 +5,7 @@
 #   scripts/jetson-dist.sh     # → dist/aarch64/{pushsense-runtime,drive-sim,pushsense-bridge,pushsense-latency}
 #
 # The deployables (runtime, simulated drive, hardware bridge) and the latency harness, to
-# measure on the robot (tests/README.md, "Latency harness").
+# measure on the robot (tools/README.md, "Latency harness").
 #
 # The glibc trap: Debian 12's cross glibc is 2.36, so a plain `cargo build --target
 # aarch64-unknown-linux-gnu` links symbols versioned up to GLIBC_2.34, and the binary refuses to
@@ -23,7 +23,7 @@ cd "$(dirname "$0")/.."
 
 GLIBC_MAX=2.31 # JetPack 5 (Ubuntu 20.04); JetPack 6 has 2.35.
 TRIPLE=aarch64-unknown-linux-gnu
-PACKAGES=(pushsense-runtime drive-sim pushsense-bridge pushsense-tests)
+PACKAGES=(pushsense-runtime drive-sim pushsense-bridge pushsense-tools)
 BINARIES=(pushsense-runtime drive-sim pushsense-bridge pushsense-latency)
 OUT=dist/aarch64
 

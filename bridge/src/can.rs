@@ -10,14 +10,16 @@
 use std::io::ErrorKind;
 use std::time::Duration;
 
-use pushsense_shared::clock::{monotonic_ns, sleep_until};
+use pushsense_shared::clock::monotonic_ns;
+use pushsense_shared::pace::Pacer;
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame as _, Socket, SocketOptions};
 
 use crate::candump::CandumpCounters;
 use crate::decode::{Decoded, Protocol};
+use crate::error::{BridgeError, CanError};
 use crate::frame::{Frame, FrameKind};
-use crate::publish::Publisher;
-use crate::replay::{Deadlines, ReplayError, Report};
+use crate::replay::Output;
+use crate::report::Report;
 use crate::resample::Resampler;
 use crate::signal::Negate;
 
@@ -42,44 +44,6 @@ pub fn frame_from_socketcan(frame: &CanFrame) -> Frame {
             FrameKind::Remote => frame.dlc().min(8) as u8,
             _ => n as u8,
         },
-    }
-}
-
-/// Why the live CAN path failed.
-#[derive(Debug)]
-pub enum CanError {
-    /// The interface could not be opened or configured.
-    Open {
-        /// The interface.
-        iface: String,
-        /// The OS's reason.
-        source: std::io::Error,
-    },
-    /// Reading failed with something other than "no frame queued".
-    Read {
-        /// The interface.
-        iface: String,
-        /// The OS's reason.
-        source: std::io::Error,
-    },
-}
-
-impl core::fmt::Display for CanError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            CanError::Open { iface, source } => {
-                write!(f, "cannot open CAN interface '{iface}': {source}")
-            }
-            CanError::Read { iface, source } => write!(f, "reading '{iface}' failed: {source}"),
-        }
-    }
-}
-
-impl core::error::Error for CanError {
-    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
-        match self {
-            CanError::Open { source, .. } | CanError::Read { source, .. } => Some(source),
-        }
     }
 }
 
@@ -129,9 +93,9 @@ impl FrameReader for CanSocket {
 pub fn run(
     socket: &mut dyn FrameReader,
     resampler: &mut Resampler,
-    publisher: &mut Publisher,
+    out: &mut Output,
     options: &LiveCanOptions,
-) -> Result<Report, ReplayError> {
+) -> Result<Report, BridgeError> {
     let mut report = Report {
         passes: 1,
         ..Report::default()
@@ -139,18 +103,16 @@ pub fn run(
     let mut counters = CandumpCounters::default();
     let stats_every = options.stats_every.as_nanos() as u64;
     let mut next_stats = monotonic_ns().saturating_add(stats_every);
-    let mut deadlines = Deadlines::new(options.period_ns, options.late_ns, 0, monotonic_ns());
+    let mut pacer = Pacer::start(options.period_ns, options.late_ns, 0);
     tracing::info!(iface = %options.iface, protocol = ?options.protocol, "reading CAN");
     let mut index = 0u64;
     loop {
-        let deadline = deadlines.of(index);
-        while monotonic_ns() < deadline {
-            sleep_until(deadline);
-            if !publisher.running() {
-                report.stopped_by_signal = true;
-                report.can = Some(counters);
-                return Ok(report);
-            }
+        let deadline = pacer.deadline(index);
+        if !pacer.sleep_until_due(index, || out.running()) {
+            report.stopped_by_signal = true;
+            report.can = Some(counters);
+            report.pace = pacer.stats();
+            return Ok(report);
         }
         loop {
             match socket.read() {
@@ -167,7 +129,7 @@ pub fn run(
                 Err(e) if e.kind() == ErrorKind::WouldBlock => break,
                 Err(e) if e.kind() == ErrorKind::Interrupted => continue,
                 Err(source) => {
-                    return Err(ReplayError::Can(CanError::Read {
+                    return Err(BridgeError::Can(CanError::Read {
                         iface: options.iface.clone(),
                         source,
                     }));
@@ -176,13 +138,13 @@ pub fn run(
         }
         match resampler.sample(deadline) {
             Some(s) => {
-                publisher.publish(index, s.channel, None)?;
+                out.publisher.publish(index, s.channel, None)?;
                 report.count(Some(&s.channel), false);
             }
             None => report.count(None, false),
         }
         let now = monotonic_ns();
-        deadlines.account(index, now, &mut report);
+        pacer.account(index, now);
         if stats_every > 0 && now >= next_stats {
             next_stats = now.saturating_add(stats_every);
             report.can = Some(counters);

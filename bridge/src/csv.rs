@@ -16,18 +16,27 @@ use std::path::{Path, PathBuf};
 use crate::signal::{Negate, Signal, Update, Updates};
 use crate::timeline::{Event, EventSource};
 
-/// A unit a column can be recorded in, with its factor to the model's unit.
+/// A unit a column can be recorded in, with its name and its factor to the model's unit.
 macro_rules! units {
     ($(#[$doc:meta])* $name:ident { $($(#[$vdoc:meta])* $variant:ident = $text:literal => $scale:expr),+ $(,)? }) => {
         $(#[$doc])*
-        #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
         pub enum $name {
-            $($(#[$vdoc])* #[value(name = $text)] $variant),+
+            $($(#[$vdoc])* $variant),+
         }
         impl $name {
+            /// The names it parses from (`--…-unit`).
+            pub const NAMES: &'static [&'static str] = &[$($text),+];
+
             /// Factor from this unit to the model's unit.
             pub fn scale(self) -> f64 {
                 match self { $($name::$variant => $scale),+ }
+            }
+        }
+        impl core::str::FromStr for $name {
+            type Err = pushsense_shared::UnknownName;
+            fn from_str(s: &str) -> Result<Self, Self::Err> {
+                pushsense_shared::by_name(s, Self::NAMES, &[$($name::$variant),+])
             }
         }
     };
@@ -51,17 +60,78 @@ units!(
         MilliV = "mV" => 1e-3,
     }
 );
-units!(
-    /// Unit of a speed column (model: mechanical rpm).
-    SpeedUnit {
-        /// Revolutions per minute.
-        Rpm = "rpm" => 1.0,
-        /// Revolutions per second.
-        RevPerS = "rev/s" => 60.0,
-        /// Radians per second.
-        RadPerS = "rad/s" => 60.0 / core::f64::consts::TAU,
+/// Unit of a speed column (model: mechanical rpm).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SpeedUnit {
+    /// Revolutions per minute (mechanical).
+    Rpm,
+    /// Revolutions per second.
+    RevPerS,
+    /// Radians per second.
+    RadPerS,
+    /// Electrical rpm (VESC Tool's `erpm`): mechanical rpm × pole pairs.
+    Erpm,
+}
+
+impl SpeedUnit {
+    /// The names it parses from (`--speed-unit`).
+    pub const NAMES: &'static [&'static str] = &["rpm", "rev/s", "rad/s", "erpm"];
+
+    /// Factor from this unit to mechanical rpm; electrical rpm needs the motor's pole pairs
+    /// (and only it takes them), so a log in erpm can never be read as rpm silently.
+    pub fn scale(self, pole_pairs: Option<f64>) -> Result<f64, PolePairsError> {
+        match (self, pole_pairs) {
+            (SpeedUnit::Erpm, None) => Err(PolePairsError::Missing),
+            (SpeedUnit::Erpm, Some(p)) if !(p.is_finite() && p >= 1.0) => {
+                Err(PolePairsError::Invalid(p))
+            }
+            (SpeedUnit::Erpm, Some(p)) => Ok(1.0 / p),
+            (_, Some(_)) => Err(PolePairsError::NotElectrical),
+            (SpeedUnit::Rpm, None) => Ok(1.0),
+            (SpeedUnit::RevPerS, None) => Ok(60.0),
+            (SpeedUnit::RadPerS, None) => Ok(60.0 / core::f64::consts::TAU),
+        }
     }
-);
+}
+
+impl core::str::FromStr for SpeedUnit {
+    type Err = pushsense_shared::UnknownName;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        use SpeedUnit::*;
+        pushsense_shared::by_name(s, Self::NAMES, &[Rpm, RevPerS, RadPerS, Erpm])
+    }
+}
+
+/// Why a speed unit's pole pairs were refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PolePairsError {
+    /// Electrical rpm without the motor's pole pairs.
+    Missing,
+    /// Pole pairs given for a mechanical unit.
+    NotElectrical,
+    /// Not a number ≥ 1.
+    Invalid(f64),
+}
+
+impl fmt::Display for PolePairsError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            PolePairsError::Missing => write!(
+                f,
+                "--speed-unit erpm is electrical rpm: give the motor's --pole-pairs (mechanical \
+                 rpm = erpm / pole pairs)"
+            ),
+            PolePairsError::NotElectrical => {
+                write!(f, "--pole-pairs is for --speed-unit erpm (electrical rpm)")
+            }
+            PolePairsError::Invalid(p) => {
+                write!(f, "--pole-pairs {p} must be a number of at least 1")
+            }
+        }
+    }
+}
+
+impl core::error::Error for PolePairsError {}
 units!(
     /// Unit of a force column (truth: N).
     ForceUnit {
@@ -502,6 +572,33 @@ mod tests {
     use super::*;
     use crate::signal::SignalSet;
 
+    #[test]
+    fn units_parse_by_name_and_erpm_needs_the_pole_pairs() {
+        assert_eq!("erpm".parse::<SpeedUnit>(), Ok(SpeedUnit::Erpm));
+        assert_eq!("mA".parse::<CurrentUnit>(), Ok(CurrentUnit::MilliA));
+        assert!(
+            "rpm/s"
+                .parse::<SpeedUnit>()
+                .unwrap_err()
+                .to_string()
+                .contains("erpm")
+        );
+        // A VESC Tool log at 7 pole pairs: 7000 erpm is 1000 mechanical rpm.
+        let scale = SpeedUnit::Erpm.scale(Some(7.0)).unwrap();
+        assert!((7000.0 * scale - 1000.0).abs() < 1e-9);
+        assert_eq!(SpeedUnit::Erpm.scale(None), Err(PolePairsError::Missing));
+        assert_eq!(
+            SpeedUnit::Erpm.scale(Some(0.5)),
+            Err(PolePairsError::Invalid(0.5))
+        );
+        assert_eq!(
+            SpeedUnit::Rpm.scale(Some(7.0)),
+            Err(PolePairsError::NotElectrical)
+        );
+        assert_eq!(SpeedUnit::RevPerS.scale(None), Ok(60.0));
+        assert!(PolePairsError::Missing.to_string().contains("--pole-pairs"));
+    }
+
     fn spec(signal: Signal, name: &str, scale: f64, required: bool) -> ColumnSpec {
         ColumnSpec {
             signal,
@@ -666,8 +763,10 @@ mod tests {
 
     #[test]
     fn units_convert_to_the_model_units() {
-        assert_eq!(SpeedUnit::RevPerS.scale(), 60.0);
-        assert!((SpeedUnit::RadPerS.scale() * core::f64::consts::TAU - 60.0).abs() < 1e-12);
+        assert_eq!(SpeedUnit::RevPerS.scale(None), Ok(60.0));
+        assert!(
+            (SpeedUnit::RadPerS.scale(None).unwrap() * core::f64::consts::TAU - 60.0).abs() < 1e-12
+        );
         assert_eq!(ForceUnit::Kgf.scale(), 9.806_65);
         assert_eq!(TimeUnit::Us.scale(), 1e3);
         assert_eq!(CurrentUnit::MilliA.scale(), 1e-3);

@@ -10,18 +10,23 @@
 //! * [`resample`]: zero-order hold onto the sample grid, staleness, no fabricated values.
 //! * [`timeline`]: timed log events onto the grid, pass by pass.
 //! * [`csv`], [`candump`]: the log readers.
-//! * [`replay`]: replay sources (logs, datasets), pacing and the run report.
-//! * [`publish`]: the iceoryx2 publisher.
+//! * [`replay`]: replay sources (logs, datasets), the [`replay::Output`] (the shared sample
+//!   publisher) and the paced replay loop.
 //! * [`can`]: the live SocketCAN path.
+//! * [`report`]: the run's counters; [`error`]: every way a run fails.
+//!
+//! Pacing, publishing and the dataset reader are `pushsense_shared`'s (`pace`, `ipc`,
+//! `dataset`), the same as drive-sim's.
 #![deny(missing_docs)]
 
 pub mod can;
 pub mod candump;
 pub mod csv;
 pub mod decode;
+pub mod error;
 pub mod frame;
-pub mod publish;
 pub mod replay;
+pub mod report;
 pub mod resample;
 pub mod signal;
 pub mod timeline;

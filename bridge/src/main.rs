@@ -15,12 +15,15 @@ use pushsense_bridge::csv::{
     VoltageUnit,
 };
 use pushsense_bridge::decode::Protocol;
-use pushsense_bridge::publish::Publisher;
-use pushsense_bridge::replay::{self, DatasetSource, Pace, ReplayOptions, Report, TickSource};
+use pushsense_bridge::replay::{self, DatasetSource, Output, ReplayOptions, TickSource};
+use pushsense_bridge::report::Report;
 use pushsense_bridge::resample::{DEFAULT_FAULT_STALE_MS, DEFAULT_STALE_MS, Resampler};
 use pushsense_bridge::signal::{Negate, Signal, SignalSet};
 use pushsense_bridge::timeline::Grid;
-use pushsense_shared::{DriveId, motor_flags};
+use pushsense_shared::cli::{Endpoint, named};
+use pushsense_shared::dataset::Dataset;
+use pushsense_shared::motor_flags;
+use pushsense_shared::pace::Pace;
 
 /// pushsense bridge: real drives and recorded logs onto the runtime's sample service
 /// (pushsense/<drive>/samples, and …/truth for logs with a force sensor).
@@ -67,12 +70,8 @@ enum ProtocolArg {
 /// Where and how to publish (every subcommand).
 #[derive(Debug, Args)]
 struct PublishArgs {
-    /// iceoryx2 domain (separates parallel instances and tests).
-    #[arg(long, default_value = pushsense_shared::ipc::DEFAULT_DOMAIN)]
-    domain: String,
-    /// Drive id used in the service names.
-    #[arg(long, default_value = DriveId::DEFAULT)]
-    drive: DriveId,
+    #[command(flatten)]
+    endpoint: Endpoint,
     /// Sample grid rate, Hz (the model's rate; datasets use their own).
     #[arg(long, default_value_t = 1000.0)]
     sample_rate: f64,
@@ -81,7 +80,7 @@ struct PublishArgs {
     stale_ms: u64,
     /// Negate these signals (repeat or comma-separate), to match the model's sign
     /// convention.
-    #[arg(long, value_enum, value_delimiter = ',')]
+    #[arg(long, value_parser = named::<Signal>(Signal::NAMES), value_delimiter = ',')]
     negate: Vec<Signal>,
     /// Wait for this many subscribers on the samples (and truth) service before the first
     /// sample.
@@ -104,8 +103,9 @@ struct PublishArgs {
 /// Pacing and looping of a recording.
 #[derive(Debug, Args)]
 struct PaceArgs {
-    /// realtime: one sample per period; max: as fast as possible.
-    #[arg(long, value_enum, default_value = "realtime")]
+    /// realtime: one sample per period; max: as fast as possible (a recording for an offline
+    /// consumer: a live runtime cannot keep up and loses samples, and the bridge warns).
+    #[arg(long, value_parser = named::<Pace>(Pace::NAMES), default_value = "realtime")]
     pace: Pace,
     /// Start over at the end until stopped (sequence numbers keep rising).
     #[arg(long = "loop")]
@@ -138,22 +138,27 @@ struct ReplayArgs {
     #[arg(long, value_name = "NAME", conflicts_with = "rate")]
     time_col: Option<String>,
     /// CSV: unit of the timestamp column.
-    #[arg(long, value_enum, default_value = "s")]
+    #[arg(long, value_parser = named::<TimeUnit>(TimeUnit::NAMES), default_value = "s")]
     time_unit: TimeUnit,
     /// CSV: rows are at this fixed rate, Hz (instead of a time column).
     #[arg(long, value_name = "HZ")]
     rate: Option<f64>,
     /// CSV: unit of both current columns.
-    #[arg(long, value_enum, default_value = "A")]
+    #[arg(long, value_parser = named::<CurrentUnit>(CurrentUnit::NAMES), default_value = "A")]
     current_unit: CurrentUnit,
     /// CSV: unit of the voltage column.
-    #[arg(long, value_enum, default_value = "V")]
+    #[arg(long, value_parser = named::<VoltageUnit>(VoltageUnit::NAMES), default_value = "V")]
     voltage_unit: VoltageUnit,
-    /// CSV: unit of the speed column (rotor, not wheel, speed).
-    #[arg(long, value_enum, default_value = "rpm")]
+    /// CSV: unit of the speed column (rotor, not wheel, speed); erpm (electrical rpm, VESC
+    /// Tool logs) needs --pole-pairs.
+    #[arg(long, value_parser = named::<SpeedUnit>(SpeedUnit::NAMES), default_value = "rpm")]
     speed_unit: SpeedUnit,
+    /// CSV: the motor's pole pairs, for --speed-unit erpm (mechanical rpm = erpm / pole
+    /// pairs).
+    #[arg(long)]
+    pole_pairs: Option<f64>,
     /// CSV: unit of the force column.
-    #[arg(long, value_enum, default_value = "N")]
+    #[arg(long, value_parser = named::<ForceUnit>(ForceUnit::NAMES), default_value = "N")]
     force_unit: ForceUnit,
     /// CSV: field separator.
     #[arg(long, default_value_t = ',')]
@@ -190,7 +195,7 @@ struct CanArgs {
     /// stale).
     #[arg(
         long,
-        value_enum,
+        value_parser = named::<Signal>(Signal::NAMES),
         value_delimiter = ',',
         default_value = "dc-current,dc-voltage,speed,motor-current"
     )]
@@ -236,8 +241,12 @@ impl PublishArgs {
         }
     }
 
-    fn open(&self, with_truth: bool) -> Result<Publisher> {
-        Ok(Publisher::open(&self.domain, &self.drive, with_truth)?)
+    fn open(&self, with_truth: bool) -> Result<Output> {
+        Ok(Output::open(
+            &self.endpoint.domain,
+            &self.endpoint.drive,
+            with_truth,
+        )?)
     }
 
     fn finish(&self, report: &Report) -> Result<()> {
@@ -292,7 +301,7 @@ fn column(
 /// The `replay` flags a dataset replay has no use for: a dataset has its own rate, is on its
 /// own grid (nothing to hold or go stale) and its own columns and units. (`--negate` has its
 /// own message.)
-const CSV_ONLY_FLAGS: [&str; 15] = [
+const CSV_ONLY_FLAGS: [&str; 16] = [
     "sample_rate",
     "stale_ms",
     "current_col",
@@ -306,6 +315,7 @@ const CSV_ONLY_FLAGS: [&str; 15] = [
     "current_unit",
     "voltage_unit",
     "speed_unit",
+    "pole_pairs",
     "force_unit",
     "delimiter",
 ];
@@ -341,7 +351,7 @@ fn replay(args: ReplayArgs, matches: &ArgMatches) -> Result<()> {
                     refused.join(", ")
                 );
             }
-            let dataset = drive_sim::Dataset::open(&args.file)?;
+            let dataset = Dataset::open(&args.file)?;
             tracing::info!(
                 dir = %args.file.display(),
                 runs = dataset.manifest.runs,
@@ -380,7 +390,7 @@ fn replay(args: ReplayArgs, matches: &ArgMatches) -> Result<()> {
                     Signal::Speed,
                     &args.speed_col,
                     Some(Signal::Speed.field()),
-                    args.speed_unit.scale(),
+                    args.speed_unit.scale(args.pole_pairs)?,
                 ),
                 column(
                     Signal::MotorCurrent,
@@ -427,10 +437,10 @@ fn replay(args: ReplayArgs, matches: &ArgMatches) -> Result<()> {
             )
         }
     };
-    let mut publisher = p.open(with_truth)?;
+    let mut out = p.open(with_truth)?;
     let report = replay::run(
         source.as_mut(),
-        &mut publisher,
+        &mut out,
         &p.replay_options(&args.pace, period_ns),
     )?;
     p.finish(&report)
@@ -465,10 +475,10 @@ fn can_command(args: CanArgs) -> Result<()> {
             let resampler = Resampler::new(provided, p.stale_ns(), motor_flags::REPLAYED)
                 .with_fault_stale_after(fault_stale_ns);
             let mut grid = Grid::new(source, resampler, period_ns);
-            let mut publisher = p.open(false)?;
+            let mut out = p.open(false)?;
             let report = replay::run(
                 &mut grid,
-                &mut publisher,
+                &mut out,
                 &p.replay_options(&args.pace, period_ns),
             )?;
             p.finish(&report)
@@ -484,8 +494,11 @@ fn can_command(args: CanArgs) -> Result<()> {
             let mut socket = can::open(&iface)?;
             let mut resampler =
                 Resampler::new(provided, p.stale_ns(), 0).with_fault_stale_after(fault_stale_ns);
-            let mut publisher = p.open(false)?;
-            if !publisher.wait_for_subscribers(p.wait_subscribers) {
+            let mut out = p.open(false)?;
+            if !out
+                .publisher
+                .wait_for_subscribers(&out.node, p.wait_subscribers)
+            {
                 return p.finish(&Report {
                     stopped_by_signal: true,
                     ..Report::default()
@@ -494,7 +507,7 @@ fn can_command(args: CanArgs) -> Result<()> {
             let report = can::run(
                 &mut socket,
                 &mut resampler,
-                &mut publisher,
+                &mut out,
                 &can::LiveCanOptions {
                     iface,
                     protocol,

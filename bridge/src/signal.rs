@@ -4,7 +4,7 @@ use core::fmt;
 
 /// One measured quantity, in the unit of the matching [`pushsense_shared::MotorChannel`] field
 /// (or, for [`Signal::Force`], of [`pushsense_shared::GroundTruth::external_force_n`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Signal {
     /// DC-link current in amperes (`dc_current_a`).
     DcCurrent,
@@ -56,6 +56,24 @@ impl Signal {
             Signal::MotorCurrent => "motor_current_a",
             Signal::Force => "external_force_n",
         }
+    }
+}
+
+impl Signal {
+    /// The command-line names, in [`Signal::ALL`] order (`--negate`, `--signals`).
+    pub const NAMES: &'static [&'static str] = &[
+        "dc-current",
+        "dc-voltage",
+        "speed",
+        "motor-current",
+        "force",
+    ];
+}
+
+impl core::str::FromStr for Signal {
+    type Err = pushsense_shared::UnknownName;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        pushsense_shared::by_name(s, Self::NAMES, &Self::ALL)
     }
 }
 

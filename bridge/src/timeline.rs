@@ -7,7 +7,7 @@
 //! that keeps rising across passes of `--loop`; a tick where every signal is stale has no
 //! sample (the index is skipped, so the runtime sees the silence as a sequence gap).
 
-use pushsense_shared::MotorChannel;
+use pushsense_shared::{MotorChannel, Truth};
 
 use crate::resample::Resampler;
 use crate::signal::Updates;
@@ -29,31 +29,6 @@ pub trait EventSource {
     fn next_event(&mut self) -> Result<Option<Event>, Self::Error>;
     /// Starts over at the beginning of the log.
     fn rewind(&mut self) -> Result<(), Self::Error>;
-}
-
-/// What the force sensor (or the simulator) says at a tick, published on the truth stream.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Truth {
-    /// External push force, N (NaN when the sensor's value is stale).
-    pub external_force_n: f32,
-    /// Total load torque, N·m (NaN when not recorded).
-    pub load_torque_nm: f32,
-    /// Noise torque, N·m (NaN when not recorded).
-    pub noise_torque_nm: f32,
-    /// The label, N (the measured force for a sensor log).
-    pub label_n: f32,
-}
-
-impl Truth {
-    /// The truth of a force sensor: force and label, torques unknown.
-    pub fn force(force_n: f32) -> Self {
-        Self {
-            external_force_n: force_n,
-            load_torque_nm: f32::NAN,
-            noise_torque_nm: f32::NAN,
-            label_n: force_n,
-        }
-    }
 }
 
 /// One grid point of a replay.

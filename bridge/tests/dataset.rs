@@ -3,9 +3,10 @@
 
 use std::sync::atomic::AtomicBool;
 
-use drive_sim::Dataset;
 use drive_sim::dataset::{GenerateOptions, generate};
-use pushsense_bridge::replay::{DatasetSource, ReplayError, TickSource};
+use pushsense_bridge::error::BridgeError;
+use pushsense_bridge::replay::{DatasetSource, TickSource};
+use pushsense_shared::dataset::Dataset;
 use pushsense_shared::motor_flags;
 
 fn dataset(runs: usize) -> Dataset {
@@ -81,6 +82,6 @@ fn one_run_or_an_error_naming_the_range() {
     }
     assert_eq!(n, samples);
     let e = DatasetSource::new(d, Some(1)).unwrap_err();
-    assert!(matches!(e, ReplayError::Run { run: 1, runs: 1 }));
+    assert!(matches!(e, BridgeError::Run { run: 1, runs: 1 }));
     assert_eq!(e.to_string(), "--run 1: the dataset has 1 runs");
 }

@@ -9,9 +9,9 @@ use std::io::ErrorKind;
 
 use pushsense_bridge::can::{self, FrameReader, LiveCanOptions};
 use pushsense_bridge::decode::Protocol;
+use pushsense_bridge::error::BridgeError;
 use pushsense_bridge::frame::Frame;
-use pushsense_bridge::publish::Publisher;
-use pushsense_bridge::replay::ReplayError;
+use pushsense_bridge::replay::Output;
 use pushsense_bridge::resample::Resampler;
 use pushsense_bridge::signal::{Negate, Signal, SignalSet};
 use pushsense_shared::clock::monotonic_ns;
@@ -53,7 +53,7 @@ fn frames_are_drained_at_each_tick_and_published_with_rising_sequence_numbers() 
         .subscriber_builder()
         .create()
         .unwrap();
-    let mut publisher = Publisher::open(&domain, &drive, false).unwrap();
+    let mut out = Output::open(&domain, &drive, false).unwrap();
 
     // VESC controller 0x1A, 7 pole pairs: STATUS (ERPM 7000, 12.3 A), STATUS_4 (5.5 A in) and
     // STATUS_5 (24.2 V) every 2 ms for 100 ms; an unknown id at 10 ms.
@@ -86,7 +86,7 @@ fn frames_are_drained_at_each_tick_and_published_with_rising_sequence_numbers() 
     let result = can::run(
         &mut script,
         &mut resampler,
-        &mut publisher,
+        &mut out,
         &LiveCanOptions {
             iface: "scripted0".into(),
             protocol: Protocol::Vesc {
@@ -100,7 +100,7 @@ fn frames_are_drained_at_each_tick_and_published_with_rising_sequence_numbers() 
         },
     );
     match result {
-        Err(ReplayError::Can(e)) => {
+        Err(BridgeError::Can(e)) => {
             assert_eq!(e.to_string(), "reading 'scripted0' failed: script over")
         }
         other => panic!("expected the script's read error, got {other:?}"),

@@ -1,5 +1,6 @@
-//! Datasets: generation of a scenario family (in parallel, byte-identical whatever the number
-//! of jobs) and the reader the trainer uses.
+//! Dataset generation: a scenario family simulated in parallel (byte-identical whatever the
+//! number of jobs) into the dataset format of `pushsense_shared::dataset` (which also holds
+//! the reader).
 //!
 //! A dataset is a directory:
 //! * `manifest.json` — [`DatasetManifest`]: format and version, sample rate, sampling,
@@ -21,21 +22,18 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use pushsense_shared::dataset::{
-    ArrayInfo, Channel, DATASET_FORMAT, DATASET_VERSION, DatasetManifest, MANIFEST_FILE, NamedValue,
+    Array3, ArrayInfo, ChannelSpec, DATASET_FORMAT, DATASET_VERSION, DatasetManifest,
+    INPUT_CHANNELS, INPUTS_FILE, MANIFEST_FILE, NamedValue, TRUTH_CHANNELS, TRUTH_FILE, input_row,
+    truth_row,
 };
+use pushsense_shared::npy;
 
-use crate::npy;
 use crate::scenario::Scenario;
-use crate::sim::{ChannelSpec, INPUT_CHANNELS, SimError, Simulation, TRUTH_CHANNELS};
+use crate::sim::{SimError, Simulation};
 
-/// File name of the inputs array.
-pub const INPUTS_FILE: &str = "inputs.npy";
-/// File name of the ground-truth array.
-pub const TRUTH_FILE: &str = "truth.npy";
-
-/// Why generating or opening a dataset failed.
+/// Why generating a dataset failed.
 #[derive(Debug)]
-pub enum DatasetError {
+pub enum GenerateError {
     /// The output directory already exists (it is never overwritten).
     Exists(PathBuf),
     /// A file could not be created, written, read or renamed.
@@ -54,99 +52,50 @@ pub enum DatasetError {
     },
     /// Generation was cancelled (e.g. by SIGINT); nothing was left behind.
     Cancelled,
-    /// `manifest.json` is not valid JSON of the manifest schema.
+    /// The manifest could not be serialised.
     Manifest {
         /// The file.
         path: PathBuf,
-        /// The parser's message.
-        reason: String,
-    },
-    /// The manifest's format or version is not the one this reader knows.
-    Version {
-        /// The file.
-        path: PathBuf,
-        /// What it says.
-        found: String,
-    },
-    /// An array file does not match the manifest (wrong shape, dtype, length, not `.npy`).
-    Array {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
+        /// The serialiser's message.
         reason: String,
     },
 }
 
-impl fmt::Display for DatasetError {
+impl fmt::Display for GenerateError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            DatasetError::Exists(p) => {
+            GenerateError::Exists(p) => {
                 write!(f, "{} already exists; not overwriting it", p.display())
             }
-            DatasetError::Io { path, source } => write!(f, "{}: {source}", path.display()),
-            DatasetError::Sim { run, error } => write!(f, "run {run}: {error}"),
-            DatasetError::Cancelled => write!(f, "cancelled; no dataset was written"),
-            DatasetError::Manifest { path, reason } => write!(f, "{}: {reason}", path.display()),
-            DatasetError::Version { path, found } => write!(
-                f,
-                "{}: {found}; this reader knows format '{DATASET_FORMAT}' version {DATASET_VERSION}",
-                path.display()
-            ),
-            DatasetError::Array { path, reason } => write!(f, "{}: {reason}", path.display()),
+            GenerateError::Io { path, source } => write!(f, "{}: {source}", path.display()),
+            GenerateError::Sim { run, error } => write!(f, "run {run}: {error}"),
+            GenerateError::Cancelled => write!(f, "cancelled; no dataset was written"),
+            GenerateError::Manifest { path, reason } => {
+                write!(f, "{}: {reason}", path.display())
+            }
         }
     }
 }
 
-impl core::error::Error for DatasetError {
+impl core::error::Error for GenerateError {
     fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
         match self {
-            DatasetError::Io { source, .. } => Some(source),
-            DatasetError::Sim { error, .. } => Some(error),
+            GenerateError::Io { source, .. } => Some(source),
+            GenerateError::Sim { error, .. } => Some(error),
             _ => None,
         }
     }
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> DatasetError + '_ {
-    move |source| DatasetError::Io {
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> GenerateError + '_ {
+    move |source| GenerateError::Io {
         path: path.to_owned(),
         source,
     }
 }
 
-/// A `[runs, samples, channels]` float32 array in memory.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Array3 {
-    /// `[runs, samples, channels]`.
-    pub shape: [usize; 3],
-    /// Values in C order.
-    pub data: Vec<f32>,
-}
-
-impl Array3 {
-    /// Zeros of `shape`.
-    pub fn zeros(shape: [usize; 3]) -> Self {
-        Self {
-            shape,
-            data: vec![0.0; shape.iter().product()],
-        }
-    }
-
-    /// The value at (run, sample, channel).
-    pub fn get(&self, run: usize, sample: usize, channel: usize) -> f32 {
-        self.data[(run * self.shape[1] + sample) * self.shape[2] + channel]
-    }
-}
-
-fn channels(specs: &[ChannelSpec]) -> Vec<Channel> {
-    specs
-        .iter()
-        .map(|(name, unit, description)| Channel {
-            name: (*name).into(),
-            unit: (*unit).into(),
-            description: (*description).into(),
-        })
-        .collect()
+fn channels(specs: &[ChannelSpec]) -> Vec<pushsense_shared::dataset::Channel> {
+    specs.iter().map(|c| c.to_channel()).collect()
 }
 
 /// What to generate.
@@ -163,7 +112,7 @@ pub struct GenerateOptions<'a> {
 }
 
 /// Simulates the runs `[0, runs)` of `scenario` into two arrays, with `jobs` threads; calls
-/// `progress` after each run and stops early (with [`DatasetError::Cancelled`]) when `cancel`
+/// `progress` after each run and stops early (with [`GenerateError::Cancelled`]) when `cancel`
 /// becomes true.
 pub fn simulate_family(
     scenario: &Scenario,
@@ -171,7 +120,7 @@ pub fn simulate_family(
     jobs: usize,
     cancel: &AtomicBool,
     progress: &(dyn Fn() + Sync),
-) -> Result<(Array3, Array3), DatasetError> {
+) -> Result<(Array3, Array3), GenerateError> {
     let samples = scenario.samples_per_run();
     let mut inputs = Array3::zeros([runs, samples, INPUT_CHANNELS.len()]);
     let mut truth = Array3::zeros([runs, samples, TRUTH_CHANNELS.len()]);
@@ -186,7 +135,7 @@ pub fn simulate_family(
             .zip(truth.data.chunks_mut(rows_tr.max(1)))
             .enumerate(),
     );
-    let failure = Mutex::new(None::<DatasetError>);
+    let failure = Mutex::new(None::<GenerateError>);
     std::thread::scope(|s| {
         for _ in 0..jobs.max(1) {
             s.spawn(|| {
@@ -210,7 +159,7 @@ pub fn simulate_family(
                             Ok(sim) => sims.push(sim),
                             Err(error) => {
                                 *failure.lock().unwrap_or_else(|p| p.into_inner()) =
-                                    Some(DatasetError::Sim { run: *run, error });
+                                    Some(GenerateError::Sim { run: *run, error });
                                 cancel.store(true, Ordering::Relaxed);
                                 return;
                             }
@@ -227,14 +176,10 @@ pub fn simulate_family(
                             let x = sample.unwrap_or_else(|| {
                                 unreachable!("runs have {samples} samples, {k}")
                             });
-                            let a = &mut row_in[k * INPUT_CHANNELS.len()..][..INPUT_CHANNELS.len()];
-                            for (dst, v) in a.iter_mut().zip(x.inputs()) {
-                                *dst = v as f32;
-                            }
-                            let b = &mut row_tr[k * TRUTH_CHANNELS.len()..][..TRUTH_CHANNELS.len()];
-                            for (dst, v) in b.iter_mut().zip(x.truth()) {
-                                *dst = v as f32;
-                            }
+                            row_in[k * INPUT_CHANNELS.len()..][..INPUT_CHANNELS.len()]
+                                .copy_from_slice(&input_row(&x.channel(0)));
+                            row_tr[k * TRUTH_CHANNELS.len()..][..TRUTH_CHANNELS.len()]
+                                .copy_from_slice(&truth_row(&x.truth()));
                         }
                     }
                     for _ in 0..sims.len() {
@@ -248,7 +193,7 @@ pub fn simulate_family(
         return Err(e);
     }
     if cancel.load(Ordering::Relaxed) {
-        return Err(DatasetError::Cancelled);
+        return Err(GenerateError::Cancelled);
     }
     Ok((inputs, truth))
 }
@@ -299,10 +244,10 @@ pub fn generate(
     options: &GenerateOptions<'_>,
     cancel: &AtomicBool,
     progress: &(dyn Fn() + Sync),
-) -> Result<DatasetManifest, DatasetError> {
+) -> Result<DatasetManifest, GenerateError> {
     let out = options.out;
     if out.exists() {
-        return Err(DatasetError::Exists(out.to_owned()));
+        return Err(GenerateError::Exists(out.to_owned()));
     }
     let name = out
         .file_name()
@@ -322,7 +267,7 @@ fn write_into(
     tmp: &Path,
     cancel: &AtomicBool,
     progress: &(dyn Fn() + Sync),
-) -> Result<DatasetManifest, DatasetError> {
+) -> Result<DatasetManifest, GenerateError> {
     if let Some(parent) = tmp.parent().filter(|p| !p.as_os_str().is_empty()) {
         fs::create_dir_all(parent).map_err(io(parent))?;
     }
@@ -341,104 +286,11 @@ fn write_into(
     }
     let manifest = manifest(options.scenario, options.runs);
     let path = tmp.join(MANIFEST_FILE);
-    let mut json = serde_json::to_vec_pretty(&manifest).map_err(|e| DatasetError::Manifest {
+    let mut json = serde_json::to_vec_pretty(&manifest).map_err(|e| GenerateError::Manifest {
         path: path.clone(),
         reason: e.to_string(),
     })?;
     json.push(b'\n');
     fs::write(&path, json).map_err(io(&path))?;
     Ok(manifest)
-}
-
-/// An opened dataset: manifest and arrays, checked against each other.
-#[derive(Debug, Clone)]
-pub struct Dataset {
-    /// The directory.
-    pub dir: PathBuf,
-    /// The manifest.
-    pub manifest: DatasetManifest,
-    /// `inputs.npy`.
-    pub inputs: Array3,
-    /// `truth.npy`.
-    pub truth: Array3,
-}
-
-impl Dataset {
-    /// Opens `dir`: checks the manifest's format and version, and that every array's file is
-    /// a `<f4` C-order `.npy` of the shape the manifest states; errors name the file.
-    pub fn open(dir: &Path) -> Result<Self, DatasetError> {
-        let path = dir.join(MANIFEST_FILE);
-        let text = fs::read_to_string(&path).map_err(io(&path))?;
-        let manifest: DatasetManifest =
-            serde_json::from_str(&text).map_err(|e| DatasetError::Manifest {
-                path: path.clone(),
-                reason: e.to_string(),
-            })?;
-        if manifest.format != DATASET_FORMAT || manifest.version != DATASET_VERSION {
-            return Err(DatasetError::Version {
-                path,
-                found: format!("format '{}' version {}", manifest.format, manifest.version),
-            });
-        }
-        if manifest.run_parameters.len() != manifest.runs {
-            return Err(DatasetError::Manifest {
-                path,
-                reason: format!(
-                    "{} run_parameters for {} runs",
-                    manifest.run_parameters.len(),
-                    manifest.runs
-                ),
-            });
-        }
-        let load = |name: &str, specs: &[ChannelSpec]| -> Result<Array3, DatasetError> {
-            let info = manifest
-                .arrays
-                .iter()
-                .find(|a| a.name == name)
-                .ok_or_else(|| DatasetError::Manifest {
-                    path: path.clone(),
-                    reason: format!("no array named '{name}'"),
-                })?;
-            let file = dir.join(&info.file);
-            let bad = |reason: String| DatasetError::Array {
-                path: file.clone(),
-                reason,
-            };
-            let want = [manifest.runs, manifest.samples_per_run, specs.len()];
-            if info.shape != want || info.channels.len() != specs.len() {
-                return Err(DatasetError::Manifest {
-                    path: path.clone(),
-                    reason: format!(
-                        "array '{name}' has shape {:?} and {} channels, expected {want:?}",
-                        info.shape,
-                        info.channels.len()
-                    ),
-                });
-            }
-            let bytes = fs::read(&file).map_err(io(&file))?;
-            let (shape, data) = npy::read_f32(&bytes).map_err(|e| bad(e.to_string()))?;
-            if shape != want {
-                return Err(bad(format!("shape {shape:?}, the manifest says {want:?}")));
-            }
-            Ok(Array3 { shape: want, data })
-        };
-        let inputs = load("inputs", &INPUT_CHANNELS)?;
-        let truth = load("truth", &TRUTH_CHANNELS)?;
-        Ok(Self {
-            dir: dir.to_owned(),
-            manifest,
-            inputs,
-            truth,
-        })
-    }
-
-    /// Index of the input channel named `name`.
-    pub fn input_channel(&self, name: &str) -> Option<usize> {
-        INPUT_CHANNELS.iter().position(|c| c.0 == name)
-    }
-
-    /// Index of the truth channel named `name`.
-    pub fn truth_channel(&self, name: &str) -> Option<usize> {
-        TRUTH_CHANNELS.iter().position(|c| c.0 == name)
-    }
 }

@@ -7,13 +7,15 @@
 //! * [`sim`]: one run (controller, load, sampling).
 //! * [`scenario`]: scenario files and the six reference cases.
 //! * [`rng`]: the dataset RNG.
-//! * [`dataset`]: dataset generation (parallel, reproducible) and the reader.
-//! * [`npy`]: `.npy` v1.0 float32 arrays.
+//! * [`dataset`]: dataset generation (parallel, reproducible) into the format of
+//!   `pushsense_shared::dataset`, which holds the reader.
 //! * [`plot`]: PNG figures of a dataset's runs.
+//!
+//! The library needs no IPC; the `drive-sim` binary (feature `cli`, on by default) adds the
+//! command line and the live iceoryx2 publisher.
 #![deny(missing_docs)]
 
 pub mod dataset;
-pub mod npy;
 pub mod params;
 pub mod plant;
 pub mod plot;
@@ -21,7 +23,7 @@ pub mod rng;
 pub mod scenario;
 pub mod sim;
 
-pub use dataset::{Dataset, DatasetError};
+pub use dataset::GenerateError;
 pub use params::DriveParams;
 pub use scenario::{Scenario, ScenarioError};
 pub use sim::{Fidelity, Sample, Sampling, Simulation};

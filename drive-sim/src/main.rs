@@ -8,9 +8,29 @@ use clap::{Args, Parser, Subcommand};
 use drive_sim::dataset::{self, GenerateOptions};
 use drive_sim::{Fidelity, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
-use pushsense_shared::DriveId;
+use pushsense_shared::cli::Endpoint;
+use pushsense_shared::dataset::Dataset;
+use pushsense_shared::pace::Pace;
 
 mod live;
+
+/// `--pace`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum PaceArg {
+    /// One sample per period, on absolute CLOCK_MONOTONIC deadlines.
+    Realtime,
+    /// As fast as possible (a live consumer that cannot keep up loses samples).
+    Max,
+}
+
+impl From<PaceArg> for Pace {
+    fn from(p: PaceArg) -> Self {
+        match p {
+            PaceArg::Realtime => Pace::Realtime,
+            PaceArg::Max => Pace::Max,
+        }
+    }
+}
 
 /// Simulated BLDC hospital-robot wheel drive: generates training datasets, publishes live
 /// samples over iceoryx2, and plots runs.
@@ -55,7 +75,7 @@ struct PlotArgs {
 }
 
 fn plot(args: PlotArgs) -> Result<()> {
-    let dataset = drive_sim::Dataset::open(&args.dir)?;
+    let dataset = Dataset::open(&args.dir)?;
     drive_sim::plot::plot_run(&dataset, args.run, &args.out)?;
     tracing::info!(out = %args.out.display(), run = args.run, "plot written");
     Ok(())
@@ -65,15 +85,11 @@ fn plot(args: PlotArgs) -> Result<()> {
 struct RunArgs {
     #[command(flatten)]
     source: Source,
-    /// iceoryx2 domain (separates parallel instances and tests).
-    #[arg(long, default_value = pushsense_shared::ipc::DEFAULT_DOMAIN)]
-    domain: String,
-    /// Drive id used in the service names.
-    #[arg(long, default_value = DriveId::DEFAULT)]
-    drive: DriveId,
+    #[command(flatten)]
+    endpoint: Endpoint,
     /// realtime: one sample per period; max: as fast as possible.
     #[arg(long, value_enum, default_value = "realtime")]
-    pace: live::Pace,
+    pace: PaceArg,
     /// Keep going through the family's runs (wrapping around) until stopped.
     #[arg(long)]
     repeat: bool,
@@ -112,9 +128,9 @@ fn run(args: RunArgs) -> Result<()> {
     let report = live::run(
         &scenario,
         &live::LiveOptions {
-            domain: args.domain,
-            drive: args.drive,
-            pace: args.pace,
+            domain: args.endpoint.domain,
+            drive: args.endpoint.drive,
+            pace: args.pace.into(),
             repeat: args.repeat,
             first_run: args.run,
             late_ns: args.late_us * 1000,

@@ -12,7 +12,7 @@ use std::sync::OnceLock;
 
 use plotters::prelude::*;
 
-use crate::dataset::Dataset;
+use pushsense_shared::dataset::Dataset;
 
 /// Figure size in pixels.
 pub const SIZE: (u32, u32) = (1200, 1000);

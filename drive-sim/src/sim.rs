@@ -33,6 +33,7 @@
 //! limit cycle rather than on the analytical approximation.
 
 use pushsense_shared::dataset::{Push, RunParameters, SpeedStep};
+use pushsense_shared::{MotorChannel, Truth};
 use serde::{Deserialize, Serialize};
 
 use crate::params::DriveParams;
@@ -111,60 +112,27 @@ pub struct Sample {
     pub label_n: f64,
 }
 
-/// Name, unit and description of a channel.
-pub type ChannelSpec = (&'static str, &'static str, &'static str);
-
-/// The input channels of a dataset (`inputs.npy`), in order.
-pub const INPUT_CHANNELS: [ChannelSpec; 4] = [
-    (
-        "dc_current_a",
-        "A",
-        "DC-link current: inverter input current (positive-rail devices)",
-    ),
-    ("dc_voltage_v", "V", "DC-link capacitor voltage"),
-    ("speed_rpm", "rpm", "rotor speed"),
-    (
-        "motor_current_a",
-        "A",
-        "motor current: half the sum of the phase current magnitudes",
-    ),
-];
-
-/// The ground-truth channels of a dataset (`truth.npy`), in order.
-pub const TRUTH_CHANNELS: [ChannelSpec; 4] = [
-    ("external_force_n", "N", "external push force"),
-    (
-        "load_torque_nm",
-        "N*m",
-        "total shaft load torque: push + friction + noise",
-    ),
-    ("noise_torque_nm", "N*m", "random noise torque"),
-    (
-        "label_n",
-        "N",
-        "training label: external force, plus noise torque / radius when labelled",
-    ),
-];
-
 impl Sample {
-    /// The [`INPUT_CHANNELS`] values.
-    pub fn inputs(&self) -> [f64; 4] {
-        [
-            self.dc_current_a,
-            self.dc_voltage_v,
-            self.speed_rpm,
-            self.motor_current_a,
-        ]
+    /// The drive's measurement as a [`MotorChannel`] with `flags` (f32, like every message
+    /// and dataset).
+    pub fn channel(&self, flags: u32) -> MotorChannel {
+        MotorChannel {
+            dc_current_a: self.dc_current_a as f32,
+            dc_voltage_v: self.dc_voltage_v as f32,
+            speed_rpm: self.speed_rpm as f32,
+            motor_current_a: self.motor_current_a as f32,
+            flags,
+        }
     }
 
-    /// The [`TRUTH_CHANNELS`] values.
-    pub fn truth(&self) -> [f64; 4] {
-        [
-            self.external_force_n,
-            self.load_torque_nm,
-            self.noise_torque_nm,
-            self.label_n,
-        ]
+    /// What really happened, as a [`Truth`].
+    pub fn truth(&self) -> Truth {
+        Truth {
+            external_force_n: self.external_force_n as f32,
+            load_torque_nm: self.load_torque_nm as f32,
+            noise_torque_nm: self.noise_torque_nm as f32,
+            label_n: self.label_n as f32,
+        }
     }
 }
 

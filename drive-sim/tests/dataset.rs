@@ -5,9 +5,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::AtomicBool;
 
-use drive_sim::dataset::{self, GenerateOptions, INPUTS_FILE, TRUTH_FILE};
-use drive_sim::{Dataset, DatasetError, Scenario};
+use drive_sim::Scenario;
+use drive_sim::dataset::{self, GenerateOptions};
 use pushsense_shared::dataset::MANIFEST_FILE;
+use pushsense_shared::dataset::{Dataset, DatasetError, INPUTS_FILE, TRUTH_FILE};
 
 /// A fresh, empty scratch directory for one test.
 fn scratch(name: &str) -> PathBuf {
@@ -137,6 +138,16 @@ fn the_reader_names_the_bad_file() {
     std::fs::write(&manifest, text.replace("\"runs\": 2", "\"runs\": 3")).unwrap();
     let err = Dataset::open(&out).unwrap_err();
     assert!(err.to_string().contains(MANIFEST_FILE), "{err}");
+
+    // A channel that is not the schema's (a row would be read into the wrong field).
+    std::fs::write(
+        &manifest,
+        text.replace("\"name\": \"dc_voltage_v\"", "\"name\": \"battery_v\""),
+    )
+    .unwrap();
+    let err = Dataset::open(&out).unwrap_err().to_string();
+    assert!(err.contains("channel 1 is 'battery_v'"), "{err}");
+    assert!(err.contains("'dc_voltage_v'"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -5,7 +5,8 @@ use std::process::Command;
 use std::sync::atomic::AtomicBool;
 
 use drive_sim::dataset::{self, GenerateOptions};
-use drive_sim::{Dataset, Scenario, plot};
+use drive_sim::{Scenario, plot};
+use pushsense_shared::dataset::Dataset;
 
 fn crc32(bytes: &[u8]) -> u32 {
     let mut crc = !0u32;

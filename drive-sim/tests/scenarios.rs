@@ -179,7 +179,8 @@ proptest! {
         let mut sim = s.simulation(0).unwrap();
         let mut n = 0;
         while let Some(x) = sim.next_sample() {
-            for v in x.inputs().iter().chain(x.truth().iter()) {
+            use pushsense_shared::dataset::{input_row, truth_row};
+            for v in input_row(&x.channel(0)).iter().chain(&truth_row(&x.truth())) {
                 prop_assert!(v.is_finite(), "sample {n}: {x:?}\n{text}");
             }
             n += 1;

@@ -14,8 +14,12 @@ pub fn monotonic_ns() -> u64 {
 
 /// Sleeps until CLOCK_MONOTONIC reaches `deadline_ns` (absolute, `clock_nanosleep` with
 /// `TIMER_ABSTIME`, so periods do not accumulate drift); returns early only on a signal
-/// (EINTR), so the caller can check for termination.
-pub fn sleep_until(deadline_ns: u64) {
+/// (EINTR), so the caller can check for termination. Returns `false`, without sleeping,
+/// when the deadline has already passed.
+pub fn sleep_until(deadline_ns: u64) -> bool {
+    if monotonic_ns() >= deadline_ns {
+        return false;
+    }
     let ts = libc::timespec {
         tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
         tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
@@ -29,6 +33,7 @@ pub fn sleep_until(deadline_ns: u64) {
             std::ptr::null_mut(),
         );
     }
+    true
 }
 
 #[cfg(test)]
@@ -39,9 +44,9 @@ mod tests {
     fn sleeps_until_the_deadline_and_the_clock_advances() {
         let start = monotonic_ns();
         let deadline = start + 2_000_000;
-        sleep_until(deadline);
+        assert!(sleep_until(deadline), "a future deadline is slept to");
         assert!(monotonic_ns() >= deadline);
-        // A deadline in the past returns at once.
-        sleep_until(start);
+        // A deadline in the past returns without sleeping.
+        assert!(!sleep_until(start));
     }
 }

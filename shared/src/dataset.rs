@@ -1,14 +1,22 @@
-//! The dataset manifest schema (`manifest.json` of a `drive-sim generate` dataset).
+//! Datasets (feature `std`): the manifest schema, the channel schema and the reader.
 //!
-//! A dataset is a directory with this manifest and one `.npy` array per entry of
+//! A dataset is a directory with a [`MANIFEST_FILE`] and one `.npy` array per entry of
 //! [`DatasetManifest::arrays`] (little-endian `float32`, C order, shape
-//! `[runs, samples_per_run, channels]`). The manifest says what every channel is, in which
-//! unit, at which sample rate, and how every run was drawn (its seed and scenario parameters),
-//! so a dataset is self-describing and reproducible.
+//! `[runs, samples_per_run, channels]`): [`INPUTS_FILE`] with the [`INPUT_CHANNELS`] and
+//! [`TRUTH_FILE`] with the [`TRUTH_CHANNELS`]. The manifest says what every channel is, in
+//! which unit, at which sample rate, and how every run was drawn (its seed and scenario
+//! parameters), so a dataset is self-describing and reproducible. `drive-sim generate` writes
+//! datasets; [`Dataset::open`] reads and checks them, and [`Dataset::motor_channel`] /
+//! [`Dataset::truth`] are the one mapping of a row onto the messages.
+
+use std::fmt;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use crate::messages::{MotorChannel, Truth};
+use crate::npy;
 
 use serde::{Deserialize, Serialize};
-use std::string::String;
-use std::vec::Vec;
 
 /// The value of [`DatasetManifest::format`].
 pub const DATASET_FORMAT: &str = "pushsense-dataset";
@@ -16,6 +24,80 @@ pub const DATASET_FORMAT: &str = "pushsense-dataset";
 pub const DATASET_VERSION: u32 = 1;
 /// The manifest's file name inside a dataset directory.
 pub const MANIFEST_FILE: &str = "manifest.json";
+/// File name of the inputs array.
+pub const INPUTS_FILE: &str = "inputs.npy";
+/// File name of the ground-truth array.
+pub const TRUTH_FILE: &str = "truth.npy";
+
+/// One channel of the schema: name (unit as suffix), SI unit symbol, what it is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ChannelSpec {
+    /// Channel name with its unit as suffix (`dc_current_a`).
+    pub name: &'static str,
+    /// SI unit symbol.
+    pub unit: &'static str,
+    /// What the channel is.
+    pub description: &'static str,
+}
+
+impl ChannelSpec {
+    /// The manifest entry of this channel.
+    pub fn to_channel(self) -> Channel {
+        Channel {
+            name: self.name.into(),
+            unit: self.unit.into(),
+            description: self.description.into(),
+        }
+    }
+}
+
+/// The input channels (`inputs.npy`), in order: the fields of a [`MotorChannel`].
+pub const INPUT_CHANNELS: [ChannelSpec; 4] = [
+    ChannelSpec {
+        name: "dc_current_a",
+        unit: "A",
+        description: "DC-link current: inverter input current (positive-rail devices)",
+    },
+    ChannelSpec {
+        name: "dc_voltage_v",
+        unit: "V",
+        description: "DC-link capacitor voltage",
+    },
+    ChannelSpec {
+        name: "speed_rpm",
+        unit: "rpm",
+        description: "rotor speed",
+    },
+    ChannelSpec {
+        name: "motor_current_a",
+        unit: "A",
+        description: "motor current: half the sum of the phase current magnitudes",
+    },
+];
+
+/// The ground-truth channels (`truth.npy`), in order: the fields of a [`Truth`].
+pub const TRUTH_CHANNELS: [ChannelSpec; 4] = [
+    ChannelSpec {
+        name: "external_force_n",
+        unit: "N",
+        description: "external push force",
+    },
+    ChannelSpec {
+        name: "load_torque_nm",
+        unit: "N*m",
+        description: "total shaft load torque: push + friction + noise",
+    },
+    ChannelSpec {
+        name: "noise_torque_nm",
+        unit: "N*m",
+        description: "random noise torque",
+    },
+    ChannelSpec {
+        name: "label_n",
+        unit: "N",
+        description: "training label: external force, plus noise torque / radius when labelled",
+    },
+];
 
 /// The manifest of a dataset directory.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -151,4 +233,273 @@ pub struct RunParameters {
     pub noise_bandwidth_hz: f64,
     /// `true`: the label is external force + noise torque / radius.
     pub include_noise: bool,
+}
+
+/// Why a dataset could not be opened; every variant names the file.
+#[derive(Debug)]
+pub enum DatasetError {
+    /// A file could not be read.
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS's reason.
+        source: std::io::Error,
+    },
+    /// `manifest.json` is not valid JSON of the manifest schema, or is inconsistent.
+    Manifest {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The manifest's format or version is not the one this reader knows.
+    Version {
+        /// The file.
+        path: PathBuf,
+        /// What it says.
+        found: String,
+    },
+    /// An array file does not match the manifest (wrong shape, dtype, length, not `.npy`).
+    Array {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+impl fmt::Display for DatasetError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DatasetError::Io { path, source } => write!(f, "{}: {source}", path.display()),
+            DatasetError::Manifest { path, reason } => write!(f, "{}: {reason}", path.display()),
+            DatasetError::Version { path, found } => write!(
+                f,
+                "{}: {found}; this reader knows format '{DATASET_FORMAT}' version {DATASET_VERSION}",
+                path.display()
+            ),
+            DatasetError::Array { path, reason } => write!(f, "{}: {reason}", path.display()),
+        }
+    }
+}
+
+impl core::error::Error for DatasetError {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            DatasetError::Io { source, .. } => Some(source),
+            _ => None,
+        }
+    }
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> DatasetError + '_ {
+    move |source| DatasetError::Io {
+        path: path.to_owned(),
+        source,
+    }
+}
+
+/// A `[runs, samples, channels]` float32 array in memory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Array3 {
+    /// `[runs, samples, channels]`.
+    pub shape: [usize; 3],
+    /// Values in C order.
+    pub data: Vec<f32>,
+}
+
+impl Array3 {
+    /// Zeros of `shape`.
+    pub fn zeros(shape: [usize; 3]) -> Self {
+        Self {
+            shape,
+            data: vec![0.0; shape.iter().product()],
+        }
+    }
+
+    /// The value at (run, sample, channel).
+    pub fn get(&self, run: usize, sample: usize, channel: usize) -> f32 {
+        self.data[(run * self.shape[1] + sample) * self.shape[2] + channel]
+    }
+
+    /// The channels of one (run, sample).
+    pub fn row(&self, run: usize, sample: usize) -> &[f32] {
+        let c = self.shape[2];
+        let at = (run * self.shape[1] + sample) * c;
+        &self.data[at..at + c]
+    }
+}
+
+/// An opened dataset: manifest and arrays, checked against each other and the schema.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    /// The directory.
+    pub dir: PathBuf,
+    /// The manifest.
+    pub manifest: DatasetManifest,
+    /// `inputs.npy`: [`INPUT_CHANNELS`].
+    pub inputs: Array3,
+    /// `truth.npy`: [`TRUTH_CHANNELS`].
+    pub truth: Array3,
+}
+
+impl Dataset {
+    /// Opens `dir`: checks the manifest's format and version, that its arrays carry exactly
+    /// the schema's channels, and that every array's file is a `<f4` C-order `.npy` of the
+    /// shape the manifest states; errors name the file (and the channel).
+    pub fn open(dir: &Path) -> Result<Self, DatasetError> {
+        let path = dir.join(MANIFEST_FILE);
+        let text = fs::read_to_string(&path).map_err(io(&path))?;
+        let manifest: DatasetManifest =
+            serde_json::from_str(&text).map_err(|e| DatasetError::Manifest {
+                path: path.clone(),
+                reason: e.to_string(),
+            })?;
+        let bad_manifest = |reason: String| DatasetError::Manifest {
+            path: path.clone(),
+            reason,
+        };
+        if manifest.format != DATASET_FORMAT || manifest.version != DATASET_VERSION {
+            return Err(DatasetError::Version {
+                path: path.clone(),
+                found: format!("format '{}' version {}", manifest.format, manifest.version),
+            });
+        }
+        if manifest.run_parameters.len() != manifest.runs {
+            return Err(bad_manifest(format!(
+                "{} run_parameters for {} runs",
+                manifest.run_parameters.len(),
+                manifest.runs
+            )));
+        }
+        if !(manifest.sample_rate_hz.is_finite() && manifest.sample_rate_hz > 0.0) {
+            return Err(bad_manifest(format!(
+                "sample_rate_hz {} is not a positive number",
+                manifest.sample_rate_hz
+            )));
+        }
+        let load = |name: &str, specs: &[ChannelSpec]| -> Result<Array3, DatasetError> {
+            let info = manifest
+                .arrays
+                .iter()
+                .find(|a| a.name == name)
+                .ok_or_else(|| bad_manifest(format!("no array named '{name}'")))?;
+            let want = [manifest.runs, manifest.samples_per_run, specs.len()];
+            if info.shape != want || info.channels.len() != specs.len() {
+                return Err(bad_manifest(format!(
+                    "array '{name}' has shape {:?} and {} channels, expected {want:?}",
+                    info.shape,
+                    info.channels.len()
+                )));
+            }
+            for (k, (found, spec)) in info.channels.iter().zip(specs).enumerate() {
+                if found.name != spec.name {
+                    return Err(bad_manifest(format!(
+                        "array '{name}' channel {k} is '{}', the schema's is '{}'",
+                        found.name, spec.name
+                    )));
+                }
+            }
+            let file = dir.join(&info.file);
+            let bad = |reason: String| DatasetError::Array {
+                path: file.clone(),
+                reason,
+            };
+            let bytes = fs::read(&file).map_err(io(&file))?;
+            let (shape, data) = npy::read_f32(&bytes).map_err(|e| bad(e.to_string()))?;
+            if shape != want {
+                return Err(bad(format!("shape {shape:?}, the manifest says {want:?}")));
+            }
+            Ok(Array3 { shape: want, data })
+        };
+        let inputs = load("inputs", &INPUT_CHANNELS)?;
+        let truth = load("truth", &TRUTH_CHANNELS)?;
+        Ok(Self {
+            dir: dir.to_owned(),
+            manifest,
+            inputs,
+            truth,
+        })
+    }
+
+    /// Column of the input channel named `name` ([`INPUT_CHANNELS`]).
+    pub fn input_channel(&self, name: &str) -> Option<usize> {
+        INPUT_CHANNELS.iter().position(|c| c.name == name)
+    }
+
+    /// Column of the truth channel named `name` ([`TRUTH_CHANNELS`]).
+    pub fn truth_channel(&self, name: &str) -> Option<usize> {
+        TRUTH_CHANNELS.iter().position(|c| c.name == name)
+    }
+
+    /// Runs in the dataset.
+    pub fn runs(&self) -> usize {
+        self.manifest.runs
+    }
+
+    /// Samples per run.
+    pub fn samples_per_run(&self) -> usize {
+        self.manifest.samples_per_run
+    }
+
+    /// The sample period, ns (rounded).
+    pub fn period_ns(&self) -> u64 {
+        (1e9 / self.manifest.sample_rate_hz).round() as u64
+    }
+
+    /// Row `sample` of run `run` as the drive's [`MotorChannel`] (flags 0: a stored row is
+    /// never stale).
+    pub fn motor_channel(&self, run: usize, sample: usize) -> MotorChannel {
+        channel_of_row(self.inputs.row(run, sample))
+    }
+
+    /// Row `sample` of run `run` of the truth array.
+    pub fn truth(&self, run: usize, sample: usize) -> Truth {
+        truth_of_row(self.truth.row(run, sample))
+    }
+}
+
+/// An inputs row ([`INPUT_CHANNELS`] order, at least 4 values) as a [`MotorChannel`] with no
+/// flags; the inverse of [`input_row`].
+pub fn channel_of_row(x: &[f32]) -> MotorChannel {
+    MotorChannel {
+        dc_current_a: x[0],
+        dc_voltage_v: x[1],
+        speed_rpm: x[2],
+        motor_current_a: x[3],
+        flags: 0,
+    }
+}
+
+/// A truth row ([`TRUTH_CHANNELS`] order, at least 4 values) as a [`Truth`]; the inverse of
+/// [`truth_row`].
+pub fn truth_of_row(y: &[f32]) -> Truth {
+    Truth {
+        external_force_n: y[0],
+        load_torque_nm: y[1],
+        noise_torque_nm: y[2],
+        label_n: y[3],
+    }
+}
+
+/// The inputs row of `channel` ([`INPUT_CHANNELS`] order): what a writer stores and
+/// [`Dataset::motor_channel`] reads back.
+pub fn input_row(channel: &MotorChannel) -> [f32; INPUT_CHANNELS.len()] {
+    [
+        channel.dc_current_a,
+        channel.dc_voltage_v,
+        channel.speed_rpm,
+        channel.motor_current_a,
+    ]
+}
+
+/// The truth row of `truth` ([`TRUTH_CHANNELS`] order): what a writer stores and
+/// [`Dataset::truth`] reads back.
+pub fn truth_row(truth: &Truth) -> [f32; TRUTH_CHANNELS.len()] {
+    [
+        truth.external_force_n,
+        truth.load_torque_nm,
+        truth.noise_torque_nm,
+        truth.label_n,
+    ]
 }

@@ -1,51 +1,134 @@
-//! iceoryx2 set-up shared by every process: a config per `--domain`, nodes, and services opened
-//! with the settings from [`crate::ServiceSettings`].
+//! iceoryx2 set-up shared by every process (feature `iceoryx2`): a config per `--domain`,
+//! nodes, services opened with the settings from [`crate::ServiceSettings`], their ports, and
+//! the two publishers every producer uses ([`StreamPublisher`], [`SamplePublisher`]).
 //!
 //! The config is always built from `Config::default()` (never from a config file found on the
 //! machine), with the domain as file prefix, so that parallel instances — and parallel tests —
 //! never see each other's services.
+//!
+//! Errors keep iceoryx2's own typed error and name the service they concern.
 
 use core::fmt::Debug;
 use std::fmt;
 use std::time::{Duration, Instant};
 
 use iceoryx2::config::Config;
-use iceoryx2::node::{Node, NodeBuilder, node_name::NodeName};
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::prelude::{FileName, SemanticString, SignalHandlingMode, ZeroCopySend, ipc};
+use iceoryx2::node::{Node, NodeBuilder, NodeCreationFailure, node_name::NodeName};
+use iceoryx2::port::listener::{Listener, ListenerCreateError, ListenerWaitError};
+use iceoryx2::port::notifier::{Notifier, NotifierCreateError, NotifierNotifyError};
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
+use iceoryx2::port::subscriber::{Subscriber, SubscriberCreateError};
+use iceoryx2::port::{ReceiveError, SendError};
+use iceoryx2::prelude::{
+    FileName, SemanticString, SemanticStringError, SignalHandlingMode, ZeroCopySend, ipc,
+};
+use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::event::PortFactory as EventPortFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
-use iceoryx2::service::service_name::ServiceName;
+use iceoryx2::service::service_name::{ServiceName, ServiceNameError};
 
+use crate::clock::monotonic_ns;
+use crate::messages::{GroundTruth, MotorChannel, MotorSample, Truth};
 use crate::service::{
-    DriveId, ServiceError, ServiceSettings, Stream, service_name, validate_segment,
+    DriveId, ServiceError, ServiceNameBuf, ServiceSettings, Stream, service_name, validate_segment,
 };
 
-/// The domain used when no `--domain` is given.
-pub const DEFAULT_DOMAIN: &str = "pushsense";
-
-/// Why iceoryx2 set-up failed.
-#[derive(Debug)]
+/// Why an iceoryx2 operation failed: what was attempted, on which service, and iceoryx2's
+/// typed reason.
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub enum IpcError {
     /// The domain is not a valid name.
     Domain(ServiceError),
-    /// A node could not be created.
-    Node(String),
-    /// A service could not be opened or created (the message says which and why).
-    Service {
-        /// The service name.
-        name: String,
+    /// The config's file prefix was refused (cannot happen for a validated domain).
+    Prefix(SemanticStringError),
+    /// A node name was refused.
+    NodeName {
+        /// The name.
+        name: ServiceNameBuf,
         /// iceoryx2's reason.
-        reason: String,
+        source: SemanticStringError,
     },
-    /// A port (publisher, subscriber) could not be created.
-    Port {
-        /// The service name.
-        name: String,
+    /// The node could not be created.
+    Node(NodeCreationFailure),
+    /// A service name was refused.
+    ServiceName {
+        /// The service.
+        service: ServiceNameBuf,
         /// iceoryx2's reason.
-        reason: String,
+        source: ServiceNameError,
+    },
+    /// A publish-subscribe service could not be opened or created (e.g. its settings differ
+    /// from the creator's).
+    PubSub {
+        /// The service.
+        service: ServiceNameBuf,
+        /// iceoryx2's reason.
+        source: PublishSubscribeOpenOrCreateError,
+    },
+    /// An event service could not be opened or created.
+    Event {
+        /// The service.
+        service: ServiceNameBuf,
+        /// iceoryx2's reason.
+        source: EventOpenOrCreateError,
+    },
+    /// A publisher could not be created (e.g. too many publishers).
+    Publisher {
+        /// The service.
+        service: ServiceNameBuf,
+        /// iceoryx2's reason.
+        source: PublisherCreateError,
+    },
+    /// A subscriber could not be created.
+    Subscriber {
+        /// The service.
+        service: ServiceNameBuf,
+        /// iceoryx2's reason.
+        source: SubscriberCreateError,
+    },
+    /// A notifier could not be created.
+    Notifier {
+        /// The service.
+        service: ServiceNameBuf,
+        /// iceoryx2's reason.
+        source: NotifierCreateError,
+    },
+    /// A listener could not be created.
+    Listener {
+        /// The service.
+        service: ServiceNameBuf,
+        /// iceoryx2's reason.
+        source: ListenerCreateError,
+    },
+    /// A message could not be sent.
+    Send {
+        /// The service.
+        service: ServiceNameBuf,
+        /// iceoryx2's reason.
+        source: SendError,
+    },
+    /// Listeners could not be notified.
+    Notify {
+        /// The service.
+        service: ServiceNameBuf,
+        /// iceoryx2's reason.
+        source: NotifierNotifyError,
+    },
+    /// A message could not be received.
+    Receive {
+        /// The service.
+        service: ServiceNameBuf,
+        /// iceoryx2's reason.
+        source: ReceiveError,
+    },
+    /// Waiting on a listener failed.
+    Wait {
+        /// The service.
+        service: ServiceNameBuf,
+        /// iceoryx2's reason.
+        source: ListenerWaitError,
     },
 }
 
@@ -53,12 +136,46 @@ impl fmt::Display for IpcError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             IpcError::Domain(e) => write!(f, "invalid --domain: {e}"),
-            IpcError::Node(reason) => write!(f, "cannot create the iceoryx2 node: {reason}"),
-            IpcError::Service { name, reason } => {
-                write!(f, "cannot open or create service '{name}': {reason}")
+            IpcError::Prefix(e) => write!(f, "the iceoryx2 file prefix was refused: {e}"),
+            IpcError::NodeName { name, source } => {
+                write!(f, "node name '{name}' refused: {source}")
             }
-            IpcError::Port { name, reason } => {
-                write!(f, "cannot create a port on service '{name}': {reason}")
+            IpcError::Node(e) => write!(f, "cannot create the iceoryx2 node: {e}"),
+            IpcError::ServiceName { service, source } => {
+                write!(f, "service name '{service}' refused: {source}")
+            }
+            IpcError::PubSub { service, source } => {
+                write!(f, "cannot open or create service '{service}': {source}")
+            }
+            IpcError::Event { service, source } => {
+                write!(
+                    f,
+                    "cannot open or create event service '{service}': {source}"
+                )
+            }
+            IpcError::Publisher { service, source } => {
+                write!(f, "cannot create a publisher on '{service}': {source}")
+            }
+            IpcError::Subscriber { service, source } => {
+                write!(f, "cannot create a subscriber on '{service}': {source}")
+            }
+            IpcError::Notifier { service, source } => {
+                write!(f, "cannot create a notifier on '{service}': {source}")
+            }
+            IpcError::Listener { service, source } => {
+                write!(f, "cannot create a listener on '{service}': {source}")
+            }
+            IpcError::Send { service, source } => {
+                write!(f, "sending on '{service}' failed: {source}")
+            }
+            IpcError::Notify { service, source } => {
+                write!(f, "notifying the listeners of '{service}' failed: {source}")
+            }
+            IpcError::Receive { service, source } => {
+                write!(f, "receiving from '{service}' failed: {source}")
+            }
+            IpcError::Wait { service, source } => {
+                write!(f, "waiting for '{service}' failed: {source}")
             }
         }
     }
@@ -71,9 +188,7 @@ pub fn config_for_domain(domain: &str) -> Result<Config, IpcError> {
     validate_segment(domain).map_err(IpcError::Domain)?;
     let mut config = Config::default();
     let prefix = format!("ps_{domain}_");
-    // Cannot fail for a validated segment: ASCII letters, digits, '-' and '_' only.
-    config.global.prefix = FileName::new(prefix.as_bytes())
-        .map_err(|e| IpcError::Node(format!("prefix '{prefix}': {e:?}")))?;
+    config.global.prefix = FileName::new(prefix.as_bytes()).map_err(IpcError::Prefix)?;
     Ok(config)
 }
 
@@ -81,14 +196,31 @@ pub fn config_for_domain(domain: &str) -> Result<Config, IpcError> {
 /// `node.wait()` / WaitSets, so the caller's loop can end cleanly.
 pub fn node(domain: &str, name: &str) -> Result<Node<ipc::Service>, IpcError> {
     let config = config_for_domain(domain)?;
-    let node_name =
-        NodeName::new(name).map_err(|e| IpcError::Node(format!("node name '{name}': {e:?}")))?;
+    let node_name = NodeName::new(name).map_err(|source| IpcError::NodeName {
+        name: truncated(name),
+        source,
+    })?;
     NodeBuilder::new()
         .config(&config)
         .name(&node_name)
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<ipc::Service>()
-        .map_err(|e| IpcError::Node(format!("{e:?}")))
+        .map_err(IpcError::Node)
+}
+
+fn truncated(s: &str) -> ServiceNameBuf {
+    let mut out = ServiceNameBuf::new();
+    for c in s.chars() {
+        if out.push(c).is_err() {
+            break;
+        }
+    }
+    out
+}
+
+/// `false` once iceoryx2 has recorded SIGINT/SIGTERM for `node`'s process.
+pub fn running(node: &Node<ipc::Service>) -> bool {
+    node.wait(Duration::ZERO).is_ok()
 }
 
 /// Polls `done` every millisecond until it holds; `false` if SIGINT/SIGTERM (recorded by
@@ -109,6 +241,18 @@ pub fn linger(node: &Node<ipc::Service>, linger: Duration) -> bool {
     wait_until(node, || Instant::now() >= until)
 }
 
+fn checked_name(
+    drive: &DriveId,
+    stream: Stream,
+) -> Result<(ServiceNameBuf, ServiceName), IpcError> {
+    let name = service_name(drive, stream);
+    let service = ServiceName::new(name.as_str()).map_err(|source| IpcError::ServiceName {
+        service: name.clone(),
+        source,
+    })?;
+    Ok((name, service))
+}
+
 /// Opens (or creates) the publish-subscribe service of `stream` for `drive`, with the
 /// settings from [`ServiceSettings::of`].
 pub fn pubsub<T: Debug + ZeroCopySend + 'static>(
@@ -116,14 +260,9 @@ pub fn pubsub<T: Debug + ZeroCopySend + 'static>(
     drive: &DriveId,
     stream: Stream,
 ) -> Result<PortFactory<ipc::Service, T, ()>, IpcError> {
-    let name = service_name(drive, stream);
-    let err = |reason: String| IpcError::Service {
-        name: name.as_str().to_owned(),
-        reason,
-    };
-    let service_name = ServiceName::new(name.as_str()).map_err(|e| err(format!("{e:?}")))?;
+    let (name, service) = checked_name(drive, stream)?;
     let s = ServiceSettings::of(stream);
-    node.service_builder(&service_name)
+    node.service_builder(&service)
         .publish_subscribe::<T>()
         .subscriber_max_buffer_size(s.subscriber_max_buffer_size)
         .history_size(s.history_size)
@@ -132,7 +271,10 @@ pub fn pubsub<T: Debug + ZeroCopySend + 'static>(
         .max_subscribers(s.max_subscribers)
         .max_nodes(s.max_nodes)
         .open_or_create()
-        .map_err(|e| err(format!("{e:?}")))
+        .map_err(|source| IpcError::PubSub {
+            service: name,
+            source,
+        })
 }
 
 /// Opens (or creates) the event service of `stream` for `drive`: same name as the
@@ -143,20 +285,109 @@ pub fn event(
     drive: &DriveId,
     stream: Stream,
 ) -> Result<EventPortFactory<ipc::Service>, IpcError> {
-    let name = service_name(drive, stream);
-    let err = |reason: String| IpcError::Service {
-        name: name.as_str().to_owned(),
-        reason,
-    };
-    let service_name = ServiceName::new(name.as_str()).map_err(|e| err(format!("{e:?}")))?;
+    let (name, service) = checked_name(drive, stream)?;
     let s = ServiceSettings::of(stream);
-    node.service_builder(&service_name)
+    node.service_builder(&service)
         .event()
         .max_notifiers(s.max_publishers)
         .max_listeners(s.max_subscribers)
         .max_nodes(s.max_nodes)
         .open_or_create()
-        .map_err(|e| err(format!("{e:?}")))
+        .map_err(|source| IpcError::Event {
+            service: name,
+            source,
+        })
+}
+
+/// A subscriber to `stream` of `drive` that remembers its service name for errors.
+pub struct StreamSubscriber<T: Debug + ZeroCopySend + 'static> {
+    subscriber: Subscriber<ipc::Service, T, ()>,
+    service: PortFactory<ipc::Service, T, ()>,
+    name: ServiceNameBuf,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> StreamSubscriber<T> {
+    /// Creates the subscriber of `stream` for `drive`.
+    pub fn create(
+        node: &Node<ipc::Service>,
+        drive: &DriveId,
+        stream: Stream,
+    ) -> Result<Self, IpcError> {
+        let service = pubsub::<T>(node, drive, stream)?;
+        let name = service_name(drive, stream);
+        let subscriber =
+            service
+                .subscriber_builder()
+                .create()
+                .map_err(|source| IpcError::Subscriber {
+                    service: name.clone(),
+                    source,
+                })?;
+        Ok(Self {
+            subscriber,
+            service,
+            name,
+        })
+    }
+
+    /// The next queued message, if any. Allocates only on error.
+    pub fn receive(&self) -> Result<Option<T>, IpcError> {
+        match self.subscriber.receive() {
+            Ok(sample) => Ok(sample.map(|s| *s)),
+            Err(source) => Err(IpcError::Receive {
+                service: self.name.clone(),
+                source,
+            }),
+        }
+    }
+
+    /// Publishers currently connected to the service.
+    pub fn publisher_count(&self) -> usize {
+        self.service.dynamic_config().number_of_publishers()
+    }
+}
+
+/// A listener on the event service of `stream` for `drive`, woken by [`StreamPublisher`]s.
+pub struct StreamListener {
+    listener: Listener<ipc::Service>,
+    name: ServiceNameBuf,
+}
+
+impl StreamListener {
+    /// Creates the listener of `stream` for `drive`.
+    pub fn create(
+        node: &Node<ipc::Service>,
+        drive: &DriveId,
+        stream: Stream,
+    ) -> Result<Self, IpcError> {
+        let name = service_name(drive, stream);
+        let listener = event(node, drive, stream)?
+            .listener_builder()
+            .create()
+            .map_err(|source| IpcError::Listener {
+                service: name.clone(),
+                source,
+            })?;
+        Ok(Self { listener, name })
+    }
+
+    /// Sleeps until a notification arrives or `timeout` passes (a zero timeout only looks);
+    /// `Ok(true)` if notified, `Ok(false)` on timeout or when a signal interrupted the wait.
+    pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
+        let result = if timeout.is_zero() {
+            self.listener.try_wait(|_| {})
+        } else {
+            self.listener.timed_wait(|_| {}, timeout)
+        };
+        match result {
+            Ok(n) => Ok(n > 0),
+            Err(ListenerWaitError::InterruptSignal) => Ok(false),
+            Err(source) => Err(IpcError::Wait {
+                service: self.name.clone(),
+                source,
+            }),
+        }
+    }
 }
 
 /// A publisher that wakes blocking subscribers: [`StreamPublisher::send`] publishes a copy of
@@ -165,6 +396,7 @@ pub struct StreamPublisher<T: Debug + ZeroCopySend + 'static> {
     publisher: Publisher<ipc::Service, T, ()>,
     notifier: Notifier<ipc::Service>,
     service: PortFactory<ipc::Service, T, ()>,
+    name: ServiceNameBuf,
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> StreamPublisher<T> {
@@ -174,38 +406,43 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> StreamPublisher<T> {
         drive: &DriveId,
         stream: Stream,
     ) -> Result<Self, IpcError> {
-        let port_err = |reason: String| IpcError::Port {
-            name: service_name(drive, stream).as_str().to_owned(),
-            reason,
-        };
+        let name = service_name(drive, stream);
         let service = pubsub::<T>(node, drive, stream)?;
-        let publisher = service
-            .publisher_builder()
-            .create()
-            .map_err(|e| port_err(format!("publisher: {e:?}")))?;
+        let publisher =
+            service
+                .publisher_builder()
+                .create()
+                .map_err(|source| IpcError::Publisher {
+                    service: name.clone(),
+                    source,
+                })?;
         let notifier = event(node, drive, stream)?
             .notifier_builder()
             .create()
-            .map_err(|e| port_err(format!("notifier: {e:?}")))?;
+            .map_err(|source| IpcError::Notifier {
+                service: name.clone(),
+                source,
+            })?;
         Ok(Self {
             publisher,
             notifier,
             service,
+            name,
         })
     }
 
     /// Publishes `value` and wakes the stream's listeners. Allocates only on error.
     pub fn send(&self, value: T) -> Result<(), IpcError> {
-        let fail = |what: &str, reason: String| IpcError::Port {
-            name: format!("{what} of {}", core::any::type_name::<T>()),
-            reason,
-        };
         self.publisher
             .send_copy(value)
-            .map_err(|e| fail("send", format!("{e:?}")))?;
-        self.notifier
-            .notify()
-            .map_err(|e| fail("notify", format!("{e:?}")))?;
+            .map_err(|source| IpcError::Send {
+                service: self.name.clone(),
+                source,
+            })?;
+        self.notifier.notify().map_err(|source| IpcError::Notify {
+            service: self.name.clone(),
+            source,
+        })?;
         Ok(())
     }
 
@@ -215,10 +452,89 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> StreamPublisher<T> {
     }
 }
 
+/// The one way samples are produced, by drive-sim, the bridge and the latency harness alike:
+/// [`MotorSample`]s on `…/samples` and, when opened with truth, the matching [`GroundTruth`]
+/// (same sequence number and timestamp) on `…/truth`, each send notified. Timestamps are
+/// CLOCK_MONOTONIC at publication and strictly increase (the runtime ignores a sample whose
+/// timestamp is not newer than the last one as a replay).
+pub struct SamplePublisher {
+    samples: StreamPublisher<MotorSample>,
+    truth: Option<StreamPublisher<GroundTruth>>,
+    last_timestamp_ns: u64,
+}
+
+impl fmt::Debug for SamplePublisher {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("SamplePublisher")
+            .field("truth", &self.truth.is_some())
+            .field("last_timestamp_ns", &self.last_timestamp_ns)
+            .finish_non_exhaustive()
+    }
+}
+
+impl SamplePublisher {
+    /// The samples publisher of `drive` (and its truth publisher when `with_truth`).
+    pub fn create(
+        node: &Node<ipc::Service>,
+        drive: &DriveId,
+        with_truth: bool,
+    ) -> Result<Self, IpcError> {
+        let samples = StreamPublisher::create(node, drive, Stream::Samples)?;
+        let truth = with_truth
+            .then(|| StreamPublisher::create(node, drive, Stream::Truth))
+            .transpose()?;
+        Ok(Self {
+            samples,
+            truth,
+            last_timestamp_ns: 0,
+        })
+    }
+
+    /// Waits until `count` subscribers are on the samples (and truth) service; `false` if a
+    /// termination signal came first.
+    pub fn wait_for_subscribers(&self, node: &Node<ipc::Service>, count: usize) -> bool {
+        if count == 0 {
+            return true;
+        }
+        tracing::info!(count, "waiting for subscribers");
+        wait_until(node, || self.subscriber_count() >= count)
+    }
+
+    /// Whether truths are published.
+    pub fn has_truth(&self) -> bool {
+        self.truth.is_some()
+    }
+
+    /// The fewest subscribers on the samples and (if any) the truth service.
+    pub fn subscriber_count(&self) -> usize {
+        let samples = self.samples.subscriber_count();
+        self.truth
+            .as_ref()
+            .map_or(samples, |t| samples.min(t.subscriber_count()))
+    }
+
+    /// Publishes sample `seq` of the drive motor (and its truth, when there is a truth
+    /// publisher and a value), stamped now, strictly after the previous one. Returns the
+    /// timestamp.
+    pub fn publish(
+        &mut self,
+        seq: u64,
+        channel: MotorChannel,
+        truth: Option<Truth>,
+    ) -> Result<u64, IpcError> {
+        let now = monotonic_ns().max(self.last_timestamp_ns + 1);
+        self.last_timestamp_ns = now;
+        self.samples.send(MotorSample::single(seq, now, channel))?;
+        if let (Some(publisher), Some(t)) = (&self.truth, truth) {
+            publisher.send(GroundTruth::new(seq, now, t))?;
+        }
+        Ok(now)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::MotorSample;
 
     #[test]
     fn domains_become_distinct_prefixes() {
@@ -238,17 +554,18 @@ mod tests {
         let drive = DriveId::new("d0").unwrap();
         let service = pubsub::<MotorSample>(&node, &drive, Stream::Samples).unwrap();
         let publisher = service.publisher_builder().create().unwrap();
-        let subscriber = service.subscriber_builder().create().unwrap();
+        let subscriber =
+            StreamSubscriber::<MotorSample>::create(&node, &drive, Stream::Samples).unwrap();
+        assert_eq!(subscriber.publisher_count(), 1);
         let sent = MotorSample {
             seq: 42,
             ..MotorSample::default()
         };
         publisher.send_copy(sent).unwrap();
-        let got = subscriber.receive().unwrap().expect("a sample");
-        assert_eq!(*got, sent);
+        assert_eq!(subscriber.receive().unwrap(), Some(sent));
         // A second subscriber created later sees no history.
-        let late = service.subscriber_builder().create().unwrap();
-        assert!(late.receive().unwrap().is_none());
+        let late = StreamSubscriber::<MotorSample>::create(&node, &drive, Stream::Samples).unwrap();
+        assert_eq!(late.receive().unwrap(), None);
     }
 
     #[test]
@@ -256,32 +573,86 @@ mod tests {
         let domain = format!("shared-test-ev-{}", std::process::id());
         let node = node(&domain, "shared-test").unwrap();
         let drive = DriveId::new("d0").unwrap();
-        let listener = event(&node, &drive, Stream::Force)
-            .unwrap()
-            .listener_builder()
-            .create()
-            .unwrap();
-        let subscriber = pubsub::<MotorSample>(&node, &drive, Stream::Force)
-            .unwrap()
-            .subscriber_builder()
-            .create()
-            .unwrap();
+        let listener = StreamListener::create(&node, &drive, Stream::Force).unwrap();
+        let subscriber =
+            StreamSubscriber::<MotorSample>::create(&node, &drive, Stream::Force).unwrap();
         let publisher =
             StreamPublisher::<MotorSample>::create(&node, &drive, Stream::Force).unwrap();
         assert_eq!(publisher.subscriber_count(), 1);
-        let mut events = 0;
-        listener.try_wait(|_| events += 1).unwrap();
-        assert_eq!(events, 0);
+        assert!(!listener.wait(Duration::ZERO).unwrap(), "nothing sent yet");
         publisher
             .send(MotorSample {
                 seq: 3,
                 ..MotorSample::default()
             })
             .unwrap();
-        listener
-            .timed_wait(|_| events += 1, std::time::Duration::from_secs(5))
+        assert!(
+            listener.wait(Duration::from_secs(5)).unwrap(),
+            "the listener was not notified"
+        );
+        assert_eq!(subscriber.receive().unwrap().map(|s| s.seq), Some(3));
+    }
+
+    #[test]
+    fn errors_keep_iceoryx2_s_reason_and_name_the_service() {
+        let domain = format!("shared-test-err-{}", std::process::id());
+        let node = node(&domain, "shared-test").unwrap();
+        let drive = DriveId::new("d0").unwrap();
+        let max = ServiceSettings::of(Stream::Samples).max_publishers;
+        let publishers: Vec<_> = (0..max)
+            .map(|_| StreamPublisher::<MotorSample>::create(&node, &drive, Stream::Samples))
+            .collect::<Result<_, _>>()
             .unwrap();
-        assert_eq!(events, 1, "the listener was not notified once");
-        assert_eq!(subscriber.receive().unwrap().expect("a sample").seq, 3);
+        let Err(e) = StreamPublisher::<MotorSample>::create(&node, &drive, Stream::Samples) else {
+            panic!("a publisher beyond max_publishers ({max}) was created");
+        };
+        assert_eq!(
+            e,
+            IpcError::Publisher {
+                service: service_name(&drive, Stream::Samples),
+                source: PublisherCreateError::ExceedsMaxSupportedPublishers,
+            }
+        );
+        assert!(e.to_string().contains("'pushsense/d0/samples'"), "{e}");
+        // While it exists, the service opened with another payload type is refused, naming it.
+        let Err(e) = pubsub::<GroundTruth>(&node, &drive, Stream::Samples) else {
+            panic!("a GroundTruth port on the MotorSample service");
+        };
+        assert!(
+            matches!(&e, IpcError::PubSub { service, .. } if service == "pushsense/d0/samples"),
+            "{e:?}"
+        );
+        drop(publishers);
+    }
+
+    #[test]
+    fn sample_timestamps_strictly_increase_and_truth_shares_them() {
+        let domain = format!("shared-test-sp-{}", std::process::id());
+        let node = node(&domain, "shared-test").unwrap();
+        let drive = DriveId::new("d0").unwrap();
+        let samples =
+            StreamSubscriber::<MotorSample>::create(&node, &drive, Stream::Samples).unwrap();
+        let truths = StreamSubscriber::<GroundTruth>::create(&node, &drive, Stream::Truth).unwrap();
+        let mut publisher = SamplePublisher::create(&node, &drive, true).unwrap();
+        assert_eq!(publisher.subscriber_count(), 1);
+        let mut last = 0;
+        for seq in 0..50 {
+            let truth = (seq % 2 == 0).then(|| Truth::force(seq as f32));
+            let ts = publisher
+                .publish(seq, MotorChannel::default(), truth)
+                .unwrap();
+            assert!(ts > last, "sample {seq}: {ts} after {last}");
+            last = ts;
+            let s = samples.receive().unwrap().expect("a sample");
+            assert_eq!((s.seq, s.timestamp_ns), (seq, ts));
+            match (truth, truths.receive().unwrap()) {
+                (Some(t), Some(g)) => {
+                    assert_eq!((g.seq, g.timestamp_ns), (seq, ts));
+                    assert_eq!(g.truth().external_force_n, t.external_force_n);
+                }
+                (None, None) => {}
+                other => panic!("sample {seq}: {other:?}"),
+            }
+        }
     }
 }

@@ -8,17 +8,26 @@
 //! * [`table_frame`]: the versioned header + CRC-32 framing both binary tables share.
 //! * [`observer_table`]: the disturbance observer's parameter table (mechanics, identified
 //!   friction, filter), checksummed like the weight table.
-//! * `ipc` (feature `iceoryx2`): the iceoryx2 config for a `--domain`, so parallel instances
-//!   never see each other.
-//! * `logging` (feature `logging`): the one `tracing` set-up every binary starts with.
+//! * `dataset` (feature `std`): the dataset manifest, its channel schema and the reader, with
+//!   the one mapping of a dataset row onto a [`MotorChannel`] and a [`Truth`]; `npy`: its
+//!   `.npy` arrays.
+//! * `clock`, `pace` (feature `std`): CLOCK_MONOTONIC, and the one pacer (absolute deadlines,
+//!   lateness, resync) of every periodic publisher.
+//! * `ipc` (feature `iceoryx2`): the iceoryx2 config for a `--domain` (so parallel instances
+//!   never see each other), services and ports, and the one sample(+truth) publisher.
+//! * `logging` (feature `logging`): the one `tracing` set-up every binary starts with;
+//!   `cli` (feature `cli`): the command-line arguments and value parser every binary shares.
 //!
-//! The crate is `no_std`; the iceoryx2 derives and config sit behind the `iceoryx2` feature.
+//! Without features the crate is `no_std`: the contracts only.
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![deny(missing_docs)]
 
+#[cfg(feature = "cli")]
+pub mod cli;
 #[cfg(feature = "std")]
 pub mod clock;
 pub mod messages;
+pub mod names;
 pub mod observer_table;
 pub mod rng;
 pub mod service;
@@ -32,10 +41,15 @@ pub mod ipc;
 #[cfg(feature = "logging")]
 pub mod logging;
 #[cfg(feature = "std")]
-pub mod metrics;
+pub mod npy;
+#[cfg(feature = "std")]
+pub mod pace;
 
 pub use messages::{
-    ForceEstimate, GroundTruth, MAX_MOTOR_CHANNELS, MotorChannel, MotorSample, estimate_flags,
-    motor_flags,
+    ForceEstimate, GroundTruth, MAX_MOTOR_CHANNELS, MotorChannel, MotorSample, Truth,
+    estimate_flags, motor_flags,
 };
-pub use service::{DriveId, ServiceError, ServiceNameBuf, ServiceSettings, Stream, service_name};
+pub use names::{UnknownName, by_name};
+pub use service::{
+    DEFAULT_DOMAIN, DriveId, ServiceError, ServiceNameBuf, ServiceSettings, Stream, service_name,
+};

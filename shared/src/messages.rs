@@ -107,6 +107,56 @@ pub struct GroundTruth {
     pub label_n: f32,
 }
 
+/// What really happened at one sample, without the sample's sequence number and time: the
+/// values of a [`GroundTruth`] (a simulator's sample, a dataset row, a force sensor's reading).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Truth {
+    /// External (push) force in newtons along the wheel's direction of travel.
+    pub external_force_n: f32,
+    /// Total load torque on the shaft in newton-metres (NaN when not known).
+    pub load_torque_nm: f32,
+    /// The random noise torque part of the load in newton-metres (NaN when not known).
+    pub noise_torque_nm: f32,
+    /// The training label in newtons.
+    pub label_n: f32,
+}
+
+impl Truth {
+    /// A force sensor's truth: force and label, torques unknown (NaN).
+    pub fn force(force_n: f32) -> Self {
+        Self {
+            external_force_n: force_n,
+            load_torque_nm: f32::NAN,
+            noise_torque_nm: f32::NAN,
+            label_n: force_n,
+        }
+    }
+}
+
+impl GroundTruth {
+    /// The message carrying `truth` for sample `seq` taken at `timestamp_ns`.
+    pub fn new(seq: u64, timestamp_ns: u64, truth: Truth) -> Self {
+        Self {
+            seq,
+            timestamp_ns,
+            external_force_n: truth.external_force_n,
+            load_torque_nm: truth.load_torque_nm,
+            noise_torque_nm: truth.noise_torque_nm,
+            label_n: truth.label_n,
+        }
+    }
+
+    /// The values without sequence number and time.
+    pub fn truth(&self) -> Truth {
+        Truth {
+            external_force_n: self.external_force_n,
+            load_torque_nm: self.load_torque_nm,
+            noise_torque_nm: self.noise_torque_nm,
+            label_n: self.label_n,
+        }
+    }
+}
+
 /// Status bits of a [`ForceEstimate`].
 pub mod estimate_flags {
     /// The input sample was not finite or out of range: `force_n` is NaN and the estimator

@@ -6,6 +6,9 @@
 use core::fmt;
 use core::fmt::Write as _;
 
+/// The iceoryx2 domain used when no `--domain` is given.
+pub const DEFAULT_DOMAIN: &str = "pushsense";
+
 /// Longest accepted drive id, in bytes.
 pub const MAX_DRIVE_ID_LEN: usize = 32;
 

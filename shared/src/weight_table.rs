@@ -85,11 +85,26 @@ impl InputSignal {
 
     /// This signal's value in a drive channel.
     pub fn of(self, channel: &crate::MotorChannel) -> f32 {
+        *self.field(&mut { *channel })
+    }
+
+    /// This signal's field of a drive channel, to fill it.
+    pub fn field(self, channel: &mut crate::MotorChannel) -> &mut f32 {
         match self {
-            InputSignal::DcCurrent => channel.dc_current_a,
-            InputSignal::DcVoltage => channel.dc_voltage_v,
-            InputSignal::Speed => channel.speed_rpm,
-            InputSignal::MotorCurrent => channel.motor_current_a,
+            InputSignal::DcCurrent => &mut channel.dc_current_a,
+            InputSignal::DcVoltage => &mut channel.dc_voltage_v,
+            InputSignal::Speed => &mut channel.speed_rpm,
+            InputSignal::MotorCurrent => &mut channel.motor_current_a,
+        }
+    }
+
+    /// The name of its [`crate::MotorChannel`] field (and dataset channel).
+    pub const fn name(self) -> &'static str {
+        match self {
+            InputSignal::DcCurrent => "dc_current_a",
+            InputSignal::DcVoltage => "dc_voltage_v",
+            InputSignal::Speed => "speed_rpm",
+            InputSignal::MotorCurrent => "motor_current_a",
         }
     }
 }

@@ -5,10 +5,12 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use pushsense_runtime::process::DEFAULT_MODEL;
-use pushsense_runtime::{Estimator, Kernel, Model, inputs_from_sample};
+use pushsense_core::DEFAULT_MODEL;
+use pushsense_core::{Estimator, Kernel, Model, inputs_from_sample};
 use pushsense_shared::{DriveId, MotorChannel, MotorSample, estimate_flags as f};
-use pushsense_tests::{Collector, Proc, binary, private_domain, wait_for_runtime, watchdog};
+use pushsense_tests::{private_domain, watchdog};
+use pushsense_tools::collector::Collector;
+use pushsense_tools::proc::{Proc, binary};
 
 const LIMIT: Duration = Duration::from_secs(60);
 const WAIT: Duration = Duration::from_secs(30);
@@ -64,7 +66,7 @@ fn runtime_and_collector(tag: &str) -> (String, Proc, Collector) {
     let domain = private_domain(tag);
     let c = Collector::open(&domain, &drive(), "test").unwrap();
     let rt = runtime(&domain);
-    wait_for_runtime(&c, WAIT).unwrap();
+    c.wait_for_runtime(WAIT).unwrap();
     (domain, rt, c)
 }
 
@@ -145,7 +147,7 @@ fn csv_replay_drives_the_runtime_bit_exactly_and_publishes_the_force_as_truth() 
     // The same inputs through the estimator in this process give the same bits.
     let model = Model::from_bytes(DEFAULT_MODEL).unwrap();
     let mut est = Estimator::new(model, Kernel::detect());
-    let mut x = [0.0; pushsense_runtime::MAX_INPUTS];
+    let mut x = [0.0; pushsense_core::MAX_INPUTS];
     for (k, (e, ch)) in got.iter().zip(&channels).enumerate() {
         let sample = MotorSample::single(k as u64, 1, *ch);
         let want = est.push(inputs_from_sample(&sample, model.input_signals(), &mut x));
@@ -191,7 +193,7 @@ fn dataset_replay_drives_the_runtime_with_the_datasets_truth() {
         &|| {},
     )
     .unwrap();
-    let d = drive_sim::Dataset::open(&out).unwrap();
+    let d = pushsense_shared::dataset::Dataset::open(&out).unwrap();
     let n = d.manifest.samples_per_run as u64;
 
     let (domain, rt, mut c) = runtime_and_collector("dataset");
@@ -212,7 +214,7 @@ fn dataset_replay_drives_the_runtime_with_the_datasets_truth() {
     let got = answers(&c, n);
     let model = Model::from_bytes(DEFAULT_MODEL).unwrap();
     let mut est = Estimator::new(model, Kernel::detect());
-    let mut x = [0.0; pushsense_runtime::MAX_INPUTS];
+    let mut x = [0.0; pushsense_core::MAX_INPUTS];
     for (k, e) in got.iter().enumerate() {
         let ch = MotorChannel {
             dc_current_a: d.inputs.get(0, k, 0),

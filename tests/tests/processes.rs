@@ -5,9 +5,11 @@ use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use pushsense_shared::metrics::{Estimates, MetricsAccumulator, RunSeries};
+use pushsense_eval::metrics::{Estimates, MetricsAccumulator, RunSeries};
 use pushsense_shared::{DriveId, estimate_flags as f};
-use pushsense_tests::{Collector, Proc, binary, private_domain, wait_for_runtime, watchdog};
+use pushsense_tests::{private_domain, watchdog};
+use pushsense_tools::collector::Collector;
+use pushsense_tools::proc::{Proc, binary};
 
 const LIMIT: Duration = Duration::from_secs(60);
 const WAIT: Duration = Duration::from_secs(30);
@@ -72,7 +74,7 @@ fn check_answers(c: &Collector, n: u64) {
         .collect();
     let label: Vec<f32> = (0..n).map(|s| c.truth_by_seq[&s].label_n).collect();
     let est: Vec<f32> = by_seq.iter().map(|e| e.force_n).collect();
-    let mut acc = MetricsAccumulator::new(1000.0, 1.0).unwrap();
+    let mut acc = MetricsAccumulator::new(1000.0, None).unwrap();
     acc.add_run(&RunSeries {
         force: &force,
         label: &label,
@@ -95,7 +97,7 @@ fn runtime_first_then_drive_sim_every_sample_answered() {
     let domain = private_domain("order1");
     let mut c = Collector::open(&domain, &drive(), "test").unwrap();
     let mut rt = runtime(&domain);
-    wait_for_runtime(&c, WAIT).unwrap();
+    c.wait_for_runtime(WAIT).unwrap();
     let mut sim = drive_sim(&domain, "5", "0", false);
     c.until("1000 estimates", WAIT, |c| c.estimates.len() >= 1000)
         .unwrap();
@@ -144,7 +146,7 @@ fn drive_sim_killed_and_restarted_the_runtime_recovers() {
     let domain = private_domain("simkill");
     let mut c = Collector::open(&domain, &drive(), "test").unwrap();
     let mut rt = runtime(&domain);
-    wait_for_runtime(&c, WAIT).unwrap();
+    c.wait_for_runtime(WAIT).unwrap();
     let sim = drive_sim(&domain, "5", "0", true);
     c.until("200 estimates", WAIT, |c| c.estimates.len() >= 200)
         .unwrap();
@@ -184,7 +186,7 @@ fn runtime_killed_and_restarted_resumes() {
     let domain = private_domain("rtkill");
     let mut c = Collector::open(&domain, &drive(), "test").unwrap();
     let rt = runtime(&domain);
-    wait_for_runtime(&c, WAIT).unwrap();
+    c.wait_for_runtime(WAIT).unwrap();
     let mut sim = drive_sim(&domain, "5", "0", true);
     c.until("200 estimates", WAIT, |c| c.estimates.len() >= 200)
         .unwrap();
@@ -218,7 +220,7 @@ fn two_pairs_in_two_domains_do_not_see_each_other() {
         .collect();
     let _runtimes: Vec<Proc> = domains.iter().map(|d| runtime(d)).collect();
     for c in &collectors {
-        wait_for_runtime(c, WAIT).unwrap();
+        c.wait_for_runtime(WAIT).unwrap();
     }
     // Different runs, so the truths differ.
     let _sims = [
@@ -355,19 +357,8 @@ fn eval_scores_a_dataset_with_the_shared_metrics() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    for key in [
-        "rmse_n",
-        "window_rmse_n",
-        "window_max_abs_err_n",
-        "r1_pass_rate",
-        "nmse",
-        "false_alarm_rate",
-        "detect_latency_ms_p50",
-        "runs",
-        "samples",
-    ] {
-        assert!(v.get(key).is_some(), "key {key} in {v}");
-    }
+    let keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+    assert_eq!(keys, EVAL_KEYS, "{v}");
     assert_eq!(v["runs"], 8);
     assert_eq!(v["samples"], 8000);
     assert!(v["window_rmse_n"].as_f64().unwrap() < 5.0, "{v}");
@@ -418,7 +409,7 @@ fn runtime_with_the_disturbance_observer_answers_every_sample_live() {
         true,
     )
     .unwrap();
-    wait_for_runtime(&c, WAIT).unwrap();
+    c.wait_for_runtime(WAIT).unwrap();
     // Case 3: speed step and a 0.25 s push, outside the LSTM's training family; the observer
     // scores about 2 N window RMSE there offline (models/dob/comparison.md).
     let mut sim = drive_sim(&domain, "3", "0", false);
@@ -446,16 +437,35 @@ fn runtime_with_the_disturbance_observer_answers_every_sample_live() {
     assert_eq!(rt.wait_exit(WAIT).unwrap(), 0, "clean exit on SIGTERM");
 }
 
+/// The metrics' JSON keys, the same for `pushsense-runtime eval --json` and `pushsense score
+/// --json` (serde_json sorts object keys).
+const EVAL_KEYS: [&str; 14] = [
+    "detect_latency_ms_p50",
+    "false_alarm_rate",
+    "false_alarms",
+    "missed_pushes",
+    "nmse",
+    "pushes",
+    "quiet_samples",
+    "r1_pass_rate",
+    "rmse_n",
+    "runs",
+    "samples",
+    "window_max_abs_err_n",
+    "window_rmse_n",
+    "windows",
+];
+
 #[test]
 fn score_prints_the_shared_metrics_of_a_live_run() {
     let _watchdog = watchdog("score", LIMIT);
     let domain = private_domain("score");
     let c = Collector::open(&domain, &drive(), "test").unwrap();
     let mut rt = runtime(&domain);
-    wait_for_runtime(&c, WAIT).unwrap();
+    c.wait_for_runtime(WAIT).unwrap();
     // drive-sim waits for one truth subscriber: `pushsense score`, once this one is gone.
     drop(c);
-    let score_bin = binary("pushsense-tests", "pushsense").unwrap();
+    let score_bin = binary("pushsense-tools", "pushsense").unwrap();
     let args = [
         "score", "--domain", &domain, "--idle-s", "1", "--wait-s", "30", "--json",
     ];
@@ -471,8 +481,22 @@ fn score_prints_the_shared_metrics_of_a_live_run() {
     let m = &v["metrics"];
     // The same bounds as the live LSTM test above (offline ≈ 0.5 N window RMSE on case 5).
     assert!(m["window_rmse_n"].as_f64().unwrap() < 5.0, "{v}");
-    assert!(m["window_max_abs_error_n"].as_f64().unwrap() < 15.0, "{v}");
+    assert!(m["window_max_abs_err_n"].as_f64().unwrap() < 15.0, "{v}");
     assert!(m["pushes"].as_u64().unwrap() >= 1, "{v}");
+    // One serializer: exactly the keys of `pushsense-runtime eval --json`, the MSE normalised
+    // by the run's label std (not by 1 N), and R1 per push.
+    let keys: Vec<&str> = m.as_object().unwrap().keys().map(String::as_str).collect();
+    assert_eq!(keys, EVAL_KEYS, "{v}");
+    assert!(m["nmse"].as_f64().unwrap() < 0.01, "{v}");
+    assert!(
+        v["pushes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|p| p["within_r1"] == true),
+        "{v}"
+    );
+    assert_eq!(v["r1_passed"], true, "{v}");
     assert_eq!(m["missed_pushes"], 0, "{v}");
     assert_eq!(m["false_alarms"], 0, "{v}");
     rt.signal(libc::SIGTERM);

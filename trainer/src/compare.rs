@@ -1,5 +1,5 @@
 //! `trainer compare`: the disturbance observer side by side with the LSTM on the same held-out
-//! data and the same metrics ([`pushsense_shared::metrics`]).
+//! data and the same metrics ([`pushsense_eval::metrics`]).
 //!
 //! For each data set (cases 1–6, four families outside the default model's training range and
 //! two beyond the wide model's, each simulated with a seed no training or report used) it scores, for each LSTM model given
@@ -8,8 +8,8 @@
 //! * **⟨name⟩ float**: the trained f32 model (the trainer's forward pass);
 //! * **⟨name⟩ fixed**: the weight table in the runtime's fixed-point estimator;
 //! * **DOB identified**: the observer with the table's identified friction, run through
-//!   `pushsense-runtime eval`'s code path ([`pushsense_runtime::process::eval::evaluate_dob`]:
-//!   the same session policy as live);
+//!   `pushsense-runtime eval`'s code path ([`pushsense_eval::evaluate_dob`]: the same session
+//!   policy as live);
 //! * **DOB no friction**: the same observer with friction set to zero.
 //!
 //! Compute per sample is the mean single-thread time of one streaming step over every sample
@@ -24,13 +24,14 @@ use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use drive_sim::dataset::{GenerateOptions, generate};
-use drive_sim::{Dataset, DatasetError, Scenario, ScenarioError};
-use pushsense_runtime::fixed::INPUT_RANGE_LOG2;
-use pushsense_runtime::float::FloatState;
-use pushsense_runtime::process::eval::{self as runtime_eval, evaluate_dob};
-use pushsense_runtime::{Dob, Estimator, Kernel, Model};
+use drive_sim::{GenerateError, Scenario, ScenarioError};
+use pushsense_core::fixed::INPUT_RANGE_LOG2;
+use pushsense_core::float::FloatState;
+use pushsense_core::{Dob, Estimator, Kernel, Model};
+use pushsense_eval::metrics::Metrics;
+use pushsense_eval::{EvalError as DobEvalError, evaluate_dob};
 use pushsense_shared::MotorChannel;
-use pushsense_shared::metrics::Metrics;
+use pushsense_shared::dataset::{Dataset, DatasetError};
 use pushsense_shared::observer_table::Friction;
 use serde::{Deserialize, Serialize};
 
@@ -149,16 +150,18 @@ pub fn default_sets() -> Result<Vec<DataSet>, ScenarioError> {
 /// Why a comparison failed.
 #[derive(Debug)]
 pub enum CompareError {
-    /// A data set could not be generated or opened (the message names the directory).
+    /// A data set could not be generated (the message names the directory).
+    Generate(GenerateError),
+    /// A generated data set could not be opened (the message names the file).
     Dataset(DatasetError),
     /// The trainer could not load a data set.
     Data(DataError),
     /// Scoring the LSTM failed.
     Lstm(EvalError),
     /// Scoring the observer failed.
-    Dob(runtime_eval::EvalError),
+    Dob(DobEvalError),
     /// The weight table was refused.
-    Table(pushsense_runtime::ModelError),
+    Table(pushsense_core::ModelError),
     /// The work directory could not be prepared.
     Io {
         /// The path.
@@ -171,6 +174,7 @@ pub enum CompareError {
 impl fmt::Display for CompareError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
+            CompareError::Generate(e) => write!(f, "{e}"),
             CompareError::Dataset(e) => write!(f, "{e}"),
             CompareError::Data(e) => write!(f, "{e}"),
             CompareError::Lstm(e) => write!(f, "LSTM: {e}"),
@@ -318,7 +322,7 @@ fn compare_in(
             &AtomicBool::new(false),
             &|| {},
         )
-        .map_err(CompareError::Dataset)?;
+        .map_err(CompareError::Generate)?;
         let mut metrics = Vec::with_capacity(2 * lstms.len() + DOB_ESTIMATORS.len());
         let mut saturated_share = Vec::with_capacity(lstms.len());
         let mut max_abs_z = Vec::with_capacity(lstms.len());
@@ -342,10 +346,18 @@ fn compare_in(
             }
         }
         let dataset = Dataset::open(&out).map_err(CompareError::Dataset)?;
-        metrics.push(evaluate_dob(dob, &dataset).map_err(CompareError::Dob)?);
-        metrics.push(evaluate_dob(&unfriendly, &dataset).map_err(CompareError::Dob)?);
+        metrics.push(
+            evaluate_dob(dob, &dataset)
+                .map_err(CompareError::Dob)?
+                .metrics,
+        );
+        metrics.push(
+            evaluate_dob(&unfriendly, &dataset)
+                .map_err(CompareError::Dob)?
+                .metrics,
+        );
         if timing.is_none() {
-            let (dob_ns, unfriendly_ns, timed) = time_dobs(dob, &unfriendly, &dataset)?;
+            let (dob_ns, unfriendly_ns, timed) = time_dobs(dob, &unfriendly, &dataset);
             ns_per_sample.extend([dob_ns, unfriendly_ns]);
             timing = Some(Timing {
                 ns_per_sample,
@@ -450,15 +462,10 @@ fn time_lstm(lstm: &Lstm<'_>, corpus: &Corpus) -> Result<(f64, f64), CompareErro
 
 /// Single-thread streaming step times (ns) of the two observers over every sample of
 /// `dataset`, and the number of samples.
-fn time_dobs(
-    dob: &Dob,
-    unfriendly: &Dob,
-    dataset: &Dataset,
-) -> Result<(f64, f64, usize), CompareError> {
-    let columns = runtime_eval::ChannelColumns::of(dataset).map_err(CompareError::Dob)?;
-    let channels: Vec<MotorChannel> = (0..dataset.manifest.runs)
-        .flat_map(|run| (0..dataset.manifest.samples_per_run).map(move |k| (run, k)))
-        .map(|(run, k)| columns.channel(dataset, run, k))
+fn time_dobs(dob: &Dob, unfriendly: &Dob, dataset: &Dataset) -> (f64, f64, usize) {
+    let channels: Vec<MotorChannel> = (0..dataset.runs())
+        .flat_map(|run| (0..dataset.samples_per_run()).map(move |k| (run, k)))
+        .map(|(run, k)| dataset.motor_channel(run, k))
         .collect();
     let per_run = dataset.manifest.samples_per_run;
     let time_dob = |template: &Dob| {
@@ -472,7 +479,7 @@ fn time_dobs(
         }
         start.elapsed().as_secs_f64() * 1e9 / channels.len() as f64
     };
-    Ok((time_dob(dob), time_dob(unfriendly), channels.len()))
+    (time_dob(dob), time_dob(unfriendly), channels.len())
 }
 
 /// The comparison as Markdown: one table over every set and estimator, the best value of each
@@ -606,7 +613,7 @@ pub fn markdown(c: &Comparison, command: &str) -> String {
         "\nObserver table {} (τ = {} ms). False alarms: quiet samples (> 50 ms from any \
          |force| ≥ 5 N) with |estimate| ≥ 40 N, of all quiet samples. Latency: true force \
          crossing half the push's peak → estimate crossing it (negative: the estimate leads). \
-         Definitions: `shared/src/metrics.rs`.\n",
+         Definitions: `runtime/eval/src/metrics.rs`.\n",
         c.dob_table_id,
         c.dob_time_constant_s * 1e3
     ));

@@ -3,7 +3,7 @@
 use std::fmt;
 use std::path::Path;
 
-use pushsense_shared::metrics::WINDOW_LEN;
+use pushsense_eval::metrics::WINDOW_LEN;
 use pushsense_shared::weight_table::{InputSignal, Mode};
 use serde::{Deserialize, Serialize};
 
@@ -148,13 +148,13 @@ impl TrainConfig {
                 reason: reason.into(),
             })
         };
-        if !(1..=pushsense_runtime::MAX_LAYERS).contains(&self.layers) {
+        if !(1..=pushsense_core::MAX_LAYERS).contains(&self.layers) {
             return bad("layers", "must be 1 to 3");
         }
-        if !(1..=pushsense_runtime::MAX_HIDDEN).contains(&self.hidden) {
+        if !(1..=pushsense_core::MAX_HIDDEN).contains(&self.hidden) {
             return bad("hidden", "must be 1 to 160 (the runtime's limit)");
         }
-        if self.inputs.is_empty() || self.inputs.len() > pushsense_runtime::MAX_INPUTS {
+        if self.inputs.is_empty() || self.inputs.len() > pushsense_core::MAX_INPUTS {
             return bad("inputs", "must name 1 to 8 signals");
         }
         for s in &self.inputs {

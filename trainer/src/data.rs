@@ -4,26 +4,11 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use drive_sim::{Dataset, DatasetError};
+use pushsense_shared::MotorChannel;
+use pushsense_shared::dataset::{Dataset, DatasetError};
+use pushsense_shared::rng::SplitMix64;
 use pushsense_shared::weight_table::InputSignal;
 use serde::{Deserialize, Serialize};
-
-use pushsense_shared::rng::SplitMix64;
-
-/// The truth channel the model learns.
-pub const LABEL_CHANNEL: &str = "label_n";
-/// The truth channel of the true external force (for the false-alarm guard and latency).
-pub const FORCE_CHANNEL: &str = "external_force_n";
-
-/// The dataset input channel of a model input signal.
-pub fn channel_of(signal: InputSignal) -> &'static str {
-    match signal {
-        InputSignal::DcCurrent => "dc_current_a",
-        InputSignal::DcVoltage => "dc_voltage_v",
-        InputSignal::Speed => "speed_rpm",
-        InputSignal::MotorCurrent => "motor_current_a",
-    }
-}
 
 /// Why the training data could not be prepared.
 #[derive(Debug)]
@@ -47,13 +32,6 @@ pub enum DataError {
         expected: String,
         /// This dataset's value.
         found: String,
-    },
-    /// A dataset lacks a channel the model needs.
-    MissingChannel {
-        /// The directory.
-        dir: PathBuf,
-        /// The channel.
-        channel: &'static str,
     },
     /// A value is NaN or infinite.
     NonFinite {
@@ -102,9 +80,6 @@ impl fmt::Display for DataError {
                 "dataset {}: {what} is {found}, but the first dataset's is {expected}",
                 dir.display()
             ),
-            DataError::MissingChannel { dir, channel } => {
-                write!(f, "dataset {}: no channel '{channel}'", dir.display())
-            }
             DataError::NonFinite {
                 dir,
                 run,
@@ -240,26 +215,7 @@ impl Corpus {
     }
 
     fn select(dir: &Path, ds: &Dataset, signals: &[InputSignal]) -> Result<Source, DataError> {
-        let missing = |channel| DataError::MissingChannel {
-            dir: dir.to_owned(),
-            channel,
-        };
-        let input_idx: Vec<(usize, &'static str)> = signals
-            .iter()
-            .map(|&s| {
-                let name = channel_of(s);
-                ds.input_channel(name)
-                    .map(|i| (i, name))
-                    .ok_or(missing(name))
-            })
-            .collect::<Result<_, _>>()?;
-        let label_idx = ds
-            .truth_channel(LABEL_CHANNEL)
-            .ok_or(missing(LABEL_CHANNEL))?;
-        let force_idx = ds
-            .truth_channel(FORCE_CHANNEL)
-            .ok_or(missing(FORCE_CHANNEL))?;
-        let [runs, samples, _] = ds.inputs.shape;
+        let (runs, samples) = (ds.runs(), ds.samples_per_run());
         let mut inputs = Vec::with_capacity(runs * samples * signals.len());
         let mut label = Vec::with_capacity(runs * samples);
         let mut force = Vec::with_capacity(runs * samples);
@@ -271,23 +227,23 @@ impl Corpus {
                     sample,
                     channel,
                 };
-                for &(i, name) in &input_idx {
-                    let v = ds.inputs.get(run, sample, i);
+                let channel = ds.motor_channel(run, sample);
+                for &signal in signals {
+                    let v = signal.of(&channel);
                     if !v.is_finite() {
-                        return Err(bad(name));
+                        return Err(bad(signal.name()));
                     }
                     inputs.push(v);
                 }
-                let y = ds.truth.get(run, sample, label_idx);
-                if !y.is_finite() {
-                    return Err(bad(LABEL_CHANNEL));
+                let truth = ds.truth(run, sample);
+                if !truth.label_n.is_finite() {
+                    return Err(bad("label_n"));
                 }
-                label.push(y);
-                let f = ds.truth.get(run, sample, force_idx);
-                if !f.is_finite() {
-                    return Err(bad(FORCE_CHANNEL));
+                label.push(truth.label_n);
+                if !truth.external_force_n.is_finite() {
+                    return Err(bad("external_force_n"));
                 }
-                force.push(f);
+                force.push(truth.external_force_n);
             }
         }
         let manifest_bytes = std::fs::read(dir.join(pushsense_shared::dataset::MANIFEST_FILE))
@@ -329,6 +285,26 @@ impl Corpus {
     pub fn inputs(&self, r: RunRef) -> &[f32] {
         let n = self.samples * self.signals.len();
         &self.sources[r.source].inputs[r.run * n..(r.run + 1) * n]
+    }
+
+    /// The drive channels of a run, rebuilt from its inputs (the model's signals set, the
+    /// other fields NaN: the model reads only its own signals).
+    pub fn channels(&self, r: RunRef) -> impl Iterator<Item = MotorChannel> + '_ {
+        self.inputs(r)
+            .chunks_exact(self.signals.len())
+            .map(move |x| {
+                let mut c = MotorChannel {
+                    dc_current_a: f32::NAN,
+                    dc_voltage_v: f32::NAN,
+                    speed_rpm: f32::NAN,
+                    motor_current_a: f32::NAN,
+                    flags: 0,
+                };
+                for (&signal, &v) in self.signals.iter().zip(x) {
+                    *signal.field(&mut c) = v;
+                }
+                c
+            })
     }
 
     /// Labels of a run.
@@ -430,9 +406,9 @@ impl Normalisation {
             if s.is_nan() || s <= 1e-9 * m.abs().max(1.0) {
                 return Err(DataError::ConstantChannel {
                     channel: if j < n_sig {
-                        channel_of(corpus.signals[j])
+                        corpus.signals[j].name()
                     } else {
-                        LABEL_CHANNEL
+                        "label_n"
                     },
                 });
             }
@@ -576,9 +552,7 @@ mod tests {
         let err = Normalisation::of(&c, &c.all_runs()).unwrap_err();
         assert!(matches!(
             err,
-            DataError::ConstantChannel {
-                channel: LABEL_CHANNEL
-            }
+            DataError::ConstantChannel { channel: "label_n" }
         ));
     }
 

@@ -1,15 +1,14 @@
 //! Scoring a model on runs: the float model (the trainer's batched forward pass, the same
 //! equations as the runtime's f32 reference) and the fixed-point table (the runtime's
-//! estimator, sample by sample), both with [`pushsense_shared::metrics`].
+//! estimator through the runtime's session policy, [`pushsense_eval::run_estimates`]), both
+//! with the shared metrics ([`pushsense_eval::metrics`]).
 
 use std::fmt;
 use std::time::Instant;
 
-use pushsense_runtime::{Estimator, Kernel, Model, ModelError};
-use pushsense_shared::estimate_flags;
-use pushsense_shared::metrics::{
-    Estimates, Metrics, MetricsAccumulator, MetricsError, RunSeries, WINDOW_LEN,
-};
+use pushsense_core::{Estimator, Kernel, Model, ModelError};
+use pushsense_eval::metrics::{Metrics, MetricsAccumulator, MetricsError, RunSeries, WINDOW_LEN};
+use pushsense_eval::{Scoring, run_estimates};
 use pushsense_shared::weight_table::Mode;
 
 use crate::data::{Corpus, RunRef, windows};
@@ -62,19 +61,15 @@ fn score(
     corpus: &Corpus,
     runs: &[RunRef],
     estimates: &RunEstimates,
-    streaming: bool,
+    scoring: Scoring,
     label_std: f64,
 ) -> Result<Metrics, MetricsError> {
-    let mut acc = MetricsAccumulator::new(corpus.sample_rate_hz, label_std)?;
+    let mut acc = MetricsAccumulator::new(corpus.sample_rate_hz, Some(label_std))?;
     for (&r, est) in runs.iter().zip(estimates) {
         acc.add_run(&RunSeries {
             force: corpus.force(r),
             label: corpus.label(r),
-            estimates: if streaming {
-                Estimates::PerSample(est)
-            } else {
-                Estimates::PerWindow(est)
-            },
+            estimates: scoring.estimates(est),
         })?;
     }
     Ok(acc.finish())
@@ -123,7 +118,13 @@ pub fn float_estimates(
         .into_iter()
         .map(|v| v.into_iter().map(|e| norm.newtons(e)).collect())
         .collect();
-    let m = score(corpus, runs, &est, streaming, norm.label_std as f64)?;
+    let m = score(
+        corpus,
+        runs,
+        &est,
+        Scoring::of(model.mode()),
+        norm.label_std as f64,
+    )?;
     Ok((est, m))
 }
 
@@ -144,23 +145,16 @@ pub fn fixed_estimates(
             data: format!("{:?}", corpus.signals),
         });
     }
-    let streaming = model.architecture().mode == Mode::Streaming;
+    let scoring = Scoring::of(model.architecture().mode);
     let kernel = Kernel::detect();
-    let n = corpus.signals.len();
+    let period_ns = (1e9 / corpus.sample_rate_hz).round() as u64;
     let results: Vec<(RunEstimates, f64, usize)> = map_parts(runs, threads, |part| {
-        let mut est = Estimator::new(model, kernel);
         let mut out = Vec::with_capacity(part.len());
         let start = Instant::now();
         for &r in part {
-            est.reset();
             let mut y = Vec::with_capacity(corpus.samples);
-            for x in corpus.inputs(r).chunks_exact(n) {
-                let e = est.push(x);
-                // Window mode: the estimate at a window's last sample.
-                if streaming || e.flags & estimate_flags::WINDOW_END != 0 {
-                    y.push(e.force_n());
-                }
-            }
+            let estimator = Estimator::new(model, kernel);
+            run_estimates(estimator, corpus.channels(r), period_ns, scoring, &mut y);
             out.push(y);
         }
         (
@@ -172,6 +166,6 @@ pub fn fixed_estimates(
     let steps: usize = results.iter().map(|r| r.2).sum();
     let busy: f64 = results.iter().map(|r| r.1).sum();
     let est: RunEstimates = results.into_iter().flat_map(|r| r.0).collect();
-    let m = score(corpus, runs, &est, streaming, label_std)?;
+    let m = score(corpus, runs, &est, scoring, label_std)?;
     Ok((est, m, busy / steps.max(1) as f64 * 1e6))
 }

@@ -1,7 +1,7 @@
 //! Quantisation and float-vs-fixed scoring of a trained model.
 
-use pushsense_runtime::quantise::{QuantiseError, quantise};
-use pushsense_shared::metrics::Metrics;
+use pushsense_core::quantise::{QuantiseError, quantise};
+use pushsense_eval::metrics::Metrics;
 use pushsense_shared::weight_table::Provenance;
 use serde::{Deserialize, Serialize};
 
@@ -75,55 +75,11 @@ pub fn compare(
 
 /// The comparison as a Markdown table.
 pub fn markdown(c: &Comparison) -> String {
-    let opt = |v: Option<f64>, d: usize| v.map_or("–".into(), |x| format!("{x:.d$}"));
-    let rows: [(&str, String, String); 9] = [
-        ("runs", c.float.runs.to_string(), c.fixed.runs.to_string()),
-        (
-            "sample RMSE (N)",
-            opt(c.float.sample_rmse_n, 3),
-            opt(c.fixed.sample_rmse_n, 3),
-        ),
-        (
-            "window RMSE (N)",
-            format!("{:.3}", c.float.window_rmse_n),
-            format!("{:.3}", c.fixed.window_rmse_n),
-        ),
-        (
-            "window max abs error (N)",
-            format!("{:.3}", c.float.window_max_abs_error_n),
-            format!("{:.3}", c.fixed.window_max_abs_error_n),
-        ),
-        (
-            "windows within 20 N",
-            format!("{:.4}", c.float.windows_within_20n),
-            format!("{:.4}", c.fixed.windows_within_20n),
-        ),
-        (
-            "normalised window MSE",
-            format!("{:.3e}", c.float.normalised_window_mse),
-            format!("{:.3e}", c.fixed.normalised_window_mse),
-        ),
-        (
-            "false-alarm rate",
-            format!("{:.2e}", c.float.false_alarm_rate),
-            format!("{:.2e}", c.fixed.false_alarm_rate),
-        ),
-        (
-            "latency p50 (ms)",
-            opt(c.float.latency_p50_ms, 1),
-            opt(c.fixed.latency_p50_ms, 1),
-        ),
-        (
-            "missed pushes",
-            format!("{}/{}", c.float.missed_pushes, c.float.pushes),
-            format!("{}/{}", c.fixed.missed_pushes, c.fixed.pushes),
-        ),
-    ];
     let mut s = format!(
         "{}: {} MACs/step, table {} bytes, fixed point {:.2} µs/step\n\n| metric | float | fixed |\n|---|---:|---:|\n",
         c.data, c.macs_per_step, c.table_bytes, c.fixed_us_per_step
     );
-    for (name, a, b) in rows {
+    for ((name, a), (_, b)) in c.float.rows().into_iter().zip(c.fixed.rows()) {
         s.push_str(&format!("| {name} | {a} | {b} |\n"));
     }
     s

@@ -19,7 +19,9 @@ use std::fmt;
 use std::sync::atomic::AtomicBool;
 
 use drive_sim::dataset::simulate_family;
-use drive_sim::{DatasetError, DriveParams, Scenario};
+use drive_sim::{DriveParams, GenerateError, Scenario};
+use pushsense_shared::MotorChannel;
+use pushsense_shared::dataset::channel_of_row;
 use pushsense_shared::observer_table::{
     self, CurrentSign, Filter, Friction, Identification, Mechanics, ObserverBody,
 };
@@ -41,7 +43,7 @@ pub const SIGN: CurrentSign = CurrentSign::FromDcCurrent;
 const RAD_S_PER_RPM: f64 = std::f64::consts::TAU / 60.0;
 
 /// A column of the regression.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Term {
     /// Shaft inertia J (regressor ω̇), kg·m².
@@ -54,6 +56,26 @@ pub enum Term {
     Quadratic,
 }
 
+impl Term {
+    /// The names it parses from (`--terms`), in declaration order.
+    pub const NAMES: &'static [&'static str] = &["inertia", "coulomb", "linear", "quadratic"];
+}
+
+impl core::str::FromStr for Term {
+    type Err = pushsense_shared::UnknownName;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        use Term::*;
+        pushsense_shared::by_name(s, Self::NAMES, &[Inertia, Coulomb, Linear, Quadratic])
+    }
+}
+
+impl core::fmt::Display for Term {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let i = *self as usize;
+        f.write_str(Self::NAMES[i])
+    }
+}
+
 /// The default terms: viscous and quadratic friction, the drive-sim model.
 pub const DEFAULT_TERMS: [Term; 2] = [Term::Linear, Term::Quadratic];
 
@@ -63,7 +85,7 @@ pub enum IdentifyError {
     /// The scenario is not a valid push-free experiment (the reason names the key).
     Scenario(String),
     /// Simulating it failed.
-    Simulation(DatasetError),
+    Simulation(GenerateError),
     /// The least-squares problem is singular or has fewer rows than unknowns.
     Singular {
         /// Rows.
@@ -436,25 +458,19 @@ pub fn identify_scenario(
     let (inputs, _truth) =
         simulate_family(scenario, runs, jobs, &never, &|| {}).map_err(IdentifyError::Simulation)?;
     let samples = scenario.samples_per_run();
-    let channels = drive_sim::sim::INPUT_CHANNELS.len();
-    let index = |name: &str| {
-        drive_sim::sim::INPUT_CHANNELS
-            .iter()
-            .position(|c| c.0 == name)
-            .expect("drive-sim has the channel")
-    };
-    let (speed_ch, current_ch, dc_ch) = (
-        index("speed_rpm"),
-        index("motor_current_a"),
-        index("dc_current_a"),
-    );
-    let column = |run: usize, c: usize| -> Vec<f32> {
+    let column = |run: usize, field: fn(&MotorChannel) -> f32| -> Vec<f32> {
         (0..samples)
-            .map(|k| inputs.data[(run * samples + k) * channels + c])
+            .map(|k| field(&channel_of_row(inputs.row(run, k))))
             .collect()
     };
     let series: Vec<[Vec<f32>; 3]> = (0..runs)
-        .map(|r| [column(r, speed_ch), column(r, current_ch), column(r, dc_ch)])
+        .map(|r| {
+            [
+                column(r, |c| c.speed_rpm),
+                column(r, |c| c.motor_current_a),
+                column(r, |c| c.dc_current_a),
+            ]
+        })
         .collect();
     let drive = scenario.file.drive;
     let rate = scenario.file.sample_rate_hz;

@@ -2,7 +2,7 @@
 //! (`nn.LSTM` `weight_ih_l*`, `weight_hh_l*`, `bias_ih_l*`, `bias_hh_l*`, `nn.Linear`), which
 //! is also the layout of the runtime's [`FloatModel`].
 
-use pushsense_runtime::float::{FloatLayer, FloatModel};
+use pushsense_core::float::{FloatLayer, FloatModel};
 
 use crate::lstm::{Scalar, Shape};
 
@@ -131,7 +131,7 @@ pub fn float_model(
     }
 }
 
-/// Flat parameters of a runtime float model (e.g. after [`pushsense_runtime::quantise::fake_quantise`]).
+/// Flat parameters of a runtime float model (e.g. after [`pushsense_core::quantise::fake_quantise`]).
 pub fn from_float_model(m: &FloatModel) -> (Shape, Vec<f32>) {
     let shape = Shape {
         inputs: m.inputs.len(),
@@ -159,7 +159,7 @@ pub fn from_float_model(m: &FloatModel) -> (Shape, Vec<f32>) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use pushsense_runtime::float::FloatState;
+    use pushsense_core::float::FloatState;
     use pushsense_shared::weight_table::{InputSignal, Mode};
 
     #[test]

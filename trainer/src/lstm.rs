@@ -43,10 +43,10 @@ pub trait Scalar:
     fn exp(self) -> Self;
     /// tanh x (f32: from [`exp_f32`]).
     fn tanh(self) -> Self;
-    /// `C = α·A·B + β·C` with explicit row and column strides (see [`gemm`]).
+    /// `C = α·A·B + β·C` with explicit row and column strides (see the module's `gemm`).
     ///
     /// # Safety
-    /// Every strided index must lie inside the slices; [`gemm`] checks that.
+    /// Every strided index must lie inside the slices; the module's `gemm` checks that.
     #[allow(clippy::too_many_arguments)]
     unsafe fn gemm_raw(
         m: usize,

@@ -4,14 +4,13 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use pushsense_runtime::float::FloatModel;
+use pushsense_core::float::FloatModel;
 use pushsense_shared::weight_table::Mode;
 use serde::{Deserialize, Serialize};
 
 use crate::config::TrainConfig;
 use crate::data::{Normalisation, Split};
 use crate::lstm::Shape;
-use crate::train::Problem;
 
 /// `format` of `model.json`.
 pub const MODEL_FORMAT: &str = "pushsense-trainer-model";
@@ -116,41 +115,6 @@ impl core::error::Error for ModelFileError {
 }
 
 impl TrainedModel {
-    /// The model of a finished training.
-    pub fn new(
-        problem: &Problem<'_>,
-        params: Vec<f32>,
-        history: Vec<EpochRecord>,
-        best_epoch: usize,
-        best_val_loss: f64,
-        train_seconds: f64,
-    ) -> Self {
-        TrainedModel {
-            format: MODEL_FORMAT.into(),
-            version: MODEL_VERSION,
-            trainer: TRAINER_VERSION.into(),
-            config: problem.config.clone(),
-            shape: problem.shape(),
-            params,
-            normalisation: problem.norm.clone(),
-            history,
-            best_epoch,
-            best_val_loss,
-            train_seconds,
-            data: problem
-                .corpus
-                .sources
-                .iter()
-                .map(|s| DataRef {
-                    dir: s.dir.clone(),
-                    id: s.id.clone(),
-                })
-                .collect(),
-            sample_rate_hz: problem.corpus.sample_rate_hz,
-            split: problem.split.clone(),
-        }
-    }
-
     /// The runtime mode.
     pub fn mode(&self) -> Mode {
         self.config.runtime_mode()

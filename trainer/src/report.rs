@@ -12,7 +12,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
-use pushsense_shared::metrics::WINDOW_LEN;
+use pushsense_eval::metrics::WINDOW_LEN;
 
 use crate::data::{Corpus, RunRef};
 use crate::export::{Comparison, markdown};
@@ -299,7 +299,7 @@ pub fn summary(model: &TrainedModel, test: &Comparison, extra: &[Comparison]) ->
 }
 
 /// Signed window errors (estimate − mean label, N) of per-run estimates, windows as in
-/// [`pushsense_shared::metrics`].
+/// [`pushsense_eval::metrics`].
 pub fn window_errors(
     corpus: &Corpus,
     runs: &[RunRef],

@@ -20,7 +20,7 @@ pub const LAYERS: [usize; 3] = [1, 2, 3];
 pub const LEARNING_RATES: [f64; 3] = [0.001, 0.002, 0.003];
 
 /// Which hidden sizes to search.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Grid {
     /// Hidden 16, 24, 32, 48.
     Small,
@@ -28,6 +28,18 @@ pub enum Grid {
     Reference,
     /// Both.
     All,
+}
+
+impl Grid {
+    /// The names it parses from (`--grid`).
+    pub const NAMES: &'static [&'static str] = &["small", "reference", "all"];
+}
+
+impl std::str::FromStr for Grid {
+    type Err = pushsense_shared::UnknownName;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        pushsense_shared::by_name(s, Self::NAMES, &[Grid::Small, Grid::Reference, Grid::All])
+    }
 }
 
 /// One grid point.

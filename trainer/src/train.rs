@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use pushsense_shared::metrics::WINDOW_LEN;
+use pushsense_eval::metrics::WINDOW_LEN;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{TargetMode, TrainConfig};
@@ -15,7 +15,9 @@ use crate::engine::{
     time_major,
 };
 use crate::lstm::{Readout, Shape, State};
-use crate::model::{EpochRecord, TrainedModel};
+use crate::model::{
+    DataRef, EpochRecord, MODEL_FORMAT, MODEL_VERSION, TRAINER_VERSION, TrainedModel,
+};
 use pushsense_shared::rng::SplitMix64;
 
 /// Why training stopped without a model.
@@ -199,6 +201,41 @@ impl<'a> Problem<'a> {
             validation,
             shape,
         })
+    }
+
+    /// The model of a finished training of this problem.
+    fn trained_model(
+        &self,
+        params: Vec<f32>,
+        history: Vec<EpochRecord>,
+        best_epoch: usize,
+        best_val_loss: f64,
+        train_seconds: f64,
+    ) -> TrainedModel {
+        TrainedModel {
+            format: MODEL_FORMAT.into(),
+            version: MODEL_VERSION,
+            trainer: TRAINER_VERSION.into(),
+            config: self.config.clone(),
+            shape: self.shape(),
+            params,
+            normalisation: self.norm.clone(),
+            history,
+            best_epoch,
+            best_val_loss,
+            train_seconds,
+            data: self
+                .corpus
+                .sources
+                .iter()
+                .map(|s| DataRef {
+                    dir: s.dir.clone(),
+                    id: s.id.clone(),
+                })
+                .collect(),
+            sample_rate_hz: self.corpus.sample_rate_hz,
+            split: self.split.clone(),
+        }
     }
 
     /// The network's sizes.
@@ -421,13 +458,6 @@ impl<'a> Problem<'a> {
             .best
             .clone()
             .expect("max_epochs ≥ 1, so at least one epoch finished");
-        Ok(TrainedModel::new(
-            self,
-            params,
-            ck.history.clone(),
-            best_epoch,
-            best_val,
-            ck.seconds,
-        ))
+        Ok(self.trained_model(params, ck.history.clone(), best_epoch, best_val, ck.seconds))
     }
 }

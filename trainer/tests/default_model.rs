@@ -22,7 +22,7 @@ fn default_model_meets_the_bounds_on_held_out_case_6() {
         table,
         "models/default.pstable is not the export of models/default"
     );
-    pushsense_runtime::Model::from_bytes(&table).expect("the runtime loads the table");
+    pushsense_core::Model::from_bytes(&table).expect("the runtime loads the table");
 
     let dir = std::env::temp_dir().join(format!("trainer-default-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);

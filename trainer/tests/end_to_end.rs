@@ -74,7 +74,7 @@ fn train_export_evaluate_both_modes() {
             model.best_val_loss
         );
         let bytes = table(&model).unwrap();
-        let rt = pushsense_runtime::Model::from_bytes(&bytes).unwrap();
+        let rt = pushsense_core::Model::from_bytes(&bytes).unwrap();
         assert_eq!(rt.architecture().hidden, 8);
         assert_eq!(rt.architecture().mode, cfg.runtime_mode());
         let c = compare(&model, &bytes, &corpus, &model.split.test, "test".into(), 2).unwrap();
@@ -82,7 +82,7 @@ fn train_export_evaluate_both_modes() {
             assert_eq!(m.runs, model.split.test.len());
             assert_eq!(m.windows, 10 * m.runs);
             assert!(m.window_rmse_n.is_finite() && m.window_rmse_n > 0.0);
-            assert!(m.normalised_window_mse.is_finite());
+            assert!(m.normalised_window_mse.is_some_and(f64::is_finite));
             assert!((0.0..=1.0).contains(&m.windows_within_20n));
             assert_eq!(m.pushes, m.runs, "one push per run in case 6");
         }
@@ -292,7 +292,7 @@ fn cli_train_export_eval_report() {
     let (ok, err) = trainer_cli(&["export".as_ref(), model.as_os_str()]);
     assert!(ok, "{err}");
     let table = std::fs::read(model.join("model.pstable")).unwrap();
-    pushsense_runtime::Model::from_bytes(&table).unwrap();
+    pushsense_core::Model::from_bytes(&table).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_trainer"))
         .args(["eval".as_ref(), model.as_os_str(), "--json".as_ref()])
         .args(["--data".as_ref(), data.as_os_str()])

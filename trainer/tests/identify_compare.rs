@@ -4,8 +4,8 @@
 
 use std::path::Path;
 
-use pushsense_runtime::Dob;
-use pushsense_runtime::process::DEFAULT_DOB;
+use pushsense_core::DEFAULT_DOB;
+use pushsense_core::Dob;
 use trainer::compare::{Contenders, Lstm, compare, default_sets, markdown};
 use trainer::export::TABLE_FILE;
 use trainer::model::TrainedModel;

@@ -9,7 +9,7 @@
 use core::mem::MaybeUninit;
 use core::ptr::{addr_of, addr_of_mut, read_volatile, write_volatile};
 
-use pushsense_runtime::{Estimator, Kernel, Model};
+use pushsense_core::{Estimator, Kernel, Model};
 
 /// The shipped default model, in flash.
 static TABLE: &[u8] = include_bytes!("../../../models/default.pstable");

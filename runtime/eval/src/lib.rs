@@ -1,0 +1,368 @@
+//! pushsense-eval: the one evaluation path — an estimator (the fixed-point LSTM, the
+//! disturbance observer, any [`SampleEstimator`]) run sample by sample through the runtime's
+//! own [`EstimatorSession`] policy, and scored with the one set of [`metrics`].
+//!
+//! Used by `pushsense-runtime eval` (a dataset), `trainer export/eval/report/compare` (its
+//! corpora and held-out sets) and `pushsense score` / the demo (a live run collected from the
+//! force and truth streams), so every tool prints the same numbers for the same estimates,
+//! under the same keys.
+//!
+//! Offline, a run is fed as the runtime would see it live: sequence number = row index,
+//! timestamps one sample period apart, so the session never drops, resets or flags a row.
+//!
+//! The normalised window MSE divides by the label's standard deviation: the LSTM table's
+//! training statistic for the LSTM ([`evaluate_model`]), the data's own label standard
+//! deviation otherwise ([`label_std`]; the observer and a live run have no training
+//! statistics).
+#![deny(missing_docs)]
+
+pub mod metrics;
+
+use std::collections::BTreeMap;
+use std::fmt;
+
+use pushsense_core::{Dob, Estimator, EstimatorSession, Kernel, Model, SampleEstimator};
+use pushsense_shared::dataset::Dataset;
+use pushsense_shared::weight_table::Mode;
+use pushsense_shared::{ForceEstimate, MotorChannel, MotorSample, Truth, estimate_flags};
+
+use crate::metrics::{Estimates, Metrics, MetricsAccumulator, MetricsError, RunSeries};
+
+/// Why an evaluation failed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EvalError {
+    /// The model has no output (nothing to score).
+    NoOutput,
+    /// The labels are all equal, so the normalised MSE is undefined.
+    ConstantLabel,
+    /// A run could not be scored (e.g. a non-finite estimate; the message names run and index).
+    Metrics(MetricsError),
+}
+
+impl fmt::Display for EvalError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            EvalError::NoOutput => write!(f, "the model has no output"),
+            EvalError::ConstantLabel => write!(f, "the labels are all equal"),
+            EvalError::Metrics(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl core::error::Error for EvalError {}
+
+impl From<MetricsError> for EvalError {
+    fn from(e: MetricsError) -> Self {
+        EvalError::Metrics(e)
+    }
+}
+
+/// Which estimates of a run are scored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scoring {
+    /// Every estimate (a streaming model, the observer).
+    PerSample,
+    /// The estimates flagged `WINDOW_END` (a window-mode model): one per window.
+    PerWindow,
+}
+
+impl Scoring {
+    /// How a model of `mode` is scored.
+    pub fn of(mode: Mode) -> Self {
+        match mode {
+            Mode::Streaming => Scoring::PerSample,
+            Mode::Window { .. } => Scoring::PerWindow,
+        }
+    }
+
+    /// The series the metrics take.
+    pub fn estimates(self, values: &[f32]) -> Estimates<'_> {
+        match self {
+            Scoring::PerSample => Estimates::PerSample(values),
+            Scoring::PerWindow => Estimates::PerWindow(values),
+        }
+    }
+}
+
+/// Feeds one run's drive channels through a fresh [`EstimatorSession`] around `estimator`
+/// (sequence = index, timestamps `period_ns` apart) and returns the force estimates `scoring`
+/// keeps (N; NaN for an `INVALID_INPUT` sample), appended to `out`.
+pub fn run_estimates<E: SampleEstimator>(
+    estimator: E,
+    channels: impl IntoIterator<Item = MotorChannel>,
+    period_ns: u64,
+    scoring: Scoring,
+    out: &mut Vec<f32>,
+) {
+    let mut session = EstimatorSession::new(estimator, u64::MAX, 0);
+    for (k, channel) in channels.into_iter().enumerate() {
+        let t = (k as u64 + 1) * period_ns;
+        let sample = MotorSample::single(k as u64, t, channel);
+        // Strictly increasing sequence numbers and timestamps: never ignored as a replay.
+        let Some(e) = session.on_sample(&sample, t) else {
+            continue;
+        };
+        if scoring == Scoring::PerSample || e.flags & estimate_flags::WINDOW_END != 0 {
+            out.push(e.force_n);
+        }
+    }
+}
+
+/// The estimates of every run of an evaluation, and their metrics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluation {
+    /// Per run, in order: the scored estimates (N).
+    pub estimates: Vec<Vec<f32>>,
+    /// The metrics over every run.
+    pub metrics: Metrics,
+}
+
+/// Runs a fresh estimator from `make` over every run of `dataset` (see [`run_estimates`]) and
+/// scores it against the dataset's force and label; `label_std` normalises the MSE.
+pub fn evaluate_dataset<E: SampleEstimator>(
+    dataset: &Dataset,
+    label_std: f64,
+    scoring: Scoring,
+    mut make: impl FnMut() -> E,
+) -> Result<Evaluation, EvalError> {
+    let mut acc = MetricsAccumulator::new(dataset.manifest.sample_rate_hz, Some(label_std))?;
+    let samples = dataset.samples_per_run();
+    let (mut force, mut label) = (Vec::with_capacity(samples), Vec::with_capacity(samples));
+    let mut all = Vec::with_capacity(dataset.runs());
+    for run in 0..dataset.runs() {
+        let mut estimates = Vec::with_capacity(samples);
+        run_estimates(
+            make(),
+            (0..samples).map(|k| dataset.motor_channel(run, k)),
+            dataset.period_ns(),
+            scoring,
+            &mut estimates,
+        );
+        force.clear();
+        label.clear();
+        for k in 0..samples {
+            let t = dataset.truth(run, k);
+            force.push(t.external_force_n);
+            label.push(t.label_n);
+        }
+        acc.add_run(&RunSeries {
+            force: &force,
+            label: &label,
+            estimates: scoring.estimates(&estimates),
+        })?;
+        all.push(estimates);
+    }
+    Ok(Evaluation {
+        estimates: all,
+        metrics: acc.finish(),
+    })
+}
+
+/// The fixed-point LSTM `model` on every run of `dataset` (state reset at each run's start),
+/// with the fastest kernel of this CPU; the MSE is normalised by the model's label std.
+pub fn evaluate_model(model: Model<'_>, dataset: &Dataset) -> Result<Evaluation, EvalError> {
+    let label_std = model.output_std(0).ok_or(EvalError::NoOutput)? as f64;
+    let kernel = Kernel::detect();
+    evaluate_dataset(
+        dataset,
+        label_std,
+        Scoring::of(model.architecture().mode),
+        || Estimator::new(model, kernel),
+    )
+}
+
+/// The observer `dob` (a fresh copy per run) on every run of `dataset`; the MSE is
+/// normalised by the dataset's own label std.
+pub fn evaluate_dob(dob: &Dob, dataset: &Dataset) -> Result<Evaluation, EvalError> {
+    let labels = (0..dataset.runs())
+        .flat_map(|run| (0..dataset.samples_per_run()).map(move |k| (run, k)))
+        .map(|(run, k)| dataset.truth(run, k).label_n);
+    evaluate_dataset(dataset, label_std(labels)?, Scoring::PerSample, || {
+        let mut fresh = dob.clone();
+        fresh.reset();
+        fresh
+    })
+}
+
+/// Standard deviation of `labels` (f64); [`EvalError::ConstantLabel`] when it is 0 (or there
+/// are none).
+pub fn label_std(labels: impl IntoIterator<Item = f32>) -> Result<f64, EvalError> {
+    let (mut n, mut sum, mut sq) = (0f64, 0f64, 0f64);
+    for y in labels {
+        let y = y as f64;
+        n += 1.0;
+        sum += y;
+        sq += y * y;
+    }
+    let var = (sq / n.max(1.0) - (sum / n.max(1.0)).powi(2)).max(0.0);
+    if var.sqrt() > 0.0 {
+        Ok(var.sqrt())
+    } else {
+        Err(EvalError::ConstantLabel)
+    }
+}
+
+/// What a consumer of a live run's force and truth streams can say about it (the demo and
+/// `pushsense score`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiveScore {
+    /// Samples published, from the first truth's sequence number to the last.
+    pub sent: u64,
+    /// Distinct samples of that span answered with an estimate.
+    pub answered: u64,
+    /// How the estimates were scored: per window when the runtime flagged `WINDOW_END`.
+    pub scoring: Scoring,
+    /// The metrics, when every sample from the first truth to the last has its truth and its
+    /// estimate (a run with losses is not scored); the MSE is normalised by the run's own
+    /// label std (none when the label is constant: a run without a push).
+    pub metrics: Option<Metrics>,
+    /// Per push of the run (when scored).
+    pub pushes: Vec<metrics::PushScore>,
+}
+
+/// Scores a live run from the truths (by sequence number) and the non-`STALE` estimates it
+/// received, at `sample_rate_hz`. A window-mode runtime (any estimate flagged `WINDOW_END`)
+/// is scored on its window ends.
+pub fn score_live(
+    truths: &BTreeMap<u64, Truth>,
+    estimates: &[ForceEstimate],
+    sample_rate_hz: f64,
+) -> Result<LiveScore, EvalError> {
+    let (first, last) = match (truths.keys().next(), truths.keys().next_back()) {
+        (Some(&f), Some(&l)) => (f, l),
+        _ => (0, 0),
+    };
+    let sent = if truths.is_empty() {
+        0
+    } else {
+        last - first + 1
+    };
+    let mut answers: Vec<&ForceEstimate> = estimates
+        .iter()
+        .filter(|e| e.flags & estimate_flags::STALE == 0)
+        .filter(|e| (first..=last).contains(&e.sample_seq))
+        .collect();
+    answers.sort_by_key(|e| e.sample_seq);
+    answers.dedup_by_key(|e| e.sample_seq);
+    let answered = answers.len() as u64;
+    let scoring = if answers
+        .iter()
+        .any(|e| e.flags & estimate_flags::WINDOW_END != 0)
+    {
+        Scoring::PerWindow
+    } else {
+        Scoring::PerSample
+    };
+    let complete = sent > 0 && answered == sent && truths.len() as u64 == sent;
+    if !complete {
+        return Ok(LiveScore {
+            sent,
+            answered,
+            scoring,
+            metrics: None,
+            pushes: Vec::new(),
+        });
+    }
+    let force: Vec<f32> = truths.values().map(|t| t.external_force_n).collect();
+    let label: Vec<f32> = truths.values().map(|t| t.label_n).collect();
+    let est: Vec<f32> = answers
+        .iter()
+        .filter(|e| scoring == Scoring::PerSample || e.flags & estimate_flags::WINDOW_END != 0)
+        .map(|e| e.force_n)
+        .collect();
+    let series = RunSeries {
+        force: &force,
+        label: &label,
+        estimates: scoring.estimates(&est),
+    };
+    let mut acc = MetricsAccumulator::new(sample_rate_hz, label_std(label.iter().copied()).ok())?;
+    acc.add_run(&series)?;
+    Ok(LiveScore {
+        sent,
+        answered,
+        scoring,
+        metrics: Some(acc.finish()),
+        pushes: metrics::push_scores(&series, sample_rate_hz)?,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 1 kHz run of `n` samples with one push of `peak` N on [300, 500), and its estimates:
+    /// `offset` N off everywhere, flagged like a runtime in `scoring` mode.
+    fn run(
+        n: u64,
+        peak: f32,
+        offset: f32,
+        scoring: Scoring,
+    ) -> (BTreeMap<u64, Truth>, Vec<ForceEstimate>) {
+        let force = |k: u64| if (300..500).contains(&k) { peak } else { 0.0 };
+        let truths = (0..n).map(|k| (k, Truth::force(force(k)))).collect();
+        let estimates = (0..n)
+            .map(|k| ForceEstimate {
+                sample_seq: k,
+                force_n: force(k) + offset,
+                flags: match scoring {
+                    Scoring::PerWindow if k % 100 == 99 => estimate_flags::WINDOW_END,
+                    _ => 0,
+                },
+                ..ForceEstimate::default()
+            })
+            .collect();
+        (truths, estimates)
+    }
+
+    #[test]
+    fn a_live_run_is_normalised_by_its_own_label_std() {
+        let (truths, estimates) = run(1000, 100.0, 3.0, Scoring::PerSample);
+        let s = score_live(&truths, &estimates, 1000.0).unwrap();
+        let m = s.metrics.unwrap();
+        // Label: 100 N for 20 % of the samples: std = 100·√(0.2·0.8) = 40 N.
+        let nmse = m.normalised_window_mse.unwrap();
+        assert!((nmse - 9.0 / 1600.0).abs() < 1e-9, "{nmse}");
+        assert_eq!(
+            (s.sent, s.answered, s.scoring),
+            (1000, 1000, Scoring::PerSample)
+        );
+        assert_eq!(s.pushes.len(), 1);
+        assert!(s.pushes[0].within_r1 && (s.pushes[0].worst_window_error_n - 3.0).abs() < 1e-6);
+        // No push: nothing to normalise by, still scored.
+        let (truths, estimates) = run(1000, 0.0, 3.0, Scoring::PerSample);
+        let m = score_live(&truths, &estimates, 1000.0)
+            .unwrap()
+            .metrics
+            .unwrap();
+        assert_eq!(m.normalised_window_mse, None);
+        assert_eq!(m.false_alarms, 0);
+    }
+
+    #[test]
+    fn a_window_mode_runtime_is_scored_on_its_window_ends() {
+        let (truths, mut estimates) = run(1000, 100.0, 0.0, Scoring::PerWindow);
+        // Mid-window estimates of a window-mode model are partial: wildly off, not scored.
+        for e in estimates.iter_mut().filter(|e| e.flags == 0) {
+            e.force_n = 500.0;
+        }
+        let s = score_live(&truths, &estimates, 1000.0).unwrap();
+        assert_eq!(s.scoring, Scoring::PerWindow);
+        let m = s.metrics.unwrap();
+        assert_eq!((m.windows, m.sample_rmse_n), (10, None));
+        assert_eq!(m.window_max_abs_error_n, 0.0);
+    }
+
+    #[test]
+    fn a_run_with_losses_is_counted_but_not_scored() {
+        let (truths, mut estimates) = run(1000, 100.0, 0.0, Scoring::PerSample);
+        estimates.remove(400);
+        estimates.push(ForceEstimate {
+            sample_seq: 10,
+            flags: estimate_flags::STALE,
+            ..ForceEstimate::default()
+        });
+        let s = score_live(&truths, &estimates, 1000.0).unwrap();
+        assert_eq!((s.sent, s.answered), (1000, 999));
+        assert!(s.metrics.is_none() && s.pushes.is_empty());
+    }
+}

@@ -1,0 +1,257 @@
+//! `pushsense-runtime`: live push-force estimates over iceoryx2 (`run`) and offline scoring on
+//! a drive-sim dataset (`eval`), with the fixed-point LSTM or the disturbance observer.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+
+use pushsense_core::tables::{EMBEDDED_DOB_NAME, load_dob};
+use pushsense_core::{DEFAULT_MODEL, Dob, Estimator, Kernel, Model};
+use pushsense_eval::{evaluate_dob, evaluate_model};
+use pushsense_runtime::live::{Live, LiveOptions, WaitMode};
+use pushsense_shared::cli::Endpoint;
+use pushsense_shared::dataset::Dataset;
+use pushsense_shared::observer_table::Friction;
+use pushsense_shared::weight_table::Mode;
+
+/// pushsense runtime: estimates the external push force on a wheel from its drive's samples
+/// with the fixed-point LSTM or the classical disturbance observer.
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Subscribe to pushsense/<drive>/samples and publish one ForceEstimate per sample on
+    /// pushsense/<drive>/force (STALE heartbeats when samples stop). Stops cleanly on
+    /// SIGINT/SIGTERM.
+    Run(RunArgs),
+    /// Run the estimator over a drive-sim dataset and print the accuracy metrics.
+    Eval(EvalArgs),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ModeArg {
+    /// State carried over; an estimate per sample.
+    Streaming,
+    /// State reset every 100 samples; the window's last estimate is its force.
+    Window,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum EstimatorArg {
+    /// The fixed-point LSTM (weight table).
+    Lstm,
+    /// The disturbance observer (observer parameter table).
+    Dob,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum WaitArg {
+    /// Sleep until a sample is notified (1 ms fallback poll).
+    Blocking,
+    /// Spin on the queue (a core at 100 %, lowest latency).
+    BusyPoll,
+}
+
+impl From<WaitArg> for WaitMode {
+    fn from(w: WaitArg) -> Self {
+        match w {
+            WaitArg::Blocking => WaitMode::Blocking,
+            WaitArg::BusyPoll => WaitMode::BusyPoll,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum FrictionArg {
+    /// The table's identified friction model.
+    Identified,
+    /// No friction compensation (the textbook observer without a friction model).
+    Ignored,
+}
+
+#[derive(Debug, clap::Args)]
+struct ModelArgs {
+    /// Which estimator answers the samples.
+    #[arg(long, value_enum, default_value = "lstm")]
+    estimator: EstimatorArg,
+    /// LSTM: weight table (.pstable); default: the shipped model embedded in this binary.
+    #[arg(long, value_name = "FILE")]
+    model: Option<PathBuf>,
+    /// LSTM: override the table's mode (window = reset every 100 samples).
+    #[arg(long, value_enum)]
+    mode: Option<ModeArg>,
+    /// Observer: parameter table (.psdob, `trainer identify`); default: the shipped table
+    /// identified on drive-sim's default drive, embedded in this binary.
+    #[arg(long, value_name = "FILE")]
+    dob_params: Option<PathBuf>,
+    /// Observer: use the table's friction model or ignore friction.
+    #[arg(long, value_enum, default_value = "identified")]
+    dob_friction: FrictionArg,
+}
+
+/// The estimator chosen on the command line, validated before any IPC (one lives per process,
+/// so the size difference of the variants does not matter).
+#[allow(clippy::large_enum_variant)]
+enum Chosen<'b> {
+    Lstm(Model<'b>),
+    Dob(Dob),
+}
+
+fn choose<'b>(args: &ModelArgs, bytes: &'b mut Vec<u8>) -> Result<Chosen<'b>> {
+    match args.estimator {
+        EstimatorArg::Lstm => {
+            if args.dob_params.is_some() || args.dob_friction != FrictionArg::Identified {
+                bail!("--dob-params and --dob-friction need --estimator dob");
+            }
+            Ok(Chosen::Lstm(load(args, bytes)?))
+        }
+        EstimatorArg::Dob => {
+            if args.model.is_some() || args.mode.is_some() {
+                bail!("--model and --mode are for --estimator lstm");
+            }
+            Ok(Chosen::Dob(dob_from_args(args)?))
+        }
+    }
+}
+
+/// Reads and validates the observer table.
+fn dob_from_args(args: &ModelArgs) -> Result<Dob> {
+    let source = args
+        .dob_params
+        .as_deref()
+        .map_or(EMBEDDED_DOB_NAME.into(), |p| p.display().to_string());
+    let dob = load_dob(args.dob_params.as_deref())?;
+    let dob = match args.dob_friction {
+        FrictionArg::Identified => dob,
+        FrictionArg::Ignored => dob.with_friction(Friction::NONE),
+    };
+    let p = dob.params();
+    tracing::info!(
+        table = %source,
+        model_id = format_args!("{:08x}", dob.id()),
+        time_constant_s = p.time_constant_s,
+        linear_nm_per_rad_s = p.friction.linear_nm_per_rad_s,
+        quadratic_nm_per_rad_s2 = p.friction.quadratic_nm_per_rad_s2,
+        "observer loaded"
+    );
+    Ok(dob)
+}
+
+#[derive(Debug, clap::Args)]
+struct RunArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    #[command(flatten)]
+    endpoint: Endpoint,
+    /// blocking: sleep until a sample is notified (1 ms fallback poll); busy-poll: spin.
+    #[arg(long, value_enum, default_value = "blocking")]
+    wait: WaitArg,
+    /// Publish a STALE heartbeat after this much silence, ms (and again every such period).
+    #[arg(long, default_value_t = 50)]
+    stale_ms: u64,
+    /// Blocking mode: poll the queue after this long without a notification, µs.
+    #[arg(long, default_value_t = 1000)]
+    fallback_poll_us: u64,
+    /// Log the counters at info level every this many seconds (0: never); a period in which
+    /// samples were lost adds a warning.
+    #[arg(long, default_value_t = 10)]
+    stats_s: u64,
+}
+
+#[derive(Debug, clap::Args)]
+struct EvalArgs {
+    /// The dataset directory (written by `drive-sim generate`).
+    #[arg(long, value_name = "DIR")]
+    data: PathBuf,
+    #[command(flatten)]
+    model: ModelArgs,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Reads and validates the table (before any IPC); `bytes` keeps the file alive.
+fn load<'b>(args: &ModelArgs, bytes: &'b mut Vec<u8>) -> Result<Model<'b>> {
+    let (source, table): (&Path, &'b [u8]) = match &args.model {
+        Some(path) => {
+            *bytes = std::fs::read(path)
+                .with_context(|| format!("cannot read the weight table {}", path.display()))?;
+            (path, bytes.as_slice())
+        }
+        None => (Path::new("<embedded default model>"), DEFAULT_MODEL),
+    };
+    let model = Model::from_bytes(table)
+        .with_context(|| format!("invalid weight table {}", source.display()))?;
+    let model = match args.mode {
+        None => model,
+        Some(ModeArg::Streaming) => model.with_mode(Mode::Streaming)?,
+        Some(ModeArg::Window) => model.with_mode(Mode::Window {
+            len: pushsense_eval::metrics::WINDOW_LEN as u16,
+        })?,
+    };
+    if model.architecture().outputs == 0 {
+        bail!("the weight table {} has no output", source.display());
+    }
+    tracing::info!(
+        table = %source.display(),
+        checksum = format_args!("{:08x}", model.checksum()),
+        mode = ?model.architecture().mode,
+        dataset = model.provenance().dataset_id,
+        "model loaded"
+    );
+    Ok(model)
+}
+
+fn main() -> Result<()> {
+    pushsense_shared::logging::init("info");
+    let cli = Cli::parse();
+    let mut bytes = Vec::new();
+    match cli.command {
+        Command::Run(args) => {
+            let chosen = choose(&args.model, &mut bytes)?;
+            let options = LiveOptions {
+                domain: args.endpoint.domain,
+                drive: args.endpoint.drive,
+                wait: args.wait.into(),
+                stale_after: Duration::from_millis(args.stale_ms.max(1)),
+                fallback_poll: Duration::from_micros(args.fallback_poll_us.max(1)),
+                stats_every: Duration::from_secs(args.stats_s),
+            };
+            match chosen {
+                Chosen::Lstm(model) => {
+                    let kernel = Kernel::detect();
+                    tracing::info!(kernel = kernel.name(), "fixed-point kernel selected");
+                    Live::open(Estimator::new(model, kernel), options)?.run()?;
+                }
+                Chosen::Dob(dob) => {
+                    Live::open(dob, options)?.run()?;
+                }
+            }
+        }
+        Command::Eval(args) => {
+            let chosen = choose(&args.model, &mut bytes)?;
+            let dataset = Dataset::open(&args.data)?;
+            let m = match chosen {
+                Chosen::Lstm(model) => evaluate_model(model, &dataset),
+                Chosen::Dob(dob) => evaluate_dob(&dob, &dataset),
+            }
+            .with_context(|| format!("evaluating on {}", args.data.display()))?
+            .metrics;
+            if args.json {
+                println!("{}", serde_json::to_string(&m)?);
+            } else {
+                for (name, value) in m.rows() {
+                    println!("{name:<28} {value}");
+                }
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,284 @@
+//! `pushsense demo`: the simulated drive and the runtime as two OS processes over iceoryx2,
+//! the true and estimated force printed live around each push, then a summary.
+//! `pushsense score`: the same summary for any run on a domain — e.g. a bridge replay of a
+//! robot log with a force sensor — from the force and truth streams.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Result, bail};
+use clap::{Parser, Subcommand};
+
+use drive_sim::Scenario;
+use pushsense_eval::metrics::ACTIVE_N;
+use pushsense_shared::cli::Endpoint;
+use pushsense_shared::ipc::StreamListener;
+use pushsense_shared::{DriveId, Stream};
+use pushsense_tools::collector::Collector;
+use pushsense_tools::proc::{Proc, fresh_binary};
+use pushsense_tools::summary::RunSummary;
+
+/// pushsense: push-force estimation for a hospital-robot wheel drive.
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Debug, Subcommand)]
+enum Cmd {
+    /// Start drive-sim and pushsense-runtime as two processes in a private iceoryx2 domain,
+    /// play a drive with several pushes at random times, print true vs estimated force live,
+    /// then a summary.
+    Demo(DemoArgs),
+    /// Listen to a drive's force and truth streams (e.g. while `pushsense-bridge replay
+    /// --force-col …` feeds a running runtime), and when the estimates stop, print the
+    /// counts, latencies and the shared accuracy metrics of the run.
+    Score(ScoreArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct ScoreArgs {
+    #[command(flatten)]
+    endpoint: Endpoint,
+    /// Sample rate of the run, Hz (for the detection latency and the windows).
+    #[arg(long, default_value_t = 1000.0)]
+    sample_rate: f64,
+    /// How long to wait for the first estimate, s.
+    #[arg(long, default_value_t = 60.0)]
+    wait_s: f64,
+    /// The run has ended when no estimate arrived for this long, s.
+    #[arg(long, default_value_t = 2.0)]
+    idle_s: f64,
+    /// Give up after this long in all, s.
+    #[arg(long, default_value_t = 3600.0)]
+    max_s: f64,
+    /// Print the summary as one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, clap::Args)]
+struct DemoArgs {
+    /// Scenario file (default: tools/scenarios/demo.toml, four pushes of 40–120 N).
+    #[arg(long, value_name = "FILE")]
+    scenario: Option<PathBuf>,
+    /// Scenario seed (default: from the clock, so pushes land elsewhere each time).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Weight table for the runtime (default: its embedded model).
+    #[arg(long, value_name = "FILE")]
+    model: Option<PathBuf>,
+}
+
+fn bar(force: f32) -> String {
+    let n = (force.abs() / 5.0).round().clamp(0.0, 24.0) as usize;
+    format!("{:<24}", "#".repeat(n))
+}
+
+fn demo(args: DemoArgs) -> Result<()> {
+    let runtime_bin = fresh_binary("pushsense-runtime", "pushsense-runtime")?;
+    let sim_bin = fresh_binary("drive-sim", "drive-sim")?;
+    let scenario = args.scenario.unwrap_or_else(|| {
+        PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/demo.toml"))
+    });
+    // The drive-sim process plays it; read here for its sample rate (and to fail early).
+    let clock = DemoClock::new(Scenario::load(&scenario)?.file.sample_rate_hz);
+    let seed = args.seed.unwrap_or_else(|| {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(1, |d| d.as_secs())
+    });
+    let domain = format!("demo-{}", std::process::id());
+    let drive = DriveId::new(DriveId::DEFAULT)?;
+    let logs = std::env::temp_dir().join(format!("pushsense-demo-{}", std::process::id()));
+    std::fs::create_dir_all(&logs)?;
+    let (rt_log, sim_log) = (logs.join("runtime.log"), logs.join("drive-sim.log"));
+
+    println!(
+        "pushsense demo — domain '{domain}', scenario {}, seed {seed}",
+        scenario.display()
+    );
+    let mut collector = Collector::open(&domain, &drive, "demo")?;
+    let listener = StreamListener::create(collector.node(), &drive, Stream::Force)?;
+
+    let mut rt_args = vec!["run", "--domain", domain.as_str(), "--stats-s", "0"];
+    let model = args.model.as_ref().map(|m| m.display().to_string());
+    if let Some(m) = &model {
+        rt_args.extend(["--model", m.as_str()]);
+    }
+    let mut runtime = Proc::spawn_logged("pushsense-runtime", &runtime_bin, &rt_args, &rt_log)?;
+    if let Err(e) = collector.wait_for_runtime(Duration::from_secs(20)) {
+        let code = runtime.try_exit();
+        bail!(
+            "the runtime did not start ({e}; exit {code:?}). Its log ({}):\n{}",
+            rt_log.display(),
+            Proc::log_tail(&rt_log, 20)
+        );
+    }
+    println!("runtime up (pid {}); starting drive-sim", runtime.pid());
+    let seed_s = seed.to_string();
+    let scenario_s = scenario.display().to_string();
+    let sim_args = [
+        "run",
+        "--scenario",
+        scenario_s.as_str(),
+        "--seed",
+        seed_s.as_str(),
+        "--domain",
+        domain.as_str(),
+        "--wait-subscribers",
+        "1",
+    ];
+    let mut sim = Proc::spawn_logged("drive-sim", &sim_bin, &sim_args, &sim_log)?;
+    println!();
+    println!("    time   true force  estimate   true                      estimate");
+
+    let start = Instant::now();
+    let mut shown = 0usize;
+    let mut last_active: Option<u64> = None;
+    let (every, near) = (clock.samples(0.025), clock.samples(0.05));
+    loop {
+        listener.wait(Duration::from_millis(10))?;
+        collector.drain()?;
+        // Print a line every 25 ms near a push (true or estimated force above the threshold).
+        while shown < collector.estimates.len() {
+            let e = collector.estimates[shown];
+            let Some(t) = collector.truth_by_seq.get(&e.sample_seq) else {
+                break; // its truth is not drained yet
+            };
+            shown += 1;
+            let k = e.sample_seq;
+            let active = t.external_force_n.abs() as f64 >= ACTIVE_N || e.force_n.abs() >= 20.0;
+            if active {
+                last_active = Some(k);
+            }
+            if last_active.is_some_and(|a| k <= a + near) && k % every == 0 {
+                println!(
+                    "{:>6.3} s  {:>7.1} N  {:>7.1} N   {} {}",
+                    clock.seconds(k),
+                    t.external_force_n,
+                    e.force_n,
+                    bar(t.external_force_n),
+                    bar(e.force_n)
+                );
+            } else if !active && last_active == Some(k.saturating_sub(near + 1)) {
+                println!("{:>6.3} s  (quiet)", clock.seconds(k));
+            }
+        }
+        if let Some(code) = sim.try_exit() {
+            if code != 0 {
+                bail!(
+                    "drive-sim failed (exit {code}). Its log ({}):\n{}",
+                    sim_log.display(),
+                    Proc::log_tail(&sim_log, 20)
+                );
+            }
+            collector.drain()?;
+            break;
+        }
+        if let Some(code) = runtime.try_exit() {
+            bail!(
+                "the runtime exited (code {code}). Its log ({}):\n{}",
+                rt_log.display(),
+                Proc::log_tail(&rt_log, 20)
+            );
+        }
+        if start.elapsed() > Duration::from_secs(120) {
+            bail!("the demo did not finish within 120 s");
+        }
+    }
+    runtime.signal(libc::SIGTERM);
+    let rt_code = runtime.wait_exit(Duration::from_secs(10))?;
+
+    let summary = RunSummary::of(&collector, clock.rate_hz)?;
+    summary.print("drive-sim publish → demo receive");
+    println!(
+        "  runtime exit code {rt_code} (SIGTERM); logs in {}",
+        logs.display()
+    );
+    if rt_code != 0 {
+        bail!("the runtime did not exit cleanly");
+    }
+    Ok(())
+}
+
+/// The demo's time axis: sample `k` of a run at `rate_hz` (not an assumed 1 kHz).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct DemoClock {
+    rate_hz: f64,
+}
+
+impl DemoClock {
+    fn new(rate_hz: f64) -> Self {
+        Self { rate_hz }
+    }
+
+    /// Seconds from the run's start to sample `k`.
+    fn seconds(self, k: u64) -> f64 {
+        k as f64 / self.rate_hz
+    }
+
+    /// Samples in `s` seconds (at least 1).
+    fn samples(self, s: f64) -> u64 {
+        ((s * self.rate_hz).round() as u64).max(1)
+    }
+}
+
+fn score(args: ScoreArgs) -> Result<()> {
+    let secs = |name: &str, v: f64| {
+        if v.is_finite() && v > 0.0 {
+            Ok(Duration::from_secs_f64(v))
+        } else {
+            Err(anyhow::anyhow!(
+                "--{name} must be a positive number of seconds, got {v}"
+            ))
+        }
+    };
+    let (wait, idle, max) = (
+        secs("wait-s", args.wait_s)?,
+        secs("idle-s", args.idle_s)?,
+        secs("max-s", args.max_s)?,
+    );
+    let mut collector = Collector::open(&args.endpoint.domain, &args.endpoint.drive, "score")?;
+    collector.until("the first estimate", wait, |c| !c.estimates.is_empty())?;
+    let mut seen = (0, Instant::now());
+    collector.until("the estimates to stop", max, |c| {
+        if c.estimates.len() != seen.0 {
+            seen = (c.estimates.len(), Instant::now());
+        }
+        seen.1.elapsed() >= idle
+    })?;
+    let summary = RunSummary::of(&collector, args.sample_rate)?;
+    if args.json {
+        println!("{}", summary.json());
+    } else {
+        summary.print("sample timestamp → receipt here");
+    }
+    Ok(())
+}
+
+fn main() -> Result<()> {
+    pushsense_shared::logging::init("warn");
+    match Cli::parse().command {
+        Cmd::Demo(args) => demo(args),
+        Cmd::Score(args) => score(args),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_time_axis_follows_the_sample_rate() {
+        let at_500 = DemoClock::new(500.0);
+        assert_eq!(at_500.seconds(250), 0.5);
+        assert_eq!(at_500.samples(0.025), 13);
+        assert_eq!(at_500.samples(0.05), 25);
+        let at_1k = DemoClock::new(1000.0);
+        assert_eq!((at_1k.seconds(1500), at_1k.samples(0.025)), (1.5, 25));
+        assert_eq!(DemoClock::new(10.0).samples(0.025), 1);
+    }
+}

@@ -1,0 +1,201 @@
+//! Child processes for the demo and the cross-process tests: locating (and, under cargo,
+//! building) the workspace binaries, and children that are killed and reaped with their
+//! owner.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+
+/// PIDs of every child started by [`Proc::spawn`] and still alive (for the watchdog).
+static CHILDREN: Mutex<Vec<u32>> = Mutex::new(Vec::new());
+/// Serialises the fallback `cargo build` of [`binary`].
+static BUILD: Mutex<()> = Mutex::new(());
+
+/// The directory holding this executable's profile outputs (`target/<profile>`).
+fn profile_dir() -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating the current executable")?;
+    let mut dir = exe.parent().context("executable without a directory")?;
+    if dir.file_name().is_some_and(|n| n == "deps") {
+        dir = dir.parent().context("deps without a parent")?;
+    }
+    Ok(dir.to_owned())
+}
+
+/// The path of workspace binary `name` (`drive-sim`, `pushsense-runtime`, …) next to this
+/// executable (as in `target/<profile>/` or an installed `bin/` directory). When it is
+/// missing and this program runs under cargo, builds it with `cargo build -p <package> --bins`
+/// in the same target directory and profile, printing that it does so.
+pub fn binary(package: &str, name: &str) -> Result<PathBuf> {
+    let path = profile_dir()?.join(name);
+    if path.exists() {
+        return Ok(path);
+    }
+    let _guard = BUILD.lock().unwrap_or_else(|e| e.into_inner());
+    if path.exists() {
+        return Ok(path);
+    }
+    build(package, name)
+}
+
+/// Like [`binary`], but under cargo (`cargo run -- demo`) always runs `cargo build` (a quick
+/// no-op when the binary is up to date), so a stale binary from an older build is never used;
+/// outside cargo (an installed copy) the binary must be next to this one. For the demo, which
+/// runs outside `cargo test` and so never contends for cargo's build lock.
+pub fn fresh_binary(package: &str, name: &str) -> Result<PathBuf> {
+    build(package, name)
+}
+
+fn build(package: &str, name: &str) -> Result<PathBuf> {
+    let dir = profile_dir()?;
+    let path = dir.join(name);
+    let Some(cargo) = std::env::var_os("CARGO") else {
+        if path.exists() {
+            return Ok(path);
+        }
+        bail!(
+            "{} not found; install it next to this program (e.g. cargo build --release --bins)",
+            path.display()
+        );
+    };
+    let target = dir.parent().context("profile directory without a parent")?;
+    let profile = match dir.file_name().and_then(|n| n.to_str()) {
+        Some("release") => "release",
+        Some("debug") => "dev",
+        Some(other) => other,
+        None => "dev",
+    };
+    eprintln!(
+        "building {} (cargo build --profile {profile} -p {package} --bins)",
+        path.display()
+    );
+    let status = Command::new(cargo)
+        .args(["build", "--profile", profile, "-p", package, "--bins"])
+        .env("CARGO_TARGET_DIR", target)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .context("running cargo build")?;
+    if !status.success() || !path.exists() {
+        bail!("could not build {} ({status})", path.display());
+    }
+    Ok(path)
+}
+
+/// A child process that is SIGKILLed and reaped when dropped.
+#[derive(Debug)]
+pub struct Proc {
+    /// The child.
+    pub child: Child,
+    /// A name for messages.
+    pub name: String,
+}
+
+impl Proc {
+    /// Records `child` for the watchdog and wraps it.
+    fn register(child: Child, name: &str) -> Self {
+        CHILDREN
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(child.id());
+        Self {
+            child,
+            name: name.to_owned(),
+        }
+    }
+
+    /// Spawns `program` with `args`; stdout is captured, stderr inherited unless `quiet`.
+    pub fn spawn(name: &str, program: &Path, args: &[&str], quiet: bool) -> Result<Self> {
+        let child = Command::new(program)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(if quiet {
+                Stdio::null()
+            } else {
+                Stdio::inherit()
+            })
+            .spawn()
+            .with_context(|| format!("cannot start {name} ({})", program.display()))?;
+        Ok(Self::register(child, name))
+    }
+
+    /// Spawns `program` with `args`, stderr appended to `log` (see [`Self::log_tail`]).
+    pub fn spawn_logged(name: &str, program: &Path, args: &[&str], log: &Path) -> Result<Self> {
+        let file = std::fs::File::create(log)
+            .with_context(|| format!("cannot create {}", log.display()))?;
+        let child = Command::new(program)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(file)
+            .spawn()
+            .with_context(|| format!("cannot start {name} ({})", program.display()))?;
+        Ok(Self::register(child, name))
+    }
+
+    /// The last `lines` lines of a log file written by a [`Self::spawn_logged`] child.
+    pub fn log_tail(log: &Path, lines: usize) -> String {
+        let text = std::fs::read_to_string(log).unwrap_or_default();
+        let all: Vec<&str> = text.lines().collect();
+        all[all.len().saturating_sub(lines)..].join("\n")
+    }
+
+    /// The child's process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Sends `signal` (e.g. `libc::SIGTERM`).
+    pub fn signal(&self, signal: libc::c_int) {
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe { libc::kill(self.child.id() as libc::pid_t, signal) };
+    }
+
+    /// `Some(exit code)` once the child has exited (−signal if killed by one).
+    pub fn try_exit(&mut self) -> Option<i32> {
+        use std::os::unix::process::ExitStatusExt;
+        self.child
+            .try_wait()
+            .ok()
+            .flatten()
+            .map(|s| s.code().unwrap_or_else(|| -s.signal().unwrap_or(0)))
+    }
+
+    /// Waits up to `timeout` for the child to exit; its exit code (see [`Self::try_exit`]).
+    pub fn wait_exit(&mut self, timeout: Duration) -> Result<i32> {
+        let end = Instant::now() + timeout;
+        loop {
+            if let Some(code) = self.try_exit() {
+                return Ok(code);
+            }
+            if Instant::now() > end {
+                bail!("{} did not exit within {timeout:?}", self.name);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if self.try_exit().is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+        let id = self.child.id();
+        CHILDREN
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .retain(|&p| p != id);
+    }
+}
+
+/// SIGKILLs every child started by [`Proc`] that is still alive (a watchdog's last resort).
+pub fn kill_all_children() {
+    for &pid in CHILDREN.lock().unwrap_or_else(|e| e.into_inner()).iter() {
+        // SAFETY: kill(2) on pids we spawned.
+        unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+    }
+}

@@ -1,0 +1,109 @@
+//! `trainer train`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use std::sync::atomic::Ordering;
+use tracing::info;
+
+use trainer::config::TrainConfig;
+use trainer::data::Corpus;
+use trainer::model::MODEL_FILE;
+use trainer::train::{Checkpoint, Problem};
+
+use crate::progress::Bars;
+use crate::{STOP, sibling};
+
+/// Train a model on one or more datasets (split by run: 80 % train, 20 % test; 10 % of
+/// train for validation) into MODEL_DIR/model.json.
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Dataset directories (drive-sim generate).
+    #[arg(long, num_args = 1.., required = true, value_name = "DIR")]
+    data: Vec<PathBuf>,
+    /// Training configuration (TOML); defaults for every missing key.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// The model directory to create (must not exist).
+    #[arg(long, value_name = "MODEL_DIR")]
+    out: PathBuf,
+    /// Continue from MODEL_DIR.checkpoint.json (saved every epoch and on Ctrl-C).
+    #[arg(long)]
+    resume: bool,
+}
+
+/// Runs the subcommand.
+pub fn run(args: TrainArgs) -> Result<()> {
+    let TrainArgs {
+        data,
+        config,
+        out,
+        resume,
+    } = args;
+    train(data, config, out, resume)
+}
+
+fn train(data: Vec<PathBuf>, config: Option<PathBuf>, out: PathBuf, resume: bool) -> Result<()> {
+    let cfg = match &config {
+        Some(path) => TrainConfig::load(path)?,
+        None => TrainConfig::default(),
+    };
+    if out.exists() {
+        bail!("{} already exists; not overwriting it", out.display());
+    }
+    let corpus = Corpus::load(&data, &cfg.signals())?;
+    let problem = Problem::new(&cfg, &corpus)?;
+    info!(
+        train = problem.split.train.len(),
+        validation = problem.split.validation.len(),
+        test = problem.split.test.len(),
+        params = problem.shape().num_params(),
+        "data split by run"
+    );
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
+    }
+    let checkpoint = sibling(&out, ".checkpoint.json");
+    let start = if resume {
+        Some(Checkpoint::load(&checkpoint, &cfg, &corpus.id())?)
+    } else {
+        None
+    };
+    ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed))
+        .context("installing the Ctrl-C handler")?;
+    let mut bars = Bars {
+        bar: None,
+        max_epochs: cfg.max_epochs,
+    };
+    let model = problem.train(start, &checkpoint, &STOP, &mut bars)?;
+    // Write the model directory through a temporary sibling.
+    let tmp = sibling(&out, &format!(".tmp-{}", std::process::id()));
+    let result = (|| -> Result<()> {
+        std::fs::create_dir(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        std::fs::write(tmp.join(MODEL_FILE), model.to_json())
+            .with_context(|| format!("writing {}", tmp.join(MODEL_FILE).display()))?;
+        std::fs::rename(&tmp, &out).with_context(|| format!("renaming to {}", out.display()))?;
+        Ok(())
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    result?;
+    let _ = std::fs::remove_file(&checkpoint);
+    println!(
+        "trained {} layer(s) × {} hidden ({} mode) in {:.1} s: best validation loss {:.4e} at epoch {}; wrote {}",
+        model.shape.layers,
+        model.shape.hidden,
+        match model.mode() {
+            pushsense_shared::weight_table::Mode::Streaming => "streaming",
+            pushsense_shared::weight_table::Mode::Window { .. } => "window",
+        },
+        model.train_seconds,
+        model.best_val_loss,
+        model.best_epoch + 1,
+        out.join(MODEL_FILE).display()
+    );
+    Ok(())
+}
