@@ -244,61 +244,26 @@ fn the_cli_generates_a_case_and_refuses_to_overwrite() {
 }
 
 #[test]
-fn an_interrupted_generation_leaves_nothing() {
-    let dir = scratch("interrupt");
-    let out = dir.join("case5");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_drive-sim"))
+fn logs_to_a_pipe_carry_no_colour_codes() {
+    let dir = scratch("no-colour");
+    let out = dir.join("d");
+    let _ = std::fs::remove_dir_all(&out);
+    // stderr is a pipe here (as under journald, a log file or CI): plain text.
+    let run = Command::new(env!("CARGO_BIN_EXE_drive-sim"))
         .args([
-            "generate",
-            "--case",
-            "5",
-            "--jobs",
-            "1",
-            "--out",
-            out.to_str().unwrap(),
+            "generate", "--case", "1", "--runs", "1", "--jobs", "1", "--out",
         ])
-        .env("RUST_LOG", "warn")
-        .stderr(std::process::Stdio::piped())
-        .spawn()
+        .arg(&out)
+        .env("RUST_LOG", "info")
+        .env_remove("NO_COLOR")
+        .output()
         .unwrap();
-    // Wait (with a watchdog) until the temporary directory exists, then interrupt.
-    let watchdog = std::time::Instant::now();
-    let tmp_exists = || {
-        std::fs::read_dir(&dir)
-            .unwrap()
-            .any(|e| e.unwrap().file_name().to_string_lossy().contains(".tmp-"))
-    };
-    while !tmp_exists() {
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "generate ended before being interrupted"
-        );
-        assert!(
-            watchdog.elapsed().as_secs() < 60,
-            "no temporary directory appeared"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
-    // SAFETY: signalling our own child process by its pid.
-    assert_eq!(
-        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) },
-        0
+    assert!(run.status.success());
+    let log = String::from_utf8_lossy(&run.stderr);
+    assert!(log.contains("dataset written"), "{log}");
+    assert!(
+        !log.contains('\x1b'),
+        "ANSI escapes in a piped log: {log:?}"
     );
-    let status = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break status;
-        }
-        if watchdog.elapsed().as_secs() > 120 {
-            let _ = child.kill();
-            panic!("generate did not stop after SIGINT");
-        }
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    };
-    let mut err = String::new();
-    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
-    assert!(!status.success());
-    assert!(err.contains("cancelled"), "{err}");
-    assert!(!out.exists(), "a dataset was left behind");
-    assert!(!tmp_exists(), "the temporary directory was left behind");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -442,3 +442,81 @@ fn a_dataset_replay_refuses_the_csv_and_grid_flags_it_would_ignore() {
         "{text}"
     );
 }
+
+/// A VESC Tool style log: semicolon-separated, `ms_today` in ms, speed as electrical rpm.
+fn vesc_tool_log(rows: usize) -> PathBuf {
+    let mut text = String::from("ms_today;input_voltage;current_in;current_motor;erpm\n");
+    for k in 0..rows {
+        // 7 pole pairs: 3500 erpm is 500 mechanical rpm.
+        text += &format!(
+            "{};40.0;{};{};3500\n",
+            36_000_000 + k,
+            2.0 + (k % 5) as f32,
+            6.0
+        );
+    }
+    let path = scratch("vesc-tool.csv");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn a_vesc_tool_log_in_erpm_replays_as_mechanical_rpm_and_pace_max_warns_a_live_consumer() {
+    let _watchdog = watchdog("vesc_tool_log", LIMIT);
+    let domain = private_domain("vesctool");
+    let node = pushsense_shared::ipc::node(&domain, "test").unwrap();
+    let samples = pushsense_shared::ipc::StreamSubscriber::<MotorSample>::create(
+        &node,
+        &drive(),
+        pushsense_shared::Stream::Samples,
+    )
+    .unwrap();
+    let path = vesc_tool_log(200);
+    let bin = binary("pushsense-bridge", "pushsense-bridge").unwrap();
+    // Replays the log, receiving while the bridge runs (its samples go with it).
+    let replay = |extra: &[&str], log: &Path| {
+        #[rustfmt::skip]
+        let mut args = vec![
+            "replay", path.to_str().unwrap(), "--domain", &domain, "--delimiter", ";",
+            "--time-col", "ms_today", "--time-unit", "ms", "--voltage-col", "input_voltage",
+            "--current-col", "current_in", "--motor-current-col", "current_motor",
+            "--speed-col", "erpm", "--speed-unit", "erpm", "--pace", "max",
+            "--wait-subscribers", "1",
+        ];
+        args.extend_from_slice(extra);
+        let mut b = Proc::spawn_logged("pushsense-bridge", &bin, &args, log).unwrap();
+        let mut got = Vec::new();
+        let code = loop {
+            while let Some(s) = samples.receive().unwrap() {
+                got.push(s);
+            }
+            if let Some(code) = b.try_exit() {
+                break code;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        };
+        (code, std::fs::read_to_string(log).unwrap(), got)
+    };
+    // Without the pole pairs, erpm is refused before anything is published.
+    let (code, text, got) = replay(&[], &scratch("vesc-no-pp.log"));
+    assert_eq!(code, 1, "{text}");
+    assert!(text.contains("give the motor's --pole-pairs"), "{text}");
+    assert!(got.is_empty(), "nothing was published");
+
+    let (code, text, got) = replay(&["--pole-pairs", "7"], &scratch("vesc.log"));
+    assert_eq!(code, 0, "{text}");
+    assert!(
+        text.contains("--pace max publishes as fast as possible"),
+        "a live consumer is warned: {text}"
+    );
+    assert_eq!(got.len(), 200, "every row on the 1 kHz grid");
+    for s in &got {
+        let c = s.drive();
+        assert_eq!(
+            (c.speed_rpm, c.dc_voltage_v),
+            (500.0, 40.0),
+            "sample {}",
+            s.seq
+        );
+    }
+}

@@ -502,3 +502,55 @@ fn score_prints_the_shared_metrics_of_a_live_run() {
     rt.signal(libc::SIGTERM);
     assert_eq!(rt.wait_exit(WAIT).unwrap(), 0);
 }
+
+#[test]
+fn the_runtime_log_says_when_it_is_losing_samples() {
+    let _watchdog = watchdog("losing_samples", LIMIT);
+    let domain = private_domain("losing");
+    let mut c = Collector::open(&domain, &drive(), "test").unwrap();
+    let log = std::env::temp_dir().join(format!("pushsense-losing-{}.log", std::process::id()));
+    let mut rt = Proc::spawn_logged(
+        "pushsense-runtime",
+        &runtime_bin(),
+        &["run", "--domain", &domain, "--stats-s", "1"],
+        &log,
+    )
+    .unwrap();
+    c.wait_for_runtime(WAIT).unwrap();
+    let node = pushsense_shared::ipc::node(&domain, "publisher").unwrap();
+    let mut publisher =
+        pushsense_shared::ipc::SamplePublisher::create(&node, &drive(), false).unwrap();
+    let channel = pushsense_shared::MotorChannel {
+        dc_current_a: 2.0,
+        dc_voltage_v: 9.0,
+        speed_rpm: 350.0,
+        motor_current_a: 2.0,
+        flags: 0,
+    };
+    // Samples 0..50, then 60..100: ten lost in between.
+    for seq in (0..50).chain(60..100) {
+        publisher.publish(seq, channel, None).unwrap();
+    }
+    c.until("the 90 answers", WAIT, |c| c.estimates.len() >= 90)
+        .unwrap();
+    let lost = c
+        .estimates
+        .iter()
+        .filter(|e| e.flags & f::SEQUENCE_GAP != 0);
+    assert_eq!(lost.count(), 1, "one estimate flags the gap");
+    // The next periodic stats line (every 1 s) warns.
+    let deadline = std::time::Instant::now() + WAIT;
+    let text = loop {
+        let text = std::fs::read_to_string(&log).unwrap();
+        if text.contains("losing samples") || std::time::Instant::now() > deadline {
+            break text;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(
+        text.contains("losing samples") && text.contains("lost=10"),
+        "{text}"
+    );
+    rt.signal(libc::SIGTERM);
+    assert_eq!(rt.wait_exit(WAIT).unwrap(), 0);
+}

@@ -11,8 +11,9 @@ use anyhow::{Context, Result, bail};
 
 /// PIDs of every child started by [`Proc::spawn`] and still alive (for the watchdog).
 static CHILDREN: Mutex<Vec<u32>> = Mutex::new(Vec::new());
-/// Serialises the fallback `cargo build` of [`binary`].
-static BUILD: Mutex<()> = Mutex::new(());
+/// Packages this process has already built (see [`binary`]); the lock also serialises the
+/// builds.
+static BUILT: Mutex<Vec<String>> = Mutex::new(Vec::new());
 
 /// The directory holding this executable's profile outputs (`target/<profile>`).
 fn profile_dir() -> Result<PathBuf> {
@@ -24,28 +25,21 @@ fn profile_dir() -> Result<PathBuf> {
     Ok(dir.to_owned())
 }
 
-/// The path of workspace binary `name` (`drive-sim`, `pushsense-runtime`, …) next to this
-/// executable (as in `target/<profile>/` or an installed `bin/` directory). When it is
-/// missing and this program runs under cargo, builds it with `cargo build -p <package> --bins`
-/// in the same target directory and profile, printing that it does so.
+/// The path of workspace binary `name` (`drive-sim`, `pushsense-runtime`, …) of `package`,
+/// next to this executable (`target/<profile>/`, or an installed `bin/` directory).
+///
+/// Under cargo (`cargo run -- demo`, `cargo test`: `CARGO` is set) it first runs `cargo build
+/// -p <package> --bins` in the same target directory and profile, once per package and
+/// process (a quick no-op when up to date), so a stale binary from an older build is never
+/// used. Outside cargo the binary must already be there.
 pub fn binary(package: &str, name: &str) -> Result<PathBuf> {
     let path = profile_dir()?.join(name);
-    if path.exists() {
-        return Ok(path);
+    let mut built = BUILT.lock().unwrap_or_else(|e| e.into_inner());
+    if !built.iter().any(|p| p == package) {
+        build(package, name)?;
+        built.push(package.to_owned());
     }
-    let _guard = BUILD.lock().unwrap_or_else(|e| e.into_inner());
-    if path.exists() {
-        return Ok(path);
-    }
-    build(package, name)
-}
-
-/// Like [`binary`], but under cargo (`cargo run -- demo`) always runs `cargo build` (a quick
-/// no-op when the binary is up to date), so a stale binary from an older build is never used;
-/// outside cargo (an installed copy) the binary must be next to this one. For the demo, which
-/// runs outside `cargo test` and so never contends for cargo's build lock.
-pub fn fresh_binary(package: &str, name: &str) -> Result<PathBuf> {
-    build(package, name)
+    Ok(path)
 }
 
 fn build(package: &str, name: &str) -> Result<PathBuf> {
@@ -67,10 +61,6 @@ fn build(package: &str, name: &str) -> Result<PathBuf> {
         Some(other) => other,
         None => "dev",
     };
-    eprintln!(
-        "building {} (cargo build --profile {profile} -p {package} --bins)",
-        path.display()
-    );
     let status = Command::new(cargo)
         .args(["build", "--profile", profile, "-p", package, "--bins"])
         .env("CARGO_TARGET_DIR", target)

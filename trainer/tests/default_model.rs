@@ -1,67 +1,97 @@
 //! The shipped default model (`models/default.pstable`, trained by
-//! `trainer/scripts/train_default.sh`) meets its accuracy bounds, in fixed point, on a freshly
-//! generated held-out case-6 dataset (a seed never used in training): window RMSE ≤ 2 N,
-//! every window within 20 N, no false alarm, and fixed point at most 0.2 N worse than float.
+//! `trainer/scripts/train_default.sh`) meets the R1 targets in fixed point, through the
+//! runtime's session policy, on freshly simulated runs with seeds no training, report or
+//! comparison used: every set of `trainer compare` (cases 1–6, and the families outside and
+//! beyond the old models' range: pushes of 100–400 N of both signs, 100–3000 rpm) and the
+//! README's demo. Per set: every 100 ms window within 20 N, window RMSE ≤ 2 N, no false
+//! alarm, no missed push; and fixed point within 0.2 N of float.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
 use drive_sim::Scenario;
 use drive_sim::dataset::{GenerateOptions, generate};
+use trainer::compare::default_sets;
 use trainer::data::Corpus;
 use trainer::export::compare;
 use trainer::model::TrainedModel;
 
+/// Runs per set (1 s each; the demo's are 6 s).
+const RUNS: usize = 40;
+/// Added to each set's comparison seed (90001–90012): fresh draws of the same families.
+const FRESH: u64 = 1_000_000;
+
+fn models() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../models")
+}
+
 #[test]
-fn default_model_meets_the_bounds_on_held_out_case_6() {
-    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
-    let table = std::fs::read(models.join("default.pstable")).expect("models/default.pstable");
-    let model = TrainedModel::load(&models.join("default")).expect("models/default/model.json");
+fn default_model_meets_r1_on_every_compare_set_and_the_demo_with_fresh_seeds() {
+    let table = std::fs::read(models().join("default.pstable")).expect("models/default.pstable");
+    let model = TrainedModel::load(&models().join("default")).expect("models/default/model.json");
     assert_eq!(
-        std::fs::read(models.join("default/model.pstable")).unwrap(),
+        std::fs::read(models().join("default/model.pstable")).unwrap(),
         table,
         "models/default.pstable is not the export of models/default"
     );
     pushsense_core::Model::from_bytes(&table).expect("the runtime loads the table");
 
+    let mut sets: Vec<(String, Scenario, usize)> = default_sets()
+        .unwrap()
+        .into_iter()
+        .map(|s| {
+            let mut scenario = s.scenario;
+            scenario.file.seed += FRESH;
+            (s.name, scenario, RUNS)
+        })
+        .collect();
+    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/scenarios/demo.toml");
+    let mut scenario = Scenario::load(&demo).unwrap();
+    scenario.file.seed = 31_337;
+    sets.push(("the demo".into(), scenario, 10));
+
     let dir = std::env::temp_dir().join(format!("trainer-default-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let mut scenario = Scenario::case(6).unwrap();
-    // Training used the case's seed 6; the report's held-out set uses 60606.
-    scenario.file.seed = 4_242_424;
-    let out = dir.join("heldout");
-    generate(
-        &GenerateOptions {
-            scenario: &scenario,
-            runs: 40,
-            jobs: 2,
-            out: &out,
-        },
-        &AtomicBool::new(false),
-        &|| {},
-    )
-    .unwrap();
-    let corpus = Corpus::load(&[out], &model.config.signals()).unwrap();
-    let c = compare(
-        &model,
-        &table,
-        &corpus,
-        &corpus.all_runs(),
-        "held-out".into(),
-        2,
-    )
-    .unwrap();
+    let mut failures = Vec::new();
+    for (k, (name, scenario, runs)) in sets.iter().enumerate() {
+        let out = dir.join(format!("set-{k}"));
+        generate(
+            &GenerateOptions {
+                scenario,
+                runs: *runs,
+                jobs: 2,
+                out: &out,
+            },
+            &AtomicBool::new(false),
+            &|| {},
+        )
+        .unwrap();
+        let corpus = Corpus::load(&[out], &model.config.signals()).unwrap();
+        let c = compare(&model, &table, &corpus, &corpus.all_runs(), name.clone(), 2).unwrap();
+        let m = &c.fixed;
+        eprintln!(
+            "{name}: window RMSE {:.2} N, worst {:.1} N, {} false alarms, {}/{} missed \
+             (float RMSE {:.2} N)",
+            m.window_rmse_n,
+            m.window_max_abs_error_n,
+            m.false_alarms,
+            m.missed_pushes,
+            m.pushes,
+            c.float.window_rmse_n
+        );
+        assert!(
+            m.windows > 0 && m.quiet_samples > 0 && m.pushes > 0,
+            "{name}"
+        );
+        let ok = m.window_max_abs_error_n <= 20.0
+            && m.window_rmse_n <= 2.0
+            && m.false_alarms == 0
+            && m.missed_pushes == 0
+            && m.window_rmse_n <= c.float.window_rmse_n + 0.2;
+        if !ok {
+            failures.push(format!("{name}: {m:?}"));
+        }
+    }
     let _ = std::fs::remove_dir_all(&dir);
-    eprintln!("{}", trainer::export::markdown(&c));
-    assert_eq!(c.fixed.windows, 400);
-    assert!(c.fixed.window_rmse_n <= 2.0, "{}", c.fixed.window_rmse_n);
-    assert_eq!(c.fixed.windows_within_20n, 1.0);
-    assert_eq!(c.fixed.false_alarms, 0);
-    assert!(c.fixed.quiet_samples > 0);
-    assert!(
-        c.fixed.window_rmse_n <= c.float.window_rmse_n + 0.2,
-        "fixed {} vs float {}",
-        c.fixed.window_rmse_n,
-        c.float.window_rmse_n
-    );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

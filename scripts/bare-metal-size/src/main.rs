@@ -9,13 +9,11 @@
 use core::mem::MaybeUninit;
 use core::ptr::{addr_of, addr_of_mut, read_volatile, write_volatile};
 
-use pushsense_core::{Estimator, Kernel, Model};
+use pushsense_core::{DEFAULT_MODEL, Estimator, Kernel, MAX_INPUTS, Model};
 
-/// The shipped default model, in flash.
-static TABLE: &[u8] = include_bytes!("../../../models/default.pstable");
-
-/// Stand-ins for the ADC result registers (DC-link current and voltage).
-static mut INPUT: [f32; 2] = [0.0; 2];
+/// Stand-ins for the measurement registers (DC-link current and voltage, rotor speed, …: the
+/// model reads the first of them it has inputs).
+static mut INPUT: [f32; MAX_INPUTS] = [0.0; MAX_INPUTS];
 /// Stand-in for the consumer of the estimate.
 static mut OUTPUT: i32 = 0;
 /// The estimator (weights borrowed from flash; state: h, c and scratch vectors).
@@ -26,7 +24,7 @@ static mut ESTIMATOR: MaybeUninit<Estimator<'static>> = MaybeUninit::uninit();
 pub extern "C" fn _start() -> ! {
     // Opaque to the optimiser, like a table in a flash region written separately: no
     // specialisation on the known table's sizes.
-    let Ok(model) = Model::from_bytes(core::hint::black_box(TABLE)) else {
+    let Ok(model) = Model::from_bytes(core::hint::black_box(DEFAULT_MODEL)) else {
         halt()
     };
     // SAFETY: the only reference to ESTIMATOR, made once.
@@ -34,12 +32,8 @@ pub extern "C" fn _start() -> ! {
         .write(Estimator::new(model, Kernel::from_target_features()));
     loop {
         // SAFETY: single-threaded; volatile so the loop is not optimised away.
-        let x = unsafe {
-            [
-                read_volatile(addr_of!(INPUT[0])),
-                read_volatile(addr_of!(INPUT[1])),
-            ]
-        };
+        let x: [f32; MAX_INPUTS] =
+            core::array::from_fn(|i| unsafe { read_volatile(addr_of!(INPUT[i])) });
         let estimate = estimator.push(&x);
         // SAFETY: as above.
         unsafe { write_volatile(addr_of_mut!(OUTPUT), estimate.raw[0]) };

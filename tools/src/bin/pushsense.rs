@@ -15,7 +15,7 @@ use pushsense_shared::cli::Endpoint;
 use pushsense_shared::ipc::StreamListener;
 use pushsense_shared::{DriveId, Stream};
 use pushsense_tools::collector::Collector;
-use pushsense_tools::proc::{Proc, fresh_binary};
+use pushsense_tools::proc::{Proc, binary};
 use pushsense_tools::summary::RunSummary;
 
 /// pushsense: push-force estimation for a hospital-robot wheel drive.
@@ -70,6 +70,10 @@ struct DemoArgs {
     /// Weight table for the runtime (default: its embedded model).
     #[arg(long, value_name = "FILE")]
     model: Option<PathBuf>,
+    /// After the summary, print it once more as one JSON line on stdout (the keys of
+    /// `pushsense score --json`), e.g. for `scripts/demo-seeds.sh`.
+    #[arg(long)]
+    json: bool,
 }
 
 fn bar(force: f32) -> String {
@@ -78,8 +82,8 @@ fn bar(force: f32) -> String {
 }
 
 fn demo(args: DemoArgs) -> Result<()> {
-    let runtime_bin = fresh_binary("pushsense-runtime", "pushsense-runtime")?;
-    let sim_bin = fresh_binary("drive-sim", "drive-sim")?;
+    let runtime_bin = binary("pushsense-runtime", "pushsense-runtime")?;
+    let sim_bin = binary("drive-sim", "drive-sim")?;
     let scenario = args.scenario.unwrap_or_else(|| {
         PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/demo.toml"))
     });
@@ -194,6 +198,9 @@ fn demo(args: DemoArgs) -> Result<()> {
 
     let summary = RunSummary::of(&collector, clock.rate_hz)?;
     summary.print("drive-sim publish → demo receive");
+    if args.json {
+        println!("{}", summary.json());
+    }
     println!(
         "  runtime exit code {rt_code} (SIGTERM); logs in {}",
         logs.display()

@@ -6,10 +6,10 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use tracing::info;
 
-use trainer::export::TABLE_FILE;
 use trainer::model::TrainedModel;
 use trainer::train::write_atomic;
 
+use crate::export::read_table;
 use crate::threads;
 
 /// Compare the disturbance observer (identified friction, and friction ignored) with the
@@ -58,11 +58,7 @@ pub fn run(args: CompareArgs) -> Result<()> {
 
 /// A model directory's trained model and weight table.
 fn load_lstm(dir: &Path) -> Result<(TrainedModel, Vec<u8>)> {
-    let model = TrainedModel::load(dir)?;
-    let path = dir.join(TABLE_FILE);
-    let table = std::fs::read(&path)
-        .with_context(|| format!("reading {} (run `trainer export` first)", path.display()))?;
-    Ok((model, table))
+    Ok((TrainedModel::load(dir)?, read_table(dir)?))
 }
 
 fn compare_estimators(

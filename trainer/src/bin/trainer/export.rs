@@ -70,13 +70,7 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
 
 fn export(dir: PathBuf, data: Vec<PathBuf>, threads_opt: Option<usize>, json: bool) -> Result<()> {
     let model = TrainedModel::load(&dir)?;
-    let dirs: Vec<PathBuf> = if data.is_empty() {
-        model.data.iter().map(|d| d.dir.clone()).collect()
-    } else {
-        data
-    };
-    let corpus = Corpus::load(&dirs, &model.config.signals())?;
-    check_same_data(&model, &corpus)?;
+    let corpus = training_corpus(&model, data)?;
     let bytes = table(&model)?;
     let comparison = compare(
         &model,
@@ -103,9 +97,7 @@ fn export(dir: PathBuf, data: Vec<PathBuf>, threads_opt: Option<usize>, json: bo
 
 fn eval(dir: PathBuf, data: Vec<PathBuf>, threads_opt: Option<usize>, json: bool) -> Result<()> {
     let model = TrainedModel::load(&dir)?;
-    let path = dir.join(TABLE_FILE);
-    let bytes = std::fs::read(&path)
-        .with_context(|| format!("reading {} (run `trainer export` first)", path.display()))?;
+    let bytes = read_table(&dir)?;
     let corpus = Corpus::load(&data, &model.config.signals())?;
     let names: Vec<String> = data.iter().map(|d| d.display().to_string()).collect();
     let comparison = compare(
@@ -127,17 +119,29 @@ fn eval(dir: PathBuf, data: Vec<PathBuf>, threads_opt: Option<usize>, json: bool
 /// The model, its table and the training corpus (checked to be the one it was trained on).
 pub(crate) fn exported(dir: &Path, data: Vec<PathBuf>) -> Result<(TrainedModel, Vec<u8>, Corpus)> {
     let model = TrainedModel::load(dir)?;
+    let bytes = read_table(dir)?;
+    let corpus = training_corpus(&model, data)?;
+    Ok((model, bytes, corpus))
+}
+
+/// A model directory's weight table.
+pub(crate) fn read_table(dir: &Path) -> Result<Vec<u8>> {
     let path = dir.join(TABLE_FILE);
-    let bytes = std::fs::read(&path)
-        .with_context(|| format!("reading {} (run `trainer export` first)", path.display()))?;
+    std::fs::read(&path)
+        .with_context(|| format!("reading {} (run `trainer export` first)", path.display()))
+}
+
+/// The datasets `model` was trained on (`data`, or the recorded directories when empty),
+/// checked to be the same.
+fn training_corpus(model: &TrainedModel, data: Vec<PathBuf>) -> Result<Corpus> {
     let dirs: Vec<PathBuf> = if data.is_empty() {
         model.data.iter().map(|d| d.dir.clone()).collect()
     } else {
         data
     };
     let corpus = Corpus::load(&dirs, &model.config.signals())?;
-    check_same_data(&model, &corpus)?;
-    Ok((model, bytes, corpus))
+    check_same_data(model, &corpus)?;
+    Ok(corpus)
 }
 
 fn check_same_data(model: &TrainedModel, corpus: &Corpus) -> Result<()> {

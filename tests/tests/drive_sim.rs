@@ -1,0 +1,187 @@
+//! `drive-sim run` publishes samples and ground truth that a subscriber in the same private
+//! domain receives, and stops cleanly on SIGTERM; an interrupted `drive-sim generate` leaves
+//! nothing behind. A watchdog bounds every test; nothing asserts on timing.
+
+use std::io::Read;
+use std::time::Duration;
+
+use pushsense_shared::ipc::{self, StreamSubscriber};
+use pushsense_shared::{DriveId, GroundTruth, MotorSample, Stream, motor_flags};
+use pushsense_tests::{private_domain, watchdog};
+use pushsense_tools::proc::{Proc, binary};
+
+const LIMIT: Duration = Duration::from_secs(60);
+const WAIT: Duration = Duration::from_secs(30);
+
+fn scenario_file(name: &str, samples: usize) -> std::path::PathBuf {
+    let path =
+        std::env::temp_dir().join(format!("drive-sim-live-{}-{name}.toml", std::process::id()));
+    let text = format!(
+        "duration_s = {}\nfidelity = \"averaged\"\nruns = 3\n[speed]\ninitial_rpm = 350\n\
+         [[push]]\nstart_s = 0.01\nduration_s = 0.03\npeak_n = 80\nrise_s = 0.01\n",
+        samples as f64 / 1000.0
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn spawn(args: &[&str]) -> Proc {
+    let bin = binary("drive-sim", "drive-sim").unwrap();
+    Proc::spawn("drive-sim", &bin, args, true).unwrap()
+}
+
+/// The `--json` report on the stdout of a child that has exited with status 0.
+fn report(mut p: Proc) -> serde_json::Value {
+    assert_eq!(p.wait_exit(WAIT).unwrap(), 0, "drive-sim exits cleanly");
+    let mut out = String::new();
+    p.child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut out)
+        .unwrap();
+    serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out:?}"))
+}
+
+#[test]
+fn samples_and_truth_arrive_in_order_with_matching_sequence_numbers() {
+    let _watchdog = watchdog("drive_sim_order", LIMIT);
+    let domain = private_domain("dslive");
+    let drive = DriveId::new("sim0").unwrap();
+    let node = ipc::node(&domain, "live-test").unwrap();
+    let sample_sub =
+        StreamSubscriber::<MotorSample>::create(&node, &drive, Stream::Samples).unwrap();
+    let truth_sub = StreamSubscriber::<GroundTruth>::create(&node, &drive, Stream::Truth).unwrap();
+
+    let n = 100; // fits the subscriber queue (256), so nothing can be overwritten
+    let file = scenario_file("order", n);
+    let mut child = spawn(&[
+        "run",
+        "--scenario",
+        file.to_str().unwrap(),
+        "--pace",
+        "max",
+        "--domain",
+        &domain,
+        "--drive",
+        "sim0",
+        "--wait-subscribers",
+        "1",
+        "--linger-ms",
+        "2000",
+        "--json",
+    ]);
+    let (mut got_s, mut got_t) = (Vec::new(), Vec::new());
+    while got_s.len() < n || got_t.len() < n {
+        if let Some(code) = child.try_exit() {
+            assert_eq!(code, 0, "drive-sim failed");
+        }
+        while let Some(s) = sample_sub.receive().unwrap() {
+            got_s.push(s);
+        }
+        while let Some(t) = truth_sub.receive().unwrap() {
+            got_t.push(t);
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let report = report(child);
+    assert_eq!(report["published"], n as u64);
+    assert_eq!(got_s.len(), n, "samples received");
+    assert_eq!(got_t.len(), n, "truths received");
+    for (k, (s, t)) in got_s.iter().zip(&got_t).enumerate() {
+        assert_eq!(s.seq, k as u64);
+        assert_eq!(t.seq, s.seq);
+        assert_eq!(t.timestamp_ns, s.timestamp_ns);
+        assert_eq!(s.channel_count, 1);
+        let d = s.drive();
+        assert_eq!(d.flags, motor_flags::SIMULATED);
+        assert!(d.dc_voltage_v.is_finite() && d.dc_current_a.is_finite());
+        assert!((d.speed_rpm - 350.0).abs() < 50.0, "sample {k}: {d:?}");
+        if k > 0 {
+            assert!(
+                s.timestamp_ns > got_s[k - 1].timestamp_ns,
+                "strictly rising"
+            );
+        }
+    }
+    // The push (80 N from 10 ms on, 10 ms ramps) is in the truth.
+    let peak = got_t
+        .iter()
+        .map(|t| t.external_force_n)
+        .fold(0.0f32, f32::max);
+    assert!((peak - 80.0).abs() < 1e-3, "peak {peak}");
+    assert_eq!(got_t[0].external_force_n, 0.0);
+    let _ = std::fs::remove_file(file);
+}
+
+#[test]
+fn sigterm_stops_a_repeating_publisher_cleanly() {
+    let _watchdog = watchdog("drive_sim_sigterm", LIMIT);
+    let domain = private_domain("dsterm");
+    let drive = DriveId::new("sim1").unwrap();
+    let node = ipc::node(&domain, "live-term-test").unwrap();
+    let sample_sub =
+        StreamSubscriber::<MotorSample>::create(&node, &drive, Stream::Samples).unwrap();
+    let file = scenario_file("term", 50);
+    let mut child = spawn(&[
+        "run",
+        "--scenario",
+        file.to_str().unwrap(),
+        "--repeat",
+        "--domain",
+        &domain,
+        "--drive",
+        "sim1",
+        "--json",
+    ]);
+    // Wait until it publishes (real time, repeating forever), then ask it to stop.
+    let mut received = 0;
+    while received < 20 {
+        assert_eq!(child.try_exit(), None, "drive-sim exited early");
+        while sample_sub.receive().unwrap().is_some() {
+            received += 1;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    child.signal(libc::SIGTERM);
+    let report = report(child);
+    assert_eq!(report["stopped_by_signal"], true);
+    assert!(report["published"].as_u64().unwrap() >= 20);
+    let _ = std::fs::remove_file(file);
+}
+
+#[test]
+fn an_interrupted_generation_leaves_nothing() {
+    let _watchdog = watchdog("generate_interrupted", LIMIT);
+    let dir = std::env::temp_dir().join(format!("drive-sim-interrupt-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("case5");
+    let bin = binary("drive-sim", "drive-sim").unwrap();
+    let log = dir.join("generate.log");
+    #[rustfmt::skip]
+    let mut child = Proc::spawn_logged("drive-sim generate", &bin, &[
+        "generate", "--case", "5", "--jobs", "1", "--out", out.to_str().unwrap(),
+    ], &log).unwrap();
+    // Wait until the temporary directory exists, then interrupt.
+    let tmp_exists = || {
+        std::fs::read_dir(&dir)
+            .unwrap()
+            .any(|e| e.unwrap().file_name().to_string_lossy().contains(".tmp-"))
+    };
+    while !tmp_exists() {
+        assert_eq!(
+            child.try_exit(),
+            None,
+            "generate ended before being interrupted"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.signal(libc::SIGINT);
+    assert_ne!(child.wait_exit(WAIT).unwrap(), 0);
+    let err = std::fs::read_to_string(&log).unwrap();
+    assert!(err.contains("cancelled"), "{err}");
+    assert!(!out.exists(), "a dataset was left behind");
+    assert!(!tmp_exists(), "the temporary directory was left behind");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
