@@ -17,7 +17,7 @@ OUT=$(mktemp "${TMPDIR:-/tmp}/pushsense-demo-seeds.XXXXXX")
 trap 'rm -f "$OUT"' EXIT
 for seed in $(seq 1 "$N"); do
     # Outside cargo the demo takes the binaries next to it (just built above).
-    "$BIN/pushsense" demo --seed "$seed" --json "$@" | tail -n 1 |
+    "$BIN/pushsense" demo --seed "$seed" --json "$@" | grep '^{' | tail -n 1 |
         sed "s/^/$seed /" >>"$OUT"
 done
 python3 - "$OUT" <<'PY'

@@ -198,13 +198,13 @@ fn demo(args: DemoArgs) -> Result<()> {
 
     let summary = RunSummary::of(&collector, clock.rate_hz)?;
     summary.print("drive-sim publish → demo receive");
-    if args.json {
-        println!("{}", summary.json());
-    }
     println!(
         "  runtime exit code {rt_code} (SIGTERM); logs in {}",
         logs.display()
     );
+    if args.json {
+        println!("{}", summary.json());
+    }
     if rt_code != 0 {
         bail!("the runtime did not exit cleanly");
     }
