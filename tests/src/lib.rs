@@ -3,9 +3,10 @@
 //! ([`pushsense_tools::proc`], [`pushsense_tools::collector`]), shared with the demo.
 #![deny(missing_docs)]
 
+use std::io::Read;
 use std::time::Duration;
 
-use pushsense_tools::proc::kill_all_children;
+use pushsense_tools::proc::{Proc, binary, kill_all_children};
 
 /// A running watchdog; dropping it (at the end of the test) cancels it.
 #[derive(Debug)]
@@ -36,4 +37,25 @@ pub fn private_domain(tag: &str) -> String {
     let mut d = format!("t{}-{tag}", std::process::id());
     d.truncate(32);
     d
+}
+
+/// Starts workspace binary `name` of `package` with `args` (stdout captured, stderr
+/// discarded).
+pub fn spawn(package: &str, name: &str, args: &[&str]) -> Proc {
+    let bin = binary(package, name).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+    Proc::spawn(name, &bin, args, true).unwrap_or_else(|e| panic!("{name}: {e:#}"))
+}
+
+/// The `--json` report a child printed on stdout, once it has exited (within `wait`) with
+/// status 0.
+pub fn json_report(mut p: Proc, wait: Duration) -> serde_json::Value {
+    assert_eq!(p.wait_exit(wait).unwrap(), 0, "{} exits cleanly", p.name);
+    let mut out = String::new();
+    p.child
+        .stdout
+        .take()
+        .unwrap_or_else(|| panic!("{}: stdout not captured", p.name))
+        .read_to_string(&mut out)
+        .unwrap_or_else(|e| panic!("{}: reading stdout: {e}", p.name));
+    serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{}: {e}: {out:?}", p.name))
 }

@@ -8,7 +8,7 @@ use std::time::Duration;
 use pushsense_core::DEFAULT_MODEL;
 use pushsense_core::{Estimator, Kernel, Model, inputs_from_sample};
 use pushsense_shared::{DriveId, MotorChannel, MotorSample, estimate_flags as f};
-use pushsense_tests::{private_domain, watchdog};
+use pushsense_tests::{json_report, private_domain, watchdog};
 use pushsense_tools::collector::Collector;
 use pushsense_tools::proc::{Proc, binary};
 
@@ -31,22 +31,12 @@ fn runtime(domain: &str) -> Proc {
 }
 
 fn bridge(args: &[&str]) -> Proc {
-    let bin = binary("pushsense-bridge", "pushsense-bridge").unwrap();
-    Proc::spawn("pushsense-bridge", &bin, args, true).unwrap()
+    pushsense_tests::spawn("pushsense-bridge", "pushsense-bridge", args)
 }
 
 /// The bridge's `--json` report (its stdout) once it has exited with status 0.
-fn report(mut p: Proc) -> serde_json::Value {
-    use std::io::Read;
-    assert_eq!(p.wait_exit(WAIT).unwrap(), 0, "the bridge exits cleanly");
-    let mut out = String::new();
-    p.child
-        .stdout
-        .take()
-        .unwrap()
-        .read_to_string(&mut out)
-        .unwrap();
-    serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out:?}"))
+fn report(p: Proc) -> serde_json::Value {
+    json_report(p, WAIT)
 }
 
 fn fixture(name: &str) -> PathBuf {
@@ -299,8 +289,10 @@ fn odrive_candump_replay_drives_the_runtime_and_a_stalled_bus_signal_is_refused(
         "--candump", log.to_str().unwrap(), "--iface", "can0",
         "--protocol", "odrive", "--node", "3",
     ], 300);
-    // The bus voltage/current frame stalls at 150 ms: held to 174, stale from 175 to 199.
-    check_validity(&got, 175..=199);
+    // Tick 0 has no speed yet (the default model reads it); the bus voltage/current frame
+    // stalls at 150 ms: held to 174, stale from 175 to 199.
+    assert!(got[0].force_n.is_nan() && got[0].flags & f::INVALID_INPUT != 0);
+    check_validity(&got[1..], 175..=199);
     assert_eq!(r["published"], 300);
     // Tick 0 (speed and Iq not yet seen) and ticks 175..=199.
     assert_eq!(r["stale_samples"], 26);

@@ -2,12 +2,11 @@
 //! domain receives, and stops cleanly on SIGTERM; an interrupted `drive-sim generate` leaves
 //! nothing behind. A watchdog bounds every test; nothing asserts on timing.
 
-use std::io::Read;
 use std::time::Duration;
 
 use pushsense_shared::ipc::{self, StreamSubscriber};
 use pushsense_shared::{DriveId, GroundTruth, MotorSample, Stream, motor_flags};
-use pushsense_tests::{private_domain, watchdog};
+use pushsense_tests::{json_report, private_domain, watchdog};
 use pushsense_tools::proc::{Proc, binary};
 
 const LIMIT: Duration = Duration::from_secs(60);
@@ -26,21 +25,11 @@ fn scenario_file(name: &str, samples: usize) -> std::path::PathBuf {
 }
 
 fn spawn(args: &[&str]) -> Proc {
-    let bin = binary("drive-sim", "drive-sim").unwrap();
-    Proc::spawn("drive-sim", &bin, args, true).unwrap()
+    pushsense_tests::spawn("drive-sim", "drive-sim", args)
 }
 
-/// The `--json` report on the stdout of a child that has exited with status 0.
-fn report(mut p: Proc) -> serde_json::Value {
-    assert_eq!(p.wait_exit(WAIT).unwrap(), 0, "drive-sim exits cleanly");
-    let mut out = String::new();
-    p.child
-        .stdout
-        .take()
-        .unwrap()
-        .read_to_string(&mut out)
-        .unwrap();
-    serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out:?}"))
+fn report(p: Proc) -> serde_json::Value {
+    json_report(p, WAIT)
 }
 
 #[test]
