@@ -78,21 +78,25 @@ fn compare_scores_every_estimator_on_the_same_runs() {
     assert!(identified.window_rmse_n < 5.0, "{identified:?}");
     assert!(ignored.window_rmse_n < 6.0, "{ignored:?}");
     assert!(wide_fixed.window_rmse_n < 2.0, "{wide_fixed:?}");
-    // At 1500–2400 rpm friction is 12–30 N at the wheel: ignoring it is visible. The wide
-    // model, trained up to 2400 rpm, tracks it; the default's inputs leave the fixed-point
-    // range (|z| > 8) there, the wide model's do not.
+    // At 1500–2400 rpm friction is 12–30 N at the wheel: ignoring it is visible. Both LSTMs
+    // (the default trained to 3000 rpm, the wide one to 2400 rpm) and the identified observer
+    // track it, and both LSTMs' inputs stay inside the fixed-point range (|z| < 8).
     let high = &c.sets[1];
-    assert!(high.metrics[3].window_rmse_n < 5.0, "{:?}", high.metrics[3]);
-    assert!(high.metrics[4].window_rmse_n < 5.0, "{:?}", high.metrics[4]);
+    for k in [1, 3, 4] {
+        assert!(
+            high.metrics[k].window_rmse_n < 5.0,
+            "{k}: {:?}",
+            high.metrics[k]
+        );
+    }
     assert!(
         high.metrics[5].window_rmse_n > 10.0,
         "{:?}",
         high.metrics[5]
     );
-    assert!(high.saturated_share[0] > 0.1, "{:?}", high.saturated_share);
-    assert_eq!(high.saturated_share[1], 0.0);
+    assert_eq!(high.saturated_share, [0.0, 0.0]);
     assert!(
-        high.max_abs_z[0] > 8.0 && high.max_abs_z[1] < 8.0,
+        high.max_abs_z.iter().all(|&z| z > 0.5 && z < 8.0),
         "{:?}",
         high.max_abs_z
     );
