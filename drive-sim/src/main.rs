@@ -8,29 +8,11 @@ use clap::{Args, Parser, Subcommand};
 use drive_sim::dataset::{self, GenerateOptions};
 use drive_sim::{Fidelity, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
-use pushsense_shared::cli::Endpoint;
+use pushsense_shared::cli::{Endpoint, named};
 use pushsense_shared::dataset::Dataset;
 use pushsense_shared::pace::Pace;
 
 mod live;
-
-/// `--pace`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum PaceArg {
-    /// One sample per period, on absolute CLOCK_MONOTONIC deadlines.
-    Realtime,
-    /// As fast as possible (a live consumer that cannot keep up loses samples).
-    Max,
-}
-
-impl From<PaceArg> for Pace {
-    fn from(p: PaceArg) -> Self {
-        match p {
-            PaceArg::Realtime => Pace::Realtime,
-            PaceArg::Max => Pace::Max,
-        }
-    }
-}
 
 /// Simulated BLDC hospital-robot wheel drive: generates training datasets, publishes live
 /// samples over iceoryx2, and plots runs.
@@ -88,8 +70,8 @@ struct RunArgs {
     #[command(flatten)]
     endpoint: Endpoint,
     /// realtime: one sample per period; max: as fast as possible.
-    #[arg(long, value_enum, default_value = "realtime")]
-    pace: PaceArg,
+    #[arg(long, value_parser = named::<Pace>(Pace::NAMES), default_value = "realtime")]
+    pace: Pace,
     /// Keep going through the family's runs (wrapping around) until stopped.
     #[arg(long)]
     repeat: bool,
@@ -130,7 +112,7 @@ fn run(args: RunArgs) -> Result<()> {
         &live::LiveOptions {
             domain: args.endpoint.domain,
             drive: args.endpoint.drive,
-            pace: args.pace.into(),
+            pace: args.pace,
             repeat: args.repeat,
             first_run: args.run,
             late_ns: args.late_us * 1000,

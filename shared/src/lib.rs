@@ -8,6 +8,8 @@
 //! * [`table_frame`]: the versioned header + CRC-32 framing both binary tables share.
 //! * [`observer_table`]: the disturbance observer's parameter table (mechanics, identified
 //!   friction, filter), checksummed like the weight table.
+//! * [`rng`]: SplitMix64, the one small seeded generator; [`names`]: enums parsed from their
+//!   names (the command line lists them, library types do not depend on clap).
 //! * `dataset` (feature `std`): the dataset manifest, its channel schema and the reader, with
 //!   the one mapping of a dataset row onto a [`MotorChannel`] and a [`Truth`]; `npy`: its
 //!   `.npy` arrays.

@@ -95,11 +95,6 @@ impl Pacer {
         Self::new(period_ns, late_ns, first_index, monotonic_ns())
     }
 
-    /// The period, ns.
-    pub fn period_ns(&self) -> u64 {
-        self.period_ns
-    }
-
     /// The deadline of tick `index` (CLOCK_MONOTONIC ns).
     pub fn deadline(&self, index: u64) -> u64 {
         let ahead = index.saturating_sub(self.anchor_index);
@@ -188,8 +183,8 @@ mod tests {
 
     #[test]
     fn a_zero_period_is_one_nanosecond_and_nothing_overflows() {
+        // A zero period is taken as 1 ns: consecutive deadlines 1 ns apart.
         let mut p = Pacer::new(0, 0, u64::MAX - 1, u64::MAX - 5);
-        assert_eq!(p.period_ns(), 1);
         assert_eq!(p.deadline(u64::MAX - 1), u64::MAX - 4);
         assert_eq!(p.deadline(u64::MAX), u64::MAX - 3);
         p.account(u64::MAX - 1, u64::MAX);

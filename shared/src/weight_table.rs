@@ -59,7 +59,8 @@ pub enum InputSignal {
 }
 
 impl InputSignal {
-    /// The default model inputs: DC-link current and voltage.
+    /// DC-link current and voltage: the reference work's inputs (the first default model's and
+    /// the wide model's; the shipped default also reads the rotor speed).
     pub const DEFAULT_INPUTS: [InputSignal; 2] = [InputSignal::DcCurrent, InputSignal::DcVoltage];
 
     /// The byte stored in [`TableBody::input_signals`].

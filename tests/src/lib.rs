@@ -46,6 +46,15 @@ pub fn spawn(package: &str, name: &str, args: &[&str]) -> Proc {
     Proc::spawn(name, &bin, args, true).unwrap_or_else(|e| panic!("{name}: {e:#}"))
 }
 
+/// A `pushsense-runtime run` (the embedded default model) in `domain`, stats logging off.
+pub fn runtime(domain: &str) -> Proc {
+    spawn(
+        "pushsense-runtime",
+        "pushsense-runtime",
+        &["run", "--domain", domain, "--stats-s", "0"],
+    )
+}
+
 /// The `--json` report a child printed on stdout, once it has exited (within `wait`) with
 /// status 0.
 pub fn json_report(mut p: Proc, wait: Duration) -> serde_json::Value {

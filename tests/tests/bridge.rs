@@ -8,7 +8,7 @@ use std::time::Duration;
 use pushsense_core::DEFAULT_MODEL;
 use pushsense_core::{Estimator, Kernel, Model, inputs_from_sample};
 use pushsense_shared::{DriveId, MotorChannel, MotorSample, estimate_flags as f};
-use pushsense_tests::{json_report, private_domain, watchdog};
+use pushsense_tests::{json_report, private_domain, runtime, watchdog};
 use pushsense_tools::collector::Collector;
 use pushsense_tools::proc::{Proc, binary};
 
@@ -17,17 +17,6 @@ const WAIT: Duration = Duration::from_secs(30);
 
 fn drive() -> DriveId {
     DriveId::new(DriveId::DEFAULT).unwrap()
-}
-
-fn runtime(domain: &str) -> Proc {
-    let bin = binary("pushsense-runtime", "pushsense-runtime").unwrap();
-    Proc::spawn(
-        "pushsense-runtime",
-        &bin,
-        &["run", "--domain", domain, "--stats-s", "0"],
-        true,
-    )
-    .unwrap()
 }
 
 fn bridge(args: &[&str]) -> Proc {

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use pushsense_eval::metrics::{Estimates, MetricsAccumulator, RunSeries};
 use pushsense_shared::{DriveId, estimate_flags as f};
-use pushsense_tests::{private_domain, watchdog};
+use pushsense_tests::{json_report, private_domain, runtime, watchdog};
 use pushsense_tools::collector::Collector;
 use pushsense_tools::proc::{Proc, binary};
 
@@ -24,16 +24,6 @@ fn drive_sim_bin() -> PathBuf {
 
 fn drive() -> DriveId {
     DriveId::new(DriveId::DEFAULT).unwrap()
-}
-
-fn runtime(domain: &str) -> Proc {
-    Proc::spawn(
-        "pushsense-runtime",
-        &runtime_bin(),
-        &["run", "--domain", domain, "--stats-s", "0"],
-        true,
-    )
-    .unwrap()
 }
 
 /// One real-time run of case `case` (1 s, 1000 samples), waiting for one subscriber on the
@@ -57,7 +47,7 @@ fn drive_sim(domain: &str, case: &str, run: &str, repeat: bool) -> Proc {
 }
 
 /// Every sample 0..n answered exactly once, and the window errors against the truth within
-/// the shipped model's bounds (offline: window RMSE ≈ 0.5 N, max ≈ 3 N on case 5).
+/// the shipped model's bounds (offline: window RMSE ≈ 0.8 N, max ≈ 4 N on case 5).
 fn check_answers(c: &Collector, n: u64) {
     let seqs: Vec<u64> = c.estimates.iter().map(|e| e.sample_seq).collect();
     let unique: BTreeSet<u64> = seqs.iter().copied().collect();
@@ -469,17 +459,14 @@ fn score_prints_the_shared_metrics_of_a_live_run() {
     let args = [
         "score", "--domain", &domain, "--idle-s", "1", "--wait-s", "30", "--json",
     ];
-    let mut score = Proc::spawn("pushsense score", &score_bin, &args, false).unwrap();
+    let score = Proc::spawn("pushsense score", &score_bin, &args, false).unwrap();
     let mut sim = drive_sim(&domain, "5", "0", false);
     assert_eq!(sim.wait_exit(WAIT).unwrap(), 0);
-    assert_eq!(score.wait_exit(WAIT).unwrap(), 0);
-    let mut out = String::new();
-    std::io::Read::read_to_string(score.child.stdout.as_mut().unwrap(), &mut out).unwrap();
-    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    let v = json_report(score, WAIT);
     assert_eq!(v["sent"], 1000, "{v}");
     assert_eq!(v["answered"], 1000, "{v}");
     let m = &v["metrics"];
-    // The same bounds as the live LSTM test above (offline ≈ 0.5 N window RMSE on case 5).
+    // The same bounds as the live LSTM test above (offline ≈ 0.8 N window RMSE on case 5).
     assert!(m["window_rmse_n"].as_f64().unwrap() < 5.0, "{v}");
     assert!(m["window_max_abs_err_n"].as_f64().unwrap() < 15.0, "{v}");
     assert!(m["pushes"].as_u64().unwrap() >= 1, "{v}");

@@ -133,7 +133,9 @@ impl Collector {
             if Instant::now() > end {
                 bail!("no runtime came up within {timeout:?}");
             }
-            std::thread::sleep(Duration::from_millis(5));
+            if self.node.wait(Duration::from_millis(5)).is_err() {
+                bail!("interrupted while waiting for the runtime");
+            }
         }
         Ok(())
     }

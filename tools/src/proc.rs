@@ -50,7 +50,7 @@ fn build(package: &str, name: &str) -> Result<PathBuf> {
             return Ok(path);
         }
         bail!(
-            "{} not found; install it next to this program (e.g. cargo build --release --bins)",
+            "{} not found; install it next to this program (e.g. cargo build --release -p {package} --bins)",
             path.display()
         );
     };

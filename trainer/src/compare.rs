@@ -1,10 +1,10 @@
 //! `trainer compare`: the disturbance observer side by side with the LSTM on the same held-out
 //! data and the same metrics ([`pushsense_eval::metrics`]).
 //!
-//! For each data set (cases 1–6, four families outside the default model's training range and
-//! two beyond the wide model's, each simulated with a seed no training or report used) it scores, for each LSTM model given
-//! (the default model, and e.g. the wide model of `trainer/scripts/train_wide.sh`), two
-//! estimators, then the observer twice:
+//! For each data set (cases 1–6, four families outside the first default model's training
+//! range and two beyond the wide model's, each simulated with a seed no training or report
+//! used) it scores, for each LSTM model given (the default model, and e.g. the wide model of
+//! `trainer/scripts/train_wide.sh`), two estimators, then the observer twice:
 //! * **⟨name⟩ float**: the trained f32 model (the trainer's forward pass);
 //! * **⟨name⟩ fixed**: the weight table in the runtime's fixed-point estimator;
 //! * **DOB identified**: the observer with the table's identified friction, run through
@@ -68,8 +68,9 @@ pub struct DataSet {
 
 /// The default data sets: cases 1–6 with seeds 90001–90006, pushes of 100–200 N (seed 90007),
 /// speeds 100–250 → 700–1000 rpm (90008), assisting pushes of −100…−60 N (90010), speeds
-/// 1500–2000 → 2000–2400 rpm (90009), and beyond every LSTM's training range pushes of
-/// 250–400 N (90011) and speeds 2400–2800 → 2600–3000 rpm (90012).
+/// 1500–2000 → 2000–2400 rpm (90009), and beyond the wide LSTM's training range pushes of
+/// 250–400 N (90011) and speeds 2400–2800 → 2600–3000 rpm (90012). The current default model
+/// is trained over all of these ranges (trainer/scripts/train_default.sh), with other seeds.
 pub fn default_sets() -> Result<Vec<DataSet>, ScenarioError> {
     let mut sets = Vec::new();
     for case in 1..=6u32 {
@@ -80,10 +81,8 @@ pub fn default_sets() -> Result<Vec<DataSet>, ScenarioError> {
             2 => "as case 1, label = push + noise torque",
             3 => "speed step to 500–600 rpm at 0.3 s, push at 0.5 s for 0.25 s, label = push",
             4 => "as case 3, label = push + noise torque",
-            5 => {
-                "speed step, push 0.125 s at a random time, label = push (default LSTM trained here)"
-            }
-            _ => "as case 5, label = push + noise torque (default LSTM trained here)",
+            5 => "speed step, push 0.125 s at a random time, label = push",
+            _ => "as case 5, label = push + noise torque",
         };
         sets.push(DataSet {
             name: format!("case {case}"),
@@ -94,21 +93,21 @@ pub fn default_sets() -> Result<Vec<DataSet>, ScenarioError> {
     let extra = [
         (
             "pushes 100–200 N",
-            "case 6 with pushes of 100–200 N (outside the default LSTM's 60–100 N)",
+            "case 6 with pushes of 100–200 N (outside the first default LSTM's 60–100 N)",
             include_str!("../scenarios/push-100-200.toml"),
             "trainer/scenarios/push-100-200.toml",
             90_007,
         ),
         (
             "speeds 100–1000 rpm",
-            "case 6 at 100–250 → 700–1000 rpm (outside the default LSTM's 300–600 rpm)",
+            "case 6 at 100–250 → 700–1000 rpm (outside the first default LSTM's 300–600 rpm)",
             include_str!("../scenarios/speed-outside.toml"),
             "trainer/scenarios/speed-outside.toml",
             90_008,
         ),
         (
             "assisting pushes −100…−60 N",
-            "case 6 with pushes along the motion (the default LSTM's pushes all load the motor)",
+            "case 6 with pushes along the motion (the first default LSTM's all loaded the motor)",
             include_str!("../../models/dob/push-assist.toml"),
             "models/dob/push-assist.toml",
             90_010,
@@ -122,14 +121,14 @@ pub fn default_sets() -> Result<Vec<DataSet>, ScenarioError> {
         ),
         (
             "pushes 250–400 N",
-            "case 6 with pushes of 250–400 N (beyond the wide LSTM's 40–220 N too)",
+            "case 6 with pushes of 250–400 N (beyond the wide LSTM's 40–220 N)",
             include_str!("../scenarios/wide-beyond-push.toml"),
             "trainer/scenarios/wide-beyond-push.toml",
             90_011,
         ),
         (
             "speeds 2400–3000 rpm",
-            "case 6 at 2400–2800 → 2600–3000 rpm (beyond the wide LSTM's 100–2400 rpm too)",
+            "case 6 at 2400–2800 → 2600–3000 rpm (beyond the wide LSTM's 100–2400 rpm)",
             include_str!("../scenarios/wide-beyond-speed.toml"),
             "trainer/scenarios/wide-beyond-speed.toml",
             90_012,

@@ -1,7 +1,7 @@
 //! ns per disturbance-observer step (identified friction and friction ignored) next to the
 //! shipped LSTM table's fixed-point step, on the same drive-like samples.
 //!
-//! `cargo bench -p pushsense-runtime --bench dob`
+//! `cargo bench -p pushsense-core --bench dob`
 
 use std::hint::black_box;
 

@@ -1,7 +1,7 @@
 //! The same 2-layer LSTM + linear model, stateful, batch 1, one step per sample: this crate's
 //! fixed-point estimator (AVX2 and portable) next to candle (f32, CPU) on the same weights.
 //!
-//! `cargo bench -p pushsense-runtime --features peers --bench peers`
+//! `cargo bench -p pushsense-core --features peers --bench peers`
 //!
 //! Before timing, the candle model is checked against the crate's f32 reference on 200
 //! samples, so both run the same network.

@@ -1,8 +1,8 @@
 //! ns per estimator step: portable and SIMD fixed-point kernels, and the f32 reference, for
-//! 2-layer models of hidden 16/32/80/152 over the two default inputs; and the matrix-vector
+//! 2-layer models of hidden 16/32/80/152 over DC-link current and voltage; and the matrix-vector
 //! kernel alone.
 //!
-//! `cargo bench -p pushsense-runtime --bench step`
+//! `cargo bench -p pushsense-core --bench step`
 
 use std::hint::black_box;
 

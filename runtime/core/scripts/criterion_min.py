@@ -3,7 +3,7 @@
 
 On a shared machine the mean includes time the benchmark spent preempted; each criterion
 sample averages thousands of iterations, so the fastest sample is the best estimate of an idle
-machine. Usage: scripts/criterion_min.py [CARGO_TARGET_DIR]   (default: target)
+machine. Usage: runtime/core/scripts/criterion_min.py [CARGO_TARGET_DIR]   (default: target)
 """
 import glob
 import json

@@ -1,4 +1,6 @@
-//! Reading the shipped tables or table files (feature `std`), with errors that name the file.
+//! Reading the observer table, shipped or from a file (feature `std`), with errors that name
+//! the file. (A weight table is borrowed by `Model::from_bytes`; the runtime process reads its
+//! file.)
 
 use std::path::{Path, PathBuf};
 

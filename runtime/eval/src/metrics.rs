@@ -173,8 +173,9 @@ pub struct Metrics {
 }
 
 impl Metrics {
-    /// The metrics as (label, value) rows for text and Markdown tables: the one rendering every
-    /// tool prints (a new metric added here shows everywhere).
+    /// The metrics as (label, value) rows: the text of `pushsense-runtime eval` and the
+    /// Markdown tables of `trainer export/eval/report` (a metric added here shows in all of
+    /// them; `trainer compare` and the demo's summary pick their own columns).
     pub fn rows(&self) -> Vec<(&'static str, String)> {
         let opt = |v: Option<f64>, f: &dyn Fn(f64) -> String| v.map_or("–".into(), f);
         vec![
