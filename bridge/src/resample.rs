@@ -153,6 +153,7 @@ impl Resampler {
                 speed_rpm: values[2],
                 motor_current_a: values[3],
                 flags,
+                ..MotorChannel::default()
             },
             force_n,
         })

@@ -122,6 +122,7 @@ impl Sample {
             speed_rpm: self.speed_rpm as f32,
             motor_current_a: self.motor_current_a as f32,
             flags,
+            ..MotorChannel::default()
         }
     }
 

@@ -468,6 +468,7 @@ pub fn channel_of_row(x: &[f32]) -> MotorChannel {
         speed_rpm: x[2],
         motor_current_a: x[3],
         flags: 0,
+        ..MotorChannel::default()
     }
 }
 

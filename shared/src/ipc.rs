@@ -30,7 +30,7 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use iceoryx2::service::service_name::{ServiceName, ServiceNameError};
 
 use crate::clock::monotonic_ns;
-use crate::messages::{GroundTruth, MotorChannel, MotorSample, Truth};
+use crate::messages::{GroundTruth, MotorChannel, MotorSample, PlatformTruth, Truth};
 use crate::service::{
     DriveId, ServiceError, ServiceNameBuf, ServiceSettings, Stream, service_name, validate_segment,
 };
@@ -522,11 +522,35 @@ impl SamplePublisher {
         channel: MotorChannel,
         truth: Option<Truth>,
     ) -> Result<u64, IpcError> {
+        self.publish_sample(
+            seq,
+            |now| MotorSample::single(seq, now, channel),
+            truth.map(|t| (t, PlatformTruth::NONE)),
+        )
+    }
+
+    /// [`Self::publish`] for a robot: its `channels` in
+    /// [`crate::messages::robot_channel_index`] order, and its truth with the platform's.
+    pub fn publish_robot(
+        &mut self,
+        seq: u64,
+        channels: &[MotorChannel],
+        truth: Option<(Truth, PlatformTruth)>,
+    ) -> Result<u64, IpcError> {
+        self.publish_sample(seq, |now| MotorSample::robot(seq, now, channels), truth)
+    }
+
+    fn publish_sample(
+        &mut self,
+        seq: u64,
+        sample: impl FnOnce(u64) -> MotorSample,
+        truth: Option<(Truth, PlatformTruth)>,
+    ) -> Result<u64, IpcError> {
         let now = monotonic_ns().max(self.last_timestamp_ns + 1);
         self.last_timestamp_ns = now;
-        self.samples.send(MotorSample::single(seq, now, channel))?;
-        if let (Some(publisher), Some(t)) = (&self.truth, truth) {
-            publisher.send(GroundTruth::new(seq, now, t))?;
+        self.samples.send(sample(now))?;
+        if let (Some(publisher), Some((t, platform))) = (&self.truth, truth) {
+            publisher.send(GroundTruth::with_platform(seq, now, t, platform))?;
         }
         Ok(now)
     }
@@ -562,7 +586,9 @@ mod tests {
             ..MotorSample::default()
         };
         publisher.send_copy(sent).unwrap();
-        assert_eq!(subscriber.receive().unwrap(), Some(sent));
+        let got = subscriber.receive().unwrap().expect("the sample");
+        assert_eq!(got.seq, 42);
+        assert!(got.channels.iter().zip(&sent.channels).all(|(a, b)| a.same_bits(b)));
         // A second subscriber created later sees no history.
         let late = StreamSubscriber::<MotorSample>::create(&node, &drive, Stream::Samples).unwrap();
         assert_eq!(late.receive().unwrap(), None);

@@ -48,8 +48,9 @@ pub mod npy;
 pub mod pace;
 
 pub use messages::{
-    ForceEstimate, GroundTruth, MAX_MOTOR_CHANNELS, MotorChannel, MotorSample, Truth,
-    estimate_flags, motor_flags,
+    CMD_VEL_TIMEOUT_NS, ForceEstimate, GroundTruth, MAX_MOTOR_CHANNELS, MotorChannel, MotorRole,
+    MotorSample, PlatformTruth, Truth, VelocityCommand, estimate_flags, motor_flags,
+    robot_channel_index,
 };
 pub use names::{UnknownName, by_name};
 pub use service::{

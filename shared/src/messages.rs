@@ -10,9 +10,31 @@
 #[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 
-/// How many motor channels one [`MotorSample`] can carry: the drive motor and, later, a swerve
-/// module's steering motor.
-pub const MAX_MOTOR_CHANNELS: usize = 2;
+/// How many motor channels one [`MotorSample`] can carry: two swerve modules, each a drive and
+/// a steer motor (the reference robot), in the order module 0 drive, module 0 steer, module 1
+/// drive, module 1 steer ([`MotorSample::robot_channel`]).
+pub const MAX_MOTOR_CHANNELS: usize = 4;
+
+/// What a motor of a [`MotorChannel`] does (its `role` byte).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum MotorRole {
+    /// Turns a wheel (the only role of a single-motor drive).
+    Drive = 0,
+    /// Rotates a swerve module about its vertical axis.
+    Steer = 1,
+}
+
+impl MotorRole {
+    /// The role of a `role` byte; `None` for a value no role has.
+    pub const fn from_byte(byte: u8) -> Option<Self> {
+        match byte {
+            0 => Some(MotorRole::Drive),
+            1 => Some(MotorRole::Steer),
+            _ => None,
+        }
+    }
+}
 
 /// Status bits of one [`MotorChannel`].
 pub mod motor_flags {
@@ -28,9 +50,11 @@ pub mod motor_flags {
 }
 
 /// What one motor's drive measured at one instant (or over one sample period).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+///
+/// The default is a drive motor of module 0 with every value 0 and no steer angle (NaN).
+#[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
-#[cfg_attr(feature = "iceoryx2", type_name("pushsense.MotorChannel.v1"))]
+#[cfg_attr(feature = "iceoryx2", type_name("pushsense.MotorChannel.v2"))]
 #[repr(C)]
 pub struct MotorChannel {
     /// DC-link (total inverter input) current in amperes.
@@ -42,15 +66,64 @@ pub struct MotorChannel {
     /// Torque-producing motor current in amperes (phase current magnitude, or Iq on a FOC
     /// drive); NaN when the drive does not report it.
     pub motor_current_a: f32,
+    /// The module's steer angle from its encoder in radians, robot frame (0 = forward,
+    /// counter-clockwise positive, in `(-π, π]`); NaN when the channel has none (a drive
+    /// motor, or a steer motor without an encoder).
+    pub angle_rad: f32,
     /// [`motor_flags`] bits.
     pub flags: u32,
+    /// [`MotorRole`] as a byte ([`Self::role`]).
+    pub role: u8,
+    /// Index of the swerve module the motor belongs to (0 for a single-motor drive).
+    pub module: u8,
+    /// Reserved, zero; keeps the layout explicit.
+    pub reserved: [u8; 2],
+}
+
+impl Default for MotorChannel {
+    fn default() -> Self {
+        Self {
+            dc_current_a: 0.0,
+            dc_voltage_v: 0.0,
+            speed_rpm: 0.0,
+            motor_current_a: 0.0,
+            angle_rad: f32::NAN,
+            flags: 0,
+            role: MotorRole::Drive as u8,
+            module: 0,
+            reserved: [0; 2],
+        }
+    }
+}
+
+impl MotorChannel {
+    /// The motor's role; `None` when the `role` byte names none (a newer or broken sender).
+    pub fn role(&self) -> Option<MotorRole> {
+        MotorRole::from_byte(self.role)
+    }
+
+    /// Whether two channels hold the same bits (unlike `==`, a NaN equals itself).
+    pub fn same_bits(&self, other: &Self) -> bool {
+        let f = |c: &Self| {
+            [
+                c.dc_current_a.to_bits(),
+                c.dc_voltage_v.to_bits(),
+                c.speed_rpm.to_bits(),
+                c.motor_current_a.to_bits(),
+                c.angle_rad.to_bits(),
+                c.flags,
+                u32::from_le_bytes([c.role, c.module, c.reserved[0], c.reserved[1]]),
+            ]
+        };
+        f(self) == f(other)
+    }
 }
 
 /// One sample of the drive, published at the sample rate (1 kHz by default) on
 /// `pushsense/<drive>/samples`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
-#[cfg_attr(feature = "iceoryx2", type_name("pushsense.MotorSample.v1"))]
+#[cfg_attr(feature = "iceoryx2", type_name("pushsense.MotorSample.v2"))]
 #[repr(C)]
 pub struct MotorSample {
     /// Sequence number, +1 per sample; starts over at 0 when the publisher restarts.
@@ -61,8 +134,14 @@ pub struct MotorSample {
     pub channel_count: u32,
     /// Reserved, zero; keeps the layout explicit.
     pub reserved: u32,
-    /// Per-motor measurements; entry 0 is the drive motor.
+    /// Per-motor measurements; entry 0 is the (first) drive motor. A robot's channels are in
+    /// module order, drive before steer ([`Self::robot_channel`]).
     pub channels: [MotorChannel; MAX_MOTOR_CHANNELS],
+}
+
+/// Where the channel of `module`'s motor of `role` sits in [`MotorSample::channels`].
+pub const fn robot_channel_index(module: usize, role: MotorRole) -> usize {
+    2 * module + role as usize
 }
 
 impl MotorSample {
@@ -79,9 +158,36 @@ impl MotorSample {
         }
     }
 
+    /// A sample of a robot: `channels` in [`robot_channel_index`] order (at most
+    /// [`MAX_MOTOR_CHANNELS`]; the rest stay default).
+    pub fn robot(seq: u64, timestamp_ns: u64, channels: &[MotorChannel]) -> Self {
+        let mut all = [MotorChannel::default(); MAX_MOTOR_CHANNELS];
+        let n = channels.len().min(MAX_MOTOR_CHANNELS);
+        all[..n].copy_from_slice(&channels[..n]);
+        Self {
+            seq,
+            timestamp_ns,
+            channel_count: n as u32,
+            reserved: 0,
+            channels: all,
+        }
+    }
+
     /// The drive motor's channel (entry 0).
     pub fn drive(&self) -> &MotorChannel {
         &self.channels[0]
+    }
+
+    /// The valid channels (`channel_count` of them, at most [`MAX_MOTOR_CHANNELS`]).
+    pub fn valid_channels(&self) -> &[MotorChannel] {
+        &self.channels[..(self.channel_count as usize).min(MAX_MOTOR_CHANNELS)]
+    }
+
+    /// The channel of `module`'s motor of `role`, when the sample has it and it says so.
+    pub fn robot_channel(&self, module: usize, role: MotorRole) -> Option<&MotorChannel> {
+        self.valid_channels()
+            .get(robot_channel_index(module, role))
+            .filter(|c| c.role() == Some(role) && usize::from(c.module) == module)
     }
 }
 
@@ -89,22 +195,71 @@ impl MotorSample {
 /// sensor) on `pushsense/<drive>/truth`, with the sequence number of the matching sample.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
-#[cfg_attr(feature = "iceoryx2", type_name("pushsense.GroundTruth.v1"))]
+#[cfg_attr(feature = "iceoryx2", type_name("pushsense.GroundTruth.v2"))]
 #[repr(C)]
 pub struct GroundTruth {
     /// Sequence number of the [`MotorSample`] this truth belongs to.
     pub seq: u64,
     /// CLOCK_MONOTONIC time of that sample in nanoseconds.
     pub timestamp_ns: u64,
-    /// External (push) force in newtons along the wheel's direction of travel.
+    /// External (push) force in newtons: along the wheel's direction of travel for a single
+    /// motor, the magnitude of the push vector for a robot.
     pub external_force_n: f32,
-    /// Total load torque on the shaft in newton-metres (push + friction + noise).
+    /// Total load torque on the shaft in newton-metres (push + friction + noise); for a robot,
+    /// the sum over its drive motors.
     pub load_torque_nm: f32,
     /// The random noise torque part of the load in newton-metres.
     pub noise_torque_nm: f32,
     /// The training label in newtons (external force, plus noise torque / radius when the
     /// scenario labels noise).
     pub label_n: f32,
+    /// The robot's push, motion and pose (NaN for a single motor).
+    pub platform: PlatformTruth,
+    /// Reserved, zero; keeps the layout explicit.
+    pub reserved: u32,
+}
+
+/// What really happened to a robot's platform at one sample, in the robot frame (x forward,
+/// y left, z up; yaw counter-clockwise) except the pose, which is in the world frame of the
+/// run's start. A single motor has no platform: every value is NaN ([`Self::NONE`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
+#[cfg_attr(feature = "iceoryx2", type_name("pushsense.PlatformTruth.v1"))]
+#[repr(C)]
+pub struct PlatformTruth {
+    /// Push force along the robot's x axis (forward), N.
+    pub force_x_n: f32,
+    /// Push force along the robot's y axis (left), N.
+    pub force_y_n: f32,
+    /// Yaw torque of the pushes about the centre of mass, N·m (counter-clockwise positive).
+    pub torque_z_nm: f32,
+    /// Platform velocity along the robot's x axis, m/s.
+    pub vel_x_m_s: f32,
+    /// Platform velocity along the robot's y axis, m/s.
+    pub vel_y_m_s: f32,
+    /// Yaw rate, rad/s.
+    pub yaw_rate_rad_s: f32,
+    /// Position of the centre of mass, world x, m.
+    pub pose_x_m: f32,
+    /// Position of the centre of mass, world y, m.
+    pub pose_y_m: f32,
+    /// Heading, rad (unwrapped: it keeps counting past ±π).
+    pub yaw_rad: f32,
+}
+
+impl PlatformTruth {
+    /// No platform (a single motor): every value NaN.
+    pub const NONE: Self = Self {
+        force_x_n: f32::NAN,
+        force_y_n: f32::NAN,
+        torque_z_nm: f32::NAN,
+        vel_x_m_s: f32::NAN,
+        vel_y_m_s: f32::NAN,
+        yaw_rate_rad_s: f32::NAN,
+        pose_x_m: f32::NAN,
+        pose_y_m: f32::NAN,
+        yaw_rad: f32::NAN,
+    };
 }
 
 /// What really happened at one sample, without the sample's sequence number and time: the
@@ -134,8 +289,19 @@ impl Truth {
 }
 
 impl GroundTruth {
-    /// The message carrying `truth` for sample `seq` taken at `timestamp_ns`.
+    /// The message carrying a single motor's `truth` for sample `seq` taken at
+    /// `timestamp_ns` (no platform).
     pub fn new(seq: u64, timestamp_ns: u64, truth: Truth) -> Self {
+        Self::with_platform(seq, timestamp_ns, truth, PlatformTruth::NONE)
+    }
+
+    /// The message carrying a robot's `truth` and `platform` for sample `seq`.
+    pub fn with_platform(
+        seq: u64,
+        timestamp_ns: u64,
+        truth: Truth,
+        platform: PlatformTruth,
+    ) -> Self {
         Self {
             seq,
             timestamp_ns,
@@ -143,10 +309,12 @@ impl GroundTruth {
             load_torque_nm: truth.load_torque_nm,
             noise_torque_nm: truth.noise_torque_nm,
             label_n: truth.label_n,
+            platform,
+            reserved: 0,
         }
     }
 
-    /// The values without sequence number and time.
+    /// The values without sequence number, time and platform.
     pub fn truth(&self) -> Truth {
         Truth {
             external_force_n: self.external_force_n,
@@ -154,6 +322,39 @@ impl GroundTruth {
             noise_torque_nm: self.noise_torque_nm,
             label_n: self.label_n,
         }
+    }
+}
+
+/// A platform velocity command in the robot frame, published by a controller (or a teleop)
+/// on `pushsense/<robot>/cmd_vel` and obeyed by the robot's drives. A command is valid for a
+/// bounded time: a robot that hears nothing newer for [`CMD_VEL_TIMEOUT_NS`] ramps to a stop.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
+#[cfg_attr(feature = "iceoryx2", type_name("pushsense.VelocityCommand.v1"))]
+#[repr(C)]
+pub struct VelocityCommand {
+    /// Sequence number, +1 per command.
+    pub seq: u64,
+    /// CLOCK_MONOTONIC time the command was made, ns.
+    pub timestamp_ns: u64,
+    /// Velocity along the robot's x axis (forward), m/s.
+    pub vel_x_m_s: f32,
+    /// Velocity along the robot's y axis (left), m/s.
+    pub vel_y_m_s: f32,
+    /// Yaw rate, rad/s (counter-clockwise positive).
+    pub yaw_rate_rad_s: f32,
+    /// Reserved, zero; keeps the layout explicit.
+    pub reserved: u32,
+}
+
+/// How long a [`VelocityCommand`] stays in force without a newer one, ns (200 ms: a
+/// controller publishing at 50 Hz or faster may miss nine in a row).
+pub const CMD_VEL_TIMEOUT_NS: u64 = 200_000_000;
+
+impl VelocityCommand {
+    /// Whether every component is finite (a command that is not is ignored).
+    pub fn is_finite(&self) -> bool {
+        self.vel_x_m_s.is_finite() && self.vel_y_m_s.is_finite() && self.yaw_rate_rad_s.is_finite()
     }
 }
 
@@ -203,10 +404,12 @@ mod tests {
 
     #[test]
     fn messages_have_fixed_padding_free_sizes() {
-        assert_eq!(core::mem::size_of::<MotorChannel>(), 20);
-        assert_eq!(core::mem::size_of::<MotorSample>(), 24 + 2 * 20);
-        assert_eq!(core::mem::size_of::<GroundTruth>(), 32);
+        assert_eq!(core::mem::size_of::<MotorChannel>(), 28);
+        assert_eq!(core::mem::size_of::<MotorSample>(), 24 + 4 * 28);
+        assert_eq!(core::mem::size_of::<PlatformTruth>(), 36);
+        assert_eq!(core::mem::size_of::<GroundTruth>(), 32 + 36 + 4);
         assert_eq!(core::mem::size_of::<ForceEstimate>(), 40);
+        assert_eq!(core::mem::size_of::<VelocityCommand>(), 32);
     }
 
     #[test]
@@ -217,10 +420,48 @@ mod tests {
             speed_rpm: 350.0,
             motor_current_a: f32::NAN,
             flags: motor_flags::SIMULATED,
+            ..MotorChannel::default()
         };
         let s = MotorSample::single(7, 99, ch);
         assert_eq!(s.channel_count, 1);
         assert_eq!(s.drive().dc_voltage_v, 12.0);
-        assert_eq!(s.channels[1], MotorChannel::default());
+        assert_eq!(s.valid_channels().len(), 1);
+        assert!(s.channels[1].same_bits(&MotorChannel::default()));
+        assert_eq!(s.robot_channel(0, MotorRole::Drive).map(|c| c.speed_rpm), Some(350.0));
+        assert!(s.robot_channel(0, MotorRole::Steer).is_none());
+    }
+
+    #[test]
+    fn robot_channels_are_found_by_module_and_role() {
+        let channel = |module: u8, role: MotorRole| MotorChannel {
+            speed_rpm: f32::from(module) * 10.0 + role as u8 as f32,
+            role: role as u8,
+            module,
+            ..MotorChannel::default()
+        };
+        let chans = [
+            channel(0, MotorRole::Drive),
+            channel(0, MotorRole::Steer),
+            channel(1, MotorRole::Drive),
+            channel(1, MotorRole::Steer),
+        ];
+        let s = MotorSample::robot(1, 2, &chans);
+        assert_eq!(s.channel_count, 4);
+        assert_eq!(s.robot_channel(1, MotorRole::Steer).unwrap().speed_rpm, 11.0);
+        assert_eq!(s.robot_channel(1, MotorRole::Drive).unwrap().speed_rpm, 10.0);
+        // A channel in the wrong slot (or with an unknown role) is not taken for another.
+        let mut swapped = s;
+        swapped.channels.swap(0, 1);
+        assert!(swapped.robot_channel(0, MotorRole::Drive).is_none());
+        swapped.channels[0].role = 7;
+        assert_eq!(swapped.channels[0].role(), None);
+        assert!(s.robot_channel(2, MotorRole::Drive).is_none());
+    }
+
+    #[test]
+    fn single_motor_truth_has_no_platform() {
+        let t = GroundTruth::new(3, 4, Truth::force(50.0));
+        assert!(t.platform.force_x_n.is_nan() && t.platform.yaw_rad.is_nan());
+        assert_eq!(t.truth().external_force_n, 50.0);
     }
 }

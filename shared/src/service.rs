@@ -24,6 +24,8 @@ pub enum Stream {
     Truth,
     /// [`crate::ForceEstimate`]s from the runtime.
     Force,
+    /// [`crate::VelocityCommand`]s to a robot (its id in the place of the drive's).
+    CmdVel,
 }
 
 impl Stream {
@@ -33,6 +35,7 @@ impl Stream {
             Stream::Samples => "samples",
             Stream::Truth => "truth",
             Stream::Force => "force",
+            Stream::CmdVel => "cmd_vel",
         }
     }
 }
@@ -131,7 +134,7 @@ impl fmt::Display for DriveId {
 /// The one function that names services: `pushsense/<drive>/<stream>`.
 pub fn service_name(drive: &DriveId, stream: Stream) -> ServiceNameBuf {
     let mut name = ServiceNameBuf::new();
-    // Cannot fail: 10 + 32 + 1 + 7 < 64 bytes.
+    // Cannot fail: 10 + 32 + 1 + 7 (the longest suffix) < 64 bytes.
     let _ = write!(name, "pushsense/{}/{}", drive.as_str(), stream.suffix());
     name
 }
@@ -189,6 +192,10 @@ mod tests {
             service_name(&d, Stream::Force),
             "pushsense/front-left_1/force"
         );
+        assert_eq!(
+            service_name(&d, Stream::CmdVel),
+            "pushsense/front-left_1/cmd_vel"
+        );
     }
 
     #[test]
@@ -214,7 +221,7 @@ mod tests {
 
     #[test]
     fn no_stream_replays_history() {
-        for s in [Stream::Samples, Stream::Truth, Stream::Force] {
+        for s in [Stream::Samples, Stream::Truth, Stream::Force, Stream::CmdVel] {
             assert_eq!(ServiceSettings::of(s).history_size, 0);
             assert!(ServiceSettings::of(s).enable_safe_overflow);
         }

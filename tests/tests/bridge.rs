@@ -86,6 +86,7 @@ fn csv_replay_drives_the_runtime_bit_exactly_and_publishes_the_force_as_truth() 
             speed_rpm: x.speed_rpm as f32,
             motor_current_a: f32::NAN,
             flags: 0,
+            ..MotorChannel::default()
         };
         // f32 → f64 text → f64 → f32 is exact.
         text += &format!(
@@ -201,6 +202,7 @@ fn dataset_replay_drives_the_runtime_with_the_datasets_truth() {
             speed_rpm: d.inputs.get(0, k, 2),
             motor_current_a: d.inputs.get(0, k, 3),
             flags: 0,
+            ..MotorChannel::default()
         };
         let want = est.push(inputs_from_sample(
             &MotorSample::single(k as u64, 1, ch),

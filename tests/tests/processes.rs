@@ -513,6 +513,7 @@ fn the_runtime_log_says_when_it_is_losing_samples() {
         speed_rpm: 350.0,
         motor_current_a: 2.0,
         flags: 0,
+        ..pushsense_shared::MotorChannel::default()
     };
     // Samples 0..50, then 60..100: ten lost in between.
     for seq in (0..50).chain(60..100) {

@@ -299,6 +299,7 @@ impl Corpus {
                     speed_rpm: f32::NAN,
                     motor_current_a: f32::NAN,
                     flags: 0,
+                    ..MotorChannel::default()
                 };
                 for (&signal, &v) in self.signals.iter().zip(x) {
                     *signal.field(&mut c) = v;

@@ -25,6 +25,7 @@ fn samples() -> Vec<MotorSample> {
                     speed_rpm: 350.0 + 5.0 * (0.2 * t).sin(),
                     motor_current_a: 10.0 + 4.0 * (0.1 * t).sin(),
                     flags: 0,
+                    ..MotorChannel::default()
                 },
             )
         })

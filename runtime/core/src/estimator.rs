@@ -266,6 +266,7 @@ mod tests {
             speed_rpm: 420.0,
             motor_current_a: 9.0,
             flags: 0,
+            ..MotorChannel::default()
         };
         let sample = MotorSample::single(1, 2, channel);
         let mut buf = [f32::NAN; MAX_INPUTS];

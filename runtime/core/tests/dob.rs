@@ -118,6 +118,7 @@ fn steady() -> MotorChannel {
         speed_rpm: 400.0,
         motor_current_a: 3.0,
         flags: 0,
+        ..MotorChannel::default()
     }
 }
 

@@ -153,6 +153,7 @@ fn golden_samples() -> Vec<MotorSample> {
                 speed_rpm: value(3, "speed_rpm"),
                 motor_current_a: value(4, "motor_current_a"),
                 flags: 0,
+                ..MotorChannel::default()
             };
             MotorSample::single(seq, (seq + 1) * 1_000_000, channel)
         })

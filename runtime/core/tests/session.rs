@@ -26,6 +26,7 @@ fn sample(seq: u64, ts: u64, k: u64) -> MotorSample {
             speed_rpm: 350.0,
             motor_current_a: 2.0,
             flags: 0,
+            ..MotorChannel::default()
         },
     )
 }

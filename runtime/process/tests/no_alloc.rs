@@ -94,6 +94,7 @@ fn the_per_sample_loop_does_not_allocate() {
             speed_rpm: 350.0,
             motor_current_a: 2.0,
             flags: 0,
+            ..MotorChannel::default()
         };
         // Every 500th sample is invalid, and a gap every 700: the flagged paths run too.
         let mut sample = MotorSample::single(seq + seq / 700, monotonic_ns(), channel);
@@ -149,6 +150,7 @@ fn the_session_and_estimator_do_not_allocate_at_all() {
             speed_rpm: 350.0,
             motor_current_a: 2.0,
             flags: 0,
+            ..MotorChannel::default()
         };
         let t = (k + 1) * 1_000_000;
         // Restarts every 5000 samples, gaps every 300.
