@@ -16,6 +16,7 @@
 #![deny(missing_docs)]
 
 pub mod dataset;
+pub(crate) mod drive;
 pub mod params;
 pub mod plant;
 pub mod plot;

@@ -36,6 +36,13 @@
 //! neutral voltage, and if that leaves the rails by more than a diode drop the corresponding
 //! diode starts conducting again.
 //!
+//! # Direction
+//! A drive is forward-only unless its controller reverses it ([`Plant::set_reverse`]): the
+//! reverse sector table swaps the high and low phase of every sector, so the same unipolar DC
+//! link drives the motor the other way. The off phase, its diodes and the DC-link current
+//! (the current of the devices on the positive rail, now the low phase's) follow from the
+//! roles unchanged.
+//!
 //! # DC link
 //! The buck's switch node is `V_in` while the high-side switch is on and 0 otherwise
 //! (synchronous: continuous conduction in both directions). The caller passes the switch-node
@@ -46,14 +53,29 @@
 
 use crate::params::DriveParams;
 
-/// Sector table: (high phase, low phase, off phase) for sectors starting at 30°, 90°, ….
-const SECTORS: [(usize, usize, usize); 6] = [
+/// A sector table: (high phase, low phase, off phase) for sectors starting at 30°, 90°, ….
+type SectorTable = [(usize, usize, usize); 6];
+
+/// Forward commutation: the phase switched to the DC link is the one whose back-EMF is on
+/// its positive flat top, so a positive link voltage drives positive torque.
+const SECTORS: SectorTable = [
     (0, 1, 2),
     (0, 2, 1),
     (1, 2, 0),
     (1, 0, 2),
     (2, 0, 1),
     (2, 1, 0),
+];
+
+/// Reverse commutation: high and low phases swapped, so the pair sees `−v_dc` and a
+/// positive link voltage drives negative torque (a reversible drive's other direction).
+const REVERSE_SECTORS: SectorTable = [
+    (1, 0, 2),
+    (2, 0, 1),
+    (2, 1, 0),
+    (0, 1, 2),
+    (0, 2, 1),
+    (1, 2, 0),
 ];
 
 /// Constants derived once from [`DriveParams`] and the step.
@@ -108,6 +130,7 @@ pub struct Plant {
     c: Coeffs,
     linear_friction: f64,
     quadratic_friction: f64,
+    sectors: &'static SectorTable,
     sector: usize,
     sector_lo: f64,
     sector_hi: f64,
@@ -201,6 +224,7 @@ impl Plant {
             c,
             linear_friction: linear_nm_per_rad_s,
             quadratic_friction: quadratic_nm_per_rad_s2,
+            sectors: &SECTORS,
             sector: 0,
             sector_lo: sector_bounds(0).0,
             sector_hi: sector_bounds(0).1,
@@ -219,9 +243,31 @@ impl Plant {
         (self.sector_lo, self.sector_hi) = sector_bounds(k);
     }
 
+    /// Whether the drive commutes in reverse.
+    pub fn is_reverse(&self) -> bool {
+        core::ptr::eq(self.sectors, &REVERSE_SECTORS)
+    }
+
+    /// Switches the commutation direction (the phase currents carry over). The controller
+    /// does so only with the DC link near zero volts.
+    pub fn set_reverse(&mut self, reverse: bool) {
+        if reverse != self.is_reverse() {
+            let i = self.phase_current_a();
+            self.sectors = if reverse { &REVERSE_SECTORS } else { &SECTORS };
+            self.assign_roles(i);
+        }
+    }
+
+    fn assign_roles(&mut self, i: [f64; 3]) {
+        let (hi, lo, off) = self.sectors[self.sector];
+        self.i_hi = i[hi];
+        self.i_lo = i[lo];
+        self.i_off = i[off];
+    }
+
     /// Phase currents a, b, c in amperes (into the motor); they sum to zero.
     pub fn phase_current_a(&self) -> [f64; 3] {
-        let (hi, lo, off) = SECTORS[self.sector];
+        let (hi, lo, off) = self.sectors[self.sector];
         let mut i = [0.0; 3];
         i[hi] = self.i_hi;
         i[lo] = self.i_lo;
@@ -250,7 +296,8 @@ impl Plant {
     /// Sets the state to the steady state (approximately) of speed `speed_rad_s` under a load
     /// torque `load_nm`: phase current `load / K_t,mean` in the sector's conducting pair,
     /// DC-link voltage from the sector-mean back-EMF and drops, filter current = DC current.
-    /// Returns the DC-link voltage it chose.
+    /// Returns the DC-link voltage it chose. A reversed drive ([`Self::set_reverse`] first)
+    /// carries the current the other way round its pair.
     pub fn preset_steady_state(
         &mut self,
         params: &DriveParams,
@@ -259,9 +306,10 @@ impl Plant {
         load_nm: f64,
     ) -> f64 {
         let kt = params.mean_torque_constant_nm_per_a();
-        let current = load_nm / kt;
+        let direction = if self.is_reverse() { -1.0 } else { 1.0 };
+        let current = direction * load_nm / kt;
         let drop = params.device_drop_v * (current * self.c.inv_smooth).clamp(-1.0, 1.0);
-        let v_dc = kt * speed_rad_s
+        let v_dc = direction * kt * speed_rad_s
             + 2.0 * (params.phase_resistance_ohm + params.device_on_resistance_ohm) * current
             + 2.0 * drop;
         self.speed_rad_s = speed_rad_s;
@@ -294,7 +342,7 @@ impl Plant {
         let u = self.angle_turns;
         let w = self.speed_rad_s;
         let v_dc = self.dc_voltage_v;
-        let (hi, lo, off) = SECTORS[self.sector];
+        let (hi, lo, off) = self.sectors[self.sector];
         let k = c.shape_gain;
         let s_hi = shape_at(u, PHASE_OFFSET[hi], k);
         let s_lo = shape_at(u, PHASE_OFFSET[lo], k);
@@ -410,10 +458,7 @@ impl Plant {
         if !inside {
             let i = self.phase_current_a();
             self.set_sector(sector_of(u_new));
-            let (hi, lo, off) = SECTORS[self.sector];
-            self.i_hi = i[hi];
-            self.i_lo = i[lo];
-            self.i_off = i[off];
+            self.assign_roles(i);
         }
 
         let mut power = PowerFlows::default();

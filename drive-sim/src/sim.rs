@@ -36,8 +36,8 @@ use pushsense_shared::dataset::{Push, RunParameters, SpeedStep};
 use pushsense_shared::{MotorChannel, Truth};
 use serde::{Deserialize, Serialize};
 
+use crate::drive::{Drive, DriveTick, RAD_S_TO_RPM, StepSums};
 use crate::params::DriveParams;
-use crate::plant::{Plant, limit};
 use crate::rng::DatasetRng;
 
 /// Simulator fidelity.
@@ -211,73 +211,6 @@ pub fn check_timing(config: &RunConfig) -> Result<(usize, usize, usize), SimErro
     ))
 }
 
-/// The cascade PI controller (speed → voltage reference → duty) with conditional-integration
-/// anti-windup: an integrator is frozen while its output is clamped and the error pushes
-/// further into the clamp.
-#[derive(Debug, Clone)]
-struct Controller {
-    period_s: f64,
-    speed_kp: f64,
-    speed_ki: f64,
-    v_max: f64,
-    volt_kp: f64,
-    volt_ki: f64,
-    lp_alpha: f64,
-    speed_int: f64,
-    volt_int: f64,
-    v_filtered: f64,
-}
-
-fn pi_step(kp: f64, ki_t: f64, int: &mut f64, err: f64, lo: f64, hi: f64) -> f64 {
-    let candidate = *int + ki_t * err;
-    let out = kp * err + candidate;
-    if (out > hi && err > 0.0) || (out < lo && err < 0.0) {
-        (kp * err + *int).clamp(lo, hi)
-    } else {
-        *int = candidate;
-        out.clamp(lo, hi)
-    }
-}
-
-impl Controller {
-    fn new(p: &DriveParams) -> Self {
-        let period_s = 1.0 / p.control_hz;
-        Self {
-            period_s,
-            speed_kp: p.speed_kp_v_per_rpm,
-            speed_ki: p.speed_ki_v_per_rpm_s,
-            v_max: p.voltage_ref_max_v,
-            volt_kp: p.voltage_kp_per_v,
-            volt_ki: p.voltage_ki_per_v_s,
-            lp_alpha: 1.0 - (-period_s / p.voltage_filter_s).exp(),
-            speed_int: 0.0,
-            volt_int: 0.0,
-            v_filtered: 0.0,
-        }
-    }
-
-    /// One control period: `v_measured` is the DC-link voltage averaged over the last period.
-    fn update(&mut self, ref_rpm: f64, speed_rpm: f64, v_measured: f64) -> f64 {
-        self.v_filtered += self.lp_alpha * (v_measured - self.v_filtered);
-        let v_ref = pi_step(
-            self.speed_kp,
-            self.speed_ki * self.period_s,
-            &mut self.speed_int,
-            ref_rpm - speed_rpm,
-            0.0,
-            self.v_max,
-        );
-        pi_step(
-            self.volt_kp,
-            self.volt_ki * self.period_s,
-            &mut self.volt_int,
-            v_ref - self.v_filtered,
-            0.0,
-            1.0,
-        )
-    }
-}
-
 /// The speed reference at time `t`, rpm: `initial_rpm` until the first change, then each
 /// change (sorted by `t_s`) steps to its `rpm`, or ramps linearly to it over `ramp_s` from
 /// the reference in force when it starts.
@@ -315,27 +248,19 @@ pub fn push_force_n(pushes: &[Push], t: f64) -> f64 {
         .sum()
 }
 
-const RAD_S_TO_RPM: f64 = 60.0 / core::f64::consts::TAU;
-
 /// A run in progress: call [`Simulation::next_sample`] until it returns `None`.
 #[derive(Debug, Clone)]
 pub struct Simulation {
-    drive: DriveParams,
-    plant: Plant,
-    controller: Controller,
+    drive: Drive,
     rng: DatasetRng,
     run: RunParameters,
     switching: bool,
     sampling: Sampling,
-    steps_per_tick: usize,
-    steps_per_pwm: usize,
     ticks_per_sample: usize,
     samples: usize,
     produced: usize,
     tick: i64,
-    pwm_step: usize,
-    duty: f64,
-    v_sum_tick: f64,
+    period_s: f64,
     noise_a: f64,
     noise_b: f64,
     noise_nm: f64,
@@ -352,15 +277,17 @@ impl Simulation {
         let control_s = 1.0 / p.control_hz;
         let (steps_per_tick, steps_per_pwm, ticks_per_sample) = check_timing(config)?;
         let run = config.run.clone();
-        let mut plant = Plant::new(&p, h, run.linear_nm_per_rad_s, run.quadratic_nm_per_rad_s2);
-        let w0 = run.initial_rpm / RAD_S_TO_RPM;
-        let v0 = plant.preset_steady_state(&p, w0, run.initial_angle_turns, plant.friction_nm(w0));
-        let mut controller = Controller::new(&p);
-        controller.speed_int = v0.clamp(0.0, p.voltage_ref_max_v);
-        controller.v_filtered = v0;
-        let duty0 =
-            ((v0 + p.filter_resistance_ohm * plant.filter_current_a) / p.supply_v).clamp(0.0, 1.0);
-        controller.volt_int = duty0;
+        let drive = Drive::new(
+            &p,
+            h,
+            steps_per_tick,
+            steps_per_pwm,
+            (run.linear_nm_per_rad_s, run.quadratic_nm_per_rad_s2),
+            run.initial_rpm / RAD_S_TO_RPM,
+            run.initial_angle_turns,
+            0.0,
+            false,
+        );
         let noise_a = if run.noise_bandwidth_hz > 0.0 {
             (-core::f64::consts::TAU * run.noise_bandwidth_hz * control_s).exp()
         } else {
@@ -371,22 +298,16 @@ impl Simulation {
         let noise_nm = run.noise_std_nm * rng.gaussian();
         let settle_ticks = (config.settle_s / control_s).round() as i64;
         let mut sim = Self {
-            drive: p,
-            plant,
-            controller,
+            drive,
             rng,
             run,
             switching: config.fidelity == Fidelity::Switching,
             sampling: config.sampling,
-            steps_per_tick,
-            steps_per_pwm,
             ticks_per_sample,
             samples: config.samples,
             produced: 0,
             tick: -settle_ticks,
-            pwm_step: 0,
-            duty: duty0,
-            v_sum_tick: v0 * steps_per_tick as f64,
+            period_s: control_s,
             noise_a,
             noise_b,
             noise_nm,
@@ -415,7 +336,7 @@ impl Simulation {
     /// [`Self::next_sample`] on each. Runs with different timing are advanced one after the
     /// other.
     pub fn next_sample_pair(a: &mut Self, b: &mut Self) -> (Option<Sample>, Option<Sample>) {
-        let same_timing = a.steps_per_tick == b.steps_per_tick
+        let same_timing = a.drive.steps_per_tick == b.drive.steps_per_tick
             && a.ticks_per_sample == b.ticks_per_sample
             && a.produced < a.samples
             && b.produced < b.samples;
@@ -426,20 +347,20 @@ impl Simulation {
         for _ in 0..a.ticks_per_sample {
             let (tick_a, tick_b) = (a.begin_tick(), b.begin_tick());
             let (mut sa, mut sb) = (StepSums::default(), StepSums::default());
-            let n = a.steps_per_tick;
+            let n = a.drive.steps_per_tick;
             if a.switching && b.switching {
                 for _ in 0..n {
-                    a.step_once::<true>(&tick_a, &mut sa);
-                    b.step_once::<true>(&tick_b, &mut sb);
+                    a.drive.step::<true>(&tick_a.drive, &mut sa);
+                    b.drive.step::<true>(&tick_b.drive, &mut sb);
                 }
             } else if !a.switching && !b.switching {
                 for _ in 0..n {
-                    a.step_once::<false>(&tick_a, &mut sa);
-                    b.step_once::<false>(&tick_b, &mut sb);
+                    a.drive.step::<false>(&tick_a.drive, &mut sa);
+                    b.drive.step::<false>(&tick_b.drive, &mut sb);
                 }
             } else {
-                a.run_steps(&tick_a, &mut sa);
-                b.run_steps(&tick_b, &mut sb);
+                a.drive.run_steps(a.switching, &tick_a.drive, &mut sa);
+                b.drive.run_steps(b.switching, &tick_b.drive, &mut sb);
             }
             a.end_tick(&tick_a, &sa, &mut acc_a);
             b.end_tick(&tick_b, &sb, &mut acc_b);
@@ -449,10 +370,10 @@ impl Simulation {
 
     fn finish_sample(&mut self, acc: &Accumulator) -> Sample {
         self.produced += 1;
-        let p = &self.plant;
+        let p = &self.drive.plant;
         match self.sampling {
             Sampling::Mean => {
-                let steps = (self.ticks_per_sample * self.steps_per_tick) as f64;
+                let steps = (self.ticks_per_sample * self.drive.steps_per_tick) as f64;
                 let ticks = self.ticks_per_sample as f64;
                 Sample {
                     dc_current_a: acc.dc_current / steps,
@@ -482,28 +403,14 @@ impl Simulation {
     fn control_tick(&mut self, acc: &mut Accumulator) {
         let tick = self.begin_tick();
         let mut sums = StepSums::default();
-        self.run_steps(&tick, &mut sums);
+        self.drive.run_steps(self.switching, &tick.drive, &mut sums);
         self.end_tick(&tick, &sums, acc);
-    }
-
-    /// The plant steps of one control period (the fidelity is chosen once, outside the loop).
-    #[inline(always)]
-    fn run_steps(&mut self, tick: &Tick, sums: &mut StepSums) {
-        if self.switching {
-            for _ in 0..self.steps_per_tick {
-                self.step_once::<true>(tick, sums);
-            }
-        } else {
-            for _ in 0..self.steps_per_tick {
-                self.step_once::<false>(tick, sums);
-            }
-        }
     }
 
     /// The start of a control period: references, load and the controller's new duty.
     #[inline(always)]
     fn begin_tick(&mut self) -> Tick {
-        let t = self.tick as f64 * self.controller.period_s;
+        let t = self.tick as f64 * self.period_s;
         let ref_rpm = speed_reference_rpm(self.run.initial_rpm, &self.run.speed_steps, t);
         let force = if t >= 0.0 {
             push_force_n(&self.run.pushes, t)
@@ -514,46 +421,20 @@ impl Simulation {
             self.noise_nm = self.noise_a * self.noise_nm + self.noise_b * self.rng.gaussian();
         }
         let external_nm = force * self.torque_per_newton + self.noise_nm;
-
-        let v_measured = self.v_sum_tick / self.steps_per_tick as f64;
-        let speed_rpm = self.plant.speed_rad_s * RAD_S_TO_RPM;
-        self.duty = self.controller.update(ref_rpm, speed_rpm, v_measured);
         Tick {
             force,
-            external_nm,
-            duty_steps: self.duty * self.steps_per_pwm as f64,
-            v_averaged: self.drive.supply_v * self.duty,
+            drive: self.drive.control(ref_rpm, external_nm),
         }
-    }
-
-    /// One plant step of the current control period.
-    #[inline(always)]
-    fn step_once<const SWITCHING: bool>(&mut self, tick: &Tick, sums: &mut StepSums) {
-        let v_switch = if SWITCHING {
-            let on = limit(tick.duty_steps - self.pwm_step as f64, 0.0, 1.0);
-            self.pwm_step += 1;
-            if self.pwm_step == self.steps_per_pwm {
-                self.pwm_step = 0;
-            }
-            self.drive.supply_v * on
-        } else {
-            tick.v_averaged
-        };
-        let dc_current = self.plant.step(v_switch, tick.external_nm);
-        sums.dc_current += dc_current;
-        sums.dc_voltage += self.plant.dc_voltage_v;
-        sums.speed += self.plant.speed_rad_s;
-        sums.motor_current += self.plant.phase_current_magnitudes_a();
-        sums.last_dc_current = dc_current;
     }
 
     /// The end of a control period: ground truth and accumulation.
     #[inline(always)]
     fn end_tick(&mut self, tick: &Tick, sums: &StepSums, acc: &mut Accumulator) {
-        self.v_sum_tick = sums.dc_voltage;
+        self.drive.end_tick(sums);
         self.tick += 1;
         let force = tick.force;
-        let load = tick.external_nm + self.plant.friction_nm(self.plant.speed_rad_s);
+        let plant = &self.drive.plant;
+        let load = tick.drive.external_nm + plant.friction_nm(plant.speed_rad_s);
         let label = if self.run.include_noise {
             force + self.noise_nm / self.torque_per_newton
         } else {
@@ -575,24 +456,11 @@ impl Simulation {
     }
 }
 
-/// What a control period hands to its plant steps.
+/// What a control period hands to its plant steps, with the push it applied.
 #[derive(Debug, Clone, Copy)]
 struct Tick {
     force: f64,
-    external_nm: f64,
-    duty_steps: f64,
-    v_averaged: f64,
-}
-
-/// Per-step sums over a control period.
-#[derive(Debug, Default)]
-struct StepSums {
-    dc_current: f64,
-    dc_voltage: f64,
-    speed: f64,
-    /// Sum of the phase current magnitudes (twice the motor current).
-    motor_current: f64,
-    last_dc_current: f64,
+    drive: DriveTick,
 }
 
 #[derive(Debug, Default)]
