@@ -236,6 +236,7 @@ pub fn manifest(scenario: &Scenario, runs: usize) -> DatasetManifest {
             })
             .collect(),
         run_parameters: (0..runs).map(|k| scenario.draw_run(k).0).collect(),
+        robot: None,
     }
 }
 

@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 
 use crate::messages::{MotorChannel, Truth};
 use crate::npy;
+use crate::robot::{ROBOT_TRUTH_CHANNELS, RobotManifest, robot_input_channels};
 
 use serde::{Deserialize, Serialize};
 
@@ -132,8 +133,12 @@ pub struct DatasetManifest {
     pub arrays: Vec<ArrayInfo>,
     /// Every drive (plant and controller) parameter, by name with its unit in the name.
     pub drive: Vec<NamedValue>,
-    /// The parameters each run was simulated with, in run order.
+    /// The parameters each run was simulated with, in run order (empty for a robot
+    /// dataset, whose runs are in `robot`).
     pub run_parameters: Vec<RunParameters>,
+    /// A robot dataset's robot and runs ([`crate::robot`]); absent for a single motor.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<RobotManifest>,
 }
 
 /// One `.npy` array of a dataset.
@@ -344,76 +349,36 @@ pub struct Dataset {
 }
 
 impl Dataset {
-    /// Opens `dir`: checks the manifest's format and version, that its arrays carry exactly
-    /// the schema's channels, and that every array's file is a `<f4` C-order `.npy` of the
-    /// shape the manifest states; errors name the file (and the channel).
+    /// Opens the single-motor dataset `dir`: checks the manifest's format and version, that
+    /// its arrays carry exactly the schema's channels, and that every array's file is a
+    /// `<f4` C-order `.npy` of the shape the manifest states; errors name the file (and the
+    /// channel). A robot dataset is refused ([`RobotDataset::open`] reads it).
     pub fn open(dir: &Path) -> Result<Self, DatasetError> {
-        let path = dir.join(MANIFEST_FILE);
-        let text = fs::read_to_string(&path).map_err(io(&path))?;
-        let manifest: DatasetManifest =
-            serde_json::from_str(&text).map_err(|e| DatasetError::Manifest {
-                path: path.clone(),
-                reason: e.to_string(),
-            })?;
-        let bad_manifest = |reason: String| DatasetError::Manifest {
-            path: path.clone(),
-            reason,
-        };
-        if manifest.format != DATASET_FORMAT || manifest.version != DATASET_VERSION {
-            return Err(DatasetError::Version {
-                path: path.clone(),
-                found: format!("format '{}' version {}", manifest.format, manifest.version),
+        let (path, manifest) = read_manifest(dir)?;
+        if let Some(robot) = &manifest.robot {
+            return Err(DatasetError::Manifest {
+                path,
+                reason: format!(
+                    "a robot dataset ({} swerve modules); this reads single-motor datasets",
+                    robot.modules
+                ),
             });
         }
         if manifest.run_parameters.len() != manifest.runs {
-            return Err(bad_manifest(format!(
-                "{} run_parameters for {} runs",
-                manifest.run_parameters.len(),
-                manifest.runs
-            )));
+            return Err(DatasetError::Manifest {
+                path,
+                reason: format!(
+                    "{} run_parameters for {} runs",
+                    manifest.run_parameters.len(),
+                    manifest.runs
+                ),
+            });
         }
-        if !(manifest.sample_rate_hz.is_finite() && manifest.sample_rate_hz > 0.0) {
-            return Err(bad_manifest(format!(
-                "sample_rate_hz {} is not a positive number",
-                manifest.sample_rate_hz
-            )));
-        }
-        let load = |name: &str, specs: &[ChannelSpec]| -> Result<Array3, DatasetError> {
-            let info = manifest
-                .arrays
-                .iter()
-                .find(|a| a.name == name)
-                .ok_or_else(|| bad_manifest(format!("no array named '{name}'")))?;
-            let want = [manifest.runs, manifest.samples_per_run, specs.len()];
-            if info.shape != want || info.channels.len() != specs.len() {
-                return Err(bad_manifest(format!(
-                    "array '{name}' has shape {:?} and {} channels, expected {want:?}",
-                    info.shape,
-                    info.channels.len()
-                )));
-            }
-            for (k, (found, spec)) in info.channels.iter().zip(specs).enumerate() {
-                if found.name != spec.name {
-                    return Err(bad_manifest(format!(
-                        "array '{name}' channel {k} is '{}', the schema's is '{}'",
-                        found.name, spec.name
-                    )));
-                }
-            }
-            let file = dir.join(&info.file);
-            let bad = |reason: String| DatasetError::Array {
-                path: file.clone(),
-                reason,
-            };
-            let bytes = fs::read(&file).map_err(io(&file))?;
-            let (shape, data) = npy::read_f32(&bytes).map_err(|e| bad(e.to_string()))?;
-            if shape != want {
-                return Err(bad(format!("shape {shape:?}, the manifest says {want:?}")));
-            }
-            Ok(Array3 { shape: want, data })
+        let names = |specs: &[ChannelSpec]| -> Vec<String> {
+            specs.iter().map(|c| c.name.to_owned()).collect()
         };
-        let inputs = load("inputs", &INPUT_CHANNELS)?;
-        let truth = load("truth", &TRUTH_CHANNELS)?;
+        let inputs = load_array(dir, &path, &manifest, "inputs", &names(&INPUT_CHANNELS))?;
+        let truth = load_array(dir, &path, &manifest, "truth", &names(&TRUTH_CHANNELS))?;
         Ok(Self {
             dir: dir.to_owned(),
             manifest,
@@ -456,6 +421,141 @@ impl Dataset {
     /// Row `sample` of run `run` of the truth array.
     pub fn truth(&self, run: usize, sample: usize) -> Truth {
         truth_of_row(self.truth.row(run, sample))
+    }
+}
+
+/// Reads and checks the manifest of `dir` (format, version, sample rate); returns its path
+/// and contents.
+fn read_manifest(dir: &Path) -> Result<(PathBuf, DatasetManifest), DatasetError> {
+    let path = dir.join(MANIFEST_FILE);
+    let text = fs::read_to_string(&path).map_err(io(&path))?;
+    let manifest: DatasetManifest =
+        serde_json::from_str(&text).map_err(|e| DatasetError::Manifest {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
+    if manifest.format != DATASET_FORMAT || manifest.version != DATASET_VERSION {
+        return Err(DatasetError::Version {
+            path,
+            found: format!("format '{}' version {}", manifest.format, manifest.version),
+        });
+    }
+    if !(manifest.sample_rate_hz.is_finite() && manifest.sample_rate_hz > 0.0) {
+        return Err(DatasetError::Manifest {
+            path,
+            reason: format!(
+                "sample_rate_hz {} is not a positive number",
+                manifest.sample_rate_hz
+            ),
+        });
+    }
+    Ok((path, manifest))
+}
+
+/// Loads the array `name` of the manifest at `path`, checking that it carries exactly the
+/// channels `expected` and the manifest's shape.
+fn load_array(
+    dir: &Path,
+    path: &Path,
+    manifest: &DatasetManifest,
+    name: &str,
+    expected: &[String],
+) -> Result<Array3, DatasetError> {
+    let bad_manifest = |reason: String| DatasetError::Manifest {
+        path: path.to_owned(),
+        reason,
+    };
+    let info = manifest
+        .arrays
+        .iter()
+        .find(|a| a.name == name)
+        .ok_or_else(|| bad_manifest(format!("no array named '{name}'")))?;
+    let want = [manifest.runs, manifest.samples_per_run, expected.len()];
+    if info.shape != want || info.channels.len() != expected.len() {
+        return Err(bad_manifest(format!(
+            "array '{name}' has shape {:?} and {} channels, expected {want:?}",
+            info.shape,
+            info.channels.len()
+        )));
+    }
+    for (k, (found, spec)) in info.channels.iter().zip(expected).enumerate() {
+        if &found.name != spec {
+            return Err(bad_manifest(format!(
+                "array '{name}' channel {k} is '{}', the schema's is '{spec}'",
+                found.name
+            )));
+        }
+    }
+    let file = dir.join(&info.file);
+    let bad = |reason: String| DatasetError::Array {
+        path: file.clone(),
+        reason,
+    };
+    let bytes = fs::read(&file).map_err(io(&file))?;
+    let (shape, data) = npy::read_f32(&bytes).map_err(|e| bad(e.to_string()))?;
+    if shape != want {
+        return Err(bad(format!("shape {shape:?}, the manifest says {want:?}")));
+    }
+    Ok(Array3 { shape: want, data })
+}
+
+/// An opened robot dataset ([`crate::robot`]): manifest (with its `robot` section) and
+/// arrays, checked against each other and the robot schema.
+#[derive(Debug, Clone)]
+pub struct RobotDataset {
+    /// The directory.
+    pub dir: PathBuf,
+    /// The manifest.
+    pub manifest: DatasetManifest,
+    /// `inputs.npy`: [`robot_input_channels`] of the manifest's module count.
+    pub inputs: Array3,
+    /// `truth.npy`: [`ROBOT_TRUTH_CHANNELS`].
+    pub truth: Array3,
+}
+
+impl RobotDataset {
+    /// Opens the robot dataset `dir` (checks as [`Dataset::open`]); a single-motor dataset
+    /// is refused.
+    pub fn open(dir: &Path) -> Result<Self, DatasetError> {
+        let (path, manifest) = read_manifest(dir)?;
+        let bad = |reason: String| DatasetError::Manifest {
+            path: path.clone(),
+            reason,
+        };
+        let robot = manifest.robot.as_ref().ok_or_else(|| {
+            bad("a single-motor dataset (no robot section); this reads robot datasets".into())
+        })?;
+        if robot.runs.len() != manifest.runs {
+            return Err(bad(format!(
+                "robot.runs has {} entries for {} runs",
+                robot.runs.len(),
+                manifest.runs
+            )));
+        }
+        let inputs: Vec<String> = robot_input_channels(robot.modules)
+            .into_iter()
+            .map(|c| c.name)
+            .collect();
+        let truth: Vec<String> = ROBOT_TRUTH_CHANNELS
+            .iter()
+            .map(|c| c.name.to_owned())
+            .collect();
+        let inputs = load_array(dir, &path, &manifest, "inputs", &inputs)?;
+        let truth = load_array(dir, &path, &manifest, "truth", &truth)?;
+        Ok(Self {
+            dir: dir.to_owned(),
+            manifest,
+            inputs,
+            truth,
+        })
+    }
+
+    /// The robot section.
+    pub fn robot(&self) -> &RobotManifest {
+        self.manifest
+            .robot
+            .as_ref()
+            .unwrap_or_else(|| unreachable!("checked by open"))
     }
 }
 

@@ -46,6 +46,8 @@ pub mod logging;
 pub mod npy;
 #[cfg(feature = "std")]
 pub mod pace;
+#[cfg(feature = "std")]
+pub mod robot;
 
 pub use messages::{
     CMD_VEL_TIMEOUT_NS, ForceEstimate, GroundTruth, MAX_MOTOR_CHANNELS, MotorChannel, MotorRole,

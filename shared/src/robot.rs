@@ -1,0 +1,372 @@
+//! Robot datasets (feature `std`): the channel schema of a swerve robot's samples and the
+//! parameters each robot run was drawn with. A robot dataset is a dataset
+//! ([`crate::dataset`]) whose manifest has a `robot` section ([`RobotManifest`]); its
+//! `inputs.npy` holds [`robot_input_channels`] and its `truth.npy` [`ROBOT_TRUTH_CHANNELS`].
+
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::{ChannelSpec, NamedValue};
+use crate::messages::{MotorChannel, MotorRole, PlatformTruth};
+
+/// The per-motor input channels of a robot, in order, after the `drive<m>_` or `steer<m>_`
+/// prefix: the fields of a [`MotorChannel`]. Steer motors add [`STEER_ANGLE_CHANNEL`].
+pub const ROBOT_MOTOR_CHANNELS: [ChannelSpec; 4] = [
+    ChannelSpec {
+        name: "dc_current_a",
+        unit: "A",
+        description: "DC-link current: inverter input current (positive-rail devices)",
+    },
+    ChannelSpec {
+        name: "dc_voltage_v",
+        unit: "V",
+        description: "DC-link capacitor voltage",
+    },
+    ChannelSpec {
+        name: "speed_rpm",
+        unit: "rpm",
+        description: "rotor speed, signed",
+    },
+    ChannelSpec {
+        name: "motor_current_a",
+        unit: "A",
+        description: "motor current: half the sum of the phase current magnitudes, signed by \
+                      the commutation direction",
+    },
+];
+
+/// The steer motor's extra channel: the module angle from its encoder.
+pub const STEER_ANGLE_CHANNEL: ChannelSpec = ChannelSpec {
+    name: "angle_rad",
+    unit: "rad",
+    description: "module steer angle, robot frame (0 = forward, counter-clockwise), at the end \
+                  of the sample",
+};
+
+/// The commanded platform velocity, the last input channels of a robot (what the robot's own
+/// controller asked for, known to any estimator on the robot).
+pub const ROBOT_COMMAND_CHANNELS: [ChannelSpec; 3] = [
+    ChannelSpec {
+        name: "cmd_vel_x_m_s",
+        unit: "m/s",
+        description: "commanded platform velocity, robot x (forward)",
+    },
+    ChannelSpec {
+        name: "cmd_vel_y_m_s",
+        unit: "m/s",
+        description: "commanded platform velocity, robot y (left)",
+    },
+    ChannelSpec {
+        name: "cmd_yaw_rate_rad_s",
+        unit: "rad/s",
+        description: "commanded yaw rate",
+    },
+];
+
+/// The ground-truth channels of a robot (`truth.npy`), in order: the fields of a
+/// [`PlatformTruth`].
+pub const ROBOT_TRUTH_CHANNELS: [ChannelSpec; 9] = [
+    ChannelSpec {
+        name: "force_x_n",
+        unit: "N",
+        description: "push force, robot x (forward)",
+    },
+    ChannelSpec {
+        name: "force_y_n",
+        unit: "N",
+        description: "push force, robot y (left)",
+    },
+    ChannelSpec {
+        name: "torque_z_nm",
+        unit: "N*m",
+        description: "yaw torque of the pushes about the centre of mass",
+    },
+    ChannelSpec {
+        name: "vel_x_m_s",
+        unit: "m/s",
+        description: "platform velocity, robot x",
+    },
+    ChannelSpec {
+        name: "vel_y_m_s",
+        unit: "m/s",
+        description: "platform velocity, robot y",
+    },
+    ChannelSpec {
+        name: "yaw_rate_rad_s",
+        unit: "rad/s",
+        description: "yaw rate",
+    },
+    ChannelSpec {
+        name: "pose_x_m",
+        unit: "m",
+        description: "centre of mass, world x (the run's start frame)",
+    },
+    ChannelSpec {
+        name: "pose_y_m",
+        unit: "m",
+        description: "centre of mass, world y",
+    },
+    ChannelSpec {
+        name: "yaw_rad",
+        unit: "rad",
+        description: "heading, unwrapped",
+    },
+];
+
+/// One input channel of a robot: name, unit and description.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotChannel {
+    /// `drive0_dc_current_a`, `steer1_angle_rad`, `cmd_vel_x_m_s`, ….
+    pub name: String,
+    /// SI unit symbol.
+    pub unit: &'static str,
+    /// What it is.
+    pub description: &'static str,
+}
+
+/// The input channels of a robot with `modules` swerve modules, in order: per module, the
+/// drive motor's [`ROBOT_MOTOR_CHANNELS`], then the steer motor's and its
+/// [`STEER_ANGLE_CHANNEL`]; then the [`ROBOT_COMMAND_CHANNELS`].
+pub fn robot_input_channels(modules: usize) -> Vec<RobotChannel> {
+    let mut out = Vec::new();
+    let channel = |prefix: &str, c: &ChannelSpec| RobotChannel {
+        name: format!("{prefix}{}", c.name),
+        unit: c.unit,
+        description: c.description,
+    };
+    for m in 0..modules {
+        for c in &ROBOT_MOTOR_CHANNELS {
+            out.push(channel(&format!("drive{m}_"), c));
+        }
+        for c in ROBOT_MOTOR_CHANNELS.iter().chain([&STEER_ANGLE_CHANNEL]) {
+            out.push(channel(&format!("steer{m}_"), c));
+        }
+    }
+    out.extend(ROBOT_COMMAND_CHANNELS.iter().map(|c| channel("", c)));
+    out
+}
+
+/// Inputs per module: the drive's four channels and the steer's five.
+pub const INPUTS_PER_MODULE: usize = 2 * ROBOT_MOTOR_CHANNELS.len() + 1;
+
+/// The inputs row of a robot sample: `channels` in
+/// [`crate::messages::robot_channel_index`] order (drive, steer per module), then the command.
+pub fn robot_input_row(channels: &[MotorChannel], command: [f32; 3], row: &mut Vec<f32>) {
+    row.clear();
+    for c in channels {
+        row.extend([
+            c.dc_current_a,
+            c.dc_voltage_v,
+            c.speed_rpm,
+            c.motor_current_a,
+        ]);
+        if c.role() == Some(MotorRole::Steer) {
+            row.push(c.angle_rad);
+        }
+    }
+    row.extend(command);
+}
+
+/// The channels of module `module` in an inputs row ([`robot_input_channels`] order), as the
+/// drive's and the steer's [`MotorChannel`] (flags 0); the inverse of [`robot_input_row`].
+pub fn module_channels_of_row(row: &[f32], module: usize) -> [MotorChannel; 2] {
+    let x = &row[module * INPUTS_PER_MODULE..][..INPUTS_PER_MODULE];
+    let motor = |x: &[f32], role: MotorRole, angle: f32| MotorChannel {
+        dc_current_a: x[0],
+        dc_voltage_v: x[1],
+        speed_rpm: x[2],
+        motor_current_a: x[3],
+        angle_rad: angle,
+        role: role as u8,
+        module: module as u8,
+        ..MotorChannel::default()
+    };
+    [
+        motor(&x[..4], MotorRole::Drive, f32::NAN),
+        motor(&x[4..8], MotorRole::Steer, x[8]),
+    ]
+}
+
+/// The truth row of a robot sample ([`ROBOT_TRUTH_CHANNELS`] order).
+pub fn robot_truth_row(t: &PlatformTruth) -> [f32; ROBOT_TRUTH_CHANNELS.len()] {
+    [
+        t.force_x_n,
+        t.force_y_n,
+        t.torque_z_nm,
+        t.vel_x_m_s,
+        t.vel_y_m_s,
+        t.yaw_rate_rad_s,
+        t.pose_x_m,
+        t.pose_y_m,
+        t.yaw_rad,
+    ]
+}
+
+/// A truth row as a [`PlatformTruth`]; the inverse of [`robot_truth_row`].
+pub fn platform_truth_of_row(y: &[f32]) -> PlatformTruth {
+    PlatformTruth {
+        force_x_n: y[0],
+        force_y_n: y[1],
+        torque_z_nm: y[2],
+        vel_x_m_s: y[3],
+        vel_y_m_s: y[4],
+        yaw_rate_rad_s: y[5],
+        pose_x_m: y[6],
+        pose_y_m: y[7],
+        yaw_rad: y[8],
+    }
+}
+
+/// A platform velocity (robot frame).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlatformVelocity {
+    /// Along robot x (forward), m/s.
+    pub vel_x_m_s: f64,
+    /// Along robot y (left), m/s.
+    pub vel_y_m_s: f64,
+    /// Yaw rate, rad/s.
+    pub yaw_rate_rad_s: f64,
+}
+
+/// A change of the velocity command: a step, or a linear ramp when `ramp_s` > 0.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VelocityStep {
+    /// When the command starts to change, seconds from sample 0.
+    pub t_s: f64,
+    /// The new command.
+    pub velocity: PlatformVelocity,
+    /// How long it takes to get there, s (0: a step).
+    pub ramp_s: f64,
+}
+
+/// A push on the robot: a trapezoid in time of a force in a fixed direction of the robot
+/// frame, applied at a point of the robot, with an optional yaw torque on the same trapezoid.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VectorPush {
+    /// Start of the rising ramp, seconds from sample 0.
+    pub start_s: f64,
+    /// From the start of the rise to the end of the fall, seconds.
+    pub duration_s: f64,
+    /// Force of the flat top, N (≥ 0 for a push; 0 when the push did not happen this run).
+    pub peak_n: f64,
+    /// Length of each ramp, seconds.
+    pub rise_s: f64,
+    /// Direction of the force in the robot frame, degrees (0 = forward, 90 = left).
+    pub angle_deg: f64,
+    /// Where it is applied (a handle), robot x, m.
+    pub point_x_m: f64,
+    /// Where it is applied, robot y, m.
+    pub point_y_m: f64,
+    /// Extra yaw torque at the flat top, N·m (a twist of the handle).
+    pub torque_z_nm: f64,
+}
+
+/// What was drawn for one motor of a robot run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotorDraw {
+    /// Phase resistance as a multiple of the nominal.
+    pub resistance_scale: f64,
+    /// Flux linkage (torque constant) as a multiple of the nominal.
+    pub flux_scale: f64,
+    /// Rotor inertia as a multiple of the nominal.
+    pub inertia_scale: f64,
+    /// Initial electrical rotor angle in turns.
+    pub initial_angle_turns: f64,
+}
+
+/// Everything drawn for one robot run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotRunParameters {
+    /// Run index in the family.
+    pub index: usize,
+    /// The run's seed.
+    pub seed: u64,
+    /// Platform mass (a bed attached included), kg.
+    pub mass_kg: f64,
+    /// Yaw inertia about the centre of mass, kg·m².
+    pub yaw_inertia_kg_m2: f64,
+    /// Centre of mass, robot x, m.
+    pub com_x_m: f64,
+    /// Centre of mass, robot y, m.
+    pub com_y_m: f64,
+    /// Tyre–floor friction coefficient μ.
+    pub friction_coefficient: f64,
+    /// Rolling resistance coefficient of the casters.
+    pub caster_rolling_resistance: f64,
+    /// Rolling resistance coefficient of the drive wheels.
+    pub wheel_rolling_resistance: f64,
+    /// Standard deviation of each drive motor's noise torque (floor and gear), N·m.
+    pub noise_std_nm: f64,
+    /// Bandwidth of the noise's first-order low-pass, Hz.
+    pub noise_bandwidth_hz: f64,
+    /// The command (and the platform's velocity) at the start.
+    pub initial: PlatformVelocity,
+    /// Command changes, sorted by time.
+    pub commands: Vec<VelocityStep>,
+    /// Pushes (they add up).
+    pub pushes: Vec<VectorPush>,
+    /// Per motor, in channel order (drive, steer per module).
+    pub motors: Vec<MotorDraw>,
+}
+
+/// The `robot` section of a robot dataset's manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotManifest {
+    /// Number of swerve modules.
+    pub modules: usize,
+    /// Every robot parameter by name (geometry, tyre, steering, both motors' drives), with
+    /// its unit in the name.
+    pub parameters: Vec<NamedValue>,
+    /// The parameters each run was simulated with, in run order.
+    pub runs: Vec<RobotRunParameters>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn channels_are_named_per_module_and_role() {
+        let names: Vec<String> = robot_input_channels(2).into_iter().map(|c| c.name).collect();
+        assert_eq!(names.len(), 2 * INPUTS_PER_MODULE + 3);
+        assert_eq!(names[0], "drive0_dc_current_a");
+        assert_eq!(names[4], "steer0_dc_current_a");
+        assert_eq!(names[8], "steer0_angle_rad");
+        assert_eq!(names[9], "drive1_dc_current_a");
+        assert_eq!(names[18], "cmd_vel_x_m_s");
+    }
+
+    #[test]
+    fn rows_round_trip_through_the_channels() {
+        let mk = |module: u8, role: MotorRole, base: f32| MotorChannel {
+            dc_current_a: base,
+            dc_voltage_v: base + 1.0,
+            speed_rpm: base + 2.0,
+            motor_current_a: base + 3.0,
+            angle_rad: if role == MotorRole::Steer { base + 4.0 } else { f32::NAN },
+            role: role as u8,
+            module,
+            ..MotorChannel::default()
+        };
+        let chans = [
+            mk(0, MotorRole::Drive, 0.0),
+            mk(0, MotorRole::Steer, 10.0),
+            mk(1, MotorRole::Drive, 20.0),
+            mk(1, MotorRole::Steer, 30.0),
+        ];
+        let mut row = Vec::new();
+        robot_input_row(&chans, [1.0, 2.0, 3.0], &mut row);
+        assert_eq!(row.len(), 2 * INPUTS_PER_MODULE + 3);
+        for m in 0..2 {
+            let [d, s] = module_channels_of_row(&row, m);
+            assert!(d.same_bits(&chans[2 * m]));
+            assert!(s.same_bits(&chans[2 * m + 1]));
+        }
+        assert_eq!(&row[18..], &[1.0, 2.0, 3.0]);
+    }
+}
