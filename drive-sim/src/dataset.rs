@@ -22,12 +22,16 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use pushsense_shared::dataset::{
-    Array3, ArrayInfo, ChannelSpec, DATASET_FORMAT, DATASET_VERSION, DatasetManifest,
+    Array3, ArrayInfo, Channel, ChannelSpec, DATASET_FORMAT, DATASET_VERSION, DatasetManifest,
     INPUT_CHANNELS, INPUTS_FILE, MANIFEST_FILE, NamedValue, TRUTH_CHANNELS, TRUTH_FILE, input_row,
     truth_row,
 };
 use pushsense_shared::npy;
+use pushsense_shared::robot::{
+    ROBOT_TRUTH_CHANNELS, RobotManifest, robot_input_channels, robot_input_row, robot_truth_row,
+};
 
+use crate::robot::RobotScenario;
 use crate::scenario::Scenario;
 use crate::sim::{SimError, Simulation};
 
@@ -94,12 +98,12 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> GenerateError + '_ {
     }
 }
 
-fn channels(specs: &[ChannelSpec]) -> Vec<pushsense_shared::dataset::Channel> {
+fn channels(specs: &[ChannelSpec]) -> Vec<Channel> {
     specs.iter().map(|c| c.to_channel()).collect()
 }
 
 /// What to generate.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Copy)]
 pub struct GenerateOptions<'a> {
     /// The scenario (its seed and fidelity already overridden as wanted).
     pub scenario: &'a Scenario,
@@ -111,28 +115,30 @@ pub struct GenerateOptions<'a> {
     pub out: &'a Path,
 }
 
-/// Simulates the runs `[0, runs)` of `scenario` into two arrays, with `jobs` threads; calls
-/// `progress` after each run and stops early (with [`GenerateError::Cancelled`]) when `cancel`
-/// becomes true.
-pub fn simulate_family(
-    scenario: &Scenario,
-    runs: usize,
+/// One work item of [`fill_parallel`]: run indices with their inputs and truth rows.
+type Batch<'a> = Vec<(usize, (&'a mut [f32], &'a mut [f32]))>;
+
+/// Fills `[runs, samples, inputs]` and `[runs, samples, truths]` arrays with `jobs` threads:
+/// workers take the next `batch` runs (dynamic balancing) and `fill` simulates them into
+/// their rows. A run's values depend only on its index, so the arrays do not depend on
+/// `jobs`. Calls `progress` after each run and stops early (with
+/// [`GenerateError::Cancelled`]) when `cancel` becomes true.
+fn fill_parallel(
+    shape: [usize; 4],
+    batch: usize,
     jobs: usize,
     cancel: &AtomicBool,
     progress: &(dyn Fn() + Sync),
+    fill: &(dyn Fn(&mut Batch<'_>) -> Result<(), GenerateError> + Sync),
 ) -> Result<(Array3, Array3), GenerateError> {
-    let samples = scenario.samples_per_run();
-    let mut inputs = Array3::zeros([runs, samples, INPUT_CHANNELS.len()]);
-    let mut truth = Array3::zeros([runs, samples, TRUTH_CHANNELS.len()]);
-    let rows_in = samples * INPUT_CHANNELS.len();
-    let rows_tr = samples * TRUTH_CHANNELS.len();
-    // Each work item is one run's rows; workers take the next one (dynamic balancing), and
-    // a run's values depend only on its index, so the arrays do not depend on `jobs`.
+    let [runs, samples, n_in, n_tr] = shape;
+    let mut inputs = Array3::zeros([runs, samples, n_in]);
+    let mut truth = Array3::zeros([runs, samples, n_tr]);
     let work = Mutex::new(
         inputs
             .data
-            .chunks_mut(rows_in.max(1))
-            .zip(truth.data.chunks_mut(rows_tr.max(1)))
+            .chunks_mut((samples * n_in).max(1))
+            .zip(truth.data.chunks_mut((samples * n_tr).max(1)))
             .enumerate(),
     );
     let failure = Mutex::new(None::<GenerateError>);
@@ -143,46 +149,19 @@ pub fn simulate_family(
                     if cancel.load(Ordering::Relaxed) {
                         return;
                     }
-                    // Two runs at a time: their steps are interleaved (see
-                    // `Simulation::next_sample_pair`).
-                    let (first, second) = {
+                    let mut items: Batch<'_> = {
                         let mut w = work.lock().unwrap_or_else(|p| p.into_inner());
-                        (w.next(), w.next())
+                        w.by_ref().take(batch).collect()
                     };
-                    let Some(first) = first else {
+                    if items.is_empty() {
                         return;
-                    };
-                    let jobs: Vec<_> = std::iter::once(first).chain(second).collect();
-                    let mut sims = Vec::with_capacity(2);
-                    for (run, _) in &jobs {
-                        match scenario.simulation(*run) {
-                            Ok(sim) => sims.push(sim),
-                            Err(error) => {
-                                *failure.lock().unwrap_or_else(|p| p.into_inner()) =
-                                    Some(GenerateError::Sim { run: *run, error });
-                                cancel.store(true, Ordering::Relaxed);
-                                return;
-                            }
-                        }
                     }
-                    let mut rows: Vec<_> = jobs.into_iter().map(|(_, rows)| rows).collect();
-                    for k in 0..samples {
-                        let (x, y) = match sims.as_mut_slice() {
-                            [a, b] => Simulation::next_sample_pair(a, b),
-                            [a] => (a.next_sample(), None),
-                            _ => unreachable!("one or two runs per item"),
-                        };
-                        for (sample, (row_in, row_tr)) in [x, y].into_iter().zip(rows.iter_mut()) {
-                            let x = sample.unwrap_or_else(|| {
-                                unreachable!("runs have {samples} samples, {k}")
-                            });
-                            row_in[k * INPUT_CHANNELS.len()..][..INPUT_CHANNELS.len()]
-                                .copy_from_slice(&input_row(&x.channel(0)));
-                            row_tr[k * TRUTH_CHANNELS.len()..][..TRUTH_CHANNELS.len()]
-                                .copy_from_slice(&truth_row(&x.truth()));
-                        }
+                    if let Err(e) = fill(&mut items) {
+                        *failure.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                        cancel.store(true, Ordering::Relaxed);
+                        return;
                     }
-                    for _ in 0..sims.len() {
+                    for _ in 0..items.len() {
                         progress();
                     }
                 }
@@ -198,17 +177,97 @@ pub fn simulate_family(
     Ok((inputs, truth))
 }
 
+/// Simulates the runs `[0, runs)` of `scenario` into two arrays, with `jobs` threads; calls
+/// `progress` after each run and stops early (with [`GenerateError::Cancelled`]) when `cancel`
+/// becomes true.
+pub fn simulate_family(
+    scenario: &Scenario,
+    runs: usize,
+    jobs: usize,
+    cancel: &AtomicBool,
+    progress: &(dyn Fn() + Sync),
+) -> Result<(Array3, Array3), GenerateError> {
+    let samples = scenario.samples_per_run();
+    let (n_in, n_tr) = (INPUT_CHANNELS.len(), TRUTH_CHANNELS.len());
+    // Two runs at a time: their steps are interleaved (see `Simulation::next_sample_pair`).
+    let fill = |items: &mut Batch<'_>| -> Result<(), GenerateError> {
+        let mut sims = Vec::with_capacity(2);
+        for (run, _) in items.iter() {
+            sims.push(
+                scenario
+                    .simulation(*run)
+                    .map_err(|error| GenerateError::Sim { run: *run, error })?,
+            );
+        }
+        for k in 0..samples {
+            let (x, y) = match sims.as_mut_slice() {
+                [a, b] => Simulation::next_sample_pair(a, b),
+                [a] => (a.next_sample(), None),
+                _ => unreachable!("one or two runs per item"),
+            };
+            for (sample, (_, (row_in, row_tr))) in [x, y].into_iter().zip(items.iter_mut()) {
+                let x = sample.unwrap_or_else(|| unreachable!("runs have {samples} samples, {k}"));
+                row_in[k * n_in..][..n_in].copy_from_slice(&input_row(&x.channel(0)));
+                row_tr[k * n_tr..][..n_tr].copy_from_slice(&truth_row(&x.truth()));
+            }
+        }
+        Ok(())
+    };
+    fill_parallel(
+        [runs, samples, n_in, n_tr],
+        2,
+        jobs,
+        cancel,
+        progress,
+        &fill,
+    )
+}
+
+/// [`simulate_family`] for a robot scenario: inputs in
+/// [`pushsense_shared::robot::robot_input_channels`] order, truth in [`ROBOT_TRUTH_CHANNELS`].
+pub fn simulate_robot_family(
+    scenario: &RobotScenario,
+    runs: usize,
+    jobs: usize,
+    cancel: &AtomicBool,
+    progress: &(dyn Fn() + Sync),
+) -> Result<(Array3, Array3), GenerateError> {
+    let samples = scenario.samples_per_run();
+    let n_in = robot_input_channels(scenario.robot.modules.len()).len();
+    let n_tr = ROBOT_TRUTH_CHANNELS.len();
+    let fill = |items: &mut Batch<'_>| -> Result<(), GenerateError> {
+        let mut row = Vec::with_capacity(n_in);
+        for (run, (row_in, row_tr)) in items.iter_mut() {
+            let mut sim = scenario
+                .simulation(*run)
+                .map_err(|error| GenerateError::Sim { run: *run, error })?;
+            for k in 0..samples {
+                let x = sim
+                    .next_sample()
+                    .unwrap_or_else(|| unreachable!("runs have {samples} samples, {k}"));
+                let c = x.command;
+                let command = [c.vel_x_m_s, c.vel_y_m_s, c.yaw_rate_rad_s].map(|v| v as f32);
+                robot_input_row(&x.channels, command, &mut row);
+                row_in[k * n_in..][..n_in].copy_from_slice(&row);
+                row_tr[k * n_tr..][..n_tr].copy_from_slice(&robot_truth_row(&x.platform));
+            }
+        }
+        Ok(())
+    };
+    fill_parallel(
+        [runs, samples, n_in, n_tr],
+        1,
+        jobs,
+        cancel,
+        progress,
+        &fill,
+    )
+}
+
 /// The manifest of a generated family.
 pub fn manifest(scenario: &Scenario, runs: usize) -> DatasetManifest {
     let f = &scenario.file;
     let samples = scenario.samples_per_run();
-    let array = |name: &str, file: &str, specs: &[ChannelSpec]| ArrayInfo {
-        name: name.into(),
-        file: file.into(),
-        dtype: "<f4".into(),
-        shape: vec![runs, samples, specs.len()],
-        channels: channels(specs),
-    };
     DatasetManifest {
         format: DATASET_FORMAT.into(),
         version: DATASET_VERSION,
@@ -223,20 +282,96 @@ pub fn manifest(scenario: &Scenario, runs: usize) -> DatasetManifest {
         seed: f.seed,
         scenario_toml: scenario.text.clone(),
         arrays: vec![
-            array("inputs", INPUTS_FILE, &INPUT_CHANNELS),
-            array("truth", TRUTH_FILE, &TRUTH_CHANNELS),
+            array_info(
+                "inputs",
+                INPUTS_FILE,
+                [runs, samples],
+                channels(&INPUT_CHANNELS),
+            ),
+            array_info(
+                "truth",
+                TRUTH_FILE,
+                [runs, samples],
+                channels(&TRUTH_CHANNELS),
+            ),
         ],
-        drive: f
-            .drive
-            .named_values()
-            .into_iter()
-            .map(|(name, value)| NamedValue {
-                name: name.into(),
-                value,
-            })
-            .collect(),
+        drive: named(
+            f.drive
+                .named_values()
+                .into_iter()
+                .map(|(n, v)| (n.to_owned(), v)),
+        ),
         run_parameters: (0..runs).map(|k| scenario.draw_run(k).0).collect(),
         robot: None,
+    }
+}
+
+fn array_info(name: &str, file: &str, shape: [usize; 2], channels: Vec<Channel>) -> ArrayInfo {
+    ArrayInfo {
+        name: name.into(),
+        file: file.into(),
+        dtype: "<f4".into(),
+        shape: vec![shape[0], shape[1], channels.len()],
+        channels,
+    }
+}
+
+fn named(values: impl Iterator<Item = (String, f64)>) -> Vec<NamedValue> {
+    values
+        .map(|(name, value)| NamedValue { name, value })
+        .collect()
+}
+
+/// The manifest of a generated robot family: the drive motors' parameters under `drive`,
+/// the whole robot and every run's draws under `robot`.
+pub fn robot_manifest(scenario: &RobotScenario, runs: usize) -> DatasetManifest {
+    let f = &scenario.file;
+    let samples = scenario.samples_per_run();
+    let modules = scenario.robot.modules.len();
+    let inputs = robot_input_channels(modules)
+        .into_iter()
+        .map(|c| Channel {
+            name: c.name,
+            unit: c.unit.into(),
+            description: c.description.into(),
+        })
+        .collect();
+    DatasetManifest {
+        format: DATASET_FORMAT.into(),
+        version: DATASET_VERSION,
+        generator: concat!("drive-sim ", env!("CARGO_PKG_VERSION")).into(),
+        sample_rate_hz: f.sample_rate_hz,
+        samples_per_run: samples,
+        runs,
+        sampling: f.sampling.as_str().into(),
+        fidelity: f.fidelity.as_str().into(),
+        step_s: scenario.step_s(),
+        settle_s: scenario.settle_s(),
+        seed: f.seed,
+        scenario_toml: scenario.text.clone(),
+        arrays: vec![
+            array_info("inputs", INPUTS_FILE, [runs, samples], inputs),
+            array_info(
+                "truth",
+                TRUTH_FILE,
+                [runs, samples],
+                channels(&ROBOT_TRUTH_CHANNELS),
+            ),
+        ],
+        drive: named(
+            scenario
+                .robot
+                .drive
+                .named_values()
+                .into_iter()
+                .map(|(n, v)| (n.to_owned(), v)),
+        ),
+        run_parameters: Vec::new(),
+        robot: Some(RobotManifest {
+            modules,
+            parameters: named(scenario.robot.named_values().into_iter()),
+            runs: (0..runs).map(|k| scenario.draw_run(k).0).collect(),
+        }),
     }
 }
 
@@ -246,7 +381,39 @@ pub fn generate(
     cancel: &AtomicBool,
     progress: &(dyn Fn() + Sync),
 ) -> Result<DatasetManifest, GenerateError> {
-    let out = options.out;
+    let GenerateOptions {
+        scenario,
+        runs,
+        jobs,
+        out,
+    } = *options;
+    write_dataset(out, || {
+        let (inputs, truth) = simulate_family(scenario, runs, jobs, cancel, progress)?;
+        Ok((inputs, truth, manifest(scenario, runs)))
+    })
+}
+
+/// [`generate`] for a robot scenario.
+pub fn generate_robot(
+    scenario: &RobotScenario,
+    runs: usize,
+    jobs: usize,
+    out: &Path,
+    cancel: &AtomicBool,
+    progress: &(dyn Fn() + Sync),
+) -> Result<DatasetManifest, GenerateError> {
+    write_dataset(out, || {
+        let (inputs, truth) = simulate_robot_family(scenario, runs, jobs, cancel, progress)?;
+        Ok((inputs, truth, robot_manifest(scenario, runs)))
+    })
+}
+
+/// Writes what `make` simulates into a sibling temporary directory of `out` and renames it
+/// to `out` (never overwritten); a failure removes the temporary directory.
+fn write_dataset(
+    out: &Path,
+    make: impl FnOnce() -> Result<(Array3, Array3, DatasetManifest), GenerateError>,
+) -> Result<DatasetManifest, GenerateError> {
     if out.exists() {
         return Err(GenerateError::Exists(out.to_owned()));
     }
@@ -255,8 +422,8 @@ pub fn generate(
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "dataset".into());
     let tmp = out.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    let result = write_into(options, &tmp, cancel, progress)
-        .and_then(|m| fs::rename(&tmp, out).map(|_| m).map_err(io(out)));
+    let result =
+        write_into(&tmp, make).and_then(|m| fs::rename(&tmp, out).map(|_| m).map_err(io(out)));
     if result.is_err() {
         let _ = fs::remove_dir_all(&tmp);
     }
@@ -264,28 +431,19 @@ pub fn generate(
 }
 
 fn write_into(
-    options: &GenerateOptions<'_>,
     tmp: &Path,
-    cancel: &AtomicBool,
-    progress: &(dyn Fn() + Sync),
+    make: impl FnOnce() -> Result<(Array3, Array3, DatasetManifest), GenerateError>,
 ) -> Result<DatasetManifest, GenerateError> {
     if let Some(parent) = tmp.parent().filter(|p| !p.as_os_str().is_empty()) {
         fs::create_dir_all(parent).map_err(io(parent))?;
     }
     fs::create_dir(tmp).map_err(io(tmp))?;
-    let (inputs, truth) = simulate_family(
-        options.scenario,
-        options.runs,
-        options.jobs,
-        cancel,
-        progress,
-    )?;
+    let (inputs, truth, manifest) = make()?;
     for (file, array) in [(INPUTS_FILE, &inputs), (TRUTH_FILE, &truth)] {
         let path = tmp.join(file);
         let f = fs::File::create(&path).map_err(io(&path))?;
         npy::write_f32(BufWriter::new(f), &array.shape, &array.data).map_err(io(&path))?;
     }
-    let manifest = manifest(options.scenario, options.runs);
     let path = tmp.join(MANIFEST_FILE);
     let mut json = serde_json::to_vec_pretty(&manifest).map_err(|e| GenerateError::Manifest {
         path: path.clone(),

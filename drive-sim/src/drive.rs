@@ -164,6 +164,15 @@ pub(crate) struct Drive {
     v_sum_tick: f64,
 }
 
+impl DriveTick {
+    /// No load, zero duty (a placeholder before the first control).
+    pub const IDLE: Self = Self {
+        external_nm: 0.0,
+        duty_steps: 0.0,
+        v_averaged: 0.0,
+    };
+}
+
 impl Drive {
     /// A drive of `p` with plant step `step_s`, at the steady state of `speed_rad_s` under
     /// its friction (and the extra `load_nm`): plant preset, integrators at the voltage and
@@ -187,7 +196,11 @@ impl Drive {
         let load = plant.friction_nm(speed_rad_s) + load_nm;
         let v0 = plant.preset_steady_state(p, speed_rad_s, angle_turns, load);
         let mut controller = Controller::new(p);
-        let lo = if reversible { -p.voltage_ref_max_v } else { 0.0 };
+        let lo = if reversible {
+            -p.voltage_ref_max_v
+        } else {
+            0.0
+        };
         let direction = if plant.is_reverse() { -1.0 } else { 1.0 };
         controller.speed_int = (direction * v0).clamp(lo, p.voltage_ref_max_v);
         controller.v_filtered = v0;

@@ -21,6 +21,7 @@ pub mod params;
 pub mod plant;
 pub mod plot;
 pub mod rng;
+pub mod robot;
 pub mod scenario;
 pub mod sim;
 

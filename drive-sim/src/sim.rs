@@ -144,6 +144,8 @@ pub enum SimError {
     Param(&'static str, String),
     /// A period is not a whole multiple of the step or of the control period (which, why).
     Timing(String),
+    /// A robot parameter or run draw is invalid (name under `robot.`, reason).
+    Robot(String, String),
 }
 
 impl core::fmt::Display for SimError {
@@ -151,6 +153,7 @@ impl core::fmt::Display for SimError {
         match self {
             SimError::Param(name, why) => write!(f, "drive.{name}: {why}"),
             SimError::Timing(why) => write!(f, "timing: {why}"),
+            SimError::Robot(name, why) => write!(f, "robot.{name}: {why}"),
         }
     }
 }
@@ -189,8 +192,15 @@ fn whole_ratio(x: f64, unit: f64) -> Option<usize> {
 /// period a whole multiple of the control period; returns (steps per control period, steps
 /// per PWM period, control periods per sample).
 pub fn check_timing(config: &RunConfig) -> Result<(usize, usize, usize), SimError> {
-    let p = &config.drive;
-    let h = config.step_s;
+    check_periods(&config.drive, config.step_s, 1.0 / config.sample_rate_hz)
+}
+
+/// [`check_timing`] for drive `p`, step `h` and sample period `sample_s`.
+pub fn check_periods(
+    p: &DriveParams,
+    h: f64,
+    sample_s: f64,
+) -> Result<(usize, usize, usize), SimError> {
     let control_s = 1.0 / p.control_hz;
     let timing = |what: &str, period: f64, unit: &str, of: f64| {
         whole_ratio(period, of).ok_or_else(|| {
@@ -202,12 +212,7 @@ pub fn check_timing(config: &RunConfig) -> Result<(usize, usize, usize), SimErro
     Ok((
         timing("control period", control_s, "step", h)?,
         timing("PWM period", 1.0 / p.pwm_hz, "step", h)?,
-        timing(
-            "sample period",
-            1.0 / config.sample_rate_hz,
-            "control period",
-            control_s,
-        )?,
+        timing("sample period", sample_s, "control period", control_s)?,
     ))
 }
 

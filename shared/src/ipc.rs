@@ -588,7 +588,12 @@ mod tests {
         publisher.send_copy(sent).unwrap();
         let got = subscriber.receive().unwrap().expect("the sample");
         assert_eq!(got.seq, 42);
-        assert!(got.channels.iter().zip(&sent.channels).all(|(a, b)| a.same_bits(b)));
+        assert!(
+            got.channels
+                .iter()
+                .zip(&sent.channels)
+                .all(|(a, b)| a.same_bits(b))
+        );
         // A second subscriber created later sees no history.
         let late = StreamSubscriber::<MotorSample>::create(&node, &drive, Stream::Samples).unwrap();
         assert_eq!(late.receive().unwrap(), None);

@@ -427,7 +427,10 @@ mod tests {
         assert_eq!(s.drive().dc_voltage_v, 12.0);
         assert_eq!(s.valid_channels().len(), 1);
         assert!(s.channels[1].same_bits(&MotorChannel::default()));
-        assert_eq!(s.robot_channel(0, MotorRole::Drive).map(|c| c.speed_rpm), Some(350.0));
+        assert_eq!(
+            s.robot_channel(0, MotorRole::Drive).map(|c| c.speed_rpm),
+            Some(350.0)
+        );
         assert!(s.robot_channel(0, MotorRole::Steer).is_none());
     }
 
@@ -447,8 +450,14 @@ mod tests {
         ];
         let s = MotorSample::robot(1, 2, &chans);
         assert_eq!(s.channel_count, 4);
-        assert_eq!(s.robot_channel(1, MotorRole::Steer).unwrap().speed_rpm, 11.0);
-        assert_eq!(s.robot_channel(1, MotorRole::Drive).unwrap().speed_rpm, 10.0);
+        assert_eq!(
+            s.robot_channel(1, MotorRole::Steer).unwrap().speed_rpm,
+            11.0
+        );
+        assert_eq!(
+            s.robot_channel(1, MotorRole::Drive).unwrap().speed_rpm,
+            10.0
+        );
         // A channel in the wrong slot (or with an unknown role) is not taken for another.
         let mut swapped = s;
         swapped.channels.swap(0, 1);

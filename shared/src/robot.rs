@@ -332,7 +332,10 @@ mod tests {
 
     #[test]
     fn channels_are_named_per_module_and_role() {
-        let names: Vec<String> = robot_input_channels(2).into_iter().map(|c| c.name).collect();
+        let names: Vec<String> = robot_input_channels(2)
+            .into_iter()
+            .map(|c| c.name)
+            .collect();
         assert_eq!(names.len(), 2 * INPUTS_PER_MODULE + 3);
         assert_eq!(names[0], "drive0_dc_current_a");
         assert_eq!(names[4], "steer0_dc_current_a");
@@ -348,7 +351,11 @@ mod tests {
             dc_voltage_v: base + 1.0,
             speed_rpm: base + 2.0,
             motor_current_a: base + 3.0,
-            angle_rad: if role == MotorRole::Steer { base + 4.0 } else { f32::NAN },
+            angle_rad: if role == MotorRole::Steer {
+                base + 4.0
+            } else {
+                f32::NAN
+            },
             role: role as u8,
             module,
             ..MotorChannel::default()

@@ -221,7 +221,12 @@ mod tests {
 
     #[test]
     fn no_stream_replays_history() {
-        for s in [Stream::Samples, Stream::Truth, Stream::Force, Stream::CmdVel] {
+        for s in [
+            Stream::Samples,
+            Stream::Truth,
+            Stream::Force,
+            Stream::CmdVel,
+        ] {
             assert_eq!(ServiceSettings::of(s).history_size, 0);
             assert!(ServiceSettings::of(s).enable_safe_overflow);
         }

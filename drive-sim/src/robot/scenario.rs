@@ -1,0 +1,682 @@
+//! Robot scenario files: a scenario with a `[robot]` table. Numbers under `[robot]` that are
+//! drawn per run (mass, centre of mass, floor, noise), under `[motion]` and under `[[push]]`
+//! may be fixed or ranges `{ min, max }`; the robot's geometry and its drives are fixed. See
+//! the crate README for the schema.
+//!
+//! # Drawing a run
+//! Run `k` uses the stream [`rng::run_seed`]`(seed, k)`, one uniform per number whether
+//! fixed or a range, in this order: `robot.mass_kg`, `com_x_m`, `com_y_m`,
+//! `friction_coefficient`, `caster_rolling_resistance`, `wheel_rolling_resistance`,
+//! `noise_std_nm`, `noise_bandwidth_hz`; `motion.speed_m_s`, `heading_deg`,
+//! `yaw_rate_rad_s`; each `motion.change`'s `t_s`, `speed_m_s`, `heading_deg`,
+//! `yaw_rate_rad_s`, `ramp_s`; each push's `start_s`, `duration_s`, `peak_n`, `rise_s`,
+//! `angle_deg`, `point_x_m`, `point_y_m`, `torque_z_nm` and its occurrence; then per motor
+//! (channel order) its resistance, flux and inertia scales (uniform in `1 ± motor_tolerance`)
+//! and its initial electrical angle. The simulation's noise continues on the same stream.
+
+use std::path::{Path, PathBuf};
+
+use pushsense_shared::robot::{
+    MotorDraw, PlatformVelocity, RobotRunParameters, VectorPush, VelocityStep,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::params::DriveParams;
+use crate::rng::{self, DatasetRng};
+use crate::robot::params::{Point, RobotParams, default_drive_motor, default_steer_motor};
+use crate::robot::sim::{RobotRunConfig, RobotSimulation};
+use crate::scenario::{MAX_DURATION_S, MAX_PUSH_N, MAX_STEP_S, Scenario, ScenarioError, Value};
+use crate::sim::{Fidelity, Sampling, SimError, check_periods};
+
+/// Largest accepted platform speed, m/s (the drive motors' no-load speed is about 5 m/s).
+pub const MAX_SPEED_M_S: f64 = 4.0;
+/// Largest accepted yaw rate, rad/s.
+pub const MAX_YAW_RATE_RAD_S: f64 = 3.0;
+/// Default discarded settling time of a robot run, s (the tyres and the platform settle).
+pub const DEFAULT_ROBOT_SETTLE_S: f64 = 0.2;
+
+fn fixed(x: f64) -> Value {
+    Value::Fixed(x)
+}
+
+/// `[robot]`: per-run draws, the fixed robot, `[[robot.module]]`, `[[robot.caster]]` and
+/// `[robot.drive]` / `[robot.steer]` overrides of the motor drives.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobotSection {
+    /// Platform mass, kg.
+    pub mass_kg: Value,
+    /// Centre of mass, robot x, m.
+    pub com_x_m: Value,
+    /// Centre of mass, robot y, m.
+    pub com_y_m: Value,
+    /// Tyre–floor friction coefficient.
+    pub friction_coefficient: Value,
+    /// Caster rolling resistance coefficient.
+    pub caster_rolling_resistance: Value,
+    /// Drive wheel rolling resistance coefficient.
+    pub wheel_rolling_resistance: Value,
+    /// Drive motor noise torque standard deviation, N·m.
+    pub noise_std_nm: Value,
+    /// Noise bandwidth, Hz.
+    pub noise_bandwidth_hz: Value,
+    /// Per-motor tolerance of resistance, flux and inertia: each drawn uniformly in
+    /// `nominal · (1 ± motor_tolerance)`.
+    pub motor_tolerance: f64,
+    /// Yaw radius of gyration, m.
+    pub yaw_radius_of_gyration_m: f64,
+    /// Tyre stiffness, N/m.
+    pub tyre_stiffness_n_per_m: f64,
+    /// Tyre damping, N·s/m.
+    pub tyre_damping_n_s_per_m: f64,
+    /// Caster trail of the swerve modules, m.
+    pub trail_m: f64,
+    /// Steer-bearing Coulomb friction, N·m.
+    pub steer_friction_nm: f64,
+    /// Steer-bearing stiction, N·m.
+    pub steer_stiction_nm: f64,
+    /// Stribeck speed of the steer bearing, rad/s.
+    pub steer_stribeck_rad_s: f64,
+    /// Friction smoothing speed of the steer bearing, rad/s.
+    pub steer_friction_smoothing_rad_s: f64,
+    /// Steer angle loop gain, 1/s.
+    pub steer_angle_gain_per_s: f64,
+    /// Steer rate limit, rad/s.
+    pub steer_max_rate_rad_s: f64,
+    /// Swerve modules (steer axes).
+    pub module: Vec<Point>,
+    /// Casters.
+    pub caster: Vec<Point>,
+    /// Overrides of the drive motors' drive (keys of `[drive]`).
+    pub drive: toml::Table,
+    /// Overrides of the steer motors' drive.
+    pub steer: toml::Table,
+}
+
+impl Default for RobotSection {
+    fn default() -> Self {
+        let p = RobotParams::default();
+        Self {
+            mass_kg: fixed(80.0),
+            com_x_m: fixed(0.0),
+            com_y_m: fixed(0.0),
+            friction_coefficient: fixed(0.8),
+            caster_rolling_resistance: fixed(0.02),
+            wheel_rolling_resistance: fixed(0.01),
+            noise_std_nm: fixed(0.02),
+            noise_bandwidth_hz: fixed(100.0),
+            motor_tolerance: 0.0,
+            yaw_radius_of_gyration_m: p.yaw_radius_of_gyration_m,
+            tyre_stiffness_n_per_m: p.tyre_stiffness_n_per_m,
+            tyre_damping_n_s_per_m: p.tyre_damping_n_s_per_m,
+            trail_m: p.trail_m,
+            steer_friction_nm: p.steer_friction_nm,
+            steer_stiction_nm: p.steer_stiction_nm,
+            steer_stribeck_rad_s: p.steer_stribeck_rad_s,
+            steer_friction_smoothing_rad_s: p.steer_friction_smoothing_rad_s,
+            steer_angle_gain_per_s: p.steer_angle_gain_per_s,
+            steer_max_rate_rad_s: p.steer_max_rate_rad_s,
+            module: p.modules,
+            caster: p.casters,
+            drive: toml::Table::new(),
+            steer: toml::Table::new(),
+        }
+    }
+}
+
+/// `[motion]`: the initial velocity command and its changes, as speed, heading of travel
+/// in the robot frame (0 = forward, 90 = left) and yaw rate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MotionSection {
+    /// Initial speed of the robot origin, m/s.
+    pub speed_m_s: Value,
+    /// Initial direction of travel, degrees.
+    pub heading_deg: Value,
+    /// Initial yaw rate, rad/s.
+    pub yaw_rate_rad_s: Value,
+    /// Command changes.
+    pub change: Vec<ChangeSection>,
+}
+
+impl Default for MotionSection {
+    fn default() -> Self {
+        Self {
+            speed_m_s: fixed(0.0),
+            heading_deg: fixed(0.0),
+            yaw_rate_rad_s: fixed(0.0),
+            change: Vec::new(),
+        }
+    }
+}
+
+/// One `[[motion.change]]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChangeSection {
+    /// When, s.
+    pub t_s: Value,
+    /// New speed, m/s.
+    pub speed_m_s: Value,
+    /// New direction of travel, degrees.
+    #[serde(default = "zero")]
+    pub heading_deg: Value,
+    /// New yaw rate, rad/s.
+    #[serde(default = "zero")]
+    pub yaw_rate_rad_s: Value,
+    /// Ramp length, s (0: a step).
+    #[serde(default = "zero")]
+    pub ramp_s: Value,
+}
+
+fn zero() -> Value {
+    fixed(0.0)
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn handle_x() -> Value {
+    fixed(-0.45)
+}
+
+/// One robot `[[push]]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotPushSection {
+    /// Start of the rise, s.
+    pub start_s: Value,
+    /// Rise + flat top + fall, s.
+    pub duration_s: Value,
+    /// Flat-top force, N.
+    pub peak_n: Value,
+    /// Each ramp's length, s.
+    pub rise_s: Value,
+    /// Direction in the robot frame, degrees (0 = forward, 90 = left).
+    #[serde(default = "zero")]
+    pub angle_deg: Value,
+    /// Application point, robot x, m (default: the rear handle, −0.45 m).
+    #[serde(default = "handle_x")]
+    pub point_x_m: Value,
+    /// Application point, robot y, m.
+    #[serde(default = "zero")]
+    pub point_y_m: Value,
+    /// Yaw torque at the flat top, N·m.
+    #[serde(default = "zero")]
+    pub torque_z_nm: Value,
+    /// Chance that the push happens in a run (else its peak is 0), in `[0, 1]`.
+    #[serde(default = "one")]
+    pub probability: f64,
+}
+
+/// A parsed robot scenario file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotScenarioFile {
+    /// Run length, s.
+    pub duration_s: f64,
+    /// Samples per second.
+    #[serde(default = "default_sample_rate")]
+    pub sample_rate_hz: f64,
+    /// Fidelity.
+    #[serde(default)]
+    pub fidelity: Fidelity,
+    /// Family seed.
+    #[serde(default)]
+    pub seed: u64,
+    /// Runs in the family.
+    #[serde(default = "default_runs")]
+    pub runs: usize,
+    /// Integrator step, s (default per fidelity).
+    #[serde(default)]
+    pub step_s: Option<f64>,
+    /// Discarded settling time, s.
+    #[serde(default)]
+    pub settle_s: Option<f64>,
+    /// Sample representation.
+    #[serde(default)]
+    pub sampling: Sampling,
+    /// The robot.
+    pub robot: RobotSection,
+    /// The velocity command.
+    #[serde(default)]
+    pub motion: MotionSection,
+    /// Pushes.
+    #[serde(default)]
+    pub push: Vec<RobotPushSection>,
+}
+
+fn default_sample_rate() -> f64 {
+    1000.0
+}
+
+fn default_runs() -> usize {
+    1
+}
+
+/// A validated robot scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotScenario {
+    /// Where it came from.
+    pub source: PathBuf,
+    /// The file text.
+    pub text: String,
+    /// The parsed contents.
+    pub file: RobotScenarioFile,
+    /// The fixed robot the file describes.
+    pub robot: RobotParams,
+}
+
+/// A scenario of either kind: `[robot]` makes a robot scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AnyScenario {
+    /// A single motor.
+    Motor(Scenario),
+    /// A robot.
+    Robot(RobotScenario),
+}
+
+impl AnyScenario {
+    /// Reads a scenario file of either kind.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Read {
+            file: path.to_owned(),
+            reason: e.to_string(),
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses `text` as a robot scenario if it has a `[robot]` table, else as a motor one.
+    pub fn parse(text: &str, source: &Path) -> Result<Self, ScenarioError> {
+        let table: toml::Table = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            file: source.to_owned(),
+            message: e.to_string(),
+        })?;
+        if table.contains_key("robot") {
+            RobotScenario::parse(text, source).map(AnyScenario::Robot)
+        } else {
+            Scenario::parse(text, source).map(AnyScenario::Motor)
+        }
+    }
+
+    /// The family seed.
+    pub fn seed_mut(&mut self) -> &mut u64 {
+        match self {
+            AnyScenario::Motor(s) => &mut s.file.seed,
+            AnyScenario::Robot(s) => &mut s.file.seed,
+        }
+    }
+
+    /// Replaces the fidelity.
+    pub fn set_fidelity(&mut self, fidelity: Fidelity) {
+        match self {
+            AnyScenario::Motor(s) => s.set_fidelity(fidelity),
+            AnyScenario::Robot(s) => s.file.fidelity = fidelity,
+        }
+    }
+}
+
+/// `base` with the keys of `overrides` replaced (the `[robot.drive]` tables).
+fn with_overrides(base: DriveParams, overrides: &toml::Table) -> Result<DriveParams, String> {
+    let mut table = toml::Table::try_from(base).map_err(|e| e.to_string())?;
+    for (k, v) in overrides {
+        table.insert(k.clone(), v.clone());
+    }
+    table
+        .try_into()
+        .map_err(|e: toml::de::Error| e.message().to_owned())
+}
+
+impl RobotScenario {
+    /// Reads and validates a robot scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        match AnyScenario::load(path)? {
+            AnyScenario::Robot(s) => Ok(s),
+            AnyScenario::Motor(_) => Err(ScenarioError::Invalid {
+                file: path.to_owned(),
+                key: "robot".into(),
+                reason: "not a robot scenario (it has no [robot] table)".into(),
+            }),
+        }
+    }
+
+    /// Parses and validates `text`; `source` names it in errors.
+    pub fn parse(text: &str, source: &Path) -> Result<Self, ScenarioError> {
+        let file: RobotScenarioFile = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            file: source.to_owned(),
+            message: e.to_string(),
+        })?;
+        let invalid = |key: String, reason: String| ScenarioError::Invalid {
+            file: source.to_owned(),
+            key,
+            reason,
+        };
+        let r = &file.robot;
+        let drive = with_overrides(default_drive_motor(), &r.drive)
+            .map_err(|e| invalid("robot.drive".into(), e))?;
+        let steer = with_overrides(default_steer_motor(), &r.steer)
+            .map_err(|e| invalid("robot.steer".into(), e))?;
+        let robot = RobotParams {
+            modules: r.module.clone(),
+            casters: r.caster.clone(),
+            yaw_radius_of_gyration_m: r.yaw_radius_of_gyration_m,
+            tyre_stiffness_n_per_m: r.tyre_stiffness_n_per_m,
+            tyre_damping_n_s_per_m: r.tyre_damping_n_s_per_m,
+            trail_m: r.trail_m,
+            steer_friction_nm: r.steer_friction_nm,
+            steer_stiction_nm: r.steer_stiction_nm,
+            steer_stribeck_rad_s: r.steer_stribeck_rad_s,
+            steer_friction_smoothing_rad_s: r.steer_friction_smoothing_rad_s,
+            steer_angle_gain_per_s: r.steer_angle_gain_per_s,
+            steer_max_rate_rad_s: r.steer_max_rate_rad_s,
+            drive,
+            steer,
+        };
+        let scenario = Self {
+            source: source.to_owned(),
+            text: text.to_owned(),
+            file,
+            robot,
+        };
+        scenario.validate()?;
+        Ok(scenario)
+    }
+
+    fn invalid(&self, key: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
+        ScenarioError::Invalid {
+            file: self.source.clone(),
+            key: key.into(),
+            reason: reason.into(),
+        }
+    }
+
+    fn check_fixed(&self, key: &str, x: f64, lo: f64, hi: f64) -> Result<(), ScenarioError> {
+        if !x.is_finite() {
+            return Err(self.invalid(key, format!("not a finite number ({x})")));
+        }
+        if x < lo || x > hi {
+            return Err(self.invalid(key, format!("{x} is outside [{lo}, {hi}]")));
+        }
+        Ok(())
+    }
+
+    fn check_value(&self, key: &str, v: &Value, lo: f64, hi: f64) -> Result<(), ScenarioError> {
+        match *v {
+            Value::Fixed(x) => self.check_fixed(key, x, lo, hi),
+            Value::Range { min, max } => {
+                self.check_fixed(&format!("{key}.min"), min, lo, hi)?;
+                self.check_fixed(&format!("{key}.max"), max, lo, hi)?;
+                if min > max {
+                    return Err(self.invalid(key, format!("empty range: min {min} > max {max}")));
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// The integrator step in use.
+    pub fn step_s(&self) -> f64 {
+        self.file
+            .step_s
+            .unwrap_or_else(|| self.file.fidelity.default_step_s())
+    }
+
+    /// Samples per run.
+    pub fn samples_per_run(&self) -> usize {
+        (self.file.duration_s * self.file.sample_rate_hz).round() as usize
+    }
+
+    /// The settling time in use.
+    pub fn settle_s(&self) -> f64 {
+        self.file.settle_s.unwrap_or(DEFAULT_ROBOT_SETTLE_S)
+    }
+
+    /// Checks every value; the error names the key and the file.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let f = &self.file;
+        self.check_fixed("duration_s", f.duration_s, 0.0, MAX_DURATION_S)?;
+        self.check_fixed("sample_rate_hz", f.sample_rate_hz, 1.0, 100_000.0)?;
+        if self.samples_per_run() == 0 {
+            return Err(self.invalid("duration_s", "shorter than one sample period"));
+        }
+        if f.runs == 0 {
+            return Err(self.invalid("runs", "must be at least 1"));
+        }
+        if let Some(step) = f.step_s {
+            self.check_fixed("step_s", step, 1e-7, MAX_STEP_S)?;
+        }
+        if let Some(settle) = f.settle_s {
+            self.check_fixed("settle_s", settle, 0.0, 10.0)?;
+        }
+        self.robot
+            .validate()
+            .map_err(|(name, why)| self.invalid(format!("robot.{name}"), why))?;
+        if self.robot.steer.control_hz != self.robot.drive.control_hz {
+            return Err(self.invalid(
+                "robot.steer.control_hz",
+                "must equal robot.drive.control_hz (the motors share the control tick)",
+            ));
+        }
+        for (name, d) in [
+            ("robot.drive", &self.robot.drive),
+            ("robot.steer", &self.robot.steer),
+        ] {
+            check_periods(d, self.step_s(), 1.0 / f.sample_rate_hz)
+                .map_err(|e| self.invalid(name, e.to_string()))?;
+        }
+        let r = &f.robot;
+        self.check_value("robot.mass_kg", &r.mass_kg, 5.0, 1000.0)?;
+        self.check_value("robot.com_x_m", &r.com_x_m, -2.0, 2.0)?;
+        self.check_value("robot.com_y_m", &r.com_y_m, -2.0, 2.0)?;
+        self.check_value(
+            "robot.friction_coefficient",
+            &r.friction_coefficient,
+            0.05,
+            2.0,
+        )?;
+        self.check_value(
+            "robot.caster_rolling_resistance",
+            &r.caster_rolling_resistance,
+            0.0,
+            0.2,
+        )?;
+        self.check_value(
+            "robot.wheel_rolling_resistance",
+            &r.wheel_rolling_resistance,
+            0.0,
+            0.2,
+        )?;
+        self.check_value("robot.noise_std_nm", &r.noise_std_nm, 0.0, 2.0)?;
+        self.check_value(
+            "robot.noise_bandwidth_hz",
+            &r.noise_bandwidth_hz,
+            0.0,
+            self.robot.drive.control_hz,
+        )?;
+        self.check_fixed("robot.motor_tolerance", r.motor_tolerance, 0.0, 0.5)?;
+        let m = &f.motion;
+        self.check_value("motion.speed_m_s", &m.speed_m_s, 0.0, MAX_SPEED_M_S)?;
+        self.check_value("motion.heading_deg", &m.heading_deg, -360.0, 360.0)?;
+        let yaw = MAX_YAW_RATE_RAD_S;
+        self.check_value("motion.yaw_rate_rad_s", &m.yaw_rate_rad_s, -yaw, yaw)?;
+        for (n, c) in m.change.iter().enumerate() {
+            let key = |k: &str| format!("motion.change[{n}].{k}");
+            self.check_value(&key("t_s"), &c.t_s, 0.0, f.duration_s)?;
+            self.check_value(&key("speed_m_s"), &c.speed_m_s, 0.0, MAX_SPEED_M_S)?;
+            self.check_value(&key("heading_deg"), &c.heading_deg, -360.0, 360.0)?;
+            self.check_value(&key("yaw_rate_rad_s"), &c.yaw_rate_rad_s, -yaw, yaw)?;
+            self.check_value(&key("ramp_s"), &c.ramp_s, 0.0, f.duration_s)?;
+        }
+        for (n, p) in f.push.iter().enumerate() {
+            let key = |k: &str| format!("push[{n}].{k}");
+            self.check_value(&key("start_s"), &p.start_s, 0.0, f.duration_s)?;
+            self.check_value(&key("duration_s"), &p.duration_s, 0.0, f.duration_s)?;
+            if p.duration_s.lo() <= 0.0 {
+                return Err(self.invalid(key("duration_s"), "must be > 0"));
+            }
+            self.check_value(&key("peak_n"), &p.peak_n, 0.0, MAX_PUSH_N)?;
+            self.check_value(&key("rise_s"), &p.rise_s, 0.0, f.duration_s)?;
+            self.check_value(&key("angle_deg"), &p.angle_deg, -360.0, 360.0)?;
+            self.check_value(&key("point_x_m"), &p.point_x_m, -2.0, 2.0)?;
+            self.check_value(&key("point_y_m"), &p.point_y_m, -2.0, 2.0)?;
+            self.check_value(&key("torque_z_nm"), &p.torque_z_nm, -200.0, 200.0)?;
+            self.check_fixed(&key("probability"), p.probability, 0.0, 1.0)?;
+            let end = p.start_s.hi() + p.duration_s.hi();
+            if end > f.duration_s + 1e-9 {
+                return Err(self.invalid(
+                    key("duration_s"),
+                    format!(
+                        "the push can end at {end} s, after the run's duration_s = {} s",
+                        f.duration_s
+                    ),
+                ));
+            }
+            if 2.0 * p.rise_s.hi() > p.duration_s.lo() + 1e-12 {
+                return Err(self.invalid(
+                    key("rise_s"),
+                    "the up and down ramps (2 · rise_s) must fit in duration_s",
+                ));
+            }
+        }
+        // The support must carry every centre of mass the family can draw.
+        for (x, y) in [
+            (r.com_x_m.lo(), r.com_y_m.lo()),
+            (r.com_x_m.hi(), r.com_y_m.hi()),
+            (r.com_x_m.lo(), r.com_y_m.hi()),
+            (r.com_x_m.hi(), r.com_y_m.lo()),
+        ] {
+            let contacts: Vec<[f64; 2]> = self
+                .robot
+                .modules
+                .iter()
+                .chain(&self.robot.casters)
+                .map(|p| [p.x_m - x, p.y_m - y])
+                .collect();
+            if crate::robot::sim::normal_loads(&contacts, 1.0).is_none() {
+                return Err(self.invalid(
+                    "robot.com_x_m",
+                    format!(
+                        "a centre of mass at ({x}, {y}) m is outside the support of the modules \
+                         and casters"
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Draws run `index` of the family: its parameters, and the RNG that continues its stream.
+    pub fn draw_run(&self, index: usize) -> (RobotRunParameters, DatasetRng) {
+        let f = &self.file;
+        let seed = rng::run_seed(f.seed, index as u64);
+        let mut r = DatasetRng::new(seed);
+        let rb = &f.robot;
+        let mass_kg = rb.mass_kg.draw(&mut r);
+        let com_x_m = rb.com_x_m.draw(&mut r);
+        let com_y_m = rb.com_y_m.draw(&mut r);
+        let friction_coefficient = rb.friction_coefficient.draw(&mut r);
+        let caster_rolling_resistance = rb.caster_rolling_resistance.draw(&mut r);
+        let wheel_rolling_resistance = rb.wheel_rolling_resistance.draw(&mut r);
+        let noise_std_nm = rb.noise_std_nm.draw(&mut r);
+        let noise_bandwidth_hz = rb.noise_bandwidth_hz.draw(&mut r);
+        let velocity = |speed: f64, heading_deg: f64, yaw: f64| {
+            let (s, c) = heading_deg.to_radians().sin_cos();
+            PlatformVelocity {
+                vel_x_m_s: speed * c,
+                vel_y_m_s: speed * s,
+                yaw_rate_rad_s: yaw,
+            }
+        };
+        let m = &f.motion;
+        let speed = m.speed_m_s.draw(&mut r);
+        let heading = m.heading_deg.draw(&mut r);
+        let initial = velocity(speed, heading, m.yaw_rate_rad_s.draw(&mut r));
+        let mut commands: Vec<VelocityStep> = m
+            .change
+            .iter()
+            .map(|c| {
+                let t_s = c.t_s.draw(&mut r);
+                let speed = c.speed_m_s.draw(&mut r);
+                let heading = c.heading_deg.draw(&mut r);
+                let yaw = c.yaw_rate_rad_s.draw(&mut r);
+                VelocityStep {
+                    t_s,
+                    velocity: velocity(speed, heading, yaw),
+                    ramp_s: c.ramp_s.draw(&mut r),
+                }
+            })
+            .collect();
+        commands.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+        let pushes = f
+            .push
+            .iter()
+            .map(|p| {
+                let mut push = VectorPush {
+                    start_s: p.start_s.draw(&mut r),
+                    duration_s: p.duration_s.draw(&mut r),
+                    peak_n: p.peak_n.draw(&mut r),
+                    rise_s: p.rise_s.draw(&mut r),
+                    angle_deg: p.angle_deg.draw(&mut r),
+                    point_x_m: p.point_x_m.draw(&mut r),
+                    point_y_m: p.point_y_m.draw(&mut r),
+                    torque_z_nm: p.torque_z_nm.draw(&mut r),
+                };
+                if r.uniform() >= p.probability {
+                    push.peak_n = 0.0;
+                    push.torque_z_nm = 0.0;
+                }
+                push
+            })
+            .collect();
+        let tol = rb.motor_tolerance;
+        let scale = |r: &mut DatasetRng| 1.0 + tol * (2.0 * r.uniform() - 1.0);
+        let motors = (0..2 * self.robot.modules.len())
+            .map(|_| MotorDraw {
+                resistance_scale: scale(&mut r),
+                flux_scale: scale(&mut r),
+                inertia_scale: scale(&mut r),
+                initial_angle_turns: r.uniform(),
+            })
+            .collect();
+        let k = self.robot.yaw_radius_of_gyration_m;
+        let params = RobotRunParameters {
+            index,
+            seed,
+            mass_kg,
+            yaw_inertia_kg_m2: mass_kg * k * k,
+            com_x_m,
+            com_y_m,
+            friction_coefficient,
+            caster_rolling_resistance,
+            wheel_rolling_resistance,
+            noise_std_nm,
+            noise_bandwidth_hz,
+            initial,
+            commands,
+            pushes,
+            motors,
+        };
+        (params, r)
+    }
+
+    /// The run configuration for explicit run parameters.
+    pub fn config_for(&self, run: RobotRunParameters) -> RobotRunConfig {
+        RobotRunConfig {
+            robot: self.robot.clone(),
+            fidelity: self.file.fidelity,
+            step_s: self.step_s(),
+            sample_rate_hz: self.file.sample_rate_hz,
+            samples: self.samples_per_run(),
+            settle_s: self.settle_s(),
+            sampling: self.file.sampling,
+            run,
+        }
+    }
+
+    /// Sets up run `index` ready to produce samples.
+    pub fn simulation(&self, index: usize) -> Result<RobotSimulation, SimError> {
+        let (run, rng) = self.draw_run(index);
+        RobotSimulation::new(&self.config_for(run), rng)
+    }
+}

@@ -1,0 +1,247 @@
+//! The robot model against analytic and conservation checks, each with its tolerance (the
+//! issue's), on the default robot at averaged fidelity.
+
+use std::path::Path;
+
+use drive_sim::robot::{RobotSample, RobotScenario, RobotSimulation};
+
+/// A robot scenario of `duration_s` with `body` appended (motion and pushes); noise off
+/// unless `body` sets it, so the checks see the mechanics alone.
+fn scenario(duration_s: f64, robot: &str, body: &str) -> RobotScenario {
+    let quiet = if robot.contains("noise_std_nm") {
+        ""
+    } else {
+        "noise_std_nm = 0.0"
+    };
+    let text = format!(
+        "duration_s = {duration_s}\nfidelity = \"averaged\"\n\n[robot]\n{quiet}\n{robot}\n{body}"
+    );
+    RobotScenario::parse(&text, Path::new("test.toml")).unwrap()
+}
+
+fn run(s: &RobotScenario) -> (RobotSimulation, Vec<RobotSample>) {
+    let mut sim = s.simulation(0).unwrap();
+    let mut out = Vec::new();
+    while let Some(x) = sim.next_sample() {
+        out.push(x);
+    }
+    (sim, out)
+}
+
+fn mean(xs: impl Iterator<Item = f64>) -> f64 {
+    let (sum, n) = xs.fold((0.0, 0), |(s, n), x| (s + x, n + 1));
+    sum / n as f64
+}
+
+const GEAR: f64 = 5.0;
+const RADIUS_M: f64 = 0.075;
+const STEER_GEAR: f64 = 20.0;
+const TRAIL_M: f64 = 0.03;
+
+#[test]
+fn momentum_changes_by_the_applied_impulse() {
+    // Driving, turning, and two pushes at angles off the centre of mass.
+    let s = scenario(
+        2.0,
+        "mass_kg = 90\ncom_x_m = 0.04",
+        r#"
+[motion]
+speed_m_s = 1.0
+heading_deg = 30
+yaw_rate_rad_s = 0.3
+[[push]]
+start_s = 0.2
+duration_s = 1.0
+peak_n = 150
+rise_s = 0.05
+angle_deg = 120
+point_y_m = 0.2
+[[push]]
+start_s = 0.5
+duration_s = 1.0
+peak_n = 90
+rise_s = 0.05
+angle_deg = -45
+"#,
+    );
+    let mut sim = s.simulation(0).unwrap();
+    let (v0, w0) = sim.com_velocity();
+    let (mut impulse, mut angular) = ([0.0; 2], 0.0);
+    while let Some(x) = sim.next_sample() {
+        impulse[0] += x.impulse_n_s[0];
+        impulse[1] += x.impulse_n_s[1];
+        angular += x.angular_impulse_nm_s;
+    }
+    let (v1, w1) = sim.com_velocity();
+    let m = sim.mass_kg();
+    for k in 0..2 {
+        let dp = m * (v1[k] - v0[k]);
+        eprintln!(
+            "momentum axis {k}: m·Δv {dp:.6} N·s, ∫F dt {:.6} N·s",
+            impulse[k]
+        );
+        assert!(
+            (dp - impulse[k]).abs() <= 0.005 * impulse[k].abs().max(1.0),
+            "axis {k}: m·Δv {dp} N·s, ∫F dt {} N·s",
+            impulse[k]
+        );
+    }
+    let dl = sim.yaw_inertia_kg_m2() * (w1 - w0);
+    eprintln!("angular momentum: I·Δω {dl:.6} N·m·s, ∫τ dt {angular:.6} N·m·s");
+    assert!(
+        (dl - angular).abs() <= 0.005 * angular.abs().max(1.0),
+        "I·Δω {dl}, ∫τ dt {angular}"
+    );
+    assert!(
+        impulse[0].abs() + impulse[1].abs() > 10.0,
+        "the pushes moved it"
+    );
+}
+
+#[test]
+fn straight_driving_tracks_the_command_without_turning() {
+    let v = 1.5;
+    let (_, xs) = run(&scenario(10.0, "", &format!("[motion]\nspeed_m_s = {v}")));
+    let tail = &xs[5000..];
+    let want_rpm = v / RADIUS_M * GEAR * 60.0 / std::f64::consts::TAU;
+    for motor in [0, 2] {
+        let rpm = mean(tail.iter().map(|x| f64::from(x.channels[motor].speed_rpm)));
+        eprintln!("straight: drive {motor} {rpm:.3} rpm, v·gear/r {want_rpm:.3} rpm");
+        assert!(
+            (rpm - want_rpm).abs() <= 0.005 * want_rpm,
+            "drive {motor}: {rpm} rpm, want {want_rpm}"
+        );
+    }
+    let speed = mean(tail.iter().map(|x| f64::from(x.platform.vel_x_m_s)));
+    assert!((speed - v).abs() <= 0.005 * v, "platform {speed} m/s");
+    let yaw_deg = f64::from(xs.last().unwrap().platform.yaw_rad).to_degrees();
+    eprintln!("straight: platform {speed:.5} m/s, heading after 10 s {yaw_deg:.5}°");
+    assert!(yaw_deg.abs() < 0.1, "heading drifted {yaw_deg}° in 10 s");
+}
+
+#[test]
+fn a_commanded_turn_rate_is_tracked() {
+    for (speed, rate) in [(0.0, 0.5), (1.0, -0.3)] {
+        let (_, xs) = run(&scenario(
+            4.0,
+            "",
+            &format!("[motion]\nspeed_m_s = {speed}\nyaw_rate_rad_s = {rate}"),
+        ));
+        let got = mean(
+            xs[2000..]
+                .iter()
+                .map(|x| f64::from(x.platform.yaw_rate_rad_s)),
+        );
+        eprintln!("turn at {speed} m/s: {got:.5} rad/s, commanded {rate}");
+        assert!(
+            (got - rate).abs() <= 0.02 * rate.abs(),
+            "at {speed} m/s: {got} rad/s, commanded {rate}"
+        );
+    }
+}
+
+/// Mean over samples `from..` of the summed load torque of the motors `motors`.
+fn summed_load(xs: &[RobotSample], from: usize, motors: &[usize]) -> f64 {
+    mean(
+        xs[from..]
+            .iter()
+            .map(|x| motors.iter().map(|&k| x.load_nm[k]).sum()),
+    )
+}
+
+#[test]
+fn a_longitudinal_push_loads_the_drive_motors_by_f_r_over_gear() {
+    let force = 100.0;
+    let body = |peak: f64| {
+        format!(
+            "[motion]\nspeed_m_s = 1.0\n[[push]]\nstart_s = 0.5\nduration_s = 3.0\npeak_n = {peak}\nrise_s = 0.1\nangle_deg = 180\npoint_x_m = 0.0\n"
+        )
+    };
+    let (_, pushed) = run(&scenario(4.0, "", &body(force)));
+    let (_, free) = run(&scenario(4.0, "", &body(0.0)));
+    let extra =
+        summed_load(&pushed[..3400], 2000, &[0, 2]) - summed_load(&free[..3400], 2000, &[0, 2]);
+    let want = force * RADIUS_M / GEAR;
+    eprintln!("longitudinal push {force} N: drive torque +{extra:.5} N·m, F·r/gear {want:.5}");
+    assert!(
+        (extra - want).abs() <= 0.03 * want,
+        "drive torque rose {extra} N·m, F·r/gear = {want}"
+    );
+    // The speed is held through the push.
+    let v = mean(
+        pushed[2000..3400]
+            .iter()
+            .map(|x| f64::from(x.platform.vel_x_m_s)),
+    );
+    assert!((v - 1.0).abs() < 0.005, "{v} m/s under the push");
+}
+
+#[test]
+fn a_lateral_push_loads_the_steer_motors_through_the_trail() {
+    let force = 80.0;
+    let body = |peak: f64| {
+        format!(
+            "[motion]\nspeed_m_s = 1.0\n[[push]]\nstart_s = 0.5\nduration_s = 3.0\npeak_n = {peak}\nrise_s = 0.1\nangle_deg = 90\npoint_x_m = 0.0\n"
+        )
+    };
+    let (_, pushed) = run(&scenario(4.0, "", &body(force)));
+    let (_, free) = run(&scenario(4.0, "", &body(0.0)));
+    let range = 2000..3400;
+    // Each module's share of the lateral force from the moment balance about the origin:
+    // the contacts sit `trail` behind the steer axes at x = ±0.3 m.
+    let (x0, x1) = (0.3 - TRAIL_M, -0.3 - TRAIL_M);
+    let shares = [force * -x1 / (x0 - x1), force * x0 / (x0 - x1)];
+    for (module, share) in shares.into_iter().enumerate() {
+        let steer = 2 * module + 1;
+        let extra = summed_load(&pushed[range.clone()], 0, &[steer])
+            - summed_load(&free[range.clone()], 0, &[steer]);
+        // The tyre pushes back against the push: −share along y, the wheel's left.
+        let want = -share * TRAIL_M / STEER_GEAR;
+        let current = mean(
+            pushed[range.clone()]
+                .iter()
+                .map(|x| f64::from(x.channels[steer].motor_current_a)),
+        ) - mean(
+            free[range.clone()]
+                .iter()
+                .map(|x| f64::from(x.channels[steer].motor_current_a)),
+        );
+        eprintln!(
+            "lateral push {force} N, module {module}: steer load {extra:.5} N·m (want {want:.5}), \
+             steer motor current {current:.3} A"
+        );
+        assert!(
+            (extra - want).abs() <= 0.05 * want.abs(),
+            "module {module}: steer torque changed {extra} N·m, want {want}"
+        );
+    }
+}
+
+#[test]
+fn standing_still_without_a_push_does_not_move() {
+    let (_, xs) = run(&scenario(10.0, "noise_std_nm = 0.03", ""));
+    let last = xs.last().unwrap().platform;
+    let moved = f64::from(last.pose_x_m).hypot(f64::from(last.pose_y_m));
+    eprintln!(
+        "standing 10 s: moved {:.3e} m, yaw {:.3e} rad",
+        moved, last.yaw_rad
+    );
+    assert!(moved < 1e-3, "moved {moved} m in 10 s");
+    assert!(f64::from(last.yaw_rad).abs() < 1e-3);
+}
+
+#[test]
+fn a_robot_scenario_names_its_bad_key() {
+    let bad = "duration_s = 1.0\n[robot]\nmass_kg = -3\n";
+    let e = RobotScenario::parse(bad, Path::new("bad.toml")).unwrap_err();
+    assert!(e.to_string().contains("robot.mass_kg"), "{e}");
+    let outside = "duration_s = 1.0\n[robot]\ncom_x_m = 0.9\n";
+    let e = RobotScenario::parse(outside, Path::new("bad.toml")).unwrap_err();
+    assert!(e.to_string().contains("outside the support"), "{e}");
+    let late = "duration_s = 1.0\n[robot]\n[[push]]\nstart_s = 0.8\nduration_s = 0.5\npeak_n = 50\nrise_s = 0.01\n";
+    let e = RobotScenario::parse(late, Path::new("bad.toml")).unwrap_err();
+    assert!(e.to_string().contains("push[0].duration_s"), "{e}");
+    let drive = "duration_s = 1.0\n[robot.drive]\nno_such_key = 1\n";
+    let e = RobotScenario::parse(drive, Path::new("bad.toml")).unwrap_err();
+    assert!(e.to_string().contains("robot.drive"), "{e}");
+}
