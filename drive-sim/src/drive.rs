@@ -147,6 +147,8 @@ pub(crate) struct StepSums {
     pub speed: f64,
     /// Sum of the phase current magnitudes (twice the motor current).
     pub motor_current: f64,
+    /// Sum of the conducting pair's current ([`Plant::pair_current_a`]).
+    pub pair_current: f64,
     pub last_dc_current: f64,
 }
 
@@ -257,6 +259,7 @@ impl Drive {
         sums.dc_voltage += self.plant.dc_voltage_v;
         sums.speed += self.plant.speed_rad_s;
         sums.motor_current += self.plant.phase_current_magnitudes_a();
+        sums.pair_current += self.plant.pair_current_a();
         sums.last_dc_current = dc_current;
     }
 
@@ -280,7 +283,7 @@ impl Drive {
         self.v_sum_tick = sums.dc_voltage;
     }
 
-    /// The sign of the torque a positive phase current makes: −1 while commuting in reverse.
+    /// The sign of the torque a positive pair current makes: −1 while commuting in reverse.
     pub fn direction(&self) -> f64 {
         if self.plant.is_reverse() { -1.0 } else { 1.0 }
     }

@@ -15,11 +15,13 @@
 
 use std::time::Duration;
 
-use pushsense_shared::ipc::{self, SamplePublisher};
+use pushsense_shared::clock::monotonic_ns;
+use pushsense_shared::ipc::{self, SamplePublisher, StreamSubscriber};
 use pushsense_shared::pace::{Pace, PaceStats, Pacer};
-use pushsense_shared::{DriveId, motor_flags};
+use pushsense_shared::{DriveId, Stream, VelocityCommand, motor_flags};
 
-use drive_sim::Scenario;
+use drive_sim::robot::AnyScenario;
+use drive_sim::robot::command::CommandHold;
 
 /// What `run` does.
 #[derive(Debug, Clone)]
@@ -40,6 +42,8 @@ pub struct LiveOptions {
     pub wait_subscribers: usize,
     /// How long to stay alive after the last sample (subscribers drain their queues).
     pub linger: Duration,
+    /// A robot scenario obeys `pushsense/<drive>/cmd_vel` instead of its command timeline.
+    pub cmd_vel: bool,
 }
 
 /// What a `run` did.
@@ -54,11 +58,22 @@ pub struct LiveReport {
     pub pace: PaceStats,
     /// `true` if SIGINT/SIGTERM ended the run.
     pub stopped_by_signal: bool,
+    /// Live velocity commands taken (robot with `cmd_vel`).
+    pub commands: u64,
+    /// Live velocity commands ignored as not finite.
+    pub commands_rejected: u64,
+}
+
+/// One run being published: a motor's or a robot's (with its live command, if any).
+enum Producer {
+    Motor(Box<drive_sim::Simulation>),
+    Robot(Box<drive_sim::robot::RobotSimulation>),
 }
 
 /// Publishes `scenario` until its runs end (or forever with `repeat`) or a termination
-/// signal arrives.
-pub fn run(scenario: &Scenario, options: &LiveOptions) -> anyhow::Result<LiveReport> {
+/// signal arrives. A robot's samples carry its four motor channels; with `cmd_vel` the
+/// newest live command drives it ([`CommandHold`]: held 200 ms, then ramped to a stop).
+pub fn run(scenario: &AnyScenario, options: &LiveOptions) -> anyhow::Result<LiveReport> {
     let node = ipc::node(&options.domain, "drive-sim")?;
     let mut publisher = SamplePublisher::create(&node, &options.drive, true)?;
     let mut report = LiveReport::default();
@@ -69,8 +84,23 @@ pub fn run(scenario: &Scenario, options: &LiveOptions) -> anyhow::Result<LiveRep
     options
         .pace
         .warn_if_outrunning(publisher.subscriber_count());
-    let period_ns = (1e9 / scenario.file.sample_rate_hz).round() as u64;
-    let family = scenario.file.runs.max(1);
+    let (rate_hz, family) = match scenario {
+        AnyScenario::Motor(s) => (s.file.sample_rate_hz, s.file.runs),
+        AnyScenario::Robot(s) => (s.file.sample_rate_hz, s.file.runs),
+    };
+    let period_ns = (1e9 / rate_hz).round() as u64;
+    let family = family.max(1);
+    let commands = match scenario {
+        AnyScenario::Robot(_) if options.cmd_vel => Some(
+            StreamSubscriber::<VelocityCommand>::create(&node, &options.drive, Stream::CmdVel)?,
+        ),
+        _ => None,
+    };
+    anyhow::ensure!(
+        commands.is_some() || !options.cmd_vel,
+        "--cmd-vel needs a robot scenario (one with a [robot] table)"
+    );
+    let mut hold = CommandHold::default();
     let mut pacer = Pacer::start(period_ns, options.late_ns, 0);
     let mut seq = 0u64;
     let mut run_index = options.first_run % family;
@@ -82,10 +112,32 @@ pub fn run(scenario: &Scenario, options: &LiveOptions) -> anyhow::Result<LiveRep
         "publishing"
     );
     'runs: loop {
-        let mut sim = scenario.simulation(run_index)?;
+        let mut producer = match scenario {
+            AnyScenario::Motor(s) => Producer::Motor(Box::new(s.simulation(run_index)?)),
+            AnyScenario::Robot(s) => Producer::Robot(Box::new(s.simulation(run_index)?)),
+        };
         report.runs += 1;
         tracing::debug!(run = run_index, "run started");
-        while let Some(x) = sim.next_sample() {
+        loop {
+            // The command for the coming sample: the newest received, or its decay.
+            if let (Some(sub), Producer::Robot(sim)) = (&commands, &mut producer) {
+                while let Some(c) = sub.receive()? {
+                    hold.receive(&c, monotonic_ns());
+                    report.commands += 1;
+                }
+                sim.set_external_command(Some(hold.at(monotonic_ns())));
+            }
+            let sample = match &mut producer {
+                Producer::Motor(sim) => sim
+                    .next_sample()
+                    .map(|x| (vec![x.channel(motor_flags::SIMULATED)], x.truth(), None)),
+                Producer::Robot(sim) => sim
+                    .next_sample()
+                    .map(|x| (x.channels.clone(), x.truth(), Some(x.platform))),
+            };
+            let Some((channels, truth, platform)) = sample else {
+                break;
+            };
             // iceoryx2 records SIGINT/SIGTERM; it reports them here.
             let running = || ipc::running(&node);
             if !running()
@@ -94,7 +146,10 @@ pub fn run(scenario: &Scenario, options: &LiveOptions) -> anyhow::Result<LiveRep
                 report.stopped_by_signal = true;
                 break 'runs;
             }
-            let now = publisher.publish(seq, x.channel(motor_flags::SIMULATED), Some(x.truth()))?;
+            let now = match platform {
+                None => publisher.publish(seq, channels[0], Some(truth))?,
+                Some(p) => publisher.publish_robot(seq, &channels, Some((truth, p)))?,
+            };
             if options.pace == Pace::Realtime {
                 pacer.account(seq, now);
             }
@@ -107,6 +162,7 @@ pub fn run(scenario: &Scenario, options: &LiveOptions) -> anyhow::Result<LiveRep
         run_index = (run_index + 1) % family;
     }
     report.pace = pacer.stats();
+    report.commands_rejected = hold.rejected;
     if !report.stopped_by_signal && !ipc::linger(&node, options.linger) {
         report.stopped_by_signal = true;
     }

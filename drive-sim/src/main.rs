@@ -6,10 +6,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use drive_sim::dataset::{self, GenerateOptions};
+use drive_sim::robot::AnyScenario;
 use drive_sim::{Fidelity, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
 use pushsense_shared::cli::{Endpoint, named};
-use pushsense_shared::dataset::Dataset;
+use pushsense_shared::dataset::{Dataset, RobotDataset};
 use pushsense_shared::pace::Pace;
 
 mod live;
@@ -57,8 +58,17 @@ struct PlotArgs {
 }
 
 fn plot(args: PlotArgs) -> Result<()> {
-    let dataset = Dataset::open(&args.dir)?;
-    drive_sim::plot::plot_run(&dataset, args.run, &args.out)?;
+    let robot = std::fs::read_to_string(args.dir.join(pushsense_shared::dataset::MANIFEST_FILE))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .is_some_and(|m| m.get("robot").is_some());
+    if robot {
+        let dataset = RobotDataset::open(&args.dir)?;
+        drive_sim::robot::plot::plot_robot_run(&dataset, args.run, &args.out)?;
+    } else {
+        let dataset = Dataset::open(&args.dir)?;
+        drive_sim::plot::plot_run(&dataset, args.run, &args.out)?;
+    }
     tracing::info!(out = %args.out.display(), run = args.run, "plot written");
     Ok(())
 }
@@ -94,6 +104,10 @@ struct RunArgs {
     /// Stay alive this long after the last sample so subscribers can drain their queues, ms.
     #[arg(long, default_value_t = 200)]
     linger_ms: u64,
+    /// Robot scenarios: obey the live velocity commands on pushsense/<drive>/cmd_vel instead
+    /// of the scenario's timeline (held 200 ms, then ramped to a stop).
+    #[arg(long)]
+    cmd_vel: bool,
     /// Print the final report as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -102,7 +116,7 @@ struct RunArgs {
 fn run(args: RunArgs) -> Result<()> {
     let mut scenario = args.source.load()?;
     if let Some(seed) = args.seed {
-        scenario.file.seed = seed;
+        *scenario.seed_mut() = seed;
     }
     if let Some(f) = args.fidelity {
         scenario.set_fidelity(f);
@@ -118,6 +132,7 @@ fn run(args: RunArgs) -> Result<()> {
             late_ns: args.late_us * 1000,
             wait_subscribers: args.wait_subscribers,
             linger: std::time::Duration::from_millis(args.linger_ms),
+            cmd_vel: args.cmd_vel,
         },
     )?;
     if args.json {
@@ -133,16 +148,17 @@ struct Source {
     /// One of the six reference cases (1..=6): scenarios/caseN.toml, built in.
     #[arg(long, value_name = "N")]
     case: Option<u32>,
-    /// A scenario TOML file (schema in the README).
+    /// A scenario TOML file, of a single motor or (with a [robot] table) of a robot
+    /// (schema in the README).
     #[arg(long, value_name = "FILE")]
     scenario: Option<PathBuf>,
 }
 
 impl Source {
-    fn load(&self) -> Result<Scenario> {
+    fn load(&self) -> Result<AnyScenario> {
         Ok(match (&self.case, &self.scenario) {
-            (Some(n), _) => Scenario::case(*n)?,
-            (None, Some(path)) => Scenario::load(path)?,
+            (Some(n), _) => AnyScenario::Motor(Box::new(Scenario::case(*n)?)),
+            (None, Some(path)) => AnyScenario::load(path)?,
             (None, None) => unreachable!("clap requires --case or --scenario"),
         })
     }
@@ -199,12 +215,16 @@ fn stop_on_signals() {
 fn generate(args: GenerateArgs) -> Result<()> {
     let mut scenario = args.source.load()?;
     if let Some(seed) = args.seed {
-        scenario.file.seed = seed;
+        *scenario.seed_mut() = seed;
     }
     if let Some(f) = args.fidelity {
         scenario.set_fidelity(f);
     }
-    let runs = args.runs.unwrap_or(scenario.file.runs);
+    let (source, default_runs, fidelity, seed) = match &scenario {
+        AnyScenario::Motor(s) => (&s.source, s.file.runs, s.file.fidelity, s.file.seed),
+        AnyScenario::Robot(s) => (&s.source, s.file.runs, s.file.fidelity, s.file.seed),
+    };
+    let runs = args.runs.unwrap_or(default_runs);
     anyhow::ensure!(runs >= 1, "--runs must be at least 1");
     let jobs = args
         .jobs
@@ -216,24 +236,29 @@ fn generate(args: GenerateArgs) -> Result<()> {
             .context("progress bar template")?,
     );
     tracing::info!(
-        source = %scenario.source.display(),
+        source = %source.display(),
         runs,
         jobs,
-        fidelity = scenario.file.fidelity.as_str(),
-        seed = scenario.file.seed,
+        fidelity = fidelity.as_str(),
+        seed,
         "generating"
     );
     let started = std::time::Instant::now();
-    let manifest = dataset::generate(
-        &GenerateOptions {
-            scenario: &scenario,
-            runs,
-            jobs,
-            out: &args.out,
-        },
-        &STOP,
-        &|| bar.inc(1),
-    )?;
+    let manifest = match &scenario {
+        AnyScenario::Motor(s) => dataset::generate(
+            &GenerateOptions {
+                scenario: s,
+                runs,
+                jobs,
+                out: &args.out,
+            },
+            &STOP,
+            &|| bar.inc(1),
+        )?,
+        AnyScenario::Robot(s) => {
+            dataset::generate_robot(s, runs, jobs, &args.out, &STOP, &|| bar.inc(1))?
+        }
+    };
     bar.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
     tracing::info!(

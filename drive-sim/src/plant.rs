@@ -281,6 +281,14 @@ impl Plant {
         0.5 * self.phase_current_magnitudes_a()
     }
 
+    /// The conducting pair's current, `(i_hi − i_lo) / 2`, in the direction the DC link
+    /// drives it: positive when the drive motors in its commutation direction, negative
+    /// when it brakes (regenerates), A.
+    #[inline(always)]
+    pub fn pair_current_a(&self) -> f64 {
+        0.5 * (self.i_hi - self.i_lo)
+    }
+
     /// The sum of the phase current magnitudes, A.
     #[inline(always)]
     pub fn phase_current_magnitudes_a(&self) -> f64 {

@@ -213,17 +213,21 @@ fn describe_run(dataset: &Dataset, run: usize) -> String {
 /// Plots run `run` of `dataset` into the PNG file `out` (written to a temporary file, then
 /// renamed, so `out` is never half-written).
 pub fn plot_run(dataset: &Dataset, run: usize, out: &Path) -> Result<(), PlotError> {
+    write_png(out, |root| draw(dataset, run, root))
+}
+
+/// Draws a [`SIZE`] PNG with `draw` into a temporary file beside `out` and renames it to
+/// `out`; on failure the temporary file is removed.
+pub(crate) fn write_png(
+    out: &Path,
+    draw: impl FnOnce(DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<(), PlotError>,
+) -> Result<(), PlotError> {
     let name = out
         .file_name()
         .map_or_else(|| "plot".into(), |n| n.to_string_lossy().into_owned());
     // The backend picks the encoder from the extension: keep `.png` last.
     let tmp = out.with_file_name(format!(".{name}.{}.tmp.png", std::process::id()));
-    let result = draw(
-        dataset,
-        run,
-        BitMapBackend::new(&tmp, SIZE).into_drawing_area(),
-    )
-    .and_then(|()| {
+    let result = draw(BitMapBackend::new(&tmp, SIZE).into_drawing_area()).and_then(|()| {
         std::fs::rename(&tmp, out).map_err(|source| PlotError::Io {
             path: out.to_owned(),
             source,

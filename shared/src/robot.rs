@@ -29,8 +29,8 @@ pub const ROBOT_MOTOR_CHANNELS: [ChannelSpec; 4] = [
     ChannelSpec {
         name: "motor_current_a",
         unit: "A",
-        description: "motor current: half the sum of the phase current magnitudes, signed by \
-                      the commutation direction",
+        description: "motor current: the conducting pair's current, signed as the torque it \
+                      makes (positive: forward)",
     },
 ];
 

@@ -34,7 +34,9 @@
 //! platform then advances with those forces, and the slip displacements with the period's
 //! mean wheel and steer speeds.
 
+pub mod command;
 pub mod params;
+pub mod plot;
 pub mod scenario;
 pub mod sim;
 

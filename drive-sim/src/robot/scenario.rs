@@ -272,9 +272,9 @@ pub struct RobotScenario {
 #[derive(Debug, Clone, PartialEq)]
 pub enum AnyScenario {
     /// A single motor.
-    Motor(Scenario),
+    Motor(Box<Scenario>),
     /// A robot.
-    Robot(RobotScenario),
+    Robot(Box<RobotScenario>),
 }
 
 impl AnyScenario {
@@ -294,9 +294,9 @@ impl AnyScenario {
             message: e.to_string(),
         })?;
         if table.contains_key("robot") {
-            RobotScenario::parse(text, source).map(AnyScenario::Robot)
+            RobotScenario::parse(text, source).map(|s| AnyScenario::Robot(Box::new(s)))
         } else {
-            Scenario::parse(text, source).map(AnyScenario::Motor)
+            Scenario::parse(text, source).map(|s| AnyScenario::Motor(Box::new(s)))
         }
     }
 
@@ -332,7 +332,7 @@ impl RobotScenario {
     /// Reads and validates a robot scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         match AnyScenario::load(path)? {
-            AnyScenario::Robot(s) => Ok(s),
+            AnyScenario::Robot(s) => Ok(*s),
             AnyScenario::Motor(_) => Err(ScenarioError::Invalid {
                 file: path.to_owned(),
                 key: "robot".into(),

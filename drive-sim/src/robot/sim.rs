@@ -43,7 +43,9 @@ pub struct RobotRunConfig {
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotSample {
     /// Per motor in channel order (module 0 drive, module 0 steer, …): what its drive
-    /// measured, with role, module and (steer) encoder angle.
+    /// measured, with role, module and (steer) encoder angle. The motor current is the
+    /// conducting pair's, signed as the torque it makes (positive: turning the motor
+    /// forward).
     pub channels: Vec<MotorChannel>,
     /// The velocity command in force (mean over the sample).
     pub command: PlatformVelocity,
@@ -122,13 +124,13 @@ impl Body {
     }
 
     /// World → robot frame rotation of `v`.
-    fn to_body(&self, v: [f64; 2]) -> [f64; 2] {
+    fn world_to_body(&self, v: [f64; 2]) -> [f64; 2] {
         let (s, c) = self.sin_cos;
         [c * v[0] + s * v[1], -s * v[0] + c * v[1]]
     }
 
     /// Robot → world frame rotation of `v`.
-    fn to_world(&self, v: [f64; 2]) -> [f64; 2] {
+    fn body_to_world(&self, v: [f64; 2]) -> [f64; 2] {
         let (s, c) = self.sin_cos;
         [c * v[0] - s * v[1], s * v[0] + c * v[1]]
     }
@@ -485,7 +487,7 @@ impl RobotSimulation {
             sim.control_tick();
         }
         // Sample 0 starts at the world origin, heading 0.
-        sim.body.vel = sim.body.to_body(sim.body.vel);
+        sim.body.vel = sim.body.world_to_body(sim.body.vel);
         sim.body.set_yaw(0.0);
         sim.body.pos = [0.0; 2];
         sim.reset_sums();
@@ -638,7 +640,7 @@ impl RobotSimulation {
 
     /// The robot origin's world position.
     fn origin_position(&self) -> [f64; 2] {
-        let c = self.body.to_world(self.com);
+        let c = self.body.body_to_world(self.com);
         [self.body.pos[0] - c[0], self.body.pos[1] - c[1]]
     }
 
@@ -673,7 +675,7 @@ impl RobotSimulation {
                 *x = self.noise_a * *x + self.noise_b * self.rng.gaussian();
             }
         }
-        let v_body = self.body.to_body(self.body.vel);
+        let v_body = self.body.world_to_body(self.body.vel);
         let w = self.body.yaw_rate;
         let n = self.modules.len();
         let (drive_p, steer_p) = (self.params.drive, self.params.steer);
@@ -755,14 +757,14 @@ impl RobotSimulation {
             acc.dc_current += s.dc_current;
             acc.dc_voltage += s.dc_voltage;
             acc.speed += s.speed;
-            acc.motor_current += s.motor_current;
+            acc.pair_current += s.pair_current;
             acc.last_dc_current = s.last_dc_current;
             self.sums.load[k] += self.last_load[k];
         }
 
         // The platform, with the forces of the tick's start (world frame, symplectic Euler).
         let dt = self.period_s;
-        let f_world = self.body.to_world(force);
+        let f_world = self.body.body_to_world(force);
         self.body.vel[0] += dt * f_world[0] / self.mass;
         self.body.vel[1] += dt * f_world[1] / self.mass;
         self.body.yaw_rate += dt * torque / self.yaw_inertia;
@@ -774,7 +776,7 @@ impl RobotSimulation {
         self.sums.angular_impulse += dt * torque;
 
         // Module angles and tyre slip displacements with the tick's mean motor speeds.
-        let v_body = self.body.to_body(self.body.vel);
+        let v_body = self.body.world_to_body(self.body.vel);
         let w = self.body.yaw_rate;
         let steps = per_tick as f64;
         for k in 0..n {
