@@ -4,8 +4,10 @@
 
 use std::time::Duration;
 
-use pushsense_shared::ipc::{self, StreamSubscriber};
-use pushsense_shared::{DriveId, GroundTruth, MotorSample, Stream, motor_flags};
+use pushsense_shared::ipc::{self, StreamPublisher, StreamSubscriber};
+use pushsense_shared::{
+    DriveId, GroundTruth, MotorRole, MotorSample, Stream, VelocityCommand, motor_flags,
+};
 use pushsense_tests::{json_report, private_domain, watchdog};
 use pushsense_tools::proc::{Proc, binary};
 
@@ -100,6 +102,85 @@ fn samples_and_truth_arrive_in_order_with_matching_sequence_numbers() {
         .fold(0.0f32, f32::max);
     assert!((peak - 80.0).abs() < 1e-3, "peak {peak}");
     assert_eq!(got_t[0].external_force_n, 0.0);
+    let _ = std::fs::remove_file(file);
+}
+
+#[test]
+fn a_live_robot_publishes_four_channels_and_follows_cmd_vel() {
+    let _watchdog = watchdog("drive_sim_robot_cmd_vel", LIMIT);
+    let domain = private_domain("dsrobot");
+    let robot = DriveId::new("robot0").unwrap();
+    let node = ipc::node(&domain, "live-robot-test").unwrap();
+    let sample_sub =
+        StreamSubscriber::<MotorSample>::create(&node, &robot, Stream::Samples).unwrap();
+    let truth_sub = StreamSubscriber::<GroundTruth>::create(&node, &robot, Stream::Truth).unwrap();
+    let cmd_pub =
+        StreamPublisher::<VelocityCommand>::create(&node, &robot, Stream::CmdVel).unwrap();
+    // Standing in the file; the live command asks for 0.5 m/s forward.
+    let file =
+        std::env::temp_dir().join(format!("drive-sim-live-{}-robot.toml", std::process::id()));
+    std::fs::write(
+        &file,
+        "duration_s = 1.5\nfidelity = \"averaged\"\n[robot]\n",
+    )
+    .unwrap();
+    let mut child = spawn(&[
+        "run",
+        "--scenario",
+        file.to_str().unwrap(),
+        "--cmd-vel",
+        "--domain",
+        &domain,
+        "--drive",
+        "robot0",
+        "--wait-subscribers",
+        "1",
+        "--linger-ms",
+        "500",
+        "--json",
+    ]);
+    let (mut samples, mut truths) = (Vec::new(), Vec::new());
+    let mut seq = 0;
+    while truths.len() < 1500 {
+        if let Some(code) = child.try_exit() {
+            assert_eq!(code, 0, "drive-sim failed");
+            break;
+        }
+        cmd_pub
+            .send(VelocityCommand {
+                seq,
+                timestamp_ns: pushsense_shared::clock::monotonic_ns(),
+                vel_x_m_s: 0.5,
+                ..VelocityCommand::default()
+            })
+            .unwrap();
+        seq += 1;
+        while let Some(s) = sample_sub.receive().unwrap() {
+            samples.push(s);
+        }
+        while let Some(t) = truth_sub.receive().unwrap() {
+            truths.push(t);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let report = report(child);
+    assert!(report["commands"].as_u64().unwrap() > 0, "{report}");
+    assert!(samples.len() > 1000, "{} samples", samples.len());
+    for s in &samples {
+        assert_eq!(s.channel_count, 4);
+        for module in 0..2 {
+            let d = s
+                .robot_channel(module, MotorRole::Drive)
+                .expect("drive channel");
+            let st = s
+                .robot_channel(module, MotorRole::Steer)
+                .expect("steer channel");
+            assert!(d.angle_rad.is_nan() && st.angle_rad.is_finite());
+        }
+    }
+    let tail = &truths[truths.len() - 200..];
+    let v = tail.iter().map(|t| t.platform.vel_x_m_s).sum::<f32>() / tail.len() as f32;
+    assert!((v - 0.5).abs() < 0.05, "platform at {v} m/s, commanded 0.5");
     let _ = std::fs::remove_file(file);
 }
 

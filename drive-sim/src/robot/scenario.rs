@@ -506,7 +506,7 @@ impl RobotScenario {
             self.check_value(&key("speed_m_s"), &c.speed_m_s, 0.0, MAX_SPEED_M_S)?;
             self.check_value(&key("heading_deg"), &c.heading_deg, -360.0, 360.0)?;
             self.check_value(&key("yaw_rate_rad_s"), &c.yaw_rate_rad_s, -yaw, yaw)?;
-            self.check_value(&key("ramp_s"), &c.ramp_s, 0.0, f.duration_s)?;
+            self.check_value(&key("ramp_s"), &c.ramp_s, 0.0, MAX_DURATION_S)?;
         }
         for (n, p) in f.push.iter().enumerate() {
             let key = |k: &str| format!("push[{n}].{k}");

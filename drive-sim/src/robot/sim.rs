@@ -206,16 +206,16 @@ fn push_ramp(p: &VectorPush, t: f64) -> f64 {
     }
 }
 
-/// The pushes at time `t`: force (robot frame) and the points' moments, summed, as
-/// `(force, torque about the robot origin, torque about the centre of mass com)`.
-pub fn push_load(pushes: &[VectorPush], t: f64, com: [f64; 2]) -> ([f64; 2], f64, f64) {
+/// The pushes at time `t` (each with the `(sin, cos)` of its angle): force (robot frame)
+/// and the points' moments, summed, as `(force, torque about the robot origin, torque about
+/// the centre of mass com)`.
+fn push_load(pushes: &[(VectorPush, (f64, f64))], t: f64, com: [f64; 2]) -> ([f64; 2], f64, f64) {
     let (mut f, mut tau_origin, mut tau_com) = ([0.0; 2], 0.0, 0.0);
-    for p in pushes {
+    for &(ref p, (s, c)) in pushes {
         let k = push_ramp(p, t);
         if k == 0.0 {
             continue;
         }
-        let (s, c) = p.angle_deg.to_radians().sin_cos();
         let fp = [k * p.peak_n * c, k * p.peak_n * s];
         let at = [p.point_x_m, p.point_y_m];
         f[0] += fp[0];
@@ -304,6 +304,8 @@ pub struct RobotSimulation {
     drives: Vec<Drive>,
     params: RobotParams,
     run: RobotRunParameters,
+    /// The run's pushes with the `(sin, cos)` of their angles.
+    pushes: Vec<(VectorPush, (f64, f64))>,
     rng: DatasetRng,
     switching: bool,
     sampling: Sampling,
@@ -481,6 +483,11 @@ impl RobotSimulation {
             },
             last_load: vec![0.0; motors],
             motor_step_time: None,
+            pushes: run
+                .pushes
+                .iter()
+                .map(|p| (*p, p.angle_deg.to_radians().sin_cos()))
+                .collect(),
             run,
         };
         while sim.tick < 0 {
@@ -666,7 +673,7 @@ impl RobotSimulation {
         let cmd = self.current_command(t);
         self.command = cmd;
         let (push, push_tau_origin, push_tau_com) = if t >= 0.0 {
-            push_load(&self.run.pushes, t, self.com)
+            push_load(&self.pushes, t, self.com)
         } else {
             ([0.0; 2], 0.0, 0.0)
         };
