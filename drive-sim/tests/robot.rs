@@ -37,6 +37,15 @@ const GEAR: f64 = 5.0;
 const RADIUS_M: f64 = 0.075;
 const STEER_GEAR: f64 = 20.0;
 const TRAIL_M: f64 = 0.03;
+/// Sector-mean torque constants (`K_e` · 23/12 for the 90° flat top) of the default drive and
+/// steer motors, N·m/A.
+const DRIVE_KT: f64 = 0.07 * 23.0 / 12.0;
+const STEER_KT: f64 = 0.05 * 23.0 / 12.0;
+
+/// Mean over samples `range` of motor `motor`'s (signed) motor current.
+fn current(xs: &[RobotSample], range: std::ops::Range<usize>, motor: usize) -> f64 {
+    mean(xs[range].iter().map(|x| f64::from(x.channels[motor].motor_current_a)))
+}
 
 #[test]
 fn momentum_changes_by_the_applied_impulse() {
@@ -162,7 +171,20 @@ fn a_longitudinal_push_loads_the_drive_motors_by_f_r_over_gear() {
     let extra =
         summed_load(&pushed[..3400], 2000, &[0, 2]) - summed_load(&free[..3400], 2000, &[0, 2]);
     let want = force * RADIUS_M / GEAR;
-    eprintln!("longitudinal push {force} N: drive torque +{extra:.5} N·m, F·r/gear {want:.5}");
+    let amps: f64 = [0, 2]
+        .iter()
+        .map(|&m| current(&pushed, 2000..3400, m) - current(&free, 2000..3400, m))
+        .sum();
+    eprintln!(
+        "longitudinal push {force} N: drive torque +{extra:.5} N·m, F·r/gear {want:.5}; \
+         drive currents +{amps:.3} A"
+    );
+    // The motors make that torque: their (signed) currents rise by it over K_t.
+    assert!(
+        (amps * DRIVE_KT - want).abs() <= 0.1 * want,
+        "currents rose {amps} A, torque/K_t = {} A",
+        want / DRIVE_KT
+    );
     assert!(
         (extra - want).abs() <= 0.03 * want,
         "drive torque rose {extra} N·m, F·r/gear = {want}"
@@ -197,18 +219,17 @@ fn a_lateral_push_loads_the_steer_motors_through_the_trail() {
             - summed_load(&free[range.clone()], 0, &[steer]);
         // The tyre pushes back against the push: −share along y, the wheel's left.
         let want = -share * TRAIL_M / STEER_GEAR;
-        let current = mean(
-            pushed[range.clone()]
-                .iter()
-                .map(|x| f64::from(x.channels[steer].motor_current_a)),
-        ) - mean(
-            free[range.clone()]
-                .iter()
-                .map(|x| f64::from(x.channels[steer].motor_current_a)),
-        );
+        let amps = current(&pushed, range.clone(), steer) - current(&free, range.clone(), steer);
         eprintln!(
             "lateral push {force} N, module {module}: steer load {extra:.5} N·m (want {want:.5}), \
-             steer motor current {current:.3} A"
+             steer motor current {amps:.3} A"
+        );
+        // The steer motor holds it: its current changes by load / K_t (the rotor stands in
+        // one Hall sector, whose torque constant is within ±5 % of the sector mean).
+        assert!(
+            (amps * STEER_KT - want).abs() <= 0.1 * want.abs(),
+            "module {module}: steer current changed {amps} A, load/K_t = {} A",
+            want / STEER_KT
         );
         assert!(
             (extra - want).abs() <= 0.05 * want.abs(),

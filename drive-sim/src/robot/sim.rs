@@ -583,14 +583,14 @@ impl RobotSimulation {
                         m.dc_current / steps,
                         m.dc_voltage / steps,
                         m.speed / steps,
-                        0.5 * m.motor_current / steps,
+                        m.pair_current / steps,
                     )
                 } else {
                     (
                         m.last_dc_current,
                         p.dc_voltage_v,
                         p.speed_rad_s,
-                        p.motor_current_a(),
+                        p.pair_current_a(),
                     )
                 };
                 MotorChannel {
