@@ -328,6 +328,46 @@ pub const CASES: [&str; 6] = [
     include_str!("../scenarios/case6.toml"),
 ];
 
+/// Value checks of one scenario file; every error names the file and the key.
+pub(crate) struct Check<'a>(pub &'a Path);
+
+impl Check<'_> {
+    /// An [`ScenarioError::Invalid`] of `key`.
+    pub fn invalid(&self, key: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
+        ScenarioError::Invalid {
+            file: self.0.to_owned(),
+            key: key.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// `x` is finite and in `[lo, hi]`.
+    pub fn fixed(&self, key: &str, x: f64, lo: f64, hi: f64) -> Result<(), ScenarioError> {
+        if !x.is_finite() {
+            return Err(self.invalid(key, format!("not a finite number ({x})")));
+        }
+        if x < lo || x > hi {
+            return Err(self.invalid(key, format!("{x} is outside [{lo}, {hi}]")));
+        }
+        Ok(())
+    }
+
+    /// Every value `v` can take is finite and in `[lo, hi]`, and a range is not empty.
+    pub fn value(&self, key: &str, v: &Value, lo: f64, hi: f64) -> Result<(), ScenarioError> {
+        match *v {
+            Value::Fixed(x) => self.fixed(key, x, lo, hi),
+            Value::Range { min, max } => {
+                self.fixed(&format!("{key}.min"), min, lo, hi)?;
+                self.fixed(&format!("{key}.max"), max, lo, hi)?;
+                if min > max {
+                    return Err(self.invalid(key, format!("empty range: min {min} > max {max}")));
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
@@ -361,12 +401,8 @@ impl Scenario {
         Ok(scenario)
     }
 
-    fn invalid(&self, key: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
-        ScenarioError::Invalid {
-            file: self.source.clone(),
-            key: key.into(),
-            reason: reason.into(),
-        }
+    fn check(&self) -> Check<'_> {
+        Check(&self.source)
     }
 
     /// The integrator step in use.
@@ -391,73 +427,61 @@ impl Scenario {
         self.file.fidelity = fidelity;
     }
 
-    fn check_fixed(&self, key: &str, x: f64, lo: f64, hi: f64) -> Result<(), ScenarioError> {
-        if !x.is_finite() {
-            return Err(self.invalid(key, format!("not a finite number ({x})")));
-        }
-        if x < lo || x > hi {
-            return Err(self.invalid(key, format!("{x} is outside [{lo}, {hi}]")));
-        }
-        Ok(())
-    }
-
-    fn check_value(&self, key: &str, v: &Value, lo: f64, hi: f64) -> Result<(), ScenarioError> {
-        match *v {
-            Value::Fixed(x) => self.check_fixed(key, x, lo, hi),
-            Value::Range { min, max } => {
-                self.check_fixed(&format!("{key}.min"), min, lo, hi)?;
-                self.check_fixed(&format!("{key}.max"), max, lo, hi)?;
-                if min > max {
-                    return Err(self.invalid(key, format!("empty range: min {min} > max {max}")));
-                }
-                Ok(())
-            }
-        }
-    }
-
     /// Checks every value; the error names the key and the file.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let f = &self.file;
-        self.check_fixed("duration_s", f.duration_s, 0.0, MAX_DURATION_S)?;
+        self.check()
+            .fixed("duration_s", f.duration_s, 0.0, MAX_DURATION_S)?;
         if f.duration_s <= 0.0 {
-            return Err(self.invalid("duration_s", "must be > 0"));
+            return Err(self.check().invalid("duration_s", "must be > 0"));
         }
-        self.check_fixed("sample_rate_hz", f.sample_rate_hz, 1.0, 100_000.0)?;
+        self.check()
+            .fixed("sample_rate_hz", f.sample_rate_hz, 1.0, 100_000.0)?;
         if self.samples_per_run() == 0 {
-            return Err(self.invalid("duration_s", "shorter than one sample period"));
+            return Err(self
+                .check()
+                .invalid("duration_s", "shorter than one sample period"));
         }
         if f.runs == 0 {
-            return Err(self.invalid("runs", "must be at least 1"));
+            return Err(self.check().invalid("runs", "must be at least 1"));
         }
         if let Some(step) = f.step_s {
-            self.check_fixed("step_s", step, 1e-7, MAX_STEP_S)?;
+            self.check().fixed("step_s", step, 1e-7, MAX_STEP_S)?;
         }
         if let Some(settle) = f.settle_s {
-            self.check_fixed("settle_s", settle, 0.0, 10.0)?;
+            self.check().fixed("settle_s", settle, 0.0, 10.0)?;
         }
         f.drive
             .validate()
-            .map_err(|(name, why)| self.invalid(format!("drive.{name}"), why))?;
-        self.check_value("speed.initial_rpm", &f.speed.initial_rpm, 0.0, MAX_RPM)?;
+            .map_err(|(name, why)| self.check().invalid(format!("drive.{name}"), why))?;
+        self.check()
+            .value("speed.initial_rpm", &f.speed.initial_rpm, 0.0, MAX_RPM)?;
         for (n, s) in f.speed.steps.iter().enumerate() {
-            self.check_value(&format!("speed.steps[{n}].t_s"), &s.t_s, 0.0, f.duration_s)?;
-            self.check_value(&format!("speed.steps[{n}].rpm"), &s.rpm, 0.0, MAX_RPM)?;
+            self.check()
+                .value(&format!("speed.steps[{n}].t_s"), &s.t_s, 0.0, f.duration_s)?;
+            self.check()
+                .value(&format!("speed.steps[{n}].rpm"), &s.rpm, 0.0, MAX_RPM)?;
             if let Some(ramp) = &s.ramp_s {
-                self.check_value(&format!("speed.steps[{n}].ramp_s"), ramp, 0.0, f.duration_s)?;
+                self.check()
+                    .value(&format!("speed.steps[{n}].ramp_s"), ramp, 0.0, f.duration_s)?;
             }
         }
         for (n, p) in f.push.iter().enumerate() {
             let key = |k: &str| format!("push[{n}].{k}");
-            self.check_value(&key("start_s"), &p.start_s, 0.0, f.duration_s)?;
-            self.check_value(&key("duration_s"), &p.duration_s, 0.0, f.duration_s)?;
+            self.check()
+                .value(&key("start_s"), &p.start_s, 0.0, f.duration_s)?;
+            self.check()
+                .value(&key("duration_s"), &p.duration_s, 0.0, f.duration_s)?;
             if p.duration_s.lo() <= 0.0 {
-                return Err(self.invalid(key("duration_s"), "must be > 0"));
+                return Err(self.check().invalid(key("duration_s"), "must be > 0"));
             }
-            self.check_value(&key("peak_n"), &p.peak_n, -MAX_PUSH_N, MAX_PUSH_N)?;
-            self.check_value(&key("rise_s"), &p.rise_s, 0.0, f.duration_s)?;
+            self.check()
+                .value(&key("peak_n"), &p.peak_n, -MAX_PUSH_N, MAX_PUSH_N)?;
+            self.check()
+                .value(&key("rise_s"), &p.rise_s, 0.0, f.duration_s)?;
             let end = p.start_s.hi() + p.duration_s.hi();
             if end > f.duration_s + 1e-9 {
-                return Err(self.invalid(
+                return Err(self.check().invalid(
                     key("duration_s"),
                     format!(
                         "the push can end at {end} s, after the run's duration_s = {} s",
@@ -466,27 +490,28 @@ impl Scenario {
                 ));
             }
             if 2.0 * p.rise_s.hi() > p.duration_s.lo() + 1e-12 {
-                return Err(self.invalid(
+                return Err(self.check().invalid(
                     key("rise_s"),
                     "the up and down ramps (2 · rise_s) must fit in duration_s",
                 ));
             }
         }
         let fr = &f.friction;
-        self.check_value(
+        self.check().value(
             "friction.linear_nm_per_rad_s",
             &fr.linear_nm_per_rad_s,
             0.0,
             0.1,
         )?;
-        self.check_value(
+        self.check().value(
             "friction.quadratic_nm_per_rad_s2",
             &fr.quadratic_nm_per_rad_s2,
             0.0,
             1e-3,
         )?;
-        self.check_value("friction.noise_std_nm", &fr.noise_std_nm, 0.0, 2.0)?;
-        self.check_value(
+        self.check()
+            .value("friction.noise_std_nm", &fr.noise_std_nm, 0.0, 2.0)?;
+        self.check().value(
             "friction.noise_bandwidth_hz",
             &fr.noise_bandwidth_hz,
             0.0,
@@ -496,7 +521,7 @@ impl Scenario {
         let probe = self.run_config(0);
         crate::sim::check_timing(&probe)
             .map(|_| ())
-            .map_err(|e| self.invalid("step_s", e.to_string()))
+            .map_err(|e| self.check().invalid("step_s", e.to_string()))
     }
 
     /// Draws run `index` of the family: its parameters, and the RNG that continues its stream.

@@ -44,7 +44,11 @@ const STEER_KT: f64 = 0.05 * 23.0 / 12.0;
 
 /// Mean over samples `range` of motor `motor`'s (signed) motor current.
 fn current(xs: &[RobotSample], range: std::ops::Range<usize>, motor: usize) -> f64 {
-    mean(xs[range].iter().map(|x| f64::from(x.channels[motor].motor_current_a)))
+    mean(
+        xs[range]
+            .iter()
+            .map(|x| f64::from(x.channels[motor].motor_current_a)),
+    )
 }
 
 #[test]

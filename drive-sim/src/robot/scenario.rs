@@ -25,7 +25,9 @@ use crate::params::DriveParams;
 use crate::rng::{self, DatasetRng};
 use crate::robot::params::{Point, RobotParams, default_drive_motor, default_steer_motor};
 use crate::robot::sim::{RobotRunConfig, RobotSimulation};
-use crate::scenario::{MAX_DURATION_S, MAX_PUSH_N, MAX_STEP_S, Scenario, ScenarioError, Value};
+use crate::scenario::{
+    Check, MAX_DURATION_S, MAX_PUSH_N, MAX_STEP_S, Scenario, ScenarioError, Value,
+};
 use crate::sim::{Fidelity, Sampling, SimError, check_periods};
 
 /// Largest accepted platform speed, m/s (the drive motors' no-load speed is about 5 m/s).
@@ -333,11 +335,9 @@ impl RobotScenario {
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         match AnyScenario::load(path)? {
             AnyScenario::Robot(s) => Ok(*s),
-            AnyScenario::Motor(_) => Err(ScenarioError::Invalid {
-                file: path.to_owned(),
-                key: "robot".into(),
-                reason: "not a robot scenario (it has no [robot] table)".into(),
-            }),
+            AnyScenario::Motor(_) => {
+                Err(Check(path).invalid("robot", "not a robot scenario (it has no [robot] table)"))
+            }
         }
     }
 
@@ -347,16 +347,12 @@ impl RobotScenario {
             file: source.to_owned(),
             message: e.to_string(),
         })?;
-        let invalid = |key: String, reason: String| ScenarioError::Invalid {
-            file: source.to_owned(),
-            key,
-            reason,
-        };
+        let check = Check(source);
         let r = &file.robot;
         let drive = with_overrides(default_drive_motor(), &r.drive)
-            .map_err(|e| invalid("robot.drive".into(), e))?;
+            .map_err(|e| check.invalid("robot.drive", e))?;
         let steer = with_overrides(default_steer_motor(), &r.steer)
-            .map_err(|e| invalid("robot.steer".into(), e))?;
+            .map_err(|e| check.invalid("robot.steer", e))?;
         let robot = RobotParams {
             modules: r.module.clone(),
             casters: r.caster.clone(),
@@ -383,36 +379,8 @@ impl RobotScenario {
         Ok(scenario)
     }
 
-    fn invalid(&self, key: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
-        ScenarioError::Invalid {
-            file: self.source.clone(),
-            key: key.into(),
-            reason: reason.into(),
-        }
-    }
-
-    fn check_fixed(&self, key: &str, x: f64, lo: f64, hi: f64) -> Result<(), ScenarioError> {
-        if !x.is_finite() {
-            return Err(self.invalid(key, format!("not a finite number ({x})")));
-        }
-        if x < lo || x > hi {
-            return Err(self.invalid(key, format!("{x} is outside [{lo}, {hi}]")));
-        }
-        Ok(())
-    }
-
-    fn check_value(&self, key: &str, v: &Value, lo: f64, hi: f64) -> Result<(), ScenarioError> {
-        match *v {
-            Value::Fixed(x) => self.check_fixed(key, x, lo, hi),
-            Value::Range { min, max } => {
-                self.check_fixed(&format!("{key}.min"), min, lo, hi)?;
-                self.check_fixed(&format!("{key}.max"), max, lo, hi)?;
-                if min > max {
-                    return Err(self.invalid(key, format!("empty range: min {min} > max {max}")));
-                }
-                Ok(())
-            }
-        }
+    fn check(&self) -> Check<'_> {
+        Check(&self.source)
     }
 
     /// The integrator step in use.
@@ -435,25 +403,29 @@ impl RobotScenario {
     /// Checks every value; the error names the key and the file.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let f = &self.file;
-        self.check_fixed("duration_s", f.duration_s, 0.0, MAX_DURATION_S)?;
-        self.check_fixed("sample_rate_hz", f.sample_rate_hz, 1.0, 100_000.0)?;
+        self.check()
+            .fixed("duration_s", f.duration_s, 0.0, MAX_DURATION_S)?;
+        self.check()
+            .fixed("sample_rate_hz", f.sample_rate_hz, 1.0, 100_000.0)?;
         if self.samples_per_run() == 0 {
-            return Err(self.invalid("duration_s", "shorter than one sample period"));
+            return Err(self
+                .check()
+                .invalid("duration_s", "shorter than one sample period"));
         }
         if f.runs == 0 {
-            return Err(self.invalid("runs", "must be at least 1"));
+            return Err(self.check().invalid("runs", "must be at least 1"));
         }
         if let Some(step) = f.step_s {
-            self.check_fixed("step_s", step, 1e-7, MAX_STEP_S)?;
+            self.check().fixed("step_s", step, 1e-7, MAX_STEP_S)?;
         }
         if let Some(settle) = f.settle_s {
-            self.check_fixed("settle_s", settle, 0.0, 10.0)?;
+            self.check().fixed("settle_s", settle, 0.0, 10.0)?;
         }
         self.robot
             .validate()
-            .map_err(|(name, why)| self.invalid(format!("robot.{name}"), why))?;
+            .map_err(|(name, why)| self.check().invalid(format!("robot.{name}"), why))?;
         if self.robot.steer.control_hz != self.robot.drive.control_hz {
-            return Err(self.invalid(
+            return Err(self.check().invalid(
                 "robot.steer.control_hz",
                 "must equal robot.drive.control_hz (the motors share the control tick)",
             ));
@@ -463,68 +435,87 @@ impl RobotScenario {
             ("robot.steer", &self.robot.steer),
         ] {
             check_periods(d, self.step_s(), 1.0 / f.sample_rate_hz)
-                .map_err(|e| self.invalid(name, e.to_string()))?;
+                .map_err(|e| self.check().invalid(name, e.to_string()))?;
         }
         let r = &f.robot;
-        self.check_value("robot.mass_kg", &r.mass_kg, 5.0, 1000.0)?;
-        self.check_value("robot.com_x_m", &r.com_x_m, -2.0, 2.0)?;
-        self.check_value("robot.com_y_m", &r.com_y_m, -2.0, 2.0)?;
-        self.check_value(
+        self.check()
+            .value("robot.mass_kg", &r.mass_kg, 5.0, 1000.0)?;
+        self.check().value("robot.com_x_m", &r.com_x_m, -2.0, 2.0)?;
+        self.check().value("robot.com_y_m", &r.com_y_m, -2.0, 2.0)?;
+        self.check().value(
             "robot.friction_coefficient",
             &r.friction_coefficient,
             0.05,
             2.0,
         )?;
-        self.check_value(
+        self.check().value(
             "robot.caster_rolling_resistance",
             &r.caster_rolling_resistance,
             0.0,
             0.2,
         )?;
-        self.check_value(
+        self.check().value(
             "robot.wheel_rolling_resistance",
             &r.wheel_rolling_resistance,
             0.0,
             0.2,
         )?;
-        self.check_value("robot.noise_std_nm", &r.noise_std_nm, 0.0, 2.0)?;
-        self.check_value(
+        self.check()
+            .value("robot.noise_std_nm", &r.noise_std_nm, 0.0, 2.0)?;
+        self.check().value(
             "robot.noise_bandwidth_hz",
             &r.noise_bandwidth_hz,
             0.0,
             self.robot.drive.control_hz,
         )?;
-        self.check_fixed("robot.motor_tolerance", r.motor_tolerance, 0.0, 0.5)?;
+        self.check()
+            .fixed("robot.motor_tolerance", r.motor_tolerance, 0.0, 0.5)?;
         let m = &f.motion;
-        self.check_value("motion.speed_m_s", &m.speed_m_s, 0.0, MAX_SPEED_M_S)?;
-        self.check_value("motion.heading_deg", &m.heading_deg, -360.0, 360.0)?;
+        self.check()
+            .value("motion.speed_m_s", &m.speed_m_s, 0.0, MAX_SPEED_M_S)?;
+        self.check()
+            .value("motion.heading_deg", &m.heading_deg, -360.0, 360.0)?;
         let yaw = MAX_YAW_RATE_RAD_S;
-        self.check_value("motion.yaw_rate_rad_s", &m.yaw_rate_rad_s, -yaw, yaw)?;
+        self.check()
+            .value("motion.yaw_rate_rad_s", &m.yaw_rate_rad_s, -yaw, yaw)?;
         for (n, c) in m.change.iter().enumerate() {
             let key = |k: &str| format!("motion.change[{n}].{k}");
-            self.check_value(&key("t_s"), &c.t_s, 0.0, f.duration_s)?;
-            self.check_value(&key("speed_m_s"), &c.speed_m_s, 0.0, MAX_SPEED_M_S)?;
-            self.check_value(&key("heading_deg"), &c.heading_deg, -360.0, 360.0)?;
-            self.check_value(&key("yaw_rate_rad_s"), &c.yaw_rate_rad_s, -yaw, yaw)?;
-            self.check_value(&key("ramp_s"), &c.ramp_s, 0.0, MAX_DURATION_S)?;
+            self.check().value(&key("t_s"), &c.t_s, 0.0, f.duration_s)?;
+            self.check()
+                .value(&key("speed_m_s"), &c.speed_m_s, 0.0, MAX_SPEED_M_S)?;
+            self.check()
+                .value(&key("heading_deg"), &c.heading_deg, -360.0, 360.0)?;
+            self.check()
+                .value(&key("yaw_rate_rad_s"), &c.yaw_rate_rad_s, -yaw, yaw)?;
+            self.check()
+                .value(&key("ramp_s"), &c.ramp_s, 0.0, MAX_DURATION_S)?;
         }
         for (n, p) in f.push.iter().enumerate() {
             let key = |k: &str| format!("push[{n}].{k}");
-            self.check_value(&key("start_s"), &p.start_s, 0.0, f.duration_s)?;
-            self.check_value(&key("duration_s"), &p.duration_s, 0.0, f.duration_s)?;
+            self.check()
+                .value(&key("start_s"), &p.start_s, 0.0, f.duration_s)?;
+            self.check()
+                .value(&key("duration_s"), &p.duration_s, 0.0, f.duration_s)?;
             if p.duration_s.lo() <= 0.0 {
-                return Err(self.invalid(key("duration_s"), "must be > 0"));
+                return Err(self.check().invalid(key("duration_s"), "must be > 0"));
             }
-            self.check_value(&key("peak_n"), &p.peak_n, 0.0, MAX_PUSH_N)?;
-            self.check_value(&key("rise_s"), &p.rise_s, 0.0, f.duration_s)?;
-            self.check_value(&key("angle_deg"), &p.angle_deg, -360.0, 360.0)?;
-            self.check_value(&key("point_x_m"), &p.point_x_m, -2.0, 2.0)?;
-            self.check_value(&key("point_y_m"), &p.point_y_m, -2.0, 2.0)?;
-            self.check_value(&key("torque_z_nm"), &p.torque_z_nm, -200.0, 200.0)?;
-            self.check_fixed(&key("probability"), p.probability, 0.0, 1.0)?;
+            self.check()
+                .value(&key("peak_n"), &p.peak_n, 0.0, MAX_PUSH_N)?;
+            self.check()
+                .value(&key("rise_s"), &p.rise_s, 0.0, f.duration_s)?;
+            self.check()
+                .value(&key("angle_deg"), &p.angle_deg, -360.0, 360.0)?;
+            self.check()
+                .value(&key("point_x_m"), &p.point_x_m, -2.0, 2.0)?;
+            self.check()
+                .value(&key("point_y_m"), &p.point_y_m, -2.0, 2.0)?;
+            self.check()
+                .value(&key("torque_z_nm"), &p.torque_z_nm, -200.0, 200.0)?;
+            self.check()
+                .fixed(&key("probability"), p.probability, 0.0, 1.0)?;
             let end = p.start_s.hi() + p.duration_s.hi();
             if end > f.duration_s + 1e-9 {
-                return Err(self.invalid(
+                return Err(self.check().invalid(
                     key("duration_s"),
                     format!(
                         "the push can end at {end} s, after the run's duration_s = {} s",
@@ -533,7 +524,7 @@ impl RobotScenario {
                 ));
             }
             if 2.0 * p.rise_s.hi() > p.duration_s.lo() + 1e-12 {
-                return Err(self.invalid(
+                return Err(self.check().invalid(
                     key("rise_s"),
                     "the up and down ramps (2 · rise_s) must fit in duration_s",
                 ));
@@ -554,7 +545,7 @@ impl RobotScenario {
                 .map(|p| [p.x_m - x, p.y_m - y])
                 .collect();
             if crate::robot::sim::normal_loads(&contacts, 1.0).is_none() {
-                return Err(self.invalid(
+                return Err(self.check().invalid(
                     "robot.com_x_m",
                     format!(
                         "a centre of mass at ({x}, {y}) m is outside the support of the modules \
