@@ -13,16 +13,8 @@ use drive_sim::dataset;
 use drive_sim::robot::RobotScenario;
 use drive_sim::{Fidelity, Scenario};
 
-/// CPU time of the calling thread, s.
-fn thread_cpu_s() -> f64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: valid clock id and a valid out pointer.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
-}
+mod support;
+use support::thread_cpu_s;
 
 fn robot_scenario(fidelity: Fidelity) -> RobotScenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/robot-mixed.toml");

@@ -12,16 +12,8 @@ use std::time::Instant;
 use drive_sim::dataset::{self, GenerateOptions};
 use drive_sim::{Fidelity, Scenario, Simulation};
 
-/// CPU time of the calling thread, s.
-fn thread_cpu_s() -> f64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: valid clock id and a valid out pointer.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
-}
+mod support;
+use support::thread_cpu_s;
 
 /// Simulated seconds per CPU second on one thread for `runs` runs of case 3 (speed step and
 /// push), best of five repetitions; runs are simulated in interleaved pairs as `generate`

@@ -264,55 +264,59 @@ pub fn simulate_robot_family(
     )
 }
 
-/// The manifest of a generated family.
-pub fn manifest(scenario: &Scenario, runs: usize) -> DatasetManifest {
-    let f = &scenario.file;
-    let samples = scenario.samples_per_run();
+/// What a family's manifest says of how it was simulated (the scenario's top-level keys).
+struct FamilyInfo<'a> {
+    sample_rate_hz: f64,
+    samples: usize,
+    sampling: crate::sim::Sampling,
+    fidelity: crate::sim::Fidelity,
+    step_s: f64,
+    settle_s: f64,
+    seed: u64,
+    text: &'a str,
+}
+
+/// A manifest of `runs` runs with these channels and drive parameters; no run parameters
+/// and no robot section yet.
+fn base_manifest(
+    f: FamilyInfo<'_>,
+    runs: usize,
+    inputs: Vec<Channel>,
+    truth: Vec<Channel>,
+    drive: &crate::DriveParams,
+) -> DatasetManifest {
+    let array = |name: &str, file: &str, channels: Vec<Channel>| ArrayInfo {
+        name: name.into(),
+        file: file.into(),
+        dtype: "<f4".into(),
+        shape: vec![runs, f.samples, channels.len()],
+        channels,
+    };
     DatasetManifest {
         format: DATASET_FORMAT.into(),
         version: DATASET_VERSION,
         generator: concat!("drive-sim ", env!("CARGO_PKG_VERSION")).into(),
         sample_rate_hz: f.sample_rate_hz,
-        samples_per_run: samples,
+        samples_per_run: f.samples,
         runs,
         sampling: f.sampling.as_str().into(),
         fidelity: f.fidelity.as_str().into(),
-        step_s: scenario.step_s(),
-        settle_s: scenario.settle_s(),
+        step_s: f.step_s,
+        settle_s: f.settle_s,
         seed: f.seed,
-        scenario_toml: scenario.text.clone(),
+        scenario_toml: f.text.to_owned(),
         arrays: vec![
-            array_info(
-                "inputs",
-                INPUTS_FILE,
-                [runs, samples],
-                channels(&INPUT_CHANNELS),
-            ),
-            array_info(
-                "truth",
-                TRUTH_FILE,
-                [runs, samples],
-                channels(&TRUTH_CHANNELS),
-            ),
+            array("inputs", INPUTS_FILE, inputs),
+            array("truth", TRUTH_FILE, truth),
         ],
         drive: named(
-            f.drive
+            drive
                 .named_values()
                 .into_iter()
                 .map(|(n, v)| (n.to_owned(), v)),
         ),
-        run_parameters: (0..runs).map(|k| scenario.draw_run(k).0).collect(),
+        run_parameters: Vec::new(),
         robot: None,
-    }
-}
-
-fn array_info(name: &str, file: &str, shape: [usize; 2], channels: Vec<Channel>) -> ArrayInfo {
-    ArrayInfo {
-        name: name.into(),
-        file: file.into(),
-        dtype: "<f4".into(),
-        shape: vec![shape[0], shape[1], channels.len()],
-        channels,
     }
 }
 
@@ -322,11 +326,40 @@ fn named(values: impl Iterator<Item = (String, f64)>) -> Vec<NamedValue> {
         .collect()
 }
 
+/// The manifest of a generated family.
+pub fn manifest(scenario: &Scenario, runs: usize) -> DatasetManifest {
+    let f = &scenario.file;
+    let info = FamilyInfo {
+        sample_rate_hz: f.sample_rate_hz,
+        samples: scenario.samples_per_run(),
+        sampling: f.sampling,
+        fidelity: f.fidelity,
+        step_s: scenario.step_s(),
+        settle_s: scenario.settle_s(),
+        seed: f.seed,
+        text: &scenario.text,
+    };
+    let (inputs, truth) = (channels(&INPUT_CHANNELS), channels(&TRUTH_CHANNELS));
+    DatasetManifest {
+        run_parameters: (0..runs).map(|k| scenario.draw_run(k).0).collect(),
+        ..base_manifest(info, runs, inputs, truth, &f.drive)
+    }
+}
+
 /// The manifest of a generated robot family: the drive motors' parameters under `drive`,
 /// the whole robot and every run's draws under `robot`.
 pub fn robot_manifest(scenario: &RobotScenario, runs: usize) -> DatasetManifest {
     let f = &scenario.file;
-    let samples = scenario.samples_per_run();
+    let info = FamilyInfo {
+        sample_rate_hz: f.sample_rate_hz,
+        samples: scenario.samples_per_run(),
+        sampling: f.sampling,
+        fidelity: f.fidelity,
+        step_s: scenario.step_s(),
+        settle_s: scenario.settle_s(),
+        seed: f.seed,
+        text: &scenario.text,
+    };
     let modules = scenario.robot.modules.len();
     let inputs = robot_input_channels(modules)
         .into_iter()
@@ -336,42 +369,14 @@ pub fn robot_manifest(scenario: &RobotScenario, runs: usize) -> DatasetManifest 
             description: c.description.into(),
         })
         .collect();
+    let truth = channels(&ROBOT_TRUTH_CHANNELS);
     DatasetManifest {
-        format: DATASET_FORMAT.into(),
-        version: DATASET_VERSION,
-        generator: concat!("drive-sim ", env!("CARGO_PKG_VERSION")).into(),
-        sample_rate_hz: f.sample_rate_hz,
-        samples_per_run: samples,
-        runs,
-        sampling: f.sampling.as_str().into(),
-        fidelity: f.fidelity.as_str().into(),
-        step_s: scenario.step_s(),
-        settle_s: scenario.settle_s(),
-        seed: f.seed,
-        scenario_toml: scenario.text.clone(),
-        arrays: vec![
-            array_info("inputs", INPUTS_FILE, [runs, samples], inputs),
-            array_info(
-                "truth",
-                TRUTH_FILE,
-                [runs, samples],
-                channels(&ROBOT_TRUTH_CHANNELS),
-            ),
-        ],
-        drive: named(
-            scenario
-                .robot
-                .drive
-                .named_values()
-                .into_iter()
-                .map(|(n, v)| (n.to_owned(), v)),
-        ),
-        run_parameters: Vec::new(),
         robot: Some(RobotManifest {
             modules,
             parameters: named(scenario.robot.named_values().into_iter()),
             runs: (0..runs).map(|k| scenario.draw_run(k).0).collect(),
         }),
+        ..base_manifest(info, runs, inputs, truth, &scenario.robot.drive)
     }
 }
 

@@ -148,50 +148,63 @@ fn draw<DB: DrawingBackend>(
     };
     let duration = m.samples_per_run as f64 / fs;
     for (area, (title, series, overlay)) in root.split_evenly((4, 1)).iter().zip(panels) {
-        let (lo, hi) = series
-            .iter()
-            .chain(overlay.iter().flatten())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-                (lo.min(p.1), hi.max(p.1))
-            });
-        let pad = ((hi - lo) * 0.05).max(1e-3);
-        let mut builder = ChartBuilder::on(area);
-        builder.margin(8);
-        if text {
-            builder
-                .caption(title, ("sans-serif", 16))
-                .x_label_area_size(28)
-                .y_label_area_size(60);
-        }
-        let mut chart = builder
-            .build_cartesian_2d(0.0..duration, (lo - pad)..(hi + pad))
-            .map_err(|e| draw_err(&e))?;
-        if text {
-            chart
-                .configure_mesh()
-                .x_desc("time (s)")
-                .light_line_style(WHITE.mix(0.0))
-                .draw()
-                .map_err(|e| draw_err(&e))?;
-        } else {
-            chart
-                .plotting_area()
-                .draw(&Rectangle::new(
-                    [(0.0, lo - pad), (duration, hi + pad)],
-                    BLACK.stroke_width(1),
-                ))
-                .map_err(|e| draw_err(&e))?;
-        }
-        chart
-            .draw_series(LineSeries::new(series, BLUE.stroke_width(1)))
-            .map_err(|e| draw_err(&e))?;
-        if let Some(overlay) = overlay {
-            chart
-                .draw_series(LineSeries::new(overlay, RED.stroke_width(2)))
-                .map_err(|e| draw_err(&e))?;
-        }
+        let mut lines = vec![(series, BLUE.stroke_width(1))];
+        lines.extend(overlay.map(|o| (o, RED.stroke_width(2))));
+        time_panel(area, title, duration, lines)?;
     }
     root.present().map_err(|e| draw_err(&e))?;
+    Ok(())
+}
+
+/// One panel of traces over `0..duration` s, its y range fitted to them (5 % margin), with a
+/// title and axes when text can be drawn (a frame otherwise).
+pub(crate) fn time_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    duration: f64,
+    lines: Vec<(Vec<(f64, f64)>, ShapeStyle)>,
+) -> Result<(), PlotError> {
+    let draw_err = |e: &dyn fmt::Display| PlotError::Draw(e.to_string());
+    let text = text_available();
+    let (lo, hi) = lines
+        .iter()
+        .flat_map(|(l, _)| l)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.1), hi.max(p.1))
+        });
+    let pad = ((hi - lo) * 0.05).max(1e-3);
+    let mut builder = ChartBuilder::on(area);
+    builder.margin(8);
+    if text {
+        builder
+            .caption(title, ("sans-serif", 16))
+            .x_label_area_size(28)
+            .y_label_area_size(60);
+    }
+    let mut chart = builder
+        .build_cartesian_2d(0.0..duration, (lo - pad)..(hi + pad))
+        .map_err(|e| draw_err(&e))?;
+    if text {
+        chart
+            .configure_mesh()
+            .x_desc("time (s)")
+            .light_line_style(WHITE.mix(0.0))
+            .draw()
+            .map_err(|e| draw_err(&e))?;
+    } else {
+        chart
+            .plotting_area()
+            .draw(&Rectangle::new(
+                [(0.0, lo - pad), (duration, hi + pad)],
+                BLACK.stroke_width(1),
+            ))
+            .map_err(|e| draw_err(&e))?;
+    }
+    for (line, style) in lines {
+        chart
+            .draw_series(LineSeries::new(line, style))
+            .map_err(|e| draw_err(&e))?;
+    }
     Ok(())
 }
 

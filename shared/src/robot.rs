@@ -5,22 +5,14 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::dataset::{ChannelSpec, NamedValue};
+use crate::dataset::{ChannelSpec, INPUT_CHANNELS, NamedValue};
 use crate::messages::{MotorChannel, MotorRole, PlatformTruth};
 
 /// The per-motor input channels of a robot, in order, after the `drive<m>_` or `steer<m>_`
 /// prefix: the fields of a [`MotorChannel`]. Steer motors add [`STEER_ANGLE_CHANNEL`].
 pub const ROBOT_MOTOR_CHANNELS: [ChannelSpec; 4] = [
-    ChannelSpec {
-        name: "dc_current_a",
-        unit: "A",
-        description: "DC-link current: inverter input current (positive-rail devices)",
-    },
-    ChannelSpec {
-        name: "dc_voltage_v",
-        unit: "V",
-        description: "DC-link capacitor voltage",
-    },
+    INPUT_CHANNELS[0],
+    INPUT_CHANNELS[1],
     ChannelSpec {
         name: "speed_rpm",
         unit: "rpm",

@@ -5,7 +5,7 @@
 use plotters::prelude::*;
 use pushsense_shared::dataset::RobotDataset;
 
-use crate::plot::{PlotError, text_available, write_png};
+use crate::plot::{PlotError, text_available, time_panel, write_png};
 
 /// Metres of arrow per newton of push.
 const ARROW_M_PER_N: f64 = 1.0 / 200.0;
@@ -141,40 +141,13 @@ fn draw<DB: DrawingBackend>(
         let lines: Vec<Vec<(f64, f64)>> = (0..modules)
             .filter_map(|module| column(&format!("{role}{module}_{quantity}")).map(series))
             .collect();
-        let (lo, hi) = lines
-            .iter()
-            .flatten()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-                (lo.min(p.1), hi.max(p.1))
-            });
-        let pad = ((hi - lo) * 0.05).max(1e-3);
-        let mut builder = ChartBuilder::on(area);
-        builder.margin(8);
-        if text {
-            builder
-                .caption(
-                    format!("{title}; blue: module 0, red: module 1"),
-                    ("sans-serif", 15),
-                )
-                .x_label_area_size(26)
-                .y_label_area_size(55);
-        }
-        let mut chart = builder
-            .build_cartesian_2d(0.0..duration, (lo - pad)..(hi + pad))
-            .map_err(|e| err(&e))?;
-        if text {
-            chart
-                .configure_mesh()
-                .x_desc("time (s)")
-                .light_line_style(WHITE.mix(0.0))
-                .draw()
-                .map_err(|e| err(&e))?;
-        }
-        for (line, colour) in lines.into_iter().zip(colours.iter().cycle()) {
-            chart
-                .draw_series(LineSeries::new(line, colour.stroke_width(1)))
-                .map_err(|e| err(&e))?;
-        }
+        let styled = lines
+            .into_iter()
+            .zip(colours.iter().cycle())
+            .map(|(line, colour)| (line, colour.stroke_width(1)))
+            .collect();
+        let title = format!("{title}; blue: module 0, red: module 1");
+        time_panel(area, &title, duration, styled)?;
     }
     root.present().map_err(|e| err(&e))?;
     Ok(())

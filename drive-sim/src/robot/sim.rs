@@ -862,8 +862,7 @@ impl RobotSimulation {
         let m = &self.modules[k];
         let (e_w, e_l) = (m.e_w, m.e_l);
         let trail = self.params.trail_m;
-        let contact = [m.axis[0] - trail * e_w[0], m.axis[1] - trail * e_w[1]];
-        let rot = cross_z(w, contact);
+        let rot = cross_z(w, self.contact(k));
         // The contact also swings about the steer axis: −trail · θ̇ along the wheel's left.
         let v = [
             v_body[0] + rot[0] - trail * steer_rate * e_l[0],
@@ -899,12 +898,15 @@ impl RobotSimulation {
             f[0] *= limit / magnitude;
             f[1] *= limit / magnitude;
         }
-        let e_w = m.e_w;
-        let contact = [
-            m.axis[0] - p.trail_m * e_w[0],
-            m.axis[1] - p.trail_m * e_w[1],
-        ];
-        (f, contact)
+        (f, self.contact(k))
+    }
+
+    /// Module `k`'s tyre contact point relative to the centre of mass: `trail` behind the
+    /// steer axis along the wheel's heading.
+    fn contact(&self, k: usize) -> [f64; 2] {
+        let m = &self.modules[k];
+        let trail = self.params.trail_m;
+        [m.axis[0] - trail * m.e_w[0], m.axis[1] - trail * m.e_w[1]]
     }
 }
 
