@@ -26,7 +26,7 @@
 //!
 //! # Initial state
 //! Each run starts at the steady state of its initial speed under its friction load:
-//! [`Plant::preset_steady_state`] sets speed, currents and DC-link voltage, the PI integrators
+//! [`crate::plant::Plant::preset_steady_state`] sets speed, currents and DC-link voltage, the PI integrators
 //! are preset to the voltage and duty that hold it, the voltage filter to that voltage, the
 //! noise filter to a draw from its stationary distribution. Then `settle_s` (default 50 ms)
 //! is simulated at the initial reference and discarded, so sample 0 starts on the drive's

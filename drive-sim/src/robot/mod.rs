@@ -8,7 +8,7 @@
 //!   minimum-norm share of the weight over the module and caster contacts (no load transfer).
 //! * **Swerve module**: a drive motor turning the wheel (radius, gear) and a steer motor
 //!   turning the module about its vertical axis, each the validated BLDC drive of
-//!   [`crate::plant`] with its cascade PI ([`crate::drive`], reversible); the wheel's and
+//!   [`crate::plant`] with its cascade PI (the crate's `drive` module, reversible); the wheel's and
 //!   the module's inertia are folded into the rotors'. The steer loop is angle → module rate
 //!   reference (`gain · error`, limited) → the steer motor's speed PI.
 //! * **Tyre**: a bristle (elasto-plastic) model: the slip displacement `z` integrates the

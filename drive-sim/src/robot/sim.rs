@@ -123,6 +123,12 @@ impl Body {
         self.sin_cos = yaw.sin_cos();
     }
 
+    /// Turns the heading by `d` (one tick's yaw), updating its sine and cosine by rotation.
+    fn turn(&mut self, d: f64) {
+        self.yaw += d;
+        self.sin_cos = rotated(self.sin_cos, d, self.yaw);
+    }
+
     /// World → robot frame rotation of `v`.
     fn world_to_body(&self, v: [f64; 2]) -> [f64; 2] {
         let (s, c) = self.sin_cos;
@@ -162,6 +168,21 @@ struct Module {
 fn heading(angle: f64) -> ([f64; 2], [f64; 2]) {
     let (s, c) = angle.sin_cos();
     ([c, s], [-s, c])
+}
+
+/// `(sin, cos)` of `angle`, from `(sin, cos)` of `angle − d`: rotated by the 5th-order
+/// Taylor sine and cosine of `d` and renormalised (exact to ~1e-16 for the per-tick turns
+/// here, |d| ≤ 0.01 rad; larger turns take `sin_cos` of `angle`).
+fn rotated((s, c): (f64, f64), d: f64, angle: f64) -> (f64, f64) {
+    if d.abs() > 0.01 {
+        return angle.sin_cos();
+    }
+    let d2 = d * d;
+    let sd = d * (1.0 - d2 * (1.0 / 6.0) * (1.0 - d2 * (1.0 / 20.0)));
+    let cd = 1.0 - d2 * 0.5 * (1.0 - d2 * (1.0 / 12.0));
+    let (s1, c1) = (s * cd + c * sd, c * cd - s * sd);
+    let k = 1.5 - 0.5 * (s1 * s1 + c1 * c1);
+    (k * s1, k * c1)
 }
 
 /// A smooth sign: `x / √(1 + x²)`, odd, ±1 at ±∞, slope 1 at 0 (cheaper than `tanh`).
@@ -285,6 +306,18 @@ pub fn normal_loads(points: &[[f64; 2]], weight_n: f64) -> Option<Vec<f64>> {
     loads.iter().all(|&n| n > 0.0).then_some(loads)
 }
 
+/// Reciprocals used every tick (multiplying is cheaper than dividing).
+#[derive(Debug, Clone, Copy)]
+struct Reciprocals {
+    gear: f64,
+    steer_gear: f64,
+    radius: f64,
+    mass: f64,
+    yaw_inertia: f64,
+    stribeck: f64,
+    smoothing: f64,
+}
+
 /// Per-sample sums.
 #[derive(Debug, Clone, Default)]
 struct SampleSums {
@@ -320,6 +353,7 @@ pub struct RobotSimulation {
     com: [f64; 2],
     mass: f64,
     yaw_inertia: f64,
+    inv: Reciprocals,
     noise_a: f64,
     noise_b: f64,
     noise_nm: Vec<f64>,
@@ -469,6 +503,15 @@ impl RobotSimulation {
             com,
             mass: run.mass_kg,
             yaw_inertia: run.yaw_inertia_kg_m2,
+            inv: Reciprocals {
+                gear: 1.0 / robot.drive.gear_ratio,
+                steer_gear: 1.0 / robot.steer.gear_ratio,
+                radius: 1.0 / robot.drive.wheel_radius_m,
+                mass: 1.0 / run.mass_kg,
+                yaw_inertia: 1.0 / run.yaw_inertia_kg_m2,
+                stribeck: 1.0 / robot.steer_stribeck_rad_s,
+                smoothing: 1.0 / robot.steer_friction_smoothing_rad_s,
+            },
             noise_a,
             noise_b,
             noise_nm,
@@ -662,9 +705,9 @@ impl RobotSimulation {
     /// the smoothing speed.
     fn bearing_friction(&self, rate: f64) -> f64 {
         let p = &self.params;
-        let x = rate / p.steer_stribeck_rad_s;
+        let x = rate * self.inv.stribeck;
         let stiction = (p.steer_stiction_nm - p.steer_friction_nm) / (1.0 + x * x);
-        (p.steer_friction_nm + stiction) * smooth_sign(rate / p.steer_friction_smoothing_rad_s)
+        (p.steer_friction_nm + stiction) * smooth_sign(rate * self.inv.smoothing)
     }
 
     /// One control period.
@@ -695,8 +738,8 @@ impl RobotSimulation {
         let mut ticks = [DriveTick::IDLE; 2 * crate::robot::MAX_MODULES];
         for k in 0..n {
             let m = self.modules[k];
-            let wheel_rate = self.drives[2 * k].plant.speed_rad_s / drive_p.gear_ratio;
-            let steer_rate = self.drives[2 * k + 1].plant.speed_rad_s / steer_p.gear_ratio;
+            let wheel_rate = self.drives[2 * k].plant.speed_rad_s * self.inv.gear;
+            let steer_rate = self.drives[2 * k + 1].plant.speed_rad_s * self.inv.steer_gear;
             let (f_wheel, contact) = self.tyre_force(k, v_body, w, wheel_rate, steer_rate);
             let (e_w, e_l) = (m.e_w, m.e_l);
             let f_body = [
@@ -710,10 +753,10 @@ impl RobotSimulation {
             let rolling = self.run.wheel_rolling_resistance
                 * m.normal_n
                 * r
-                * smooth_sign(wheel_rate * r / ROLLING_SMOOTHING_M_S);
-            let drive_load = (f_wheel[0] * r + rolling) / drive_p.gear_ratio + self.noise_nm[k];
+                * smooth_sign(wheel_rate * r * (1.0 / ROLLING_SMOOTHING_M_S));
+            let drive_load = (f_wheel[0] * r + rolling) * self.inv.gear + self.noise_nm[k];
             let steer_load =
-                (trail * f_wheel[1] + self.bearing_friction(steer_rate)) / steer_p.gear_ratio;
+                (trail * f_wheel[1] + self.bearing_friction(steer_rate)) * self.inv.steer_gear;
 
             // The angle loop, and the wheel speed scaled by the cosine of the steering error.
             let error = m.target - m.angle;
@@ -721,7 +764,7 @@ impl RobotSimulation {
                 -self.params.steer_max_rate_rad_s,
                 self.params.steer_max_rate_rad_s,
             );
-            let wheel_ref = m.wheel_speed * dot(m.e_w, m.target_dir).max(0.0) / r;
+            let wheel_ref = m.wheel_speed * dot(m.e_w, m.target_dir).max(0.0) * self.inv.radius;
             ticks[2 * k] = self.drives[2 * k]
                 .control(wheel_ref * drive_p.gear_ratio * RAD_S_TO_RPM, drive_load);
             ticks[2 * k + 1] = self.drives[2 * k + 1]
@@ -772,12 +815,12 @@ impl RobotSimulation {
         // The platform, with the forces of the tick's start (world frame, symplectic Euler).
         let dt = self.period_s;
         let f_world = self.body.body_to_world(force);
-        self.body.vel[0] += dt * f_world[0] / self.mass;
-        self.body.vel[1] += dt * f_world[1] / self.mass;
-        self.body.yaw_rate += dt * torque / self.yaw_inertia;
+        self.body.vel[0] += dt * f_world[0] * self.inv.mass;
+        self.body.vel[1] += dt * f_world[1] * self.inv.mass;
+        self.body.yaw_rate += dt * torque * self.inv.yaw_inertia;
         self.body.pos[0] += dt * self.body.vel[0];
         self.body.pos[1] += dt * self.body.vel[1];
-        self.body.set_yaw(self.body.yaw + dt * self.body.yaw_rate);
+        self.body.turn(dt * self.body.yaw_rate);
         self.sums.impulse[0] += dt * f_world[0];
         self.sums.impulse[1] += dt * f_world[1];
         self.sums.angular_impulse += dt * torque;
@@ -785,13 +828,14 @@ impl RobotSimulation {
         // Module angles and tyre slip displacements with the tick's mean motor speeds.
         let v_body = self.body.world_to_body(self.body.vel);
         let w = self.body.yaw_rate;
-        let steps = per_tick as f64;
+        let inv_steps = 1.0 / per_tick as f64;
         for k in 0..n {
-            let wheel_rate = step_sums[2 * k].speed / steps / drive_p.gear_ratio;
-            let steer_rate = step_sums[2 * k + 1].speed / steps / steer_p.gear_ratio;
+            let wheel_rate = step_sums[2 * k].speed * inv_steps * self.inv.gear;
+            let steer_rate = step_sums[2 * k + 1].speed * inv_steps * self.inv.steer_gear;
             let m = &mut self.modules[k];
             m.angle += dt * steer_rate;
-            (m.e_w, m.e_l) = heading(m.angle);
+            let (s, c) = rotated((m.e_w[1], m.e_w[0]), dt * steer_rate, m.angle);
+            (m.e_w, m.e_l) = ([c, s], [-s, c]);
             let slip = self.slip_velocity(k, v_body, w, wheel_rate, steer_rate);
             let m = &mut self.modules[k];
             m.slip_m[0] += dt * slip[0];
@@ -961,6 +1005,22 @@ mod tests {
         assert!((sum - 400.0).abs() < 1e-9 && mx.abs() < 1e-9 && my.abs() < 1e-9);
         let outside: Vec<[f64; 2]> = pts.iter().map(|p| [p[0] - 0.5, p[1]]).collect();
         assert!(normal_loads(&outside, 400.0).is_none());
+    }
+
+    #[test]
+    fn rotation_by_small_turns_stays_on_the_exact_angle() {
+        let (mut sc, mut angle) = ((0.3f64).sin_cos(), 0.3);
+        for k in 0..100_000 {
+            let d = 4e-4 * ((k as f64) * 1e-3).sin();
+            angle += d;
+            sc = rotated(sc, d, angle);
+        }
+        let (s, c) = angle.sin_cos();
+        assert!(
+            (sc.0 - s).abs() < 1e-11 && (sc.1 - c).abs() < 1e-11,
+            "{sc:?} vs {s}, {c}"
+        );
+        assert_eq!(rotated(sc, 0.5, 1.0), 1.0f64.sin_cos());
     }
 
     #[test]
