@@ -132,6 +132,7 @@ fn draw<DB: DrawingBackend>(
         ("drive motor current (A)", "drive", "motor_current_a"),
         ("drive motor speed (rpm)", "drive", "speed_rpm"),
         ("steer motor current (A)", "steer", "motor_current_a"),
+        ("steer motor speed (rpm)", "steer", "speed_rpm"),
         ("steer angle (rad)", "steer", "angle_rad"),
     ];
     let colours = [BLUE, RED];
