@@ -123,7 +123,7 @@ pub fn run(scenario: &AnyScenario, options: &LiveOptions) -> anyhow::Result<Live
             if let (Some(sub), Producer::Robot(sim)) = (&commands, &mut producer) {
                 while let Some(c) = sub.receive()? {
                     hold.receive(&c, monotonic_ns());
-                    report.commands += 1;
+                    report.commands += u64::from(c.is_finite());
                 }
                 sim.set_external_command(Some(hold.at(monotonic_ns())));
             }

@@ -270,3 +270,35 @@ fn a_robot_scenario_names_its_bad_key() {
     let e = RobotScenario::parse(drive, Path::new("bad.toml")).unwrap_err();
     assert!(e.to_string().contains("robot.drive"), "{e}");
 }
+
+#[test]
+fn the_truth_says_when_a_tyre_slides() {
+    let push = |peak: f64| {
+        format!(
+            "[[push]]\nstart_s = 0.2\nduration_s = 0.6\npeak_n = {peak}\nrise_s = 0.05\nangle_deg = 90\npoint_x_m = 0.0\n"
+        )
+    };
+    // 80 N across a standing 80 kg robot on a grippy floor: well inside the grip.
+    let (_, held) = run(&scenario(1.0, "friction_coefficient = 0.8", &push(80.0)));
+    let held_most = held
+        .iter()
+        .map(|x| x.platform.traction_used)
+        .fold(0.0f32, f32::max);
+    assert!(
+        held_most > 0.05 && held_most < 0.7,
+        "80 N used {held_most} of the grip"
+    );
+    // 220 N across a 40 kg robot on a slippery floor: the tyres slide and it moves away.
+    let (_, slid) = run(&scenario(
+        1.0,
+        "mass_kg = 40\nfriction_coefficient = 0.3",
+        &push(220.0),
+    ));
+    let most = slid
+        .iter()
+        .map(|x| x.platform.traction_used)
+        .fold(0.0f32, f32::max);
+    assert_eq!(most, 1.0, "220 N on 40 kg at μ 0.3 slides");
+    assert!(slid.last().unwrap().platform.pose_y_m > 0.1);
+    eprintln!("traction used: 80 N on 80 kg {held_most:.3}; 220 N on 40 kg at μ 0.3 {most:.3}");
+}

@@ -150,11 +150,12 @@ fn the_cli_generates_and_plots_a_robot_scenario() {
 
 #[test]
 fn a_reversed_command_reverses_the_wheels_instead_of_flipping_the_modules() {
-    // Forward at 1 m/s, then backwards (heading 180°), then to 100° (the module turns
-    // −80°, the short way, and the wheels keep running backwards).
-    let text = "duration_s = 3.0\nfidelity = \"averaged\"\n[robot]\nnoise_std_nm = 0.0\n\
+    // Forward at 1 m/s, then backwards (heading 180°; the 1.5 m/s² limit takes 1.33 s),
+    // then to 100° (the module turns −80°, the short way, and the wheels keep running
+    // backwards).
+    let text = "duration_s = 3.5\nfidelity = \"averaged\"\n[robot]\nnoise_std_nm = 0.0\n\
         [motion]\nspeed_m_s = 1.0\n\
-        [[motion.change]]\nt_s = 0.5\nspeed_m_s = 1.0\nheading_deg = 180\nramp_s = 0.0\n\
+        [[motion.change]]\nt_s = 0.3\nspeed_m_s = 1.0\nheading_deg = 180\nramp_s = 0.0\n\
         [[motion.change]]\nt_s = 2.0\nspeed_m_s = 0.5\nheading_deg = 100\n";
     let s = RobotScenario::parse(text, Path::new("reverse.toml")).unwrap();
     let mut sim = s.simulation(0).unwrap();
@@ -173,12 +174,12 @@ fn a_reversed_command_reverses_the_wheels_instead_of_flipping_the_modules() {
             at(1900).channels[2 * module].speed_rpm < -600.0,
             "wheel reversed"
         );
-        let turned = angle(2900, module);
+        let turned = angle(3400, module);
         assert!(
             (turned - (-80f64).to_radians()).abs() < 0.02,
             "module {module} at {turned} rad, want −80°"
         );
-        assert!(at(2900).channels[2 * module].speed_rpm < -300.0);
+        assert!(at(3400).channels[2 * module].speed_rpm < -300.0);
     }
     let v = at(1900).platform.vel_x_m_s;
     assert!((v + 1.0).abs() < 0.02, "backwards at {v} m/s");

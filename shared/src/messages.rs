@@ -215,8 +215,6 @@ pub struct GroundTruth {
     pub label_n: f32,
     /// The robot's push, motion and pose (NaN for a single motor).
     pub platform: PlatformTruth,
-    /// Reserved, zero; keeps the layout explicit.
-    pub reserved: u32,
 }
 
 /// What really happened to a robot's platform at one sample, in the robot frame (x forward,
@@ -245,6 +243,10 @@ pub struct PlatformTruth {
     pub pose_y_m: f32,
     /// Heading, rad (unwrapped: it keeps counting past ±π).
     pub yaw_rad: f32,
+    /// How much of the floor's grip the tyres used: the largest, over the modules and the
+    /// sample's control ticks, of |tyre force| / (μ · normal load); 1 means a tyre slid, when
+    /// the motors' currents no longer show the push.
+    pub traction_used: f32,
 }
 
 impl PlatformTruth {
@@ -259,6 +261,7 @@ impl PlatformTruth {
         pose_x_m: f32::NAN,
         pose_y_m: f32::NAN,
         yaw_rad: f32::NAN,
+        traction_used: f32::NAN,
     };
 }
 
@@ -310,7 +313,6 @@ impl GroundTruth {
             noise_torque_nm: truth.noise_torque_nm,
             label_n: truth.label_n,
             platform,
-            reserved: 0,
         }
     }
 
@@ -406,8 +408,8 @@ mod tests {
     fn messages_have_fixed_padding_free_sizes() {
         assert_eq!(core::mem::size_of::<MotorChannel>(), 28);
         assert_eq!(core::mem::size_of::<MotorSample>(), 24 + 4 * 28);
-        assert_eq!(core::mem::size_of::<PlatformTruth>(), 36);
-        assert_eq!(core::mem::size_of::<GroundTruth>(), 32 + 36 + 4);
+        assert_eq!(core::mem::size_of::<PlatformTruth>(), 40);
+        assert_eq!(core::mem::size_of::<GroundTruth>(), 32 + 40);
         assert_eq!(core::mem::size_of::<ForceEstimate>(), 40);
         assert_eq!(core::mem::size_of::<VelocityCommand>(), 32);
     }

@@ -56,7 +56,7 @@ pub const ROBOT_COMMAND_CHANNELS: [ChannelSpec; 3] = [
 
 /// The ground-truth channels of a robot (`truth.npy`), in order: the fields of a
 /// [`PlatformTruth`].
-pub const ROBOT_TRUTH_CHANNELS: [ChannelSpec; 9] = [
+pub const ROBOT_TRUTH_CHANNELS: [ChannelSpec; 10] = [
     ChannelSpec {
         name: "force_x_n",
         unit: "N",
@@ -101,6 +101,12 @@ pub const ROBOT_TRUTH_CHANNELS: [ChannelSpec; 9] = [
         name: "yaw_rad",
         unit: "rad",
         description: "heading, unwrapped",
+    },
+    ChannelSpec {
+        name: "traction_used",
+        unit: "1",
+        description: "largest |tyre force| / (mu * normal load) over the modules and the sample \
+                      (1: a tyre slid)",
     },
 ];
 
@@ -190,6 +196,7 @@ pub fn robot_truth_row(t: &PlatformTruth) -> [f32; ROBOT_TRUTH_CHANNELS.len()] {
         t.pose_x_m,
         t.pose_y_m,
         t.yaw_rad,
+        t.traction_used,
     ]
 }
 
@@ -205,6 +212,7 @@ pub fn platform_truth_of_row(y: &[f32]) -> PlatformTruth {
         pose_x_m: y[6],
         pose_y_m: y[7],
         yaw_rad: y[8],
+        traction_used: y[9],
     }
 }
 

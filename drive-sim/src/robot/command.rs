@@ -2,9 +2,12 @@
 //! [`CMD_VEL_TIMEOUT_NS`]; after that, with nothing newer, the command ramps to a stop at
 //! [`STOP_DECEL_M_S2`] and [`STOP_DECEL_RAD_S2`] — from the largest accepted speed (4 m/s)
 //! and yaw rate (3 rad/s) the robot is commanded to standstill at most 4.2 s after the last
-//! command. Commands that are not finite are ignored (and counted).
+//! command. Commands that are not finite are ignored (and counted); finite ones are limited to
+//! those bounds (speed magnitude and |yaw rate|).
 
 use pushsense_shared::robot::PlatformVelocity;
+
+use crate::robot::scenario::{MAX_SPEED_M_S, MAX_YAW_RATE_RAD_S};
 use pushsense_shared::{CMD_VEL_TIMEOUT_NS, VelocityCommand};
 
 /// Deceleration of a stale command's speed, m/s².
@@ -29,10 +32,13 @@ impl CommandHold {
             self.rejected += 1;
             return;
         }
+        let (vx, vy) = (f64::from(cmd.vel_x_m_s), f64::from(cmd.vel_y_m_s));
+        let k = (MAX_SPEED_M_S / vx.hypot(vy)).min(1.0);
         self.command = PlatformVelocity {
-            vel_x_m_s: f64::from(cmd.vel_x_m_s),
-            vel_y_m_s: f64::from(cmd.vel_y_m_s),
-            yaw_rate_rad_s: f64::from(cmd.yaw_rate_rad_s),
+            vel_x_m_s: k * vx,
+            vel_y_m_s: k * vy,
+            yaw_rate_rad_s: f64::from(cmd.yaw_rate_rad_s)
+                .clamp(-MAX_YAW_RATE_RAD_S, MAX_YAW_RATE_RAD_S),
         };
         self.last_ns = Some(now_ns);
         self.updated_ns = now_ns;
@@ -104,5 +110,9 @@ mod tests {
         h.receive(&cmd(f32::INFINITY, 0.0), 2 * MS);
         assert_eq!(h.at(3 * MS).vel_x_m_s, 1.0);
         assert_eq!(h.rejected, 2);
+        // Finite but out of bounds: limited to 4 m/s and 3 rad/s.
+        h.receive(&cmd(1e30, -50.0), 4 * MS);
+        let c = h.at(4 * MS);
+        assert_eq!((c.vel_x_m_s, c.yaw_rate_rad_s), (4.0, -3.0));
     }
 }

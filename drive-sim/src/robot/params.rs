@@ -81,6 +81,11 @@ pub struct RobotParams {
     pub steer_angle_gain_per_s: f64,
     /// Largest module rate the angle loop asks for, rad/s.
     pub steer_max_rate_rad_s: f64,
+    /// The motion controller's acceleration limit: the velocity command the modules follow
+    /// moves toward the requested one at most this fast, m/s².
+    pub max_accel_m_s2: f64,
+    /// The same for the yaw rate, rad/s².
+    pub max_yaw_accel_rad_s2: f64,
     /// Drive motors (wheel radius and gear included).
     pub drive: DriveParams,
     /// Steer motors (its `gear_ratio` is the steering gear).
@@ -117,6 +122,8 @@ impl Default for RobotParams {
             steer_friction_smoothing_rad_s: 0.01,
             steer_angle_gain_per_s: 10.0,
             steer_max_rate_rad_s: 4.0,
+            max_accel_m_s2: 1.5,
+            max_yaw_accel_rad_s2: 3.0,
             drive: default_drive_motor(),
             steer: default_steer_motor(),
         }
@@ -145,7 +152,7 @@ impl RobotParams {
         out
     }
 
-    fn scalars(&self) -> [(&'static str, f64); 12] {
+    fn scalars(&self) -> [(&'static str, f64); 14] {
         [
             ("yaw_radius_of_gyration_m", self.yaw_radius_of_gyration_m),
             ("tyre_stiffness_n_per_m", self.tyre_stiffness_n_per_m),
@@ -160,6 +167,8 @@ impl RobotParams {
             ),
             ("steer_angle_gain_per_s", self.steer_angle_gain_per_s),
             ("steer_max_rate_rad_s", self.steer_max_rate_rad_s),
+            ("max_accel_m_s2", self.max_accel_m_s2),
+            ("max_yaw_accel_rad_s2", self.max_yaw_accel_rad_s2),
             ("drive_wheel_radius_m", self.drive.wheel_radius_m),
             ("steer_gear_ratio", self.steer.gear_ratio),
         ]

@@ -85,6 +85,10 @@ pub struct RobotSection {
     pub steer_angle_gain_per_s: f64,
     /// Steer rate limit, rad/s.
     pub steer_max_rate_rad_s: f64,
+    /// Acceleration limit of the followed velocity command, m/s².
+    pub max_accel_m_s2: f64,
+    /// Yaw acceleration limit of the followed velocity command, rad/s².
+    pub max_yaw_accel_rad_s2: f64,
     /// Swerve modules (steer axes).
     pub module: Vec<Point>,
     /// Casters.
@@ -118,6 +122,8 @@ impl Default for RobotSection {
             steer_friction_smoothing_rad_s: p.steer_friction_smoothing_rad_s,
             steer_angle_gain_per_s: p.steer_angle_gain_per_s,
             steer_max_rate_rad_s: p.steer_max_rate_rad_s,
+            max_accel_m_s2: p.max_accel_m_s2,
+            max_yaw_accel_rad_s2: p.max_yaw_accel_rad_s2,
             module: p.modules,
             caster: p.casters,
             drive: toml::Table::new(),
@@ -366,6 +372,8 @@ impl RobotScenario {
             steer_friction_smoothing_rad_s: r.steer_friction_smoothing_rad_s,
             steer_angle_gain_per_s: r.steer_angle_gain_per_s,
             steer_max_rate_rad_s: r.steer_max_rate_rad_s,
+            max_accel_m_s2: r.max_accel_m_s2,
+            max_yaw_accel_rad_s2: r.max_yaw_accel_rad_s2,
             drive,
             steer,
         };

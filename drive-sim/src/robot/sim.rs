@@ -329,6 +329,7 @@ struct SampleSums {
     velocity: [f64; 3],
     impulse: [f64; 2],
     angular_impulse: f64,
+    traction: f64,
 }
 
 /// A robot run in progress: call [`RobotSimulation::next_sample`] until it returns `None`.
@@ -539,7 +540,7 @@ impl RobotSimulation {
         // Sample 0 starts at the world origin, heading 0.
         sim.body.vel = sim.body.world_to_body(sim.body.vel);
         sim.body.set_yaw(0.0);
-        sim.body.pos = [0.0; 2];
+        sim.body.pos = sim.com; // the robot origin at the world origin
         sim.reset_sums();
         Ok(sim)
     }
@@ -591,6 +592,7 @@ impl RobotSimulation {
         s.velocity = [0.0; 3];
         s.impulse = [0.0; 2];
         s.angular_impulse = 0.0;
+        s.traction = 0.0;
     }
 
     /// Simulates one sample period and returns its sample, or `None` after the last.
@@ -620,7 +622,6 @@ impl RobotSimulation {
                 let module = k / 2;
                 let steer = k % 2 == 1;
                 let p = &d.plant;
-                let dir = d.direction();
                 let (i_dc, v_dc, w, i_m) = if mean {
                     (
                         m.dc_current / steps,
@@ -633,14 +634,14 @@ impl RobotSimulation {
                         m.last_dc_current,
                         p.dc_voltage_v,
                         p.speed_rad_s,
-                        p.pair_current_a(),
+                        d.direction() * p.pair_current_a(),
                     )
                 };
                 MotorChannel {
                     dc_current_a: i_dc as f32,
                     dc_voltage_v: v_dc as f32,
                     speed_rpm: (w * RAD_S_TO_RPM) as f32,
-                    motor_current_a: (dir * i_m) as f32,
+                    motor_current_a: i_m as f32,
                     angle_rad: if steer {
                         wrap_angle(self.modules[module].angle) as f32
                     } else {
@@ -668,6 +669,7 @@ impl RobotSimulation {
             pose_x_m: self.origin_position()[0] as f32,
             pose_y_m: self.origin_position()[1] as f32,
             yaw_rad: self.body.yaw as f32,
+            traction_used: s.traction as f32,
         };
         RobotSample {
             channels,
@@ -700,6 +702,35 @@ impl RobotSimulation {
             .unwrap_or_else(|| command_at(&self.run, t.max(0.0)))
     }
 
+    /// The followed command one tick closer to `wanted`: its velocity change limited to
+    /// `max_accel_m_s2 · dt` (as a vector) and its yaw-rate change to `max_yaw_accel · dt`.
+    fn ramp_toward(&self, wanted: PlatformVelocity) -> PlatformVelocity {
+        let c = self.command;
+        let dt = self.period_s;
+        let (dx, dy) = (
+            wanted.vel_x_m_s - c.vel_x_m_s,
+            wanted.vel_y_m_s - c.vel_y_m_s,
+        );
+        let step = (dx * dx + dy * dy).sqrt();
+        let max = self.params.max_accel_m_s2 * dt;
+        let (vel_x_m_s, vel_y_m_s) = if step > max {
+            (c.vel_x_m_s + max / step * dx, c.vel_y_m_s + max / step * dy)
+        } else {
+            (wanted.vel_x_m_s, wanted.vel_y_m_s)
+        };
+        let max_w = self.params.max_yaw_accel_rad_s2 * dt;
+        let dw = wanted.yaw_rate_rad_s - c.yaw_rate_rad_s;
+        PlatformVelocity {
+            vel_x_m_s,
+            vel_y_m_s,
+            yaw_rate_rad_s: if dw.abs() > max_w {
+                c.yaw_rate_rad_s + max_w.copysign(dw)
+            } else {
+                wanted.yaw_rate_rad_s
+            },
+        }
+    }
+
     /// Steer-bearing friction at module rate `rate`, N·m: Coulomb plus a Stribeck stiction
     /// excess `(T_s − T_c) / (1 + (rate / v_s)²)`, times [`smooth_sign`] of the rate over
     /// the smoothing speed.
@@ -713,7 +744,7 @@ impl RobotSimulation {
     /// One control period.
     fn control_tick(&mut self) {
         let t = self.tick as f64 * self.period_s;
-        let cmd = self.current_command(t);
+        let cmd = self.ramp_toward(self.current_command(t));
         self.command = cmd;
         let (push, push_tau_origin, push_tau_com) = if t >= 0.0 {
             push_load(&self.pushes, t, self.com)
@@ -740,7 +771,10 @@ impl RobotSimulation {
             let m = self.modules[k];
             let wheel_rate = self.drives[2 * k].plant.speed_rad_s * self.inv.gear;
             let steer_rate = self.drives[2 * k + 1].plant.speed_rad_s * self.inv.steer_gear;
-            let (f_wheel, contact) = self.tyre_force(k, v_body, w, wheel_rate, steer_rate);
+            let (f_wheel, contact, grip) = self.tyre_force(k, v_body, w, wheel_rate, steer_rate);
+            if t >= 0.0 {
+                self.sums.traction = self.sums.traction.max(grip);
+            }
             let (e_w, e_l) = (m.e_w, m.e_l);
             let f_body = [
                 f_wheel[0] * e_w[0] + f_wheel[1] * e_l[0],
@@ -807,7 +841,8 @@ impl RobotSimulation {
             acc.dc_current += s.dc_current;
             acc.dc_voltage += s.dc_voltage;
             acc.speed += s.speed;
-            acc.pair_current += s.pair_current;
+            // Signed per tick: the commutation may flip between ticks of a sample.
+            acc.pair_current += d.direction() * s.pair_current;
             acc.last_dc_current = s.last_dc_current;
             self.sums.load[k] += self.last_load[k];
         }
@@ -838,6 +873,11 @@ impl RobotSimulation {
             (m.e_w, m.e_l) = ([c, s], [-s, c]);
             let slip = self.slip_velocity(k, v_body, w, wheel_rate, steer_rate);
             let m = &mut self.modules[k];
+            // The deflection stays put on the ground while the wheel frame turns under it
+            // (yaw and steering): rotate its wheel-frame components back by the turn.
+            let turn = dt * (w + steer_rate);
+            let z = m.slip_m;
+            m.slip_m = [z[0] + turn * z[1], z[1] - turn * z[0]];
             m.slip_m[0] += dt * slip[0];
             m.slip_m[1] += dt * slip[1];
             // Sliding: the bristle deflection cannot exceed what friction holds.
@@ -918,9 +958,10 @@ impl RobotSimulation {
         ]
     }
 
-    /// The tyre force of module `k` on the platform (longitudinal, lateral; wheel frame)
-    /// and its contact point relative to the centre of mass: a spring on the slip
-    /// displacement plus a damper on the slip velocity, limited to μ·N.
+    /// The tyre force of module `k` on the platform (longitudinal, lateral; wheel frame),
+    /// its contact point relative to the centre of mass, and the share of the grip it uses
+    /// (≤ 1): a spring on the slip displacement plus a damper on the slip velocity, limited
+    /// to μ·N.
     fn tyre_force(
         &self,
         k: usize,
@@ -928,7 +969,7 @@ impl RobotSimulation {
         w: f64,
         wheel_rate: f64,
         steer_rate: f64,
-    ) -> ([f64; 2], [f64; 2]) {
+    ) -> ([f64; 2], [f64; 2], f64) {
         let m = &self.modules[k];
         let p = &self.params;
         let slip = self.slip_velocity(k, v_body, w, wheel_rate, steer_rate);
@@ -942,7 +983,7 @@ impl RobotSimulation {
             f[0] *= limit / magnitude;
             f[1] *= limit / magnitude;
         }
-        (f, self.contact(k))
+        (f, self.contact(k), (magnitude / limit).min(1.0))
     }
 
     /// Module `k`'s tyre contact point relative to the centre of mass: `trail` behind the
