@@ -219,7 +219,8 @@ pub struct GroundTruth {
 
 /// What really happened to a robot's platform at one sample, in the robot frame (x forward,
 /// y left, z up; yaw counter-clockwise) except the pose, which is in the world frame of the
-/// run's start. A single motor has no platform: every value is NaN ([`Self::NONE`]).
+/// run's start. Velocity, pose and torque refer to the robot origin (the point commands and
+/// odometry refer to), not the centre of mass. A single motor has no platform: every value is NaN ([`Self::NONE`]).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[cfg_attr(feature = "iceoryx2", type_name("pushsense.PlatformTruth.v1"))]
@@ -229,7 +230,7 @@ pub struct PlatformTruth {
     pub force_x_n: f32,
     /// Push force along the robot's y axis (left), N.
     pub force_y_n: f32,
-    /// Yaw torque of the pushes about the centre of mass, N·m (counter-clockwise positive).
+    /// Yaw torque of the pushes about the robot origin, N·m (counter-clockwise positive).
     pub torque_z_nm: f32,
     /// Platform velocity along the robot's x axis, m/s.
     pub vel_x_m_s: f32,
@@ -237,9 +238,9 @@ pub struct PlatformTruth {
     pub vel_y_m_s: f32,
     /// Yaw rate, rad/s.
     pub yaw_rate_rad_s: f32,
-    /// Position of the centre of mass, world x, m.
+    /// Position of the robot origin, world x, m.
     pub pose_x_m: f32,
-    /// Position of the centre of mass, world y, m.
+    /// Position of the robot origin, world y, m.
     pub pose_y_m: f32,
     /// Heading, rad (unwrapped: it keeps counting past ±π).
     pub yaw_rad: f32,

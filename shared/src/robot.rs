@@ -70,17 +70,17 @@ pub const ROBOT_TRUTH_CHANNELS: [ChannelSpec; 10] = [
     ChannelSpec {
         name: "torque_z_nm",
         unit: "N*m",
-        description: "yaw torque of the pushes about the centre of mass",
+        description: "yaw torque of the pushes about the robot origin",
     },
     ChannelSpec {
         name: "vel_x_m_s",
         unit: "m/s",
-        description: "platform velocity, robot x",
+        description: "velocity of the robot origin, robot x",
     },
     ChannelSpec {
         name: "vel_y_m_s",
         unit: "m/s",
-        description: "platform velocity, robot y",
+        description: "velocity of the robot origin, robot y",
     },
     ChannelSpec {
         name: "yaw_rate_rad_s",
@@ -90,12 +90,12 @@ pub const ROBOT_TRUTH_CHANNELS: [ChannelSpec; 10] = [
     ChannelSpec {
         name: "pose_x_m",
         unit: "m",
-        description: "centre of mass, world x (the run's start frame)",
+        description: "robot origin, world x (the run's start frame)",
     },
     ChannelSpec {
         name: "pose_y_m",
         unit: "m",
-        description: "centre of mass, world y",
+        description: "robot origin, world y",
     },
     ChannelSpec {
         name: "yaw_rad",
