@@ -220,7 +220,8 @@ pub struct GroundTruth {
 /// What really happened to a robot's platform at one sample, in the robot frame (x forward,
 /// y left, z up; yaw counter-clockwise) except the pose, which is in the world frame of the
 /// run's start. Velocity, pose and torque refer to the robot origin (the point commands and
-/// odometry refer to), not the centre of mass. A single motor has no platform: every value is NaN ([`Self::NONE`]).
+/// odometry refer to), not the centre of mass. A single motor has no platform: every value
+/// is NaN ([`Self::NONE`]).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[cfg_attr(feature = "iceoryx2", type_name("pushsense.PlatformTruth.v1"))]
