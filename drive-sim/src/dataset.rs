@@ -32,7 +32,7 @@ use pushsense_shared::robot::{
 };
 
 use crate::robot::RobotScenario;
-use crate::scenario::Scenario;
+use crate::scenario::{FamilyKeys, Scenario};
 use crate::sim::{SimError, Simulation};
 
 /// Why generating a dataset failed.
@@ -264,32 +264,23 @@ pub fn simulate_robot_family(
     )
 }
 
-/// What a family's manifest says of how it was simulated (the scenario's top-level keys).
-struct FamilyInfo<'a> {
-    sample_rate_hz: f64,
-    samples: usize,
-    sampling: crate::sim::Sampling,
-    fidelity: crate::sim::Fidelity,
-    step_s: f64,
-    settle_s: f64,
-    seed: u64,
-    text: &'a str,
-}
-
 /// A manifest of `runs` runs with these channels and drive parameters; no run parameters
 /// and no robot section yet.
 fn base_manifest(
-    f: FamilyInfo<'_>,
+    f: FamilyKeys,
+    settle_s: f64,
+    text: &str,
     runs: usize,
     inputs: Vec<Channel>,
     truth: Vec<Channel>,
     drive: &crate::DriveParams,
 ) -> DatasetManifest {
+    let samples = f.samples_per_run();
     let array = |name: &str, file: &str, channels: Vec<Channel>| ArrayInfo {
         name: name.into(),
         file: file.into(),
         dtype: "<f4".into(),
-        shape: vec![runs, f.samples, channels.len()],
+        shape: vec![runs, samples, channels.len()],
         channels,
     };
     DatasetManifest {
@@ -297,14 +288,14 @@ fn base_manifest(
         version: DATASET_VERSION,
         generator: concat!("drive-sim ", env!("CARGO_PKG_VERSION")).into(),
         sample_rate_hz: f.sample_rate_hz,
-        samples_per_run: f.samples,
+        samples_per_run: samples,
         runs,
         sampling: f.sampling.as_str().into(),
         fidelity: f.fidelity.as_str().into(),
-        step_s: f.step_s,
-        settle_s: f.settle_s,
+        step_s: f.step_s(),
+        settle_s,
         seed: f.seed,
-        scenario_toml: f.text.to_owned(),
+        scenario_toml: text.to_owned(),
         arrays: vec![
             array("inputs", INPUTS_FILE, inputs),
             array("truth", TRUTH_FILE, truth),
@@ -329,20 +320,18 @@ fn named(values: impl Iterator<Item = (String, f64)>) -> Vec<NamedValue> {
 /// The manifest of a generated family.
 pub fn manifest(scenario: &Scenario, runs: usize) -> DatasetManifest {
     let f = &scenario.file;
-    let info = FamilyInfo {
-        sample_rate_hz: f.sample_rate_hz,
-        samples: scenario.samples_per_run(),
-        sampling: f.sampling,
-        fidelity: f.fidelity,
-        step_s: scenario.step_s(),
-        settle_s: scenario.settle_s(),
-        seed: f.seed,
-        text: &scenario.text,
-    };
     let (inputs, truth) = (channels(&INPUT_CHANNELS), channels(&TRUTH_CHANNELS));
     DatasetManifest {
         run_parameters: (0..runs).map(|k| scenario.draw_run(k).0).collect(),
-        ..base_manifest(info, runs, inputs, truth, &f.drive)
+        ..base_manifest(
+            f.family(),
+            scenario.settle_s(),
+            &scenario.text,
+            runs,
+            inputs,
+            truth,
+            &f.drive,
+        )
     }
 }
 
@@ -350,16 +339,6 @@ pub fn manifest(scenario: &Scenario, runs: usize) -> DatasetManifest {
 /// the whole robot and every run's draws under `robot`.
 pub fn robot_manifest(scenario: &RobotScenario, runs: usize) -> DatasetManifest {
     let f = &scenario.file;
-    let info = FamilyInfo {
-        sample_rate_hz: f.sample_rate_hz,
-        samples: scenario.samples_per_run(),
-        sampling: f.sampling,
-        fidelity: f.fidelity,
-        step_s: scenario.step_s(),
-        settle_s: scenario.settle_s(),
-        seed: f.seed,
-        text: &scenario.text,
-    };
     let modules = scenario.robot.modules.len();
     let inputs = robot_input_channels(modules)
         .into_iter()
@@ -376,7 +355,15 @@ pub fn robot_manifest(scenario: &RobotScenario, runs: usize) -> DatasetManifest 
             parameters: named(scenario.robot.named_values().into_iter()),
             runs: (0..runs).map(|k| scenario.draw_run(k).0).collect(),
         }),
-        ..base_manifest(info, runs, inputs, truth, &scenario.robot.drive)
+        ..base_manifest(
+            f.family(),
+            scenario.settle_s(),
+            &scenario.text,
+            runs,
+            inputs,
+            truth,
+            &scenario.robot.drive,
+        )
     }
 }
 

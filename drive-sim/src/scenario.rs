@@ -257,6 +257,78 @@ pub struct ScenarioFile {
     pub drive: DriveParams,
 }
 
+impl ScenarioFile {
+    /// The top-level keys.
+    pub fn family(&self) -> FamilyKeys {
+        FamilyKeys {
+            duration_s: self.duration_s,
+            sample_rate_hz: self.sample_rate_hz,
+            fidelity: self.fidelity,
+            seed: self.seed,
+            runs: self.runs,
+            step_s: self.step_s,
+            settle_s: self.settle_s,
+            sampling: self.sampling,
+        }
+    }
+}
+
+/// The top-level keys every scenario file has (a motor's and a robot's), as read.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FamilyKeys {
+    /// Run length, s.
+    pub duration_s: f64,
+    /// Samples per second.
+    pub sample_rate_hz: f64,
+    /// Fidelity.
+    pub fidelity: Fidelity,
+    /// Family seed.
+    pub seed: u64,
+    /// Runs in the family.
+    pub runs: usize,
+    /// Integrator step, s, if the file fixes it.
+    pub step_s: Option<f64>,
+    /// Discarded settling time, s, if the file fixes it.
+    pub settle_s: Option<f64>,
+    /// Sample representation.
+    pub sampling: Sampling,
+}
+
+impl FamilyKeys {
+    /// The integrator step in use (the fidelity's default unless fixed).
+    pub fn step_s(&self) -> f64 {
+        self.step_s
+            .unwrap_or_else(|| self.fidelity.default_step_s())
+    }
+
+    /// Samples per run.
+    pub fn samples_per_run(&self) -> usize {
+        (self.duration_s * self.sample_rate_hz).round() as usize
+    }
+
+    /// Checks the keys; errors name the key and the file of `check`.
+    pub(crate) fn validate(&self, check: &Check<'_>) -> Result<(), ScenarioError> {
+        check.fixed("duration_s", self.duration_s, 0.0, MAX_DURATION_S)?;
+        if self.duration_s <= 0.0 {
+            return Err(check.invalid("duration_s", "must be > 0"));
+        }
+        check.fixed("sample_rate_hz", self.sample_rate_hz, 1.0, 100_000.0)?;
+        if self.samples_per_run() == 0 {
+            return Err(check.invalid("duration_s", "shorter than one sample period"));
+        }
+        if self.runs == 0 {
+            return Err(check.invalid("runs", "must be at least 1"));
+        }
+        if let Some(step) = self.step_s {
+            check.fixed("step_s", step, 1e-7, MAX_STEP_S)?;
+        }
+        if let Some(settle) = self.settle_s {
+            check.fixed("settle_s", settle, 0.0, 10.0)?;
+        }
+        Ok(())
+    }
+}
+
 /// Why a scenario was refused.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ScenarioError {
@@ -407,14 +479,12 @@ impl Scenario {
 
     /// The integrator step in use.
     pub fn step_s(&self) -> f64 {
-        self.file
-            .step_s
-            .unwrap_or_else(|| self.file.fidelity.default_step_s())
+        self.file.family().step_s()
     }
 
     /// Samples per run.
     pub fn samples_per_run(&self) -> usize {
-        (self.file.duration_s * self.file.sample_rate_hz).round() as usize
+        self.file.family().samples_per_run()
     }
 
     /// The settling time in use.
@@ -430,27 +500,7 @@ impl Scenario {
     /// Checks every value; the error names the key and the file.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let f = &self.file;
-        self.check()
-            .fixed("duration_s", f.duration_s, 0.0, MAX_DURATION_S)?;
-        if f.duration_s <= 0.0 {
-            return Err(self.check().invalid("duration_s", "must be > 0"));
-        }
-        self.check()
-            .fixed("sample_rate_hz", f.sample_rate_hz, 1.0, 100_000.0)?;
-        if self.samples_per_run() == 0 {
-            return Err(self
-                .check()
-                .invalid("duration_s", "shorter than one sample period"));
-        }
-        if f.runs == 0 {
-            return Err(self.check().invalid("runs", "must be at least 1"));
-        }
-        if let Some(step) = f.step_s {
-            self.check().fixed("step_s", step, 1e-7, MAX_STEP_S)?;
-        }
-        if let Some(settle) = f.settle_s {
-            self.check().fixed("settle_s", settle, 0.0, 10.0)?;
-        }
+        f.family().validate(&self.check())?;
         f.drive
             .validate()
             .map_err(|(name, why)| self.check().invalid(format!("drive.{name}"), why))?;

@@ -26,7 +26,7 @@ use crate::rng::{self, DatasetRng};
 use crate::robot::params::{Point, RobotParams, default_drive_motor, default_steer_motor};
 use crate::robot::sim::{RobotRunConfig, RobotSimulation};
 use crate::scenario::{
-    Check, MAX_DURATION_S, MAX_PUSH_N, MAX_STEP_S, Scenario, ScenarioError, Value,
+    Check, FamilyKeys, MAX_DURATION_S, MAX_PUSH_N, Scenario, ScenarioError, Value,
 };
 use crate::sim::{Fidelity, Sampling, SimError, check_periods};
 
@@ -255,6 +255,22 @@ pub struct RobotScenarioFile {
     pub push: Vec<RobotPushSection>,
 }
 
+impl RobotScenarioFile {
+    /// The top-level keys.
+    pub fn family(&self) -> FamilyKeys {
+        FamilyKeys {
+            duration_s: self.duration_s,
+            sample_rate_hz: self.sample_rate_hz,
+            fidelity: self.fidelity,
+            seed: self.seed,
+            runs: self.runs,
+            step_s: self.step_s,
+            settle_s: self.settle_s,
+            sampling: self.sampling,
+        }
+    }
+}
+
 fn default_sample_rate() -> f64 {
     1000.0
 }
@@ -393,14 +409,12 @@ impl RobotScenario {
 
     /// The integrator step in use.
     pub fn step_s(&self) -> f64 {
-        self.file
-            .step_s
-            .unwrap_or_else(|| self.file.fidelity.default_step_s())
+        self.file.family().step_s()
     }
 
     /// Samples per run.
     pub fn samples_per_run(&self) -> usize {
-        (self.file.duration_s * self.file.sample_rate_hz).round() as usize
+        self.file.family().samples_per_run()
     }
 
     /// The settling time in use.
@@ -411,24 +425,7 @@ impl RobotScenario {
     /// Checks every value; the error names the key and the file.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let f = &self.file;
-        self.check()
-            .fixed("duration_s", f.duration_s, 0.0, MAX_DURATION_S)?;
-        self.check()
-            .fixed("sample_rate_hz", f.sample_rate_hz, 1.0, 100_000.0)?;
-        if self.samples_per_run() == 0 {
-            return Err(self
-                .check()
-                .invalid("duration_s", "shorter than one sample period"));
-        }
-        if f.runs == 0 {
-            return Err(self.check().invalid("runs", "must be at least 1"));
-        }
-        if let Some(step) = f.step_s {
-            self.check().fixed("step_s", step, 1e-7, MAX_STEP_S)?;
-        }
-        if let Some(settle) = f.settle_s {
-            self.check().fixed("settle_s", settle, 0.0, 10.0)?;
-        }
+        f.family().validate(&self.check())?;
         self.robot
             .validate()
             .map_err(|(name, why)| self.check().invalid(format!("robot.{name}"), why))?;

@@ -659,6 +659,7 @@ impl RobotSimulation {
             })
             .collect();
         let per_tick = |x: f64| (x / ticks) as f32;
+        let origin = self.origin_position();
         let platform = PlatformTruth {
             force_x_n: per_tick(s.force[0]),
             force_y_n: per_tick(s.force[1]),
@@ -666,8 +667,8 @@ impl RobotSimulation {
             vel_x_m_s: per_tick(s.velocity[0]),
             vel_y_m_s: per_tick(s.velocity[1]),
             yaw_rate_rad_s: per_tick(s.velocity[2]),
-            pose_x_m: self.origin_position()[0] as f32,
-            pose_y_m: self.origin_position()[1] as f32,
+            pose_x_m: origin[0] as f32,
+            pose_y_m: origin[1] as f32,
             yaw_rad: self.body.yaw as f32,
             traction_used: s.traction as f32,
         };
