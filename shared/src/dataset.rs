@@ -426,6 +426,12 @@ impl Dataset {
 
 /// Reads and checks the manifest of `dir` (format, version, sample rate); returns its path
 /// and contents.
+/// The manifest of the dataset `dir` (checked as by [`Dataset::open`], arrays not read): to
+/// tell a robot dataset (`robot` section) from a single-motor one before opening it.
+pub fn manifest(dir: &Path) -> Result<DatasetManifest, DatasetError> {
+    read_manifest(dir).map(|(_, m)| m)
+}
+
 fn read_manifest(dir: &Path) -> Result<(PathBuf, DatasetManifest), DatasetError> {
     let path = dir.join(MANIFEST_FILE);
     let text = fs::read_to_string(&path).map_err(io(&path))?;

@@ -51,7 +51,7 @@ pub mod robot;
 
 pub use messages::{
     CMD_VEL_TIMEOUT_NS, ForceEstimate, GroundTruth, MAX_MOTOR_CHANNELS, MotorChannel, MotorRole,
-    MotorSample, PlatformTruth, Truth, VelocityCommand, estimate_flags, motor_flags,
+    MotorSample, PlatformTruth, Push, Truth, VelocityCommand, estimate_flags, hypot, motor_flags,
     robot_channel_index,
 };
 pub use names::{UnknownName, by_name};

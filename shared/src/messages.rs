@@ -377,13 +377,31 @@ pub mod estimate_flags {
     pub const STALE: u32 = 1 << 4;
     /// Window mode: this estimate closes a window and is that window's force.
     pub const WINDOW_END: u32 = 1 << 5;
+    /// An input of this sample, or of one of the [`OUT_OF_RANGE_HOLD_SAMPLES`] before it, lay
+    /// outside the range the model was trained on (the weight table's per-input bounds): the
+    /// estimate is computed as usual but is an extrapolation — do not act on it. The hold
+    /// covers the recurrent state's memory of the foreign input.
+    pub const OUT_OF_RANGE: u32 = 1 << 6;
+    /// Samples after the last out-of-range input that are still flagged [`OUT_OF_RANGE`]
+    /// (200 ms at 1 kHz: the LSTM's state settles within it).
+    pub const OUT_OF_RANGE_HOLD_SAMPLES: u16 = 200;
+    /// The flags under which an estimate must not move a robot: no valid number, no fresh
+    /// data, or an input outside the trained range.
+    pub const UNTRUSTED: u32 = INVALID_INPUT | STALE | OUT_OF_RANGE | WARMING_UP;
 }
 
-/// The estimated push force, published by the runtime on `pushsense/<drive>/force` for every
-/// sample it answers (and as a stale heartbeat when samples stop).
+/// The estimated push, published by the runtime on `pushsense/<drive>/force` for every sample
+/// it answers (and as a stale heartbeat when samples stop).
+///
+/// A single-motor model gives a signed force along the motor's travel: `force_n` only, the
+/// vector fields NaN. A robot model gives the push in the robot frame (x forward, y left,
+/// z up; torque about the robot origin): `force_x_n`, `force_y_n`, their magnitude in
+/// `force_n` and direction in `direction_rad`; `torque_z_nm` is NaN unless the model estimates
+/// it. Everything is NaN under `INVALID_INPUT` or `STALE`; see
+/// [`estimate_flags::UNTRUSTED`] for when not to act on a number.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
-#[cfg_attr(feature = "iceoryx2", type_name("pushsense.ForceEstimate.v1"))]
+#[cfg_attr(feature = "iceoryx2", type_name("pushsense.ForceEstimate.v2"))]
 #[repr(C)]
 pub struct ForceEstimate {
     /// Sequence number of the answered [`MotorSample`].
@@ -392,14 +410,121 @@ pub struct ForceEstimate {
     pub sample_timestamp_ns: u64,
     /// When the estimate was made (CLOCK_MONOTONIC ns).
     pub estimate_timestamp_ns: u64,
-    /// Estimated external force in newtons (NaN when `INVALID_INPUT` or `STALE`).
+    /// The force in newtons: signed along the motor for a single-motor model, the magnitude
+    /// (≥ 0) of the push vector for a robot model.
     pub force_n: f32,
+    /// The push's x component in the robot frame, N (NaN for a single-motor model).
+    pub force_x_n: f32,
+    /// The push's y component in the robot frame, N (NaN for a single-motor model).
+    pub force_y_n: f32,
+    /// The push's direction in the robot frame, `atan2(force_y_n, force_x_n)` in [−π, π]
+    /// (NaN for a single-motor model). Meaningless for a push near 0 N.
+    pub direction_rad: f32,
+    /// The push's torque about the robot origin, N·m (NaN unless the model estimates it).
+    pub torque_z_nm: f32,
     /// [`estimate_flags`] bits.
     pub flags: u32,
     /// Identifies the weight table that produced the estimate (its checksum).
     pub model_id: u32,
     /// Reserved, zero; keeps the layout explicit.
     pub reserved: u32,
+}
+
+/// One estimator's answer to one sample, before the session adds sequence and time: the
+/// fields of [`ForceEstimate`] an estimator fills.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Push {
+    /// [`ForceEstimate::force_n`].
+    pub force_n: f32,
+    /// [`ForceEstimate::force_x_n`].
+    pub force_x_n: f32,
+    /// [`ForceEstimate::force_y_n`].
+    pub force_y_n: f32,
+    /// [`ForceEstimate::torque_z_nm`].
+    pub torque_z_nm: f32,
+    /// [`estimate_flags`] bits.
+    pub flags: u32,
+}
+
+impl Push {
+    /// No number (every field NaN) with `flags`.
+    pub const fn none(flags: u32) -> Self {
+        Push {
+            force_n: f32::NAN,
+            force_x_n: f32::NAN,
+            force_y_n: f32::NAN,
+            torque_z_nm: f32::NAN,
+            flags,
+        }
+    }
+
+    /// A single motor's signed force.
+    pub const fn along(force_n: f32, flags: u32) -> Self {
+        Push {
+            force_n,
+            ..Push::none(flags)
+        }
+    }
+
+    /// A push vector in the robot frame (magnitude computed here), torque NaN when unknown.
+    pub fn vector(force_x_n: f32, force_y_n: f32, torque_z_nm: f32, flags: u32) -> Self {
+        Push {
+            force_n: hypot(force_x_n, force_y_n),
+            force_x_n,
+            force_y_n,
+            torque_z_nm,
+            flags,
+        }
+    }
+
+    /// The direction `atan2(y, x)` in radians (micromath's, within 0.005 rad, the same bits on
+    /// every target), NaN for a single motor's force.
+    pub fn direction_rad(&self) -> f32 {
+        micromath::F32Ext::atan2(self.force_y_n, self.force_x_n)
+    }
+
+    /// The message for the sample `(seq, timestamp)` answered at `now_ns`.
+    pub fn message(
+        &self,
+        seq: u64,
+        timestamp_ns: u64,
+        now_ns: u64,
+        model_id: u32,
+    ) -> ForceEstimate {
+        let vector = self.force_x_n.is_finite() && self.force_y_n.is_finite();
+        ForceEstimate {
+            sample_seq: seq,
+            sample_timestamp_ns: timestamp_ns,
+            estimate_timestamp_ns: now_ns,
+            force_n: self.force_n,
+            force_x_n: self.force_x_n,
+            force_y_n: self.force_y_n,
+            direction_rad: if vector {
+                self.direction_rad()
+            } else {
+                f32::NAN
+            },
+            torque_z_nm: self.torque_z_nm,
+            flags: self.flags,
+            model_id,
+            reserved: 0,
+        }
+    }
+}
+
+/// `√(x² + y²)` with the same bits on every target: micromath's estimate refined by three
+/// Newton steps in f64 (IEEE arithmetic only, so no platform `sqrt` is involved), then
+/// rounded to f32. 0 stays 0, ∞ and NaN pass through.
+pub fn hypot(x: f32, y: f32) -> f32 {
+    let s = x as f64 * x as f64 + y as f64 * y as f64;
+    if s == 0.0 || !s.is_finite() {
+        return s as f32;
+    }
+    let mut r = micromath::F32Ext::sqrt(s as f32) as f64;
+    for _ in 0..3 {
+        r = 0.5 * (r + s / r);
+    }
+    r as f32
 }
 
 #[cfg(test)]
@@ -412,8 +537,30 @@ mod tests {
         assert_eq!(core::mem::size_of::<MotorSample>(), 24 + 4 * 28);
         assert_eq!(core::mem::size_of::<PlatformTruth>(), 40);
         assert_eq!(core::mem::size_of::<GroundTruth>(), 32 + 40);
-        assert_eq!(core::mem::size_of::<ForceEstimate>(), 40);
+        assert_eq!(core::mem::size_of::<ForceEstimate>(), 56);
         assert_eq!(core::mem::size_of::<VelocityCommand>(), 32);
+    }
+
+    #[test]
+    fn push_vectors_carry_magnitude_and_direction() {
+        let e = Push::vector(30.0, -40.0, f32::NAN, 0).message(5, 6, 7, 8);
+        assert_eq!(e.force_n, 50.0);
+        // micromath's atan2 is within 0.005 rad (0.3°): far inside R2's 10°.
+        assert!((e.direction_rad - (-40f32).atan2(30.0)).abs() < 5e-3);
+        assert!(e.torque_z_nm.is_nan());
+        let single = Push::along(-12.5, 0).message(5, 6, 7, 8);
+        assert_eq!(single.force_n, -12.5);
+        assert!(single.force_x_n.is_nan() && single.direction_rad.is_nan());
+        for (x, y) in [(3.0f32, 4.0f32), (1e-3, 2e-3), (150.0, 80.0), (-7.0, 0.0)] {
+            let exact = (x as f64).hypot(y as f64);
+            assert!(
+                ((hypot(x, y) as f64 - exact) / exact).abs() < 1e-6,
+                "{x} {y}"
+            );
+        }
+        assert_eq!(hypot(0.0, 0.0), 0.0);
+        assert!(hypot(f32::NAN, 1.0).is_nan());
+        assert_eq!(hypot(f32::INFINITY, 1.0), f32::INFINITY);
     }
 
     #[test]

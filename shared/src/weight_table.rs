@@ -1,6 +1,10 @@
 //! The weight-table file: a self-describing, checksummed fixed-point LSTM model.
 //!
-//! # File layout (format version 1)
+//! # File layout (format version 2)
+//!
+//! Version 2 added what each output is ([`TableBody::output_kinds`]), the accepted range of
+//! each input ([`Normalisation::input_min`], [`Normalisation::input_max`]) and the robot's
+//! module signals ([`InputSignal::Module`]); a version-1 table is refused by name.
 //!
 //! The [`crate::table_frame`] framing with magic [`MAGIC`] (`b"PSWTBL\r\n"`): a 14-byte header
 //! (magic, version, body length), the body — the postcard encoding of [`TableBody`] — and a
@@ -24,7 +28,7 @@ use crate::table_frame::{Frame, FrameError};
 /// First eight bytes of every weight table.
 pub const MAGIC: [u8; 8] = *b"PSWTBL\r\n";
 /// The table format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 1;
+pub const FORMAT_VERSION: u16 = 2;
 
 const FRAME: Frame = Frame {
     magic: MAGIC,
@@ -45,6 +49,11 @@ pub enum Mode {
 }
 
 /// A model input signal, stored in the table as a one-byte code (see [`InputSignal::code`]).
+///
+/// The first four are fields of the sample's first channel (the drive motor of a single-motor
+/// drive, module 0's drive motor on a robot). [`InputSignal::Module`] signals are computed
+/// from one swerve module's two channels (see [`ModuleFeature`]); a sample without that
+/// module's channels gives NaN, which the estimator refuses as invalid input.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum InputSignal {
     /// DC-link current in amperes ([`crate::MotorChannel::dc_current_a`]), code 0.
@@ -56,7 +65,92 @@ pub enum InputSignal {
     /// Torque-producing motor current in amperes ([`crate::MotorChannel::motor_current_a`]),
     /// code 3.
     MotorCurrent,
+    /// The robot's mass in kg (platform and payload), code 8: a parameter of the robot, not
+    /// a measurement — the estimator takes it from its configuration
+    /// (`Estimator::with_robot_mass` in `pushsense-core`), [`Self::value`] is NaN. A robot
+    /// model needs it to tell the robot's own acceleration (mass × acceleration in the motor
+    /// currents) from a push.
+    RobotMass,
+    /// A feature of swerve module `module` (< [`MAX_MODULES`]), code
+    /// `16 + 8·module + feature` (feature codes 0–6).
+    Module {
+        /// The module (0 or 1).
+        module: u8,
+        /// What is computed from its channels.
+        feature: ModuleFeature,
+    },
 }
+
+/// Most swerve modules an [`InputSignal::Module`] can name.
+pub const MAX_MODULES: u8 = 2;
+
+/// A signal of one swerve module, in the robot frame where it has a direction.
+///
+/// The drive motor's torque current and rotor speed point along the wheel, at the steer
+/// encoder's angle θ: their `…X`/`…Y` features are `value · cos θ` and `value · sin θ`. The
+/// steer motor's current answers the tyre's aligning torque (trail × lateral force), which
+/// points across the wheel, at θ + 90°: `−value · sin θ` and `value · cos θ`. So every
+/// directed feature is in the robot frame, where the push vector is nearly linear in them.
+/// cos and sin are micromath's (pure f32 arithmetic, so the same bits on every target).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModuleFeature {
+    /// Drive motor current · cos θ (A), feature code 0.
+    DriveCurrentX,
+    /// Drive motor current · sin θ (A), feature code 1.
+    DriveCurrentY,
+    /// Drive rotor speed · cos θ (rpm), feature code 2.
+    DriveSpeedX,
+    /// Drive rotor speed · sin θ (rpm), feature code 3.
+    DriveSpeedY,
+    /// Steer motor current · −sin θ (A), feature code 4.
+    SteerCurrentX,
+    /// Steer motor current · cos θ (A), feature code 5.
+    SteerCurrentY,
+    /// Steer rotor speed (rpm), feature code 6.
+    SteerSpeed,
+}
+
+impl ModuleFeature {
+    /// Every feature, in code order.
+    pub const ALL: [ModuleFeature; 7] = [
+        ModuleFeature::DriveCurrentX,
+        ModuleFeature::DriveCurrentY,
+        ModuleFeature::DriveSpeedX,
+        ModuleFeature::DriveSpeedY,
+        ModuleFeature::SteerCurrentX,
+        ModuleFeature::SteerCurrentY,
+        ModuleFeature::SteerSpeed,
+    ];
+
+    const fn code(self) -> u8 {
+        self as u8
+    }
+}
+
+/// Names of the module features, `[module][feature]` (the configuration's and the tables'
+/// names).
+const MODULE_FEATURE_NAMES: [[&str; 7]; MAX_MODULES as usize] = [
+    [
+        "module0_drive_current_x",
+        "module0_drive_current_y",
+        "module0_drive_speed_x",
+        "module0_drive_speed_y",
+        "module0_steer_current_x",
+        "module0_steer_current_y",
+        "module0_steer_speed",
+    ],
+    [
+        "module1_drive_current_x",
+        "module1_drive_current_y",
+        "module1_drive_speed_x",
+        "module1_drive_speed_y",
+        "module1_steer_current_x",
+        "module1_steer_current_y",
+        "module1_steer_speed",
+    ],
+];
+
+const MODULE_CODE_BASE: u8 = 16;
 
 impl InputSignal {
     /// DC-link current and voltage: the reference work's inputs (the first default model's and
@@ -70,6 +164,10 @@ impl InputSignal {
             InputSignal::DcVoltage => 1,
             InputSignal::Speed => 2,
             InputSignal::MotorCurrent => 3,
+            InputSignal::RobotMass => 8,
+            InputSignal::Module { module, feature } => {
+                MODULE_CODE_BASE + 8 * module + feature.code()
+            }
         }
     }
 
@@ -80,33 +178,153 @@ impl InputSignal {
             1 => Some(InputSignal::DcVoltage),
             2 => Some(InputSignal::Speed),
             3 => Some(InputSignal::MotorCurrent),
+            8 => Some(InputSignal::RobotMass),
+            c if c >= MODULE_CODE_BASE && c < MODULE_CODE_BASE + 8 * MAX_MODULES => {
+                let rel = c - MODULE_CODE_BASE;
+                let f = (rel % 8) as usize;
+                if f < ModuleFeature::ALL.len() {
+                    Some(InputSignal::Module {
+                        module: rel / 8,
+                        feature: ModuleFeature::ALL[f],
+                    })
+                } else {
+                    None
+                }
+            }
             _ => None,
         }
     }
 
-    /// This signal's value in a drive channel.
-    pub fn of(self, channel: &crate::MotorChannel) -> f32 {
-        *self.field(&mut { *channel })
+    /// Every signal with a name, single-channel ones first.
+    pub fn all() -> impl Iterator<Item = InputSignal> {
+        [
+            InputSignal::DcCurrent,
+            InputSignal::DcVoltage,
+            InputSignal::Speed,
+            InputSignal::MotorCurrent,
+            InputSignal::RobotMass,
+        ]
+        .into_iter()
+        .chain((0..MAX_MODULES).flat_map(|module| {
+            ModuleFeature::ALL
+                .into_iter()
+                .map(move |feature| InputSignal::Module { module, feature })
+        }))
     }
 
-    /// This signal's field of a drive channel, to fill it.
-    pub fn field(self, channel: &mut crate::MotorChannel) -> &mut f32 {
+    /// The signal of this name ([`Self::name`]), `None` if there is none.
+    pub fn by_name(name: &str) -> Option<Self> {
+        Self::all().find(|s| s.name() == name)
+    }
+
+    /// This signal's value in `sample` (NaN when the sample lacks the channels it needs, and
+    /// for [`Self::RobotMass`], which no sample carries).
+    pub fn value(self, sample: &crate::MotorSample) -> f32 {
+        use crate::MotorRole;
         match self {
-            InputSignal::DcCurrent => &mut channel.dc_current_a,
-            InputSignal::DcVoltage => &mut channel.dc_voltage_v,
-            InputSignal::Speed => &mut channel.speed_rpm,
-            InputSignal::MotorCurrent => &mut channel.motor_current_a,
+            InputSignal::Module { module, feature } => {
+                let module = module as usize;
+                let (Some(drive), Some(steer)) = (
+                    sample.robot_channel(module, MotorRole::Drive),
+                    sample.robot_channel(module, MotorRole::Steer),
+                ) else {
+                    return f32::NAN;
+                };
+                let angle = steer.angle_rad;
+                let (cos, sin) = (micromath::F32Ext::cos(angle), micromath::F32Ext::sin(angle));
+                match feature {
+                    ModuleFeature::DriveCurrentX => drive.motor_current_a * cos,
+                    ModuleFeature::DriveCurrentY => drive.motor_current_a * sin,
+                    ModuleFeature::DriveSpeedX => drive.speed_rpm * cos,
+                    ModuleFeature::DriveSpeedY => drive.speed_rpm * sin,
+                    ModuleFeature::SteerCurrentX => -steer.motor_current_a * sin,
+                    ModuleFeature::SteerCurrentY => steer.motor_current_a * cos,
+                    ModuleFeature::SteerSpeed => steer.speed_rpm,
+                }
+            }
+            _ => self
+                .channel_field(&mut { *sample.drive() })
+                .map_or(f32::NAN, |v| *v),
         }
     }
 
-    /// The name of its [`crate::MotorChannel`] field (and dataset channel).
+    /// The [`crate::MotorChannel`] field a single-channel signal is, to read or fill it;
+    /// `None` for a module signal (computed from two channels) and the robot's mass.
+    pub fn channel_field(self, channel: &mut crate::MotorChannel) -> Option<&mut f32> {
+        match self {
+            InputSignal::DcCurrent => Some(&mut channel.dc_current_a),
+            InputSignal::DcVoltage => Some(&mut channel.dc_voltage_v),
+            InputSignal::Speed => Some(&mut channel.speed_rpm),
+            InputSignal::MotorCurrent => Some(&mut channel.motor_current_a),
+            InputSignal::RobotMass | InputSignal::Module { .. } => None,
+        }
+    }
+
+    /// Its name: the [`crate::MotorChannel`] field (and dataset channel) of a single-channel
+    /// signal, `module{m}_{feature}` for a module signal.
     pub const fn name(self) -> &'static str {
         match self {
             InputSignal::DcCurrent => "dc_current_a",
             InputSignal::DcVoltage => "dc_voltage_v",
             InputSignal::Speed => "speed_rpm",
             InputSignal::MotorCurrent => "motor_current_a",
+            InputSignal::RobotMass => "robot_mass_kg",
+            InputSignal::Module { module, feature } => {
+                MODULE_FEATURE_NAMES[module as usize][feature.code() as usize]
+            }
         }
+    }
+}
+
+/// What one model output estimates, stored in the table as a one-byte code per output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OutputKind {
+    /// The single motor's force along its travel, N (the dataset's `label_n`), code 0.
+    Force,
+    /// The push's x component in the robot frame, N, code 1.
+    ForceX,
+    /// The push's y component in the robot frame, N, code 2.
+    ForceY,
+    /// The push's torque about the robot origin, N·m, code 3.
+    TorqueZ,
+}
+
+impl OutputKind {
+    /// Every kind, in code order.
+    pub const ALL: [OutputKind; 4] = [
+        OutputKind::Force,
+        OutputKind::ForceX,
+        OutputKind::ForceY,
+        OutputKind::TorqueZ,
+    ];
+
+    /// The byte stored in [`TableBody::output_kinds`].
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// The kind a code stands for, `None` for an unknown code.
+    pub const fn from_code(code: u8) -> Option<Self> {
+        if (code as usize) < Self::ALL.len() {
+            Some(Self::ALL[code as usize])
+        } else {
+            None
+        }
+    }
+
+    /// Its name (the configuration's `outputs` and the truth channel it is trained on).
+    pub const fn name(self) -> &'static str {
+        match self {
+            OutputKind::Force => "label_n",
+            OutputKind::ForceX => "force_x_n",
+            OutputKind::ForceY => "force_y_n",
+            OutputKind::TorqueZ => "torque_z_nm",
+        }
+    }
+
+    /// The kind of this name ([`Self::name`]).
+    pub fn by_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
     }
 }
 
@@ -120,7 +338,7 @@ pub struct Architecture {
     pub hidden: u16,
     /// Input signals (length of [`TableBody::input_signals`]).
     pub inputs: u8,
-    /// Outputs of the linear layer (the first is the force).
+    /// Outputs of the linear layer ([`TableBody::output_kinds`] says what each is).
     pub outputs: u8,
     /// Streaming or window mode.
     pub mode: Mode,
@@ -161,6 +379,13 @@ pub struct Normalisation<'a> {
     /// Standard deviation of each output label (> 0), `outputs` f32.
     #[serde(serialize_with = "as_bytes")]
     pub output_std: &'a [u8],
+    /// Lowest accepted value of each input signal, `inputs` f32: the training data's minimum
+    /// less the trainer's margin. Below it the estimate is flagged `OUT_OF_RANGE`.
+    #[serde(serialize_with = "as_bytes")]
+    pub input_min: &'a [u8],
+    /// Highest accepted value of each input signal, `inputs` f32 (the maximum plus the margin).
+    #[serde(serialize_with = "as_bytes")]
+    pub input_max: &'a [u8],
 }
 
 /// Where the model came from.
@@ -222,6 +447,9 @@ pub struct TableBody<'a> {
     /// One [`InputSignal::code`] per input.
     #[serde(serialize_with = "as_bytes")]
     pub input_signals: &'a [u8],
+    /// One [`OutputKind::code`] per output.
+    #[serde(serialize_with = "as_bytes")]
+    pub output_kinds: &'a [u8],
     /// z-score statistics.
     #[serde(borrow)]
     pub normalisation: Normalisation<'a>,
@@ -373,11 +601,14 @@ mod tests {
                 max_row_abs_sum: 65_000,
             },
             input_signals: &[0],
+            output_kinds: &[0],
             normalisation: Normalisation {
                 input_mean: &[0, 0, 0, 0],
                 input_std: &[0, 0, 128, 63],
                 output_mean: &[0, 0, 0, 0],
                 output_std: &[0, 0, 128, 63],
+                input_min: &[0, 0, 128, 191],
+                input_max: &[0, 0, 128, 63],
             },
             provenance: Provenance {
                 dataset_id: "ds",
@@ -439,6 +670,78 @@ mod tests {
         assert_eq!(
             decode(&buf[..n]).unwrap_err().to_string(),
             "not a weight table: magic is b\"GIF89a\\r\\n\", expected b\"PSWTBL\\r\\n\""
+        );
+    }
+
+    #[test]
+    fn signal_and_output_codes_round_trip_and_names_are_unique() {
+        let all: std::vec::Vec<InputSignal> = InputSignal::all().collect();
+        assert_eq!(all.len(), 5 + 2 * 7);
+        for (k, s) in all.iter().enumerate() {
+            assert_eq!(InputSignal::from_code(s.code()), Some(*s));
+            assert_eq!(InputSignal::by_name(s.name()), Some(*s));
+            assert!(
+                all[..k]
+                    .iter()
+                    .all(|o| o.name() != s.name() && o.code() != s.code())
+            );
+        }
+        for code in [4, 15, 23, 31, 32, 255] {
+            assert_eq!(InputSignal::from_code(code), None, "code {code}");
+        }
+        for k in OutputKind::ALL {
+            assert_eq!(OutputKind::from_code(k.code()), Some(k));
+            assert_eq!(OutputKind::by_name(k.name()), Some(k));
+        }
+        assert_eq!(OutputKind::from_code(4), None);
+    }
+
+    #[test]
+    fn module_signals_rotate_the_drive_into_the_robot_frame() {
+        use crate::{MotorChannel, MotorRole, MotorSample};
+        let channel = |module, role: MotorRole, current, speed, angle| MotorChannel {
+            motor_current_a: current,
+            speed_rpm: speed,
+            angle_rad: angle,
+            role: role as u8,
+            module,
+            ..MotorChannel::default()
+        };
+        let half_pi = core::f32::consts::FRAC_PI_2;
+        let chans = [
+            channel(0, MotorRole::Drive, 2.0, 100.0, f32::NAN),
+            channel(0, MotorRole::Steer, 0.5, 3.0, 0.0),
+            channel(1, MotorRole::Drive, -4.0, 50.0, f32::NAN),
+            channel(1, MotorRole::Steer, -0.25, 0.0, half_pi),
+        ];
+        let s = MotorSample::robot(1, 2, &chans);
+        let v = |module, feature| InputSignal::Module { module, feature }.value(&s);
+        assert!((v(0, ModuleFeature::DriveCurrentX) - 2.0).abs() < 1e-3);
+        assert!(v(0, ModuleFeature::DriveCurrentY).abs() < 1e-3);
+        assert!(v(1, ModuleFeature::DriveCurrentX).abs() < 1e-2);
+        assert!((v(1, ModuleFeature::DriveCurrentY) + 4.0).abs() < 1e-2);
+        assert!((v(1, ModuleFeature::DriveSpeedY) - 50.0).abs() < 0.1);
+        // Module 0 steers at 0: its aligning-torque current points along +y.
+        assert!(v(0, ModuleFeature::SteerCurrentX).abs() < 1e-6);
+        assert!((v(0, ModuleFeature::SteerCurrentY) - 0.5).abs() < 1e-3);
+        // Module 1 at 90°: along −x.
+        assert!((v(1, ModuleFeature::SteerCurrentX) - 0.25).abs() < 1e-3);
+        assert_eq!(v(0, ModuleFeature::SteerSpeed), 3.0);
+        assert_eq!(InputSignal::Speed.value(&s), 100.0);
+        assert!(
+            InputSignal::RobotMass.value(&s).is_nan(),
+            "a parameter, not a measurement"
+        );
+        // A single-motor sample has no modules: NaN, refused by the estimator.
+        let single = MotorSample::single(1, 2, chans[0]);
+        assert!(v(0, ModuleFeature::SteerSpeed).is_finite());
+        assert!(
+            InputSignal::Module {
+                module: 0,
+                feature: ModuleFeature::SteerSpeed
+            }
+            .value(&single)
+            .is_nan()
         );
     }
 

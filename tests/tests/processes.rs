@@ -428,19 +428,28 @@ fn runtime_with_the_disturbance_observer_answers_every_sample_live() {
 }
 
 /// The metrics' JSON keys, the same for `pushsense-runtime eval --json` and `pushsense score
-/// --json` (serde_json sorts object keys).
-const EVAL_KEYS: [&str; 14] = [
+/// --json` (serde_json sorts object keys); the vector and out-of-range keys are null where they
+/// do not apply.
+const EVAL_KEYS: [&str; 22] = [
     "detect_latency_ms_p50",
+    "direction_err_deg_p50",
+    "direction_err_deg_p95",
+    "direction_err_deg_p99",
+    "direction_windows",
     "false_alarm_rate",
     "false_alarms",
     "missed_pushes",
     "nmse",
+    "out_of_range_rate",
     "pushes",
     "quiet_samples",
     "r1_pass_rate",
     "rmse_n",
     "runs",
     "samples",
+    "vector_r1_pass_rate",
+    "vector_window_max_err_n",
+    "vector_window_rmse_n",
     "window_max_abs_err_n",
     "window_rmse_n",
     "windows",

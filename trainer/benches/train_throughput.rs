@@ -74,7 +74,12 @@ fn main() {
         threads,
         ..TrainConfig::default()
     };
-    let corpus = Corpus::load(std::slice::from_ref(&data), &cfg.signals()).expect("dataset");
+    let corpus = Corpus::load(
+        std::slice::from_ref(&data),
+        &cfg.signals(),
+        &cfg.output_kinds(),
+    )
+    .expect("dataset");
     let problem = Problem::new(&cfg, &corpus).expect("split");
     let windows = problem.split.train.len() * (corpus.samples / 100);
     let mut timer = Timer {

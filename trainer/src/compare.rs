@@ -327,12 +327,16 @@ fn compare_in(
         let mut max_abs_z = Vec::with_capacity(lstms.len());
         let mut ns_per_sample = Vec::with_capacity(metrics.capacity());
         for lstm in lstms {
-            let corpus = Corpus::load(std::slice::from_ref(&out), &lstm.model.config.signals())
-                .map_err(CompareError::Data)?;
+            let corpus = Corpus::load(
+                std::slice::from_ref(&out),
+                &lstm.model.config.signals(),
+                &lstm.model.config.output_kinds(),
+            )
+            .map_err(CompareError::Data)?;
             let all = corpus.all_runs();
             let (_, float) =
                 float_estimates(lstm.model, &corpus, &all, threads).map_err(CompareError::Lstm)?;
-            let label_std = lstm.model.normalisation.label_std as f64;
+            let label_std = lstm.model.normalisation.scoring_std();
             let (_, fixed, _) = fixed_estimates(lstm.table, label_std, &corpus, &all, threads)
                 .map_err(CompareError::Lstm)?;
             metrics.extend([float, fixed]);

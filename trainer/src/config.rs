@@ -3,8 +3,9 @@
 use std::fmt;
 use std::path::Path;
 
+use pushsense_core::OutputLayout;
 use pushsense_eval::metrics::WINDOW_LEN;
-use pushsense_shared::weight_table::{InputSignal, Mode};
+use pushsense_shared::weight_table::{InputSignal, Mode, OutputKind};
 use serde::{Deserialize, Serialize};
 
 /// Target mode.
@@ -28,8 +29,14 @@ pub struct TrainConfig {
     pub layers: usize,
     /// Hidden units per layer.
     pub hidden: usize,
-    /// Input signals: `dc_current`, `dc_voltage`, `speed`, `motor_current`.
+    /// Input signals: `dc_current`, `dc_voltage`, `speed`, `motor_current` (the first
+    /// channel's), or a robot module's `module{0,1}_{drive_current_x, drive_current_y,
+    /// drive_speed_x, drive_speed_y, steer_current_x, steer_current_y, steer_speed}` and the
+    /// robot's configured mass `robot_mass_kg`.
     pub inputs: Vec<String>,
+    /// Outputs: `label_n` (a single motor's force) or the robot's push `force_x_n`,
+    /// `force_y_n` (and optionally `torque_z_nm`).
+    pub outputs: Vec<String>,
     /// Adam learning rate.
     pub learning_rate: f64,
     /// Sequences per optimiser step.
@@ -57,6 +64,7 @@ impl Default for TrainConfig {
             layers: 2,
             hidden: 32,
             inputs: vec!["dc_current".into(), "dc_voltage".into()],
+            outputs: vec!["label_n".into()],
             learning_rate: 0.002,
             batch_size: 64,
             max_epochs: 30,
@@ -115,7 +123,12 @@ pub fn parse_signal(name: &str) -> Option<InputSignal> {
         "dc_voltage" => InputSignal::DcVoltage,
         "speed" => InputSignal::Speed,
         "motor_current" => InputSignal::MotorCurrent,
-        _ => return None,
+        // Module signals and the mass by their own names (the single-channel ones only by the
+        // short names).
+        other => {
+            return InputSignal::by_name(other)
+                .filter(|s| matches!(s, InputSignal::Module { .. } | InputSignal::RobotMass));
+        }
     })
 }
 
@@ -162,10 +175,39 @@ impl TrainConfig {
                 return Err(ConfigError::Invalid {
                     key: "inputs",
                     reason: format!(
-                        "unknown signal '{s}' (dc_current, dc_voltage, speed, motor_current)"
+                        "unknown signal '{s}' (dc_current, dc_voltage, speed, motor_current, \
+                         module0_drive_current_x, …, module1_steer_speed, robot_mass_kg)"
                     ),
                 });
             }
+        }
+        if self.outputs.is_empty() {
+            return bad("outputs", "must name at least one output");
+        }
+        let kinds: Vec<OutputKind> = self
+            .outputs
+            .iter()
+            .map(|o| {
+                OutputKind::by_name(o).ok_or_else(|| ConfigError::Invalid {
+                    key: "outputs",
+                    reason: format!(
+                        "unknown output '{o}' (label_n, force_x_n, force_y_n, torque_z_nm)"
+                    ),
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        if kinds.contains(&OutputKind::ForceX) && self.mode == TargetMode::Window {
+            return bad(
+                "outputs",
+                "a push vector is estimated per sample: it needs mode = \"streaming\"",
+            );
+        }
+        if OutputLayout::of(kinds).is_none() {
+            return bad(
+                "outputs",
+                "must be label_n alone or force_x_n and force_y_n (optionally torque_z_nm), \
+                 each once",
+            );
         }
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
             return bad("learning_rate", "must be a positive number");
@@ -191,6 +233,14 @@ impl TrainConfig {
     /// The input signals.
     pub fn signals(&self) -> Vec<InputSignal> {
         self.inputs.iter().filter_map(|s| parse_signal(s)).collect()
+    }
+
+    /// The outputs (valid after [`Self::load`]; unknown names are skipped).
+    pub fn output_kinds(&self) -> Vec<OutputKind> {
+        self.outputs
+            .iter()
+            .filter_map(|o| OutputKind::by_name(o))
+            .collect()
     }
 
     /// The runtime mode of the trained model.

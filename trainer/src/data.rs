@@ -4,10 +4,11 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use pushsense_shared::MotorChannel;
-use pushsense_shared::dataset::{Dataset, DatasetError};
+use pushsense_eval::robot_sample_of_row;
+use pushsense_shared::MotorSample;
+use pushsense_shared::dataset::{Dataset, DatasetError, DatasetManifest, RobotDataset};
 use pushsense_shared::rng::SplitMix64;
-use pushsense_shared::weight_table::InputSignal;
+use pushsense_shared::weight_table::{InputSignal, OutputKind};
 use serde::{Deserialize, Serialize};
 
 /// Why the training data could not be prepared.
@@ -56,6 +57,16 @@ pub enum DataError {
         /// The channel.
         channel: &'static str,
     },
+    /// An output cannot be trained on this kind of dataset (a vector on a single motor, the
+    /// single motor's force on a robot).
+    WrongOutput {
+        /// The directory.
+        dir: PathBuf,
+        /// The output.
+        output: &'static str,
+        /// `a single-motor` or `a robot`.
+        kind: &'static str,
+    },
     /// Runs are shorter than one window.
     TooShort {
         /// Samples per run.
@@ -98,6 +109,11 @@ impl fmt::Display for DataError {
                 f,
                 "channel {channel} is constant over the training split; it cannot be z-scored"
             ),
+            DataError::WrongOutput { dir, output, kind } => write!(
+                f,
+                "dataset {}: {kind} dataset has no {output} to train on",
+                dir.display()
+            ),
             DataError::TooShort { samples, needed } => {
                 write!(
                     f,
@@ -126,9 +142,10 @@ pub struct Source {
     pub id: String,
     /// Selected inputs, raw units: `[runs][samples][signals]`.
     pub inputs: Vec<f32>,
-    /// Label per sample, N: `[runs][samples]`.
+    /// Labels, `[runs][samples][outputs]` (N, N·m).
     pub label: Vec<f32>,
-    /// True external force per sample, N.
+    /// The truth of each output, shaped like `label`: the external force for a single motor's
+    /// force (its label may add the noise torque), the label itself for a robot's push.
     pub force: Vec<f32>,
     /// Runs.
     pub runs: usize,
@@ -141,6 +158,8 @@ pub struct Corpus {
     pub sources: Vec<Source>,
     /// The model's input signals.
     pub signals: Vec<InputSignal>,
+    /// The model's outputs.
+    pub outputs: Vec<OutputKind>,
     /// Samples per second.
     pub sample_rate_hz: f64,
     /// Samples per run.
@@ -163,20 +182,22 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 }
 
 impl Corpus {
-    /// Opens every dataset and keeps the channels the model needs; checks that they agree in
-    /// sample rate, run length, sampling and generator, and that every value is finite.
-    pub fn load(dirs: &[PathBuf], signals: &[InputSignal]) -> Result<Self, DataError> {
+    /// Opens every dataset (single-motor or robot) and keeps the signals and outputs the model
+    /// needs; checks that they agree in sample rate, run length, sampling and generator, that
+    /// every output exists in the data, and that every value is finite.
+    pub fn load(
+        dirs: &[PathBuf],
+        signals: &[InputSignal],
+        outputs: &[OutputKind],
+    ) -> Result<Self, DataError> {
         if dirs.is_empty() {
             return Err(DataError::NoData);
         }
         let mut sources = Vec::with_capacity(dirs.len());
         let mut first: Option<(f64, usize, String, String)> = None;
         for dir in dirs {
-            let ds = Dataset::open(dir).map_err(|error| DataError::Dataset {
-                dir: dir.clone(),
-                error,
-            })?;
-            let m = &ds.manifest;
+            let ds = Opened::open(dir)?;
+            let m = ds.manifest();
             let props = (
                 m.sample_rate_hz,
                 m.samples_per_run,
@@ -203,22 +224,36 @@ impl Corpus {
             } else {
                 first = Some(props);
             }
-            sources.push(Self::select(dir, &ds, signals)?);
+            sources.push(Self::select(dir, &ds, signals, outputs)?);
         }
         let (sample_rate_hz, samples, ..) = first.expect("at least one dataset");
         Ok(Corpus {
             sources,
             signals: signals.to_vec(),
+            outputs: outputs.to_vec(),
             sample_rate_hz,
             samples,
         })
     }
 
-    fn select(dir: &Path, ds: &Dataset, signals: &[InputSignal]) -> Result<Source, DataError> {
-        let (runs, samples) = (ds.runs(), ds.samples_per_run());
+    fn select(
+        dir: &Path,
+        ds: &Opened,
+        signals: &[InputSignal],
+        outputs: &[OutputKind],
+    ) -> Result<Source, DataError> {
+        let m = ds.manifest();
+        let (runs, samples) = (m.runs, m.samples_per_run);
+        for &output in outputs {
+            ds.truth(0, 0, output).ok_or(DataError::WrongOutput {
+                dir: dir.to_owned(),
+                output: output.name(),
+                kind: ds.kind(),
+            })?;
+        }
         let mut inputs = Vec::with_capacity(runs * samples * signals.len());
-        let mut label = Vec::with_capacity(runs * samples);
-        let mut force = Vec::with_capacity(runs * samples);
+        let mut label = Vec::with_capacity(runs * samples * outputs.len());
+        let mut force = Vec::with_capacity(runs * samples * outputs.len());
         for run in 0..runs {
             for sample in 0..samples {
                 let bad = |channel| DataError::NonFinite {
@@ -227,23 +262,27 @@ impl Corpus {
                     sample,
                     channel,
                 };
-                let channel = ds.motor_channel(run, sample);
+                let motor = ds.sample(run, sample);
                 for &signal in signals {
-                    let v = signal.of(&channel);
+                    let v = match signal {
+                        InputSignal::RobotMass => ds.robot_mass_kg(run),
+                        _ => signal.value(&motor),
+                    };
                     if !v.is_finite() {
                         return Err(bad(signal.name()));
                     }
                     inputs.push(v);
                 }
-                let truth = ds.truth(run, sample);
-                if !truth.label_n.is_finite() {
-                    return Err(bad("label_n"));
+                for &output in outputs {
+                    let (y, f) = ds
+                        .truth(run, sample, output)
+                        .unwrap_or((f32::NAN, f32::NAN));
+                    if !(y.is_finite() && f.is_finite()) {
+                        return Err(bad(output.name()));
+                    }
+                    label.push(y);
+                    force.push(f);
                 }
-                label.push(truth.label_n);
-                if !truth.external_force_n.is_finite() {
-                    return Err(bad("external_force_n"));
-                }
-                force.push(truth.external_force_n);
             }
         }
         let manifest_bytes = std::fs::read(dir.join(pushsense_shared::dataset::MANIFEST_FILE))
@@ -262,7 +301,7 @@ impl Corpus {
             dir: dir.to_owned(),
             id: format!(
                 "{name}:seed{}:runs{runs}:{:016x}",
-                ds.manifest.seed,
+                m.seed,
                 fnv1a(&manifest_bytes)
             ),
             inputs,
@@ -287,35 +326,59 @@ impl Corpus {
         &self.sources[r.source].inputs[r.run * n..(r.run + 1) * n]
     }
 
-    /// The drive channels of a run, rebuilt from its inputs (the model's signals set, the
-    /// other fields NaN: the model reads only its own signals).
-    pub fn channels(&self, r: RunRef) -> impl Iterator<Item = MotorChannel> + '_ {
-        self.inputs(r)
-            .chunks_exact(self.signals.len())
-            .map(move |x| {
-                let mut c = MotorChannel {
-                    dc_current_a: f32::NAN,
-                    dc_voltage_v: f32::NAN,
-                    speed_rpm: f32::NAN,
-                    motor_current_a: f32::NAN,
-                    flags: 0,
-                    ..MotorChannel::default()
-                };
-                for (&signal, &v) in self.signals.iter().zip(x) {
-                    *signal.field(&mut c) = v;
-                }
-                c
-            })
-    }
-
-    /// Labels of a run.
+    /// Labels of a run, `[samples][outputs]`.
     pub fn label(&self, r: RunRef) -> &[f32] {
-        &self.sources[r.source].label[r.run * self.samples..(r.run + 1) * self.samples]
+        let n = self.samples * self.outputs.len();
+        &self.sources[r.source].label[r.run * n..(r.run + 1) * n]
     }
 
-    /// True force of a run.
+    /// Truth of a run, `[samples][outputs]` (see [`Source::force`]).
     pub fn force(&self, r: RunRef) -> &[f32] {
-        &self.sources[r.source].force[r.run * self.samples..(r.run + 1) * self.samples]
+        let n = self.samples * self.outputs.len();
+        &self.sources[r.source].force[r.run * n..(r.run + 1) * n]
+    }
+
+    /// Whether the model estimates a push vector (a robot corpus).
+    pub fn is_vector(&self) -> bool {
+        self.outputs.contains(&OutputKind::ForceX)
+    }
+
+    /// The push magnitudes `|(x, y)|` of `[samples][outputs]` values of this corpus's
+    /// outputs (a vector corpus; for a force corpus the values themselves).
+    pub fn magnitudes(&self, values: &[f32]) -> Vec<f32> {
+        let o = self.outputs.len();
+        if !self.is_vector() {
+            return values.to_vec();
+        }
+        let at = |kind| self.outputs.iter().position(|&k| k == kind).unwrap_or(0);
+        let (ix, iy) = (at(OutputKind::ForceX), at(OutputKind::ForceY));
+        values
+            .chunks_exact(o)
+            .map(|v| pushsense_shared::hypot(v[ix], v[iy]))
+            .collect()
+    }
+
+    /// This corpus with its labels and truth as push magnitudes (one force output) and no
+    /// inputs: what the plots and window-error histograms of a vector model show.
+    pub fn magnitude_truth(&self) -> Corpus {
+        Corpus {
+            sources: self
+                .sources
+                .iter()
+                .map(|s| Source {
+                    dir: s.dir.clone(),
+                    id: s.id.clone(),
+                    inputs: Vec::new(),
+                    label: self.magnitudes(&s.label),
+                    force: self.magnitudes(&s.force),
+                    runs: s.runs,
+                })
+                .collect(),
+            signals: self.signals.clone(),
+            outputs: vec![OutputKind::Force],
+            sample_rate_hz: self.sample_rate_hz,
+            samples: self.samples,
+        }
     }
 
     /// The dataset ids joined (provenance).
@@ -325,6 +388,77 @@ impl Corpus {
             .map(|s| s.id.as_str())
             .collect::<Vec<_>>()
             .join("+")
+    }
+}
+
+/// An opened dataset of either kind.
+enum Opened {
+    Single(Dataset),
+    Robot(RobotDataset),
+}
+
+impl Opened {
+    fn open(dir: &Path) -> Result<Self, DataError> {
+        let err = |error| DataError::Dataset {
+            dir: dir.to_owned(),
+            error,
+        };
+        let robot = pushsense_shared::dataset::manifest(dir)
+            .map_err(err)?
+            .robot
+            .is_some();
+        Ok(if robot {
+            Opened::Robot(RobotDataset::open(dir).map_err(err)?)
+        } else {
+            Opened::Single(Dataset::open(dir).map_err(err)?)
+        })
+    }
+
+    fn manifest(&self) -> &DatasetManifest {
+        match self {
+            Opened::Single(d) => &d.manifest,
+            Opened::Robot(d) => &d.manifest,
+        }
+    }
+
+    fn kind(&self) -> &'static str {
+        match self {
+            Opened::Single(_) => "a single-motor",
+            Opened::Robot(_) => "a robot",
+        }
+    }
+
+    /// The sample the runtime would receive.
+    fn sample(&self, run: usize, k: usize) -> MotorSample {
+        match self {
+            Opened::Single(d) => MotorSample::single(0, 0, d.motor_channel(run, k)),
+            Opened::Robot(d) => robot_sample_of_row(d.inputs.row(run, k), d.robot().modules),
+        }
+    }
+
+    /// The mass of run `run`'s robot (what its runtime is configured with), NaN for a single
+    /// motor.
+    fn robot_mass_kg(&self, run: usize) -> f32 {
+        match self {
+            Opened::Single(_) => f32::NAN,
+            Opened::Robot(d) => d.robot().runs[run].mass_kg as f32,
+        }
+    }
+
+    /// (label, truth) of `output`, `None` if this kind of dataset does not have it.
+    fn truth(&self, run: usize, k: usize, output: OutputKind) -> Option<(f32, f32)> {
+        match (self, output) {
+            (Opened::Single(d), OutputKind::Force) => {
+                let t = d.truth(run, k);
+                Some((t.label_n, t.external_force_n))
+            }
+            (Opened::Robot(d), OutputKind::ForceX | OutputKind::ForceY | OutputKind::TorqueZ) => {
+                // ROBOT_TRUTH_CHANNELS starts force_x_n, force_y_n, torque_z_nm.
+                let v = d.truth.get(run, k, output.code() as usize - 1);
+                Some((v, v))
+            }
+            _ => None,
+        }
     }
 }
 
@@ -371,37 +505,58 @@ impl Split {
     }
 }
 
-/// z-score statistics (from the training split).
+/// Margin of the accepted input range on each side, as a fraction of the training range:
+/// `[min − m·(max − min), max + m·(max − min)]` over the training split. 10 %: fresh draws of
+/// the training families stay inside (their extremes are the scenario bounds), a drive from
+/// outside the trained envelope (a 40 V DC link on a 5–18 V model) is far outside.
+pub const INPUT_RANGE_MARGIN: f32 = 0.1;
+
+/// z-score statistics and accepted input ranges (from the training split).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Normalisation {
     /// Per input signal.
     pub input_mean: Vec<f32>,
     /// Per input signal.
     pub input_std: Vec<f32>,
-    /// Label mean, N.
-    pub label_mean: f32,
-    /// Label standard deviation, N.
-    pub label_std: f32,
+    /// Lowest accepted value per input (training minimum less [`INPUT_RANGE_MARGIN`]).
+    pub input_min: Vec<f32>,
+    /// Highest accepted value per input (training maximum plus the margin).
+    pub input_max: Vec<f32>,
+    /// Per output (N, N·m).
+    pub output_mean: Vec<f32>,
+    /// Per output.
+    pub output_std: Vec<f32>,
 }
 
 impl Normalisation {
-    /// Mean and standard deviation of every input and the label over `runs`.
+    /// Mean and standard deviation of every input and output, and the inputs' ranges, over
+    /// `runs`.
     pub fn of(corpus: &Corpus, runs: &[RunRef]) -> Result<Self, DataError> {
-        let n_sig = corpus.signals.len();
-        let mut sum = vec![0f64; n_sig + 1];
-        let mut sq = vec![0f64; n_sig + 1];
+        let (n_sig, n_out) = (corpus.signals.len(), corpus.outputs.len());
+        let mut sum = vec![0f64; n_sig + n_out];
+        let mut sq = vec![0f64; n_sig + n_out];
+        let mut lo = vec![f32::INFINITY; n_sig];
+        let mut hi = vec![f32::NEG_INFINITY; n_sig];
         for &r in runs {
-            for (x, &y) in corpus.inputs(r).chunks_exact(n_sig).zip(corpus.label(r)) {
-                for (j, &v) in x.iter().chain([&y]).enumerate() {
+            let rows = corpus
+                .inputs(r)
+                .chunks_exact(n_sig)
+                .zip(corpus.label(r).chunks_exact(n_out));
+            for (x, y) in rows {
+                for (j, &v) in x.iter().chain(y).enumerate() {
                     sum[j] += v as f64;
                     sq[j] += v as f64 * v as f64;
+                }
+                for (j, &v) in x.iter().enumerate() {
+                    lo[j] = lo[j].min(v);
+                    hi[j] = hi[j].max(v);
                 }
             }
         }
         let n = (runs.len() * corpus.samples) as f64;
-        let mut mean = Vec::with_capacity(n_sig + 1);
-        let mut std = Vec::with_capacity(n_sig + 1);
-        for j in 0..=n_sig {
+        let mut mean = Vec::with_capacity(n_sig + n_out);
+        let mut std = Vec::with_capacity(n_sig + n_out);
+        for j in 0..n_sig + n_out {
             let m = sum[j] / n;
             let s = (sq[j] / n - m * m).max(0.0).sqrt();
             if s.is_nan() || s <= 1e-9 * m.abs().max(1.0) {
@@ -409,16 +564,19 @@ impl Normalisation {
                     channel: if j < n_sig {
                         corpus.signals[j].name()
                     } else {
-                        "label_n"
+                        corpus.outputs[j - n_sig].name()
                     },
                 });
             }
             mean.push(m as f32);
             std.push(s as f32);
         }
+        let margin = |j: usize| INPUT_RANGE_MARGIN * (hi[j] - lo[j]);
         Ok(Normalisation {
-            label_mean: mean[n_sig],
-            label_std: std[n_sig],
+            input_min: (0..n_sig).map(|j| lo[j] - margin(j)).collect(),
+            input_max: (0..n_sig).map(|j| hi[j] + margin(j)).collect(),
+            output_mean: mean[n_sig..].to_vec(),
+            output_std: std[n_sig..].to_vec(),
             input_mean: mean[..n_sig].to_vec(),
             input_std: std[..n_sig].to_vec(),
         })
@@ -437,14 +595,35 @@ impl Normalisation {
             .collect()
     }
 
-    /// A z-scored label.
-    pub fn label(&self, y: f32) -> f32 {
-        (y - self.label_mean) / self.label_std
+    /// z-scored labels, `[samples][outputs]` in and out.
+    pub fn labels(&self, y: &[f32]) -> Vec<f32> {
+        let n = self.output_mean.len();
+        y.iter()
+            .enumerate()
+            .map(|(k, &v)| (v - self.output_mean[k % n]) / self.output_std[k % n])
+            .collect()
     }
 
-    /// A label in newtons from its z-score.
-    pub fn newtons(&self, z: f32) -> f32 {
-        z * self.label_std + self.label_mean
+    /// Outputs in physical units from their z-scores, `[samples][outputs]` in and out.
+    pub fn physical(&self, z: &[f32]) -> Vec<f32> {
+        let n = self.output_mean.len();
+        z.iter()
+            .enumerate()
+            .map(|(k, &v)| v * self.output_std[k % n] + self.output_mean[k % n])
+            .collect()
+    }
+
+    /// The standard deviation the scored error is normalised by: the force's for one output,
+    /// the root mean square of the outputs' otherwise (the push magnitude's scale).
+    pub fn scoring_std(&self) -> f64 {
+        let n = self.output_std.len() as f64;
+        (self
+            .output_std
+            .iter()
+            .map(|&s| s as f64 * s as f64)
+            .sum::<f64>()
+            / n)
+            .sqrt()
     }
 }
 
@@ -466,10 +645,12 @@ pub fn windows(runs: usize, samples: usize, len: usize, stride: usize) -> Vec<(u
 pub struct Prepared {
     /// `[run][samples][signals]` z-scored, indexed like the `runs` given to [`Prepared::new`].
     pub inputs: Vec<Vec<f32>>,
-    /// `[run][samples]` z-scored labels.
+    /// `[run][samples][outputs]` z-scored labels.
     pub labels: Vec<Vec<f32>>,
     /// Signals per sample.
     pub signals: usize,
+    /// Outputs per sample.
+    pub outputs: usize,
 }
 
 impl Prepared {
@@ -480,11 +661,9 @@ impl Prepared {
                 .iter()
                 .map(|&r| norm.inputs(corpus.inputs(r)))
                 .collect(),
-            labels: runs
-                .iter()
-                .map(|&r| corpus.label(r).iter().map(|&y| norm.label(y)).collect())
-                .collect(),
+            labels: runs.iter().map(|&r| norm.labels(corpus.label(r))).collect(),
             signals: corpus.signals.len(),
+            outputs: corpus.outputs.len(),
         }
     }
 }
@@ -505,6 +684,7 @@ mod tests {
                 runs,
             }],
             signals: InputSignal::DEFAULT_INPUTS.to_vec(),
+            outputs: vec![OutputKind::Force],
             sample_rate_hz: 1000.0,
             samples,
         }
@@ -545,10 +725,11 @@ mod tests {
         let mut c = corpus(2, 4);
         c.sources[0].label = vec![1.0, 1.0, 3.0, 3.0, 100.0, 100.0, 100.0, 100.0];
         let n = Normalisation::of(&c, &[RunRef { source: 0, run: 0 }]).unwrap();
-        assert_eq!(n.label_mean, 2.0);
-        assert_eq!(n.label_std, 1.0);
-        assert_eq!(n.label(3.0), 1.0);
-        assert_eq!(n.newtons(1.0), 3.0);
+        assert_eq!((n.output_mean[0], n.output_std[0]), (2.0, 1.0));
+        assert_eq!(n.labels(&[3.0]), [1.0]);
+        assert_eq!(n.physical(&[1.0]), [3.0]);
+        // Signal 0 of run 0 takes 0, 2, 4, 6: the range 0..=6 widened by 10 % of 6.
+        assert_eq!((n.input_min[0], n.input_max[0]), (0.0 - 0.6, 6.0 + 0.6));
         c.sources[0].label = vec![5.0; 8];
         let err = Normalisation::of(&c, &c.all_runs()).unwrap_err();
         assert!(matches!(

@@ -187,8 +187,9 @@ pub fn time_major<'a>(
     x
 }
 
-/// Per-sample predictions (first output) over whole sequences of `[samples][inputs]` values,
-/// all of the same length, from the zero state, in chunks of `chunk` steps; `threads` workers.
+/// Per-sample predictions (every output, `[samples][outputs]` per sequence) over whole
+/// sequences of `[samples][inputs]` values, all of the same length, from the zero state, in
+/// chunks of `chunk` steps; `threads` workers.
 pub fn predict_streaming(
     shape: &Shape,
     params: &[f32],
@@ -203,16 +204,17 @@ pub fn predict_streaming(
         for group in part.chunks(BATCH) {
             let b = group.len();
             let mut state = State::zeros(shape, b);
-            let mut y = vec![Vec::with_capacity(samples); b];
+            let mut y = vec![Vec::with_capacity(samples * shape.outputs); b];
             let mut start = 0;
             while start < samples {
                 let steps = CHUNK.min(samples - start);
                 let n = shape.inputs;
                 let x = time_major(b, steps, n, |k| &group[k][start * n..]);
                 let tape = forward(shape, params, &x, steps, b, &state, Readout::AllSteps);
+                let o = shape.outputs;
                 for t in 0..steps {
                     for (k, yk) in y.iter_mut().enumerate() {
-                        yk.push(tape.y[(t * b + k) * shape.outputs]);
+                        yk.extend_from_slice(&tape.y[(t * b + k) * o..][..o]);
                     }
                 }
                 state = tape.final_state(shape);
@@ -227,8 +229,8 @@ pub fn predict_streaming(
     .collect()
 }
 
-/// One prediction (first output) per window of `len` samples from a zero state; `windows`
-/// are `[len][inputs]` slices.
+/// One prediction (every output) per window of `len` samples from a zero state, flat
+/// `[window][outputs]`; `windows` are `[len][inputs]` slices.
 pub fn predict_windows(
     shape: &Shape,
     params: &[f32],
@@ -251,7 +253,7 @@ pub fn predict_windows(
                 &State::zeros(shape, b),
                 Readout::LastStep,
             );
-            out.extend(tape.y.chunks_exact(shape.outputs).map(|o| o[0]));
+            out.extend_from_slice(&tape.y);
         }
         out
     })

@@ -1,15 +1,17 @@
 //! Scoring a model on runs: the float model (the trainer's batched forward pass, the same
 //! equations as the runtime's f32 reference) and the fixed-point table (the runtime's
-//! estimator through the runtime's session policy, [`pushsense_eval::run_estimates`]), both
-//! with the shared metrics ([`pushsense_eval::metrics`]).
+//! estimator, [`fixed_estimates`]), both with the shared metrics ([`pushsense_eval::metrics`],
+//! [`pushsense_eval::vector`] for a push-vector model).
 
 use std::fmt;
 use std::time::Instant;
 
 use pushsense_core::{Estimator, Kernel, Model, ModelError};
+use pushsense_eval::Scoring;
 use pushsense_eval::metrics::{Metrics, MetricsAccumulator, MetricsError, RunSeries, WINDOW_LEN};
-use pushsense_eval::{Scoring, run_estimates};
-use pushsense_shared::weight_table::Mode;
+use pushsense_eval::vector::{VectorAccumulator, VectorSeries};
+use pushsense_shared::estimate_flags;
+use pushsense_shared::weight_table::{Mode, OutputKind};
 
 use crate::data::{Corpus, RunRef, windows};
 use crate::engine::{map_parts, predict_streaming, predict_windows};
@@ -54,17 +56,47 @@ impl From<MetricsError> for EvalError {
     }
 }
 
-/// Estimates in newtons, per run: one per sample (streaming) or per window (window mode).
+/// Estimates in physical units per run, `[samples][outputs]` (streaming) or
+/// `[windows][outputs]` (window mode).
 pub type RunEstimates = Vec<Vec<f32>>;
 
+/// Scores `estimates` of `runs`: the scalar metrics for a force model, the vector ones
+/// ([`pushsense_eval::vector`]) for a push-vector model; `out_of_range` is the count of
+/// `OUT_OF_RANGE` estimates when flags exist (fixed point).
 fn score(
     corpus: &Corpus,
     runs: &[RunRef],
     estimates: &RunEstimates,
     scoring: Scoring,
     label_std: f64,
+    out_of_range: Option<usize>,
 ) -> Result<Metrics, MetricsError> {
+    let o = corpus.outputs.len();
+    let scored: usize = estimates.iter().map(|e| e.len() / o).sum();
+    if corpus.is_vector() {
+        let at = |kind| corpus.outputs.iter().position(|&k| k == kind).unwrap_or(0);
+        let (ix, iy) = (at(OutputKind::ForceX), at(OutputKind::ForceY));
+        let column =
+            |v: &[f32], i: usize| -> Vec<f32> { v.iter().skip(i).step_by(o).copied().collect() };
+        let mut acc = VectorAccumulator::new(corpus.sample_rate_hz, Some(label_std))?;
+        if let Some(n) = out_of_range {
+            acc.add_out_of_range(n, scored);
+        }
+        for (&r, est) in runs.iter().zip(estimates) {
+            let truth = corpus.force(r);
+            acc.add_run(&VectorSeries {
+                force_x: &column(truth, ix),
+                force_y: &column(truth, iy),
+                estimate_x: &column(est, ix),
+                estimate_y: &column(est, iy),
+            })?;
+        }
+        return Ok(acc.finish());
+    }
     let mut acc = MetricsAccumulator::new(corpus.sample_rate_hz, Some(label_std))?;
+    if let Some(n) = out_of_range {
+        acc.add_out_of_range(n, scored);
+    }
     for (&r, est) in runs.iter().zip(estimates) {
         acc.add_run(&RunSeries {
             force: corpus.force(r),
@@ -77,10 +109,10 @@ fn score(
 
 fn check_inputs(model: &TrainedModel, corpus: &Corpus) -> Result<(), EvalError> {
     let signals = model.config.signals();
-    if signals != corpus.signals {
+    if signals != corpus.signals || model.config.output_kinds() != corpus.outputs {
         return Err(EvalError::Inputs {
-            model: format!("{signals:?}"),
-            data: format!("{:?}", corpus.signals),
+            model: format!("{signals:?} → {:?}", model.config.output_kinds()),
+            data: format!("{:?} → {:?}", corpus.signals, corpus.outputs),
         });
     }
     Ok(())
@@ -106,7 +138,7 @@ pub fn float_estimates(
         predict_streaming(&model.shape, &model.params, &seqs, corpus.samples, threads)
     } else {
         let ws = windows(runs.len(), corpus.samples, WINDOW_LEN, WINDOW_LEN);
-        let per_run = corpus.samples / WINDOW_LEN;
+        let per_run = corpus.samples / WINDOW_LEN * corpus.outputs.len();
         let slices: Vec<&[f32]> = ws
             .iter()
             .map(|&(r, s)| &inputs[r][s * n..(s + WINDOW_LEN) * n])
@@ -114,16 +146,14 @@ pub fn float_estimates(
         let flat = predict_windows(&model.shape, &model.params, &slices, WINDOW_LEN, threads);
         flat.chunks(per_run.max(1)).map(|c| c.to_vec()).collect()
     };
-    let est: RunEstimates = z
-        .into_iter()
-        .map(|v| v.into_iter().map(|e| norm.newtons(e)).collect())
-        .collect();
+    let est: RunEstimates = z.iter().map(|v| norm.physical(v)).collect();
     let m = score(
         corpus,
         runs,
         &est,
         Scoring::of(model.mode()),
-        norm.label_std as f64,
+        norm.scoring_std(),
+        None,
     )?;
     Ok((est, m))
 }
@@ -131,6 +161,11 @@ pub fn float_estimates(
 /// The fixed-point estimates and metrics of a weight table on `runs`, and the mean wall time
 /// of one estimator step in µs (all workers' steps over their busy time). `label_std` is the
 /// label's training standard deviation (for the normalised MSE).
+///
+/// The corpus holds the model's input vectors, not the samples, so they go to
+/// [`Estimator::push`] directly: the runtime's session adds nothing to the numbers or the
+/// `OUT_OF_RANGE` flags of an offline run (sequence = index, never a gap;
+/// `pushsense-runtime eval` takes the session path from the samples).
 pub fn fixed_estimates(
     table: &[u8],
     label_std: f64,
@@ -139,33 +174,43 @@ pub fn fixed_estimates(
     threads: usize,
 ) -> Result<(RunEstimates, Metrics, f64), EvalError> {
     let model = Model::from_bytes(table).map_err(EvalError::Table)?;
-    if model.input_signals() != corpus.signals.as_slice() {
+    let kinds: Vec<OutputKind> = model.output_kinds().collect();
+    if model.input_signals() != corpus.signals.as_slice() || kinds != corpus.outputs {
         return Err(EvalError::Inputs {
-            model: format!("{:?}", model.input_signals()),
-            data: format!("{:?}", corpus.signals),
+            model: format!("{:?} → {kinds:?}", model.input_signals()),
+            data: format!("{:?} → {:?}", corpus.signals, corpus.outputs),
         });
     }
     let scoring = Scoring::of(model.architecture().mode);
     let kernel = Kernel::detect();
-    let period_ns = (1e9 / corpus.sample_rate_hz).round() as u64;
-    let results: Vec<(RunEstimates, f64, usize)> = map_parts(runs, threads, |part| {
+    let (n, o) = (corpus.signals.len(), corpus.outputs.len());
+    let results: Vec<(RunEstimates, usize, f64, usize)> = map_parts(runs, threads, |part| {
         let mut out = Vec::with_capacity(part.len());
+        let mut flagged = 0;
         let start = Instant::now();
         for &r in part {
-            let mut y = Vec::with_capacity(corpus.samples);
-            let estimator = Estimator::new(model, kernel);
-            run_estimates(estimator, corpus.channels(r), period_ns, scoring, &mut y);
+            let mut y = Vec::with_capacity(corpus.samples * o);
+            let mut estimator = Estimator::new(model, kernel);
+            for x in corpus.inputs(r).chunks_exact(n) {
+                let e = estimator.push(x);
+                if scoring == Scoring::PerSample || e.flags & estimate_flags::WINDOW_END != 0 {
+                    y.extend_from_slice(&e.outputs[..o]);
+                    flagged += usize::from(e.flags & estimate_flags::OUT_OF_RANGE != 0);
+                }
+            }
             out.push(y);
         }
         (
             out,
+            flagged,
             start.elapsed().as_secs_f64(),
             part.len() * corpus.samples,
         )
     });
-    let steps: usize = results.iter().map(|r| r.2).sum();
-    let busy: f64 = results.iter().map(|r| r.1).sum();
+    let steps: usize = results.iter().map(|r| r.3).sum();
+    let busy: f64 = results.iter().map(|r| r.2).sum();
+    let flagged: usize = results.iter().map(|r| r.1).sum();
     let est: RunEstimates = results.into_iter().flat_map(|r| r.0).collect();
-    let m = score(corpus, runs, &est, scoring, label_std)?;
+    let m = score(corpus, runs, &est, scoring, label_std, Some(flagged))?;
     Ok((est, m, busy / steps.max(1) as f64 * 1e6))
 }

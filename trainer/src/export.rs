@@ -58,7 +58,7 @@ pub fn compare(
     let (_, float) = float_estimates(model, corpus, runs, threads)?;
     let (_, fixed, us) = fixed_estimates(
         table,
-        model.normalisation.label_std as f64,
+        model.normalisation.scoring_std(),
         corpus,
         runs,
         threads,

@@ -98,8 +98,8 @@ pub fn unpack<T: Scalar>(shape: &Shape, flat: &[T]) -> TorchParams<T> {
     }
 }
 
-/// The runtime's float model of flat f32 parameters; normalisation and mode are filled in by
-/// the caller (identity statistics here).
+/// The runtime's float model of flat f32 parameters; normalisation, input ranges and output
+/// kinds are filled in by the caller (identity statistics, no bounds, default kinds here).
 pub fn float_model(
     shape: &Shape,
     flat: &[f32],
@@ -128,6 +128,9 @@ pub fn float_model(
         input_std: vec![1.0; shape.inputs],
         output_mean: vec![0.0; shape.outputs],
         output_std: vec![1.0; shape.outputs],
+        output_kinds: pushsense_core::float::default_output_kinds(shape.outputs),
+        input_min: vec![f32::NEG_INFINITY; shape.inputs],
+        input_max: vec![f32::INFINITY; shape.inputs],
     }
 }
 

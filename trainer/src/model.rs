@@ -14,8 +14,8 @@ use crate::lstm::Shape;
 
 /// `format` of `model.json`.
 pub const MODEL_FORMAT: &str = "pushsense-trainer-model";
-/// `version` of `model.json`.
-pub const MODEL_VERSION: u32 = 1;
+/// `version` of `model.json` (2: per-output normalisation, input ranges, output kinds).
+pub const MODEL_VERSION: u32 = 2;
 /// File name of the model in a model directory.
 pub const MODEL_FILE: &str = "model.json";
 /// The trainer's name and version (provenance).
@@ -130,8 +130,11 @@ impl TrainedModel {
         );
         m.input_mean = self.normalisation.input_mean.clone();
         m.input_std = self.normalisation.input_std.clone();
-        m.output_mean = vec![self.normalisation.label_mean];
-        m.output_std = vec![self.normalisation.label_std];
+        m.input_min = self.normalisation.input_min.clone();
+        m.input_max = self.normalisation.input_max.clone();
+        m.output_mean = self.normalisation.output_mean.clone();
+        m.output_std = self.normalisation.output_std.clone();
+        m.output_kinds = self.config.output_kinds();
         m
     }
 
@@ -149,20 +152,27 @@ impl TrainedModel {
             path: path.clone(),
             source,
         })?;
-        let m: TrainedModel =
-            serde_json::from_slice(&bytes).map_err(|e| ModelFileError::Format {
-                path: path.clone(),
-                reason: e.to_string(),
-            })?;
-        if m.format != MODEL_FORMAT || m.version != MODEL_VERSION {
+        let format_error = |e: serde_json::Error| ModelFileError::Format {
+            path: path.clone(),
+            reason: e.to_string(),
+        };
+        // The version first, so that an older file is named as such, not as a missing field.
+        #[derive(Deserialize)]
+        struct Header {
+            format: String,
+            version: u32,
+        }
+        let h: Header = serde_json::from_slice(&bytes).map_err(format_error)?;
+        if h.format != MODEL_FORMAT || h.version != MODEL_VERSION {
             return Err(ModelFileError::Format {
                 path,
                 reason: format!(
                     "format '{}' version {}, this trainer reads '{MODEL_FORMAT}' version {MODEL_VERSION}",
-                    m.format, m.version
+                    h.format, h.version
                 ),
             });
         }
+        let m: TrainedModel = serde_json::from_slice(&bytes).map_err(format_error)?;
         if m.params.len() != m.shape.num_params() {
             return Err(ModelFileError::Format {
                 path,

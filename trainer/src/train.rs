@@ -190,7 +190,7 @@ impl<'a> Problem<'a> {
             inputs: corpus.signals.len(),
             hidden: config.hidden,
             layers: config.layers,
-            outputs: 1,
+            outputs: corpus.outputs.len(),
         };
         Ok(Problem {
             config,
@@ -243,8 +243,15 @@ impl<'a> Problem<'a> {
         self.shape
     }
 
-    fn window_target(labels: &[f32], start: usize, len: usize) -> f32 {
-        labels[start..start + len].iter().sum::<f32>() / len as f32
+    /// The mean of each of the `outputs` labels over samples `start..start + len`.
+    fn window_target(labels: &[f32], outputs: usize, start: usize, len: usize) -> Vec<f32> {
+        let mut sum = vec![0f32; outputs];
+        for row in labels[start * outputs..(start + len) * outputs].chunks_exact(outputs) {
+            for (s, &y) in sum.iter_mut().zip(row) {
+                *s += y;
+            }
+        }
+        sum.iter().map(|s| s / len as f32).collect()
     }
 
     /// The normalised validation MSE of `params`.
@@ -260,14 +267,20 @@ impl<'a> Problem<'a> {
                     .iter()
                     .map(|&(r, s)| &v.inputs[r][s * n..(s + len) * n])
                     .collect();
+                let o = v.outputs;
                 let y = predict_windows(&self.shape, params, &slices, len, threads);
                 let sse: f64 = ws
                     .iter()
-                    .zip(&y)
-                    .map(|(&(r, s), &e)| (e - Self::window_target(&v.labels[r], s, len)) as f64)
-                    .map(|d| d * d)
+                    .zip(y.chunks_exact(o))
+                    .flat_map(|(&(r, s), e)| {
+                        let target = Self::window_target(&v.labels[r], o, s, len);
+                        e.iter()
+                            .zip(target)
+                            .map(|(&e, t)| ((e - t) as f64).powi(2))
+                            .collect::<Vec<_>>()
+                    })
                     .sum();
-                sse / ws.len() as f64
+                sse / (ws.len() * o) as f64
             }
             TargetMode::Streaming => {
                 let seqs: Vec<&[f32]> = v.inputs.iter().map(|x| x.as_slice()).collect();
@@ -280,7 +293,7 @@ impl<'a> Problem<'a> {
                         .map(|(&e, &l)| ((e - l) as f64).powi(2))
                         .sum::<f64>();
                 }
-                sse / (y.len() * self.corpus.samples) as f64
+                sse / (y.len() * self.corpus.samples * v.outputs) as f64
             }
         }
     }
@@ -365,7 +378,9 @@ impl<'a> Problem<'a> {
                                 }),
                                 target: p
                                     .iter()
-                                    .map(|&(r, s)| Self::window_target(&t.labels[r], s, len))
+                                    .flat_map(|&(r, s)| {
+                                        Self::window_target(&t.labels[r], t.outputs, s, len)
+                                    })
                                     .collect(),
                                 batch: p.len(),
                                 state: State::zeros(&shape, p.len()),
@@ -382,7 +397,7 @@ impl<'a> Problem<'a> {
                         clip_gradient(&mut grad, cfg.grad_clip);
                         ck.adam.step(&mut ck.params, &grad);
                         ck.epoch_sse += sse;
-                        ck.epoch_count += batch.len();
+                        ck.epoch_count += batch.len() * t.outputs;
                     }
                     TargetMode::Streaming => {
                         let mut states: Vec<State<f32>> = parts
@@ -399,8 +414,8 @@ impl<'a> Problem<'a> {
                                     x: time_major(p.len(), steps, n, |k| {
                                         &t.inputs[p[k].0][start * n..]
                                     }),
-                                    target: time_major(p.len(), steps, 1, |k| {
-                                        &t.labels[p[k].0][start..]
+                                    target: time_major(p.len(), steps, t.outputs, |k| {
+                                        &t.labels[p[k].0][start * t.outputs..]
                                     }),
                                     batch: p.len(),
                                     state,
@@ -417,7 +432,7 @@ impl<'a> Problem<'a> {
                             clip_gradient(&mut grad, cfg.grad_clip);
                             ck.adam.step(&mut ck.params, &grad);
                             ck.epoch_sse += sse;
-                            ck.epoch_count += steps * batch.len();
+                            ck.epoch_count += steps * batch.len() * t.outputs;
                             states = shards.into_iter().map(|s| s.state).collect();
                             start += steps;
                         }

@@ -56,7 +56,12 @@ fn train_export_evaluate_both_modes() {
     let data = dataset(&dir, 6, 12);
     for mode in [TargetMode::Streaming, TargetMode::Window] {
         let cfg = tiny(mode);
-        let corpus = Corpus::load(std::slice::from_ref(&data), &cfg.signals()).unwrap();
+        let corpus = Corpus::load(
+            std::slice::from_ref(&data),
+            &cfg.signals(),
+            &cfg.output_kinds(),
+        )
+        .unwrap();
         let problem = Problem::new(&cfg, &corpus).unwrap();
         let initial = problem.validation_loss(&problem.shape().init(cfg.seed));
         let model = problem
@@ -120,7 +125,7 @@ fn interrupted_and_resumed_training_equals_an_uninterrupted_one() {
     let dir = scratch("resume");
     let data = dataset(&dir, 5, 12);
     let cfg = tiny(TargetMode::Window);
-    let corpus = Corpus::load(&[data], &cfg.signals()).unwrap();
+    let corpus = Corpus::load(&[data], &cfg.signals(), &cfg.output_kinds()).unwrap();
     let problem = Problem::new(&cfg, &corpus).unwrap();
     let ck = dir.join("ck.json");
     let whole = problem

@@ -7,9 +7,9 @@ use pushsense_core::float::FloatState;
 use pushsense_core::quantise::quantise;
 use pushsense_core::{Estimator, Kernel, Model};
 use pushsense_eval::{Scoring, run_estimates};
-use pushsense_shared::MotorChannel;
 use pushsense_shared::rng::SplitMix64;
 use pushsense_shared::weight_table::{InputSignal, Mode, Provenance};
+use pushsense_shared::{MotorChannel, MotorSample};
 use trainer::engine::predict_streaming;
 use trainer::layout::float_model;
 use trainer::lstm::Shape;
@@ -75,25 +75,25 @@ fn per_sample_streaming_equals_the_batched_whole_sequence_forward() {
                 worst_float = worst_float.max((out[0] - y).abs());
             }
             // The fixed-point estimator through the runtime's session, one sample at a time.
-            let channels = seq.chunks_exact(shape.inputs).map(|x| {
+            let samples_in = seq.chunks_exact(shape.inputs).map(|x| {
                 let mut c = MotorChannel::default();
                 for (s, &v) in signals.iter().zip(x) {
-                    *s.field(&mut c) = v;
+                    *s.channel_field(&mut c).expect("single-channel signals") = v;
                 }
-                c
+                MotorSample::single(0, 0, c)
             });
             let mut fixed = Vec::new();
             let estimator = Estimator::new(model, Kernel::detect());
             run_estimates(
                 estimator,
-                channels,
+                samples_in,
                 1_000_000,
                 Scoring::PerSample,
                 &mut fixed,
             );
             assert_eq!(fixed.len(), samples);
-            for (&e, &y) in fixed.iter().zip(whole) {
-                worst_fixed = worst_fixed.max((e - y).abs());
+            for (e, &y) in fixed.iter().zip(whole) {
+                worst_fixed = worst_fixed.max((e.force_n - y).abs());
             }
         }
         eprintln!(

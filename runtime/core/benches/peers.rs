@@ -1,5 +1,7 @@
-//! The same 2-layer LSTM + linear model, stateful, batch 1, one step per sample: this crate's
-//! fixed-point estimator (AVX2 and portable) next to candle (f32, CPU) on the same weights.
+//! The same LSTM + linear model, stateful, batch 1, one step per sample: this crate's
+//! fixed-point estimator (AVX2 and portable) next to candle (f32, CPU) on the same weights —
+//! 2-layer single-motor models of hidden 32, 80 and 152, and a model of the shipped robot
+//! model's shape (1 × 32 over 16 inputs, 2 outputs: `trainer/configs/robot.toml`).
 //!
 //! `cargo bench -p pushsense-core --features peers --bench peers`
 //!
@@ -75,7 +77,7 @@ impl CandleModel {
         self.layers.iter().map(|l| l.zero_state(1)).collect()
     }
 
-    /// One step on raw inputs: normalise, both layers, output, de-normalise.
+    /// One step on raw inputs: normalise, every layer, output, de-normalise; the first output.
     fn step(&self, state: &mut [LSTMState], x: &[f32]) -> candle_core::Result<f32> {
         let f = &self.float;
         let z: Vec<f32> = x
@@ -97,33 +99,36 @@ impl CandleModel {
     }
 }
 
-fn inputs() -> Vec<[f32; 2]> {
+/// A drive-like input stream of `n` signals.
+fn inputs(n: usize) -> Vec<Vec<f32>> {
     (0..64)
         .map(|t| {
             let t = t as f32;
-            [4.0 + 3.0 * (0.1 * t).sin(), 48.0 + 0.5 * (0.37 * t).cos()]
+            (0..n)
+                .map(|j| 4.0 + 3.0 * (0.1 * t + j as f32).sin())
+                .collect()
         })
         .collect()
 }
 
 fn bench(c: &mut Criterion) {
-    let xs = inputs();
-    for hidden in [32, 80, 152] {
-        let float = FloatModel::pytorch_init(
-            &InputSignal::DEFAULT_INPUTS,
-            2,
-            hidden,
-            1,
-            Mode::Streaming,
-            1,
-        );
+    let robot_inputs = [InputSignal::Speed; 16];
+    let shapes: [(&str, &[InputSignal], usize, usize, usize); 4] = [
+        ("h32", &InputSignal::DEFAULT_INPUTS, 2, 32, 1),
+        ("h80", &InputSignal::DEFAULT_INPUTS, 2, 80, 1),
+        ("h152", &InputSignal::DEFAULT_INPUTS, 2, 152, 1),
+        ("robot-1x32-16in-2out", &robot_inputs, 1, 32, 2),
+    ];
+    for (name, signals, layers, hidden, outputs) in shapes {
+        let xs = inputs(signals.len());
+        let float = FloatModel::pytorch_init(signals, layers, hidden, outputs, Mode::Streaming, 1);
         let candle = CandleModel::new(&float).unwrap();
         // Same network: candle vs the f32 reference.
         let (mut cs, mut fs) = (candle.zero_state().unwrap(), FloatState::new(&float));
         for t in 0..200 {
             let x = &xs[t % xs.len()];
             let a = candle.step(&mut cs, x).unwrap();
-            let mut b = [0f32];
+            let mut b = vec![0f32; outputs];
             float.step(&mut fs, x, &mut b);
             assert!(
                 (a - b[0]).abs() < 1e-4,
@@ -133,7 +138,7 @@ fn bench(c: &mut Criterion) {
         }
         let bytes = quantise(&float, PROVENANCE).unwrap();
         let model = Model::from_bytes(&bytes).unwrap();
-        let mut group = c.benchmark_group(format!("peers/h{hidden}"));
+        let mut group = c.benchmark_group(format!("peers/{name}"));
         for kernel in [Kernel::detect(), Kernel::Portable] {
             let mut est = Estimator::new(model, kernel);
             let mut t = 0;

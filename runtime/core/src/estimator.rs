@@ -1,12 +1,13 @@
 //! The estimator: one fixed-point LSTM step per sample, constant work, no allocation.
 
-use pushsense_shared::MotorSample;
-use pushsense_shared::estimate_flags;
+use pushsense_shared::estimate_flags::{self, OUT_OF_RANGE_HOLD_SAMPLES};
+use pushsense_shared::weight_table::InputSignal;
 use pushsense_shared::weight_table::Mode;
+use pushsense_shared::{MotorSample, Push};
 
 use crate::fixed::{output_to_f32, quantise_z, requantise, saturate_i32};
 use crate::kernel::{Kernel, RowScales};
-use crate::model::{Model, le, padded_cols, padded_rows};
+use crate::model::{Model, OutputLayout, le, padded_cols, padded_rows};
 use crate::{MAX_HIDDEN, MAX_INPUTS, MAX_LAYERS, MAX_OUTPUTS};
 
 /// z-scores beyond ±this are refused as invalid input (|z| in (8, 1000] saturates to ±8).
@@ -21,15 +22,17 @@ const MAX_COLS: usize = {
 /// Most gate rows of one layer, padded.
 const MAX_ROWS: usize = padded_rows(MAX_HIDDEN);
 
-/// Fills `out` with the model's inputs taken from the drive channel of `sample`, in the order
-/// of `signals` (see [`Model::input_signals`]); returns the filled prefix.
+/// Fills `out` with the model's inputs computed from `sample`
+/// ([`pushsense_shared::weight_table::InputSignal::value`]: NaN where the sample lacks a
+/// channel), in the order of `signals` (see [`Model::input_signals`]); returns the filled
+/// prefix.
 pub fn inputs_from_sample<'o>(
     sample: &MotorSample,
     signals: &[pushsense_shared::weight_table::InputSignal],
     out: &'o mut [f32; MAX_INPUTS],
 ) -> &'o [f32] {
     for (slot, signal) in out.iter_mut().zip(signals) {
-        *slot = signal.of(sample.drive());
+        *slot = signal.value(sample);
     }
     &out[..signals.len().min(MAX_INPUTS)]
 }
@@ -44,11 +47,24 @@ pub struct Estimate {
     pub raw: [i32; MAX_OUTPUTS],
     /// How many entries of `outputs` are used.
     pub len: u8,
-    /// [`estimate_flags`] bits: `INVALID_INPUT`, `WINDOW_END`.
+    /// [`estimate_flags`] bits: `INVALID_INPUT`, `OUT_OF_RANGE`, `WINDOW_END`.
     pub flags: u32,
 }
 
 impl Estimate {
+    /// The estimate as a force along the motor or a push vector, per the model's `layout`.
+    pub fn push(&self, layout: OutputLayout) -> Push {
+        match layout {
+            OutputLayout::Along { force } => Push::along(self.outputs[force], self.flags),
+            OutputLayout::Vector { x, y, torque } => Push::vector(
+                self.outputs[x],
+                self.outputs[y],
+                torque.map_or(f32::NAN, |t| self.outputs[t]),
+                self.flags,
+            ),
+        }
+    }
+
     /// The first output: the estimated force in newtons (NaN when invalid).
     pub fn force_n(&self) -> f32 {
         self.outputs[0]
@@ -66,6 +82,12 @@ impl Estimate {
 /// NaN, ±∞ or with |z-score| > [`MAX_INPUT_Z`], yields an estimate flagged `INVALID_INPUT`
 /// with NaN outputs, and leaves the state (h, c and the window position) exactly as it was:
 /// the next valid sample gives the result it would have given had the bad one never come.
+///
+/// Out-of-range policy: a valid sample with an input outside the model's accepted range
+/// ([`Model::input_range`]: the training data's range with the trainer's margin) is estimated
+/// as usual and flagged `OUT_OF_RANGE`, and so are the
+/// [`OUT_OF_RANGE_HOLD_SAMPLES`] samples after the last such input (the state still remembers
+/// it); [`Self::reset`] ends the hold.
 #[derive(Debug, Clone)]
 pub struct Estimator<'a> {
     model: Model<'a>,
@@ -82,6 +104,10 @@ pub struct Estimator<'a> {
     pre: [i16; MAX_ROWS],
     /// Samples into the current window (window mode).
     position: u16,
+    /// Samples still flagged `OUT_OF_RANGE` after the last out-of-range input.
+    out_of_range_hold: u16,
+    /// The configured robot mass for a model with the `RobotMass` input (NaN: not set).
+    robot_mass_kg: f32,
 }
 
 impl<'a> Estimator<'a> {
@@ -96,7 +122,37 @@ impl<'a> Estimator<'a> {
             acc: [0; MAX_ROWS],
             pre: [0; MAX_ROWS],
             position: 0,
+            out_of_range_hold: 0,
+            robot_mass_kg: f32::NAN,
         }
+    }
+
+    /// This estimator configured with the robot's mass (platform and payload, kg), for a
+    /// model with the [`InputSignal::RobotMass`] input: [`Self::push_sample`] fills that
+    /// input with it. Unset (NaN), every sample of such a model is `INVALID_INPUT`; a mass
+    /// outside the trained range is `OUT_OF_RANGE`.
+    pub fn with_robot_mass(mut self, kg: f32) -> Self {
+        self.robot_mass_kg = kg;
+        self
+    }
+
+    /// Whether the model reads the robot's mass (and so needs [`Self::with_robot_mass`]).
+    pub fn needs_robot_mass(&self) -> bool {
+        self.model.input_signals().contains(&InputSignal::RobotMass)
+    }
+
+    /// One step on `sample`: the model's inputs computed from it ([`inputs_from_sample`]),
+    /// the robot's mass from the configuration, then [`Self::push`].
+    pub fn push_sample(&mut self, sample: &MotorSample) -> Estimate {
+        let mut x = [0.0; MAX_INPUTS];
+        inputs_from_sample(sample, self.model.input_signals(), &mut x);
+        for (slot, signal) in x.iter_mut().zip(self.model.input_signals()) {
+            if *signal == InputSignal::RobotMass {
+                *slot = self.robot_mass_kg;
+            }
+        }
+        let n = self.model.architecture.inputs as usize;
+        self.push(&x[..n])
     }
 
     /// The model.
@@ -117,6 +173,7 @@ impl<'a> Estimator<'a> {
             self.c[l][..hidden].fill(0);
         }
         self.position = 0;
+        self.out_of_range_hold = 0;
     }
 
     /// The hidden state of `layer` (Q0.15).
@@ -141,7 +198,9 @@ impl<'a> Estimator<'a> {
         let n_out = self.model.architecture.outputs as usize;
         let mut xq = [0i16; MAX_INPUTS];
         let mut valid = inputs.len() >= n_in;
+        let mut in_range = true;
         for (i, (q, &x)) in xq.iter_mut().zip(inputs).enumerate().take(n_in) {
+            in_range &= x >= self.model.input_min[i] && x <= self.model.input_max[i];
             let z = (x - self.model.input_mean[i]) * self.model.input_inv_std[i];
             // NaN fails the comparison too.
             if z.abs() <= MAX_INPUT_Z {
@@ -167,6 +226,13 @@ impl<'a> Estimator<'a> {
         }
         let raw = self.step_quantised(&xq[..n_in]);
         let mut flags = 0;
+        if !in_range {
+            self.out_of_range_hold = OUT_OF_RANGE_HOLD_SAMPLES;
+            flags |= estimate_flags::OUT_OF_RANGE;
+        } else if self.out_of_range_hold > 0 {
+            self.out_of_range_hold -= 1;
+            flags |= estimate_flags::OUT_OF_RANGE;
+        }
         if let Mode::Window { len } = self.model.architecture.mode {
             self.position += 1;
             if self.position >= len {
@@ -256,7 +322,6 @@ impl<'a> Estimator<'a> {
 mod tests {
     use super::*;
     use pushsense_shared::MotorChannel;
-    use pushsense_shared::weight_table::InputSignal;
 
     #[test]
     fn inputs_follow_the_table_signal_order() {

@@ -11,7 +11,7 @@
 //! [`crate::quantise::quantise`].
 
 use pushsense_shared::rng::SplitMix64;
-use pushsense_shared::weight_table::{InputSignal, Mode};
+use pushsense_shared::weight_table::{InputSignal, Mode, OutputKind};
 
 /// One LSTM layer, PyTorch layout: rows `g·hidden + u` for gates g = i, f, g, o.
 #[derive(Debug, Clone, PartialEq)]
@@ -51,11 +51,18 @@ pub struct FloatModel {
     pub output_mean: Vec<f32>,
     /// Per output, > 0.
     pub output_std: Vec<f32>,
+    /// What each output is (one force, or a push vector: see [`crate::OutputLayout`]).
+    pub output_kinds: Vec<OutputKind>,
+    /// Lowest accepted value per input signal (±∞: unbounded).
+    pub input_min: Vec<f32>,
+    /// Highest accepted value per input signal.
+    pub input_max: Vec<f32>,
 }
 
 impl FloatModel {
     /// PyTorch's default initialisation, every weight and bias uniform in ±1/√hidden, from
-    /// `seed`; identity normalisation (mean 0, std 1).
+    /// `seed`; identity normalisation (mean 0, std 1), unbounded inputs, and the outputs of
+    /// [`default_output_kinds`].
     pub fn pytorch_init(
         inputs: &[InputSignal],
         layers: usize,
@@ -90,6 +97,9 @@ impl FloatModel {
             input_std: vec![1.0; inputs.len()],
             output_mean: vec![0.0; outputs],
             output_std: vec![1.0; outputs],
+            output_kinds: default_output_kinds(outputs),
+            input_min: vec![f32::NEG_INFINITY; inputs.len()],
+            input_max: vec![f32::INFINITY; inputs.len()],
         }
     }
 
@@ -100,6 +110,24 @@ impl FloatModel {
         } else {
             self.hidden
         }
+    }
+}
+
+/// What `outputs` outputs are by default: 1 is one force, 2 a push vector (x, y), 3 the vector
+/// and the yaw torque. Beyond 3 there is no valid layout: the list repeats a kind, which the
+/// loader refuses.
+pub fn default_output_kinds(outputs: usize) -> Vec<OutputKind> {
+    match outputs {
+        1 => vec![OutputKind::Force],
+        n => [
+            OutputKind::ForceX,
+            OutputKind::ForceY,
+            OutputKind::TorqueZ,
+            OutputKind::Force,
+        ]
+        .into_iter()
+        .take(n)
+        .collect(),
     }
 }
 

@@ -148,7 +148,7 @@ pub mod tables;
 pub use dob::{Dob, DobParams};
 pub use estimator::{Estimate, Estimator, MAX_INPUT_Z, inputs_from_sample};
 pub use kernel::Kernel;
-pub use model::{Model, ModelError};
+pub use model::{Model, ModelError, OutputLayout};
 pub use session::{DobSession, EstimatorSession, SampleEstimator, Session, SessionStats};
 
 /// The shipped default model (`models/default.pstable`).
@@ -168,10 +168,10 @@ pub const DEFAULT_DOB: &[u8] = include_bytes!(concat!(
 pub const MAX_LAYERS: usize = 3;
 /// Most hidden units per layer.
 pub const MAX_HIDDEN: usize = 160;
-/// Most input signals.
-pub const MAX_INPUTS: usize = 8;
-/// Most outputs of the linear layer.
-pub const MAX_OUTPUTS: usize = 3;
+/// Most input signals (a robot model reads up to 6 per swerve module and the DC link).
+pub const MAX_INPUTS: usize = 16;
+/// Most outputs of the linear layer (a push vector: x, y and the yaw torque, or one force).
+pub const MAX_OUTPUTS: usize = 4;
 
 const _: () = {
     assert!(MAX_LAYERS >= 1 && MAX_HIDDEN >= 1 && MAX_INPUTS >= 1 && MAX_OUTPUTS >= 1);

@@ -3,7 +3,7 @@
 use core::fmt;
 
 use pushsense_shared::weight_table::{
-    self, Architecture, DecodeError, Formats, InputSignal, Mode, Provenance, TableBody,
+    self, Architecture, DecodeError, Formats, InputSignal, Mode, OutputKind, Provenance, TableBody,
 };
 
 use crate::fixed::{FORMATS, MAX_ROW_ABS_SUM, MULTIPLIER_MIN, ROW_BLOCK, SHIFT_RANGE};
@@ -85,6 +85,25 @@ pub enum ModelError {
         /// The code.
         code: u8,
     },
+    /// An output kind code is unknown.
+    UnknownOutputKind {
+        /// Index of the output.
+        index: usize,
+        /// The code.
+        code: u8,
+    },
+    /// The outputs are neither one force nor a force vector (x and y, optionally the torque),
+    /// each at most once.
+    BadOutputKinds,
+    /// An input's accepted range is NaN or empty (min > max).
+    BadInputRange {
+        /// Index of the input.
+        index: usize,
+        /// Its lowest accepted value.
+        min: f32,
+        /// Its highest accepted value.
+        max: f32,
+    },
 }
 
 impl fmt::Display for ModelError {
@@ -160,6 +179,21 @@ impl fmt::Display for ModelError {
                     "weight table input {index} has unknown signal code {code}"
                 )
             }
+            ModelError::UnknownOutputKind { index, code } => {
+                write!(
+                    f,
+                    "weight table output {index} has unknown kind code {code}"
+                )
+            }
+            ModelError::BadOutputKinds => write!(
+                f,
+                "weight table outputs are neither one force nor a force vector \
+                 (force_x_n, force_y_n, optionally torque_z_nm, each once)"
+            ),
+            ModelError::BadInputRange { index, min, max } => write!(
+                f,
+                "weight table input {index} accepts {min}..={max}, expected min ≤ max"
+            ),
         }
     }
 }
@@ -218,8 +252,51 @@ pub struct Model<'a> {
     pub(crate) input_inv_std: [f32; MAX_INPUTS],
     pub(crate) output_mean: [f32; MAX_OUTPUTS],
     pub(crate) output_std: [f32; MAX_OUTPUTS],
+    pub(crate) input_min: [f32; MAX_INPUTS],
+    pub(crate) input_max: [f32; MAX_INPUTS],
+    pub(crate) outputs: OutputLayout,
+    pub(crate) output_kinds: [OutputKind; MAX_OUTPUTS],
     provenance: Provenance<'a>,
     checksum: u32,
+}
+
+/// Which output is which: a single motor's force or a push vector.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OutputLayout {
+    /// One signed force along the motor ([`OutputKind::Force`]) at this output.
+    Along {
+        /// Its output index.
+        force: usize,
+    },
+    /// A push vector in the robot frame.
+    Vector {
+        /// Output index of [`OutputKind::ForceX`].
+        x: usize,
+        /// Output index of [`OutputKind::ForceY`].
+        y: usize,
+        /// Output index of [`OutputKind::TorqueZ`], if the model has it.
+        torque: Option<usize>,
+    },
+}
+
+impl OutputLayout {
+    /// The layout of `kinds`, `None` unless they are one force or a vector (each kind once).
+    pub fn of(kinds: impl IntoIterator<Item = OutputKind>) -> Option<Self> {
+        let mut at = [None; OutputKind::ALL.len()];
+        for (index, kind) in kinds.into_iter().enumerate() {
+            let slot = &mut at[kind.code() as usize];
+            if slot.is_some() {
+                return None;
+            }
+            *slot = Some(index);
+        }
+        let [force, x, y, torque] = at;
+        match (force, x, y) {
+            (Some(force), None, None) if torque.is_none() => Some(OutputLayout::Along { force }),
+            (None, Some(x), Some(y)) => Some(OutputLayout::Vector { x, y, torque }),
+            _ => None,
+        }
+    }
 }
 
 /// Reads little-endian value `i` of `N` bytes.
@@ -366,6 +443,20 @@ fn read_stats<const N: usize>(
     Ok(out)
 }
 
+/// The accepted range of each input: any f32 but NaN (±∞: no bound on that side).
+fn read_bounds(
+    field: &'static str,
+    blob: &[u8],
+    count: usize,
+) -> Result<[f32; MAX_INPUTS], ModelError> {
+    check_len(field, blob, 4 * count)?;
+    let mut out = [0f32; MAX_INPUTS];
+    for (index, slot) in out.iter_mut().enumerate().take(count) {
+        *slot = f32::from_le_bytes(le(blob, index));
+    }
+    Ok(out)
+}
+
 impl<'a> Model<'a> {
     /// Decodes and validates a table; the weights stay borrowed from `bytes`.
     pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, ModelError> {
@@ -390,7 +481,23 @@ impl<'a> Model<'a> {
             *slot = InputSignal::from_code(code)
                 .ok_or(ModelError::UnknownInputSignal { index, code })?;
         }
+        check_len("output_kinds", body.output_kinds, n_out)?;
+        let mut kinds = [OutputKind::Force; MAX_OUTPUTS];
+        for (index, (&code, slot)) in body.output_kinds.iter().zip(&mut kinds).enumerate() {
+            *slot =
+                OutputKind::from_code(code).ok_or(ModelError::UnknownOutputKind { index, code })?;
+        }
+        let outputs =
+            OutputLayout::of(kinds[..n_out].iter().copied()).ok_or(ModelError::BadOutputKinds)?;
         let norm = &body.normalisation;
+        let input_min = read_bounds("input_min", norm.input_min, n_in)?;
+        let input_max = read_bounds("input_max", norm.input_max, n_in)?;
+        for index in 0..n_in {
+            let (min, max) = (input_min[index], input_max[index]);
+            if min.is_nan() || max.is_nan() || min > max {
+                return Err(ModelError::BadInputRange { index, min, max });
+            }
+        }
         let input_mean = read_stats("input_mean", norm.input_mean, n_in, false)?;
         let input_std: [f32; MAX_INPUTS] = read_stats("input_std", norm.input_std, n_in, true)?;
         let output_mean = read_stats("output_mean", norm.output_mean, n_out, false)?;
@@ -461,6 +568,10 @@ impl<'a> Model<'a> {
             input_inv_std,
             output_mean,
             output_std,
+            input_min,
+            input_max,
+            outputs,
+            output_kinds: kinds,
             provenance: body.provenance,
             checksum,
         })
@@ -474,6 +585,24 @@ impl<'a> Model<'a> {
     /// The input signals, in model order.
     pub fn input_signals(&self) -> &[InputSignal] {
         &self.signals[..self.architecture.inputs as usize]
+    }
+
+    /// What the outputs are.
+    pub fn output_layout(&self) -> OutputLayout {
+        self.outputs
+    }
+
+    /// The kind of each output, in output order.
+    pub fn output_kinds(&self) -> impl Iterator<Item = OutputKind> + '_ {
+        self.output_kinds[..self.architecture.outputs as usize]
+            .iter()
+            .copied()
+    }
+
+    /// The accepted range of input `index` (the trained range with the trainer's margin).
+    pub fn input_range(&self, index: usize) -> Option<(f32, f32)> {
+        (index < self.architecture.inputs as usize)
+            .then(|| (self.input_min[index], self.input_max[index]))
     }
 
     /// Where the model came from.

@@ -128,7 +128,23 @@ fn check_shapes(m: &FloatModel) -> Result<(), QuantiseError> {
     check("input_mean", &m.input_mean, m.inputs.len())?;
     check("input_std", &m.input_std, m.inputs.len())?;
     check("output_mean", &m.output_mean, m.outputs)?;
-    check("output_std", &m.output_std, m.outputs)
+    check("output_std", &m.output_std, m.outputs)?;
+    // Kinds and bounds are checked by the loader on the written table (a NaN bound or a
+    // kind twice is `QuantiseError::Model`); here only their lengths.
+    for (field, found, expected) in [
+        ("output_kinds", m.output_kinds.len(), m.outputs),
+        ("input_min", m.input_min.len(), m.inputs.len()),
+        ("input_max", m.input_max.len(), m.inputs.len()),
+    ] {
+        if found != expected {
+            return Err(QuantiseError::Shape {
+                field: field.into(),
+                expected,
+                found,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// One quantised row: int16 weights, multiplier, shift; `scale` is the exact dequantisation
@@ -316,16 +332,22 @@ pub fn quantise(model: &FloatModel, provenance: Provenance<'_>) -> Result<Vec<u8
         le_bytes(&model.input_std, |v| v.to_le_bytes()),
         le_bytes(&model.output_mean, |v| v.to_le_bytes()),
         le_bytes(&model.output_std, |v| v.to_le_bytes()),
+        model.output_kinds.iter().map(|k| k.code()).collect(),
+        le_bytes(&model.input_min, |v| v.to_le_bytes()),
+        le_bytes(&model.input_max, |v| v.to_le_bytes()),
     ];
     let body = TableBody {
         architecture: arch,
         formats: FORMATS,
         input_signals: &blobs[8],
+        output_kinds: &blobs[13],
         normalisation: Normalisation {
             input_mean: &blobs[9],
             input_std: &blobs[10],
             output_mean: &blobs[11],
             output_std: &blobs[12],
+            input_min: &blobs[14],
+            input_max: &blobs[15],
         },
         provenance,
         weights: Weights {

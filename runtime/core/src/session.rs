@@ -16,7 +16,10 @@
 //!    beyond its table's bounds): the estimator flags it
 //!    `INVALID_INPUT` with a NaN force and leaves its state untouched; the sample still counts
 //!    as seen (sequence and timestamp advance).
-//! 5. **No data**: when no sample arrived for `stale_after_ns` (since the last sample, or since
+//! 5. **Out of range** (an input outside the LSTM table's trained range, and the
+//!    `OUT_OF_RANGE_HOLD_SAMPLES` after it): estimated as usual, flagged `OUT_OF_RANGE`,
+//!    counted in [`SessionStats::out_of_range`].
+//! 6. **No data**: when no sample arrived for `stale_after_ns` (since the last sample, or since
 //!    the start), [`Session::poll_stale`] returns a heartbeat flagged `STALE` with a NaN force
 //!    (repeated every `stale_after_ns` while silence lasts), so a consumer can tell "no push"
 //!    (a valid estimate near 0 N) from "no data".
@@ -26,10 +29,10 @@
 //!
 //! Nothing here allocates.
 
-use pushsense_shared::{ForceEstimate, MotorSample, estimate_flags};
+use pushsense_shared::{ForceEstimate, MotorSample, Push, estimate_flags};
 
+use crate::Estimator;
 use crate::dob::Dob;
-use crate::{Estimator, MAX_INPUTS, inputs_from_sample};
 
 /// What an [`EstimatorSession`] needs from an estimator.
 pub trait SampleEstimator {
@@ -37,8 +40,8 @@ pub trait SampleEstimator {
     fn model_id(&self) -> u32;
     /// Forgets the state (a publisher restart).
     fn reset(&mut self);
-    /// The force (N, NaN when invalid) for one sample, and its [`estimate_flags`].
-    fn estimate(&mut self, sample: &MotorSample) -> (f32, u32);
+    /// The push for one sample (NaN when invalid) with its [`estimate_flags`].
+    fn estimate(&mut self, sample: &MotorSample) -> Push;
 }
 
 impl SampleEstimator for Estimator<'_> {
@@ -50,14 +53,9 @@ impl SampleEstimator for Estimator<'_> {
         Estimator::reset(self);
     }
 
-    fn estimate(&mut self, sample: &MotorSample) -> (f32, u32) {
-        let mut x = [0.0; MAX_INPUTS];
-        let e = self.push(inputs_from_sample(
-            sample,
-            self.model().input_signals(),
-            &mut x,
-        ));
-        (e.force_n(), e.flags)
+    fn estimate(&mut self, sample: &MotorSample) -> Push {
+        let e = self.push_sample(sample);
+        e.push(self.model().output_layout())
     }
 }
 
@@ -70,8 +68,9 @@ impl SampleEstimator for Dob {
         Dob::reset(self);
     }
 
-    fn estimate(&mut self, sample: &MotorSample) -> (f32, u32) {
-        self.push(sample)
+    fn estimate(&mut self, sample: &MotorSample) -> Push {
+        let (force_n, flags) = self.push(sample);
+        Push::along(force_n, flags)
     }
 }
 
@@ -89,6 +88,8 @@ pub struct SessionStats {
     pub answered: u64,
     /// Samples flagged `INVALID_INPUT`.
     pub invalid: u64,
+    /// Samples flagged `OUT_OF_RANGE`.
+    pub out_of_range: u64,
     /// Sequence gaps seen.
     pub gaps: u64,
     /// Samples missing in those gaps.
@@ -159,20 +160,16 @@ impl<E: SampleEstimator> EstimatorSession<E> {
         }
         self.last = Some((sample.seq, sample.timestamp_ns));
         self.quiet_since_ns = now_ns;
-        let (force_n, answer_flags) = self.estimator.estimate(sample);
+        let mut push = self.estimator.estimate(sample);
         self.stats.answered += 1;
-        if answer_flags & estimate_flags::INVALID_INPUT != 0 {
+        if push.flags & estimate_flags::INVALID_INPUT != 0 {
             self.stats.invalid += 1;
         }
-        Some(ForceEstimate {
-            sample_seq: sample.seq,
-            sample_timestamp_ns: sample.timestamp_ns,
-            estimate_timestamp_ns: now_ns,
-            force_n,
-            flags: flags | answer_flags,
-            model_id: self.model_id,
-            reserved: 0,
-        })
+        if push.flags & estimate_flags::OUT_OF_RANGE != 0 {
+            self.stats.out_of_range += 1;
+        }
+        push.flags |= flags;
+        Some(push.message(sample.seq, sample.timestamp_ns, now_ns, self.model_id))
     }
 
     /// When the next heartbeat is due if no sample arrives (CLOCK_MONOTONIC ns).
@@ -189,14 +186,6 @@ impl<E: SampleEstimator> EstimatorSession<E> {
         self.quiet_since_ns = now_ns;
         self.stats.stale_heartbeats += 1;
         let (seq, ts) = self.last.unwrap_or((0, 0));
-        Some(ForceEstimate {
-            sample_seq: seq,
-            sample_timestamp_ns: ts,
-            estimate_timestamp_ns: now_ns,
-            force_n: f32::NAN,
-            flags: estimate_flags::STALE,
-            model_id: self.model_id,
-            reserved: 0,
-        })
+        Some(Push::none(estimate_flags::STALE).message(seq, ts, now_ns, self.model_id))
     }
 }

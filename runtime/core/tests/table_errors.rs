@@ -125,11 +125,12 @@ fn newer_and_older_versions() {
             supported: FORMAT_VERSION
         }))
     );
-    assert_message(&e, &["version 2", "newer", "supported version 1"]);
-    bytes[8..10].copy_from_slice(&0u16.to_le_bytes());
+    assert_message(&e, &["version 3", "newer", "supported version 2"]);
+    // A version-1 table (before output kinds and input ranges) is named as older.
+    bytes[8..10].copy_from_slice(&1u16.to_le_bytes());
     assert_message(
         &Model::from_bytes(&bytes).unwrap_err(),
-        &["version 0", "older"],
+        &["version 1", "older"],
     );
 }
 
@@ -239,24 +240,24 @@ fn sizes_over_capacity() {
             found: 0
         }
     );
-    let e = load_edited(|b| b.architecture.inputs = 9);
+    let e = load_edited(|b| b.architecture.inputs = 17);
     assert_eq!(
         e,
         ModelError::SizeOutOfRange {
             field: "inputs",
             min: 1,
-            max: 8,
-            found: 9
+            max: 16,
+            found: 17
         }
     );
-    let e = load_edited(|b| b.architecture.outputs = 4);
+    let e = load_edited(|b| b.architecture.outputs = 5);
     assert_eq!(
         e,
         ModelError::SizeOutOfRange {
             field: "outputs",
             min: 1,
-            max: 3,
-            found: 4
+            max: 4,
+            found: 5
         }
     );
     let e = load_edited(|b| b.architecture.mode = Mode::Window { len: 0 });

@@ -17,16 +17,21 @@
 #![deny(missing_docs)]
 
 pub mod metrics;
+pub mod vector;
 
 use std::collections::BTreeMap;
 use std::fmt;
 
-use pushsense_core::{Dob, Estimator, EstimatorSession, Kernel, Model, SampleEstimator};
-use pushsense_shared::dataset::Dataset;
+use pushsense_core::{
+    Dob, Estimator, EstimatorSession, Kernel, Model, OutputLayout, SampleEstimator,
+};
+use pushsense_shared::dataset::{Dataset, RobotDataset};
+use pushsense_shared::robot::{RobotRunParameters, module_channels_of_row};
 use pushsense_shared::weight_table::Mode;
 use pushsense_shared::{ForceEstimate, MotorChannel, MotorSample, Truth, estimate_flags};
 
 use crate::metrics::{Estimates, Metrics, MetricsAccumulator, MetricsError, RunSeries};
+use crate::vector::{VectorAccumulator, VectorSeries};
 
 /// Why an evaluation failed.
 #[derive(Debug, Clone, PartialEq)]
@@ -37,6 +42,13 @@ pub enum EvalError {
     ConstantLabel,
     /// A run could not be scored (e.g. a non-finite estimate; the message names run and index).
     Metrics(MetricsError),
+    /// The model and the dataset are of different kinds.
+    WrongData {
+        /// What the model is.
+        model: &'static str,
+        /// What the data is.
+        data: &'static str,
+    },
 }
 
 impl fmt::Display for EvalError {
@@ -45,6 +57,9 @@ impl fmt::Display for EvalError {
             EvalError::NoOutput => write!(f, "the model has no output"),
             EvalError::ConstantLabel => write!(f, "the labels are all equal"),
             EvalError::Metrics(e) => write!(f, "{e}"),
+            EvalError::WrongData { model, data } => {
+                write!(f, "{model} cannot be scored on {data}")
+            }
         }
     }
 }
@@ -84,28 +99,36 @@ impl Scoring {
     }
 }
 
-/// Feeds one run's drive channels through a fresh [`EstimatorSession`] around `estimator`
-/// (sequence = index, timestamps `period_ns` apart) and returns the force estimates `scoring`
-/// keeps (N; NaN for an `INVALID_INPUT` sample), appended to `out`.
+/// Feeds one run's samples through a fresh [`EstimatorSession`] around `estimator`
+/// (sequence = index, timestamps `period_ns` apart, whatever the samples carried) and appends
+/// the estimates `scoring` keeps to `out` (NaN numbers for an `INVALID_INPUT` sample).
 pub fn run_estimates<E: SampleEstimator>(
     estimator: E,
-    channels: impl IntoIterator<Item = MotorChannel>,
+    samples: impl IntoIterator<Item = MotorSample>,
     period_ns: u64,
     scoring: Scoring,
-    out: &mut Vec<f32>,
+    out: &mut Vec<ForceEstimate>,
 ) {
     let mut session = EstimatorSession::new(estimator, u64::MAX, 0);
-    for (k, channel) in channels.into_iter().enumerate() {
+    for (k, mut sample) in samples.into_iter().enumerate() {
         let t = (k as u64 + 1) * period_ns;
-        let sample = MotorSample::single(k as u64, t, channel);
+        (sample.seq, sample.timestamp_ns) = (k as u64, t);
         // Strictly increasing sequence numbers and timestamps: never ignored as a replay.
         let Some(e) = session.on_sample(&sample, t) else {
             continue;
         };
         if scoring == Scoring::PerSample || e.flags & estimate_flags::WINDOW_END != 0 {
-            out.push(e.force_n);
+            out.push(e);
         }
     }
+}
+
+/// How many of `estimates` are flagged `OUT_OF_RANGE`.
+fn out_of_range<'a>(estimates: impl IntoIterator<Item = &'a ForceEstimate>) -> usize {
+    estimates
+        .into_iter()
+        .filter(|e| e.flags & estimate_flags::OUT_OF_RANGE != 0)
+        .count()
 }
 
 /// The estimates of every run of an evaluation, and their metrics.
@@ -129,15 +152,18 @@ pub fn evaluate_dataset<E: SampleEstimator>(
     let samples = dataset.samples_per_run();
     let (mut force, mut label) = (Vec::with_capacity(samples), Vec::with_capacity(samples));
     let mut all = Vec::with_capacity(dataset.runs());
+    let mut answers = Vec::with_capacity(samples);
     for run in 0..dataset.runs() {
-        let mut estimates = Vec::with_capacity(samples);
+        answers.clear();
         run_estimates(
             make(),
-            (0..samples).map(|k| dataset.motor_channel(run, k)),
+            (0..samples).map(|k| MotorSample::single(0, 0, dataset.motor_channel(run, k))),
             dataset.period_ns(),
             scoring,
-            &mut estimates,
+            &mut answers,
         );
+        acc.add_out_of_range(out_of_range(&answers), answers.len());
+        let estimates: Vec<f32> = answers.iter().map(|e| e.force_n).collect();
         force.clear();
         label.clear();
         for k in 0..samples {
@@ -158,9 +184,61 @@ pub fn evaluate_dataset<E: SampleEstimator>(
     })
 }
 
+/// Runs a fresh estimator from `make` (given the run's robot) over every run of the robot
+/// dataset `dataset` (its rows as [`MotorSample`]s, see [`run_estimates`]) and scores the
+/// push vectors against the platform truth ([`vector`]); `label_std` normalises the
+/// magnitude's MSE (`None`: not reported). The scored estimates are the magnitudes.
+pub fn evaluate_robot_dataset<E: SampleEstimator>(
+    dataset: &RobotDataset,
+    label_std: Option<f64>,
+    mut make: impl FnMut(&RobotRunParameters) -> E,
+) -> Result<Evaluation, EvalError> {
+    let m = &dataset.manifest;
+    let mut acc = VectorAccumulator::new(m.sample_rate_hz, label_std)?;
+    let (runs, samples) = (m.runs, m.samples_per_run);
+    let modules = dataset.robot().modules;
+    let period_ns = (1e9 / m.sample_rate_hz).round() as u64;
+    let mut all = Vec::with_capacity(runs);
+    let mut answers = Vec::with_capacity(samples);
+    for run in 0..runs {
+        answers.clear();
+        run_estimates(
+            make(&dataset.robot().runs[run]),
+            (0..samples).map(|k| robot_sample_of_row(dataset.inputs.row(run, k), modules)),
+            period_ns,
+            Scoring::PerSample,
+            &mut answers,
+        );
+        acc.add_out_of_range(out_of_range(&answers), answers.len());
+        let truth = |channel: usize| -> Vec<f32> {
+            (0..samples)
+                .map(|k| dataset.truth.get(run, k, channel))
+                .collect()
+        };
+        let pick = |f: fn(&ForceEstimate) -> f32| -> Vec<f32> { answers.iter().map(f).collect() };
+        acc.add_run(&VectorSeries {
+            force_x: &truth(0),
+            force_y: &truth(1),
+            estimate_x: &pick(|e| e.force_x_n),
+            estimate_y: &pick(|e| e.force_y_n),
+        })?;
+        all.push(pick(|e| e.force_n));
+    }
+    Ok(Evaluation {
+        estimates: all,
+        metrics: acc.finish(),
+    })
+}
+
 /// The fixed-point LSTM `model` on every run of `dataset` (state reset at each run's start),
 /// with the fastest kernel of this CPU; the MSE is normalised by the model's label std.
 pub fn evaluate_model(model: Model<'_>, dataset: &Dataset) -> Result<Evaluation, EvalError> {
+    if !matches!(model.output_layout(), OutputLayout::Along { .. }) {
+        return Err(EvalError::WrongData {
+            model: "a robot (push-vector) model",
+            data: "a single-motor dataset",
+        });
+    }
     let label_std = model.output_std(0).ok_or(EvalError::NoOutput)? as f64;
     let kernel = Kernel::detect();
     evaluate_dataset(
@@ -169,6 +247,50 @@ pub fn evaluate_model(model: Model<'_>, dataset: &Dataset) -> Result<Evaluation,
         Scoring::of(model.architecture().mode),
         || Estimator::new(model, kernel),
     )
+}
+
+/// The fixed-point robot `model` on every run of the robot dataset `dataset`, configured with
+/// `robot_mass_kg` or else each run's own robot mass (what a user sets for their robot); the
+/// magnitude's MSE is normalised by the data's own magnitude std (none for push-free data).
+pub fn evaluate_robot_model(
+    model: Model<'_>,
+    dataset: &RobotDataset,
+    robot_mass_kg: Option<f32>,
+) -> Result<Evaluation, EvalError> {
+    if matches!(model.output_layout(), OutputLayout::Along { .. }) {
+        return Err(EvalError::WrongData {
+            model: "a single-motor model",
+            data: "a robot dataset",
+        });
+    }
+    let kernel = Kernel::detect();
+    evaluate_robot_dataset(dataset, robot_magnitude_std(dataset).ok(), |run| {
+        Estimator::new(model, kernel).with_robot_mass(robot_mass_kg.unwrap_or(run.mass_kg as f32))
+    })
+}
+
+/// Standard deviation of the true push magnitude over a robot dataset.
+pub fn robot_magnitude_std(dataset: &RobotDataset) -> Result<f64, EvalError> {
+    let m = &dataset.manifest;
+    label_std(
+        (0..m.runs)
+            .flat_map(|run| (0..m.samples_per_run).map(move |k| (run, k)))
+            .map(|(run, k)| {
+                pushsense_shared::hypot(dataset.truth.get(run, k, 0), dataset.truth.get(run, k, 1))
+            }),
+    )
+}
+
+/// A robot dataset's inputs row as the [`MotorSample`] the runtime would receive (sequence
+/// and time 0: [`run_estimates`] sets them).
+pub fn robot_sample_of_row(row: &[f32], modules: usize) -> MotorSample {
+    let mut channels = [MotorChannel::default(); pushsense_shared::MAX_MOTOR_CHANNELS];
+    for module in 0..modules.min(channels.len() / 2) {
+        let [drive, steer] = module_channels_of_row(row, module);
+        channels[2 * module] = drive;
+        channels[2 * module + 1] = steer;
+    }
+    MotorSample::robot(0, 0, &channels[..2 * modules.min(channels.len() / 2)])
 }
 
 /// The observer `dob` (a fresh copy per run) on every run of `dataset`; the MSE is
@@ -277,6 +399,7 @@ pub fn score_live(
     };
     let mut acc = MetricsAccumulator::new(sample_rate_hz, label_std(label.iter().copied()).ok())?;
     acc.add_run(&series)?;
+    acc.add_out_of_range(out_of_range(answers.iter().copied()), answers.len());
     Ok(LiveScore {
         sent,
         answered,

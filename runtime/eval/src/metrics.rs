@@ -170,6 +170,36 @@ pub struct Metrics {
     /// Median detection latency in ms over the detected pushes.
     #[serde(rename = "detect_latency_ms_p50")]
     pub latency_p50_ms: Option<f64>,
+    /// What only some estimators have: the out-of-range rate (flags recorded) and the push
+    /// vector's figures (a robot model). Serialised inline, `null` where not measured.
+    #[serde(flatten, default)]
+    pub extra: ExtraFigures,
+}
+
+/// The [`Metrics`] beyond one force (see [`crate::vector`] for the vector definitions).
+///
+/// Keys: `out_of_range_rate`, `vector_window_rmse_n`, `vector_window_max_err_n`,
+/// `vector_r1_pass_rate`, `direction_windows`, `direction_err_deg_p50`,
+/// `direction_err_deg_p95`, `direction_err_deg_p99`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ExtraFigures {
+    /// Fraction of the scored samples flagged `OUT_OF_RANGE` (`None`: no flags, e.g. the
+    /// trainer's float model).
+    pub out_of_range_rate: Option<f64>,
+    /// RMSE of the window-mean push vector's error, N.
+    pub vector_window_rmse_n: Option<f64>,
+    /// Largest window vector error |F̂ − F|, N.
+    pub vector_window_max_err_n: Option<f64>,
+    /// Fraction of windows with |F̂ − F| ≤ [`WITHIN_N`] (R1 on the vector).
+    pub vector_r1_pass_rate: Option<f64>,
+    /// Windows whose true push is at least [`crate::vector::DIRECTION_MIN_N`] (R2's set).
+    pub direction_windows: Option<usize>,
+    /// Median direction error over those windows, degrees.
+    pub direction_err_deg_p50: Option<f64>,
+    /// 95th percentile direction error, degrees (R2: ≤ 10°).
+    pub direction_err_deg_p95: Option<f64>,
+    /// 99th percentile direction error, degrees.
+    pub direction_err_deg_p99: Option<f64>,
 }
 
 impl Metrics {
@@ -178,7 +208,7 @@ impl Metrics {
     /// them; `trainer compare` and the demo's summary pick their own columns).
     pub fn rows(&self) -> Vec<(&'static str, String)> {
         let opt = |v: Option<f64>, f: &dyn Fn(f64) -> String| v.map_or("–".into(), f);
-        vec![
+        let mut rows = vec![
             ("runs", self.runs.to_string()),
             ("samples", self.samples.to_string()),
             (
@@ -213,7 +243,36 @@ impl Metrics {
                 "missed pushes",
                 format!("{}/{}", self.missed_pushes, self.pushes),
             ),
-        ]
+        ];
+        let x = &self.extra;
+        rows.push((
+            "out of range",
+            opt(x.out_of_range_rate, &|v| format!("{v:.4}")),
+        ));
+        if let (Some(rmse), Some(max), Some(within)) = (
+            x.vector_window_rmse_n,
+            x.vector_window_max_err_n,
+            x.vector_r1_pass_rate,
+        ) {
+            rows.push(("vector window RMSE (N)", format!("{rmse:.3}")));
+            rows.push(("vector window max error (N)", format!("{max:.3}")));
+            rows.push(("vector windows within 20 N", format!("{within:.4}")));
+            rows.push((
+                "direction error p50/p95/p99 (°)",
+                match (
+                    x.direction_err_deg_p50,
+                    x.direction_err_deg_p95,
+                    x.direction_err_deg_p99,
+                ) {
+                    (Some(a), Some(b), Some(c)) => format!(
+                        "{a:.2} / {b:.2} / {c:.2} ({} windows ≥ 80 N)",
+                        x.direction_windows.unwrap_or(0)
+                    ),
+                    _ => "– (no window ≥ 80 N)".into(),
+                },
+            ));
+        }
+        rows
     }
 }
 
@@ -235,6 +294,7 @@ pub struct MetricsAccumulator {
     pushes: usize,
     missed: usize,
     latencies_ms: Vec<f64>,
+    flagged: Option<(usize, usize)>,
 }
 
 fn finite(series: &'static str, run: usize, v: &[f32]) -> Result<(), MetricsError> {
@@ -276,7 +336,15 @@ impl MetricsAccumulator {
             pushes: 0,
             missed: 0,
             latencies_ms: Vec::new(),
+            flagged: None,
         })
+    }
+
+    /// Counts `flagged` samples flagged `OUT_OF_RANGE` among `samples` estimates (for
+    /// [`ExtraFigures::out_of_range_rate`]).
+    pub fn add_out_of_range(&mut self, flagged: usize, samples: usize) {
+        let (f, n) = self.flagged.unwrap_or((0, 0));
+        self.flagged = Some((f + flagged, n + samples));
     }
 
     /// Scores one run. On error nothing is accumulated.
@@ -332,6 +400,10 @@ impl MetricsAccumulator {
             pushes: self.pushes,
             missed_pushes: self.missed,
             latency_p50_ms,
+            extra: ExtraFigures {
+                out_of_range_rate: self.flagged.map(|(f, n)| per(f as f64, n)),
+                ..ExtraFigures::default()
+            },
         }
     }
 }

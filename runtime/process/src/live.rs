@@ -241,6 +241,7 @@ fn log_stats(before: &SessionStats, s: &SessionStats, period: Duration) {
         restarts = s.restarts,
         replayed = s.replayed,
         invalid = s.invalid,
+        out_of_range = s.out_of_range,
         stale_heartbeats = s.stale_heartbeats,
         "stats"
     );

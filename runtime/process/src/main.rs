@@ -9,10 +9,10 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use pushsense_core::tables::{EMBEDDED_DOB_NAME, load_dob};
 use pushsense_core::{DEFAULT_MODEL, Dob, Estimator, Kernel, Model};
-use pushsense_eval::{evaluate_dob, evaluate_model};
+use pushsense_eval::{evaluate_dob, evaluate_model, evaluate_robot_model};
 use pushsense_runtime::live::{Live, LiveOptions, WaitMode};
 use pushsense_shared::cli::Endpoint;
-use pushsense_shared::dataset::Dataset;
+use pushsense_shared::dataset::{Dataset, RobotDataset};
 use pushsense_shared::observer_table::Friction;
 use pushsense_shared::weight_table::Mode;
 
@@ -87,6 +87,11 @@ struct ModelArgs {
     /// LSTM: override the table's mode (window = reset every 100 samples).
     #[arg(long, value_enum)]
     mode: Option<ModeArg>,
+    /// LSTM, robot model: the robot's mass with its payload, kg (the model needs it to tell
+    /// the robot's own acceleration from a push). `eval` takes each run's mass from the
+    /// dataset unless this is given.
+    #[arg(long, value_name = "KG")]
+    robot_mass_kg: Option<f32>,
     /// Observer: parameter table (.psdob, `trainer identify`); default: the shipped table
     /// identified on drive-sim's default drive, embedded in this binary.
     #[arg(long, value_name = "FILE")]
@@ -113,8 +118,8 @@ fn choose<'b>(args: &ModelArgs, bytes: &'b mut Vec<u8>) -> Result<Chosen<'b>> {
             Ok(Chosen::Lstm(load(args, bytes)?))
         }
         EstimatorArg::Dob => {
-            if args.model.is_some() || args.mode.is_some() {
-                bail!("--model and --mode are for --estimator lstm");
+            if args.model.is_some() || args.mode.is_some() || args.robot_mass_kg.is_some() {
+                bail!("--model, --mode and --robot-mass-kg are for --estimator lstm");
             }
             Ok(Chosen::Dob(dob_from_args(args)?))
         }
@@ -199,6 +204,19 @@ fn load<'b>(args: &ModelArgs, bytes: &'b mut Vec<u8>) -> Result<Model<'b>> {
     if model.architecture().outputs == 0 {
         bail!("the weight table {} has no output", source.display());
     }
+    let needs_mass = model
+        .input_signals()
+        .contains(&pushsense_shared::weight_table::InputSignal::RobotMass);
+    match (needs_mass, args.robot_mass_kg) {
+        (false, Some(_)) => bail!(
+            "--robot-mass-kg is for a robot model; {} does not read the mass",
+            source.display()
+        ),
+        (_, Some(kg)) if !(kg.is_finite() && kg > 0.0) => {
+            bail!("--robot-mass-kg must be a positive number of kg, not {kg}")
+        }
+        _ => {}
+    }
     tracing::info!(
         table = %source.display(),
         checksum = format_args!("{:08x}", model.checksum()),
@@ -228,7 +246,13 @@ fn main() -> Result<()> {
                 Chosen::Lstm(model) => {
                     let kernel = Kernel::detect();
                     tracing::info!(kernel = kernel.name(), "fixed-point kernel selected");
-                    Live::open(Estimator::new(model, kernel), options)?.run()?;
+                    let mut estimator = Estimator::new(model, kernel);
+                    if let Some(kg) = args.model.robot_mass_kg {
+                        estimator = estimator.with_robot_mass(kg);
+                    } else if estimator.needs_robot_mass() {
+                        bail!("this robot model needs the robot's mass: --robot-mass-kg KG");
+                    }
+                    Live::open(estimator, options)?.run()?;
                 }
                 Chosen::Dob(dob) => {
                     Live::open(dob, options)?.run()?;
@@ -237,13 +261,25 @@ fn main() -> Result<()> {
         }
         Command::Eval(args) => {
             let chosen = choose(&args.model, &mut bytes)?;
-            let dataset = Dataset::open(&args.data)?;
-            let m = match chosen {
-                Chosen::Lstm(model) => evaluate_model(model, &dataset),
-                Chosen::Dob(dob) => evaluate_dob(&dob, &dataset),
-            }
-            .with_context(|| format!("evaluating on {}", args.data.display()))?
-            .metrics;
+            let robot = pushsense_shared::dataset::manifest(&args.data)?
+                .robot
+                .is_some();
+            let evaluation = match (chosen, robot) {
+                (Chosen::Lstm(model), false) => evaluate_model(model, &Dataset::open(&args.data)?),
+                (Chosen::Lstm(model), true) => evaluate_robot_model(
+                    model,
+                    &RobotDataset::open(&args.data)?,
+                    args.model.robot_mass_kg,
+                ),
+                (Chosen::Dob(dob), false) => evaluate_dob(&dob, &Dataset::open(&args.data)?),
+                (Chosen::Dob(_), true) => bail!(
+                    "the disturbance observer estimates one motor's force; {} is a robot dataset",
+                    args.data.display()
+                ),
+            };
+            let m = evaluation
+                .with_context(|| format!("evaluating on {}", args.data.display()))?
+                .metrics;
             if args.json {
                 println!("{}", serde_json::to_string(&m)?);
             } else {

@@ -205,6 +205,11 @@ pub fn crafted_table(
         f32s(0.0, outputs),
         f32s(1.0, outputs),
     );
+    let (no_min, no_max) = (f32s(f32::NEG_INFINITY, inputs), f32s(f32::INFINITY, inputs));
+    let kinds: Vec<u8> = pushsense_core::float::default_output_kinds(outputs)
+        .iter()
+        .map(|k| k.code())
+        .collect();
     let body = TableBody {
         architecture: Architecture {
             layers: layers as u8,
@@ -215,11 +220,14 @@ pub fn crafted_table(
         },
         formats: FORMATS,
         input_signals: &signals,
+        output_kinds: &kinds,
         normalisation: Normalisation {
             input_mean: &zeros_in,
             input_std: &ones_in,
             output_mean: &zeros_out,
             output_std: &ones_out,
+            input_min: &no_min,
+            input_max: &no_max,
         },
         provenance: PROVENANCE,
         weights: Weights {

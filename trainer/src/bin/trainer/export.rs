@@ -98,7 +98,7 @@ fn export(dir: PathBuf, data: Vec<PathBuf>, threads_opt: Option<usize>, json: bo
 fn eval(dir: PathBuf, data: Vec<PathBuf>, threads_opt: Option<usize>, json: bool) -> Result<()> {
     let model = TrainedModel::load(&dir)?;
     let bytes = read_table(&dir)?;
-    let corpus = Corpus::load(&data, &model.config.signals())?;
+    let corpus = Corpus::load(&data, &model.config.signals(), &model.config.output_kinds())?;
     let names: Vec<String> = data.iter().map(|d| d.display().to_string()).collect();
     let comparison = compare(
         &model,
@@ -139,7 +139,7 @@ fn training_corpus(model: &TrainedModel, data: Vec<PathBuf>) -> Result<Corpus> {
     } else {
         data
     };
-    let corpus = Corpus::load(&dirs, &model.config.signals())?;
+    let corpus = Corpus::load(&dirs, &model.config.signals(), &model.config.output_kinds())?;
     check_same_data(model, &corpus)?;
     Ok(corpus)
 }

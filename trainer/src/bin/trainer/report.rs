@@ -66,7 +66,7 @@ fn report(
     let (model, bytes, corpus) = exported(&dir, data)?;
     let threads = threads(threads_opt);
     let test = &model.split.test;
-    let label_std = model.normalisation.label_std as f64;
+    let label_std = model.normalisation.scoring_std();
     let streaming = model.mode() == pushsense_shared::weight_table::Mode::Streaming;
     let bar = ProgressBar::new_spinner();
     bar.set_message("scoring the test split");
@@ -77,7 +77,11 @@ fn report(
     let mut extras = Vec::new();
     for d in &extra {
         bar.set_message(format!("scoring {}", d.display()));
-        let c = Corpus::load(std::slice::from_ref(d), &model.config.signals())?;
+        let c = Corpus::load(
+            std::slice::from_ref(d),
+            &model.config.signals(),
+            &model.config.output_kinds(),
+        )?;
         extras.push(compare(
             &model,
             &bytes,
@@ -92,6 +96,11 @@ fn report(
     let result = (|| -> Result<()> {
         std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
         loss_plot(&model, &tmp.join("loss.png"))?;
+        // A vector model is plotted as magnitudes (the summary has the vector figures).
+        let shown = corpus.magnitude_truth();
+        let float_est: Vec<Vec<f32>> = float_est.iter().map(|e| corpus.magnitudes(e)).collect();
+        let fixed_est: Vec<Vec<f32>> = fixed_est.iter().map(|e| corpus.magnitudes(e)).collect();
+        let corpus = shown;
         let traces: Vec<RunTraces<'_>> = test
             .iter()
             .zip(float_est.iter().zip(&fixed_est))

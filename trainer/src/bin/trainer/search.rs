@@ -80,7 +80,7 @@ fn search(
         Some(path) => TrainConfig::load(path)?,
         None => TrainConfig::default(),
     };
-    let corpus = Corpus::load(&data, &base.signals())?;
+    let corpus = Corpus::load(&data, &base.signals(), &base.output_kinds())?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed))
         .context("installing the Ctrl-C handler")?;
@@ -119,7 +119,7 @@ fn search(
         let bytes = table(&model)?;
         let (_, fixed, us) = fixed_estimates(
             &bytes,
-            model.normalisation.label_std as f64,
+            model.normalisation.scoring_std(),
             &corpus,
             &problem.split.validation,
             1,

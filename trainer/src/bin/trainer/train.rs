@@ -52,7 +52,7 @@ fn train(data: Vec<PathBuf>, config: Option<PathBuf>, out: PathBuf, resume: bool
     if out.exists() {
         bail!("{} already exists; not overwriting it", out.display());
     }
-    let corpus = Corpus::load(&data, &cfg.signals())?;
+    let corpus = Corpus::load(&data, &cfg.signals(), &cfg.output_kinds())?;
     let problem = Problem::new(&cfg, &corpus)?;
     info!(
         train = problem.split.train.len(),

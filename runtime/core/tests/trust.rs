@@ -1,0 +1,203 @@
+//! What an estimate says about its own trust: `OUT_OF_RANGE` outside the table's trained input
+//! range (and for a hold after it), the robot's configured mass, and a robot model's push
+//! vector in the published message.
+
+use pushsense_core::float::FloatModel;
+use pushsense_core::quantise::quantise;
+use pushsense_core::{Estimator, Kernel, Model, ModelError, OutputLayout, Session};
+use pushsense_shared::estimate_flags::{self as f, OUT_OF_RANGE_HOLD_SAMPLES};
+use pushsense_shared::weight_table::{InputSignal, Mode, ModuleFeature, OutputKind, Provenance};
+use pushsense_shared::{MotorChannel, MotorRole, MotorSample};
+
+const PROVENANCE: Provenance<'static> = Provenance {
+    dataset_id: "trust-test",
+    trainer_version: "test",
+    seed: 3,
+};
+
+/// A random model over `inputs` accepting `[-10, 10]` on every input.
+fn table(inputs: &[InputSignal], outputs: usize) -> Vec<u8> {
+    let mut m = FloatModel::pytorch_init(inputs, 1, 8, outputs, Mode::Streaming, 11);
+    m.input_min = vec![-10.0; inputs.len()];
+    m.input_max = vec![10.0; inputs.len()];
+    m.output_std = vec![50.0; outputs];
+    quantise(&m, PROVENANCE).unwrap()
+}
+
+#[test]
+fn out_of_range_inputs_are_estimated_but_flagged_with_a_hold() {
+    let bytes = table(&InputSignal::DEFAULT_INPUTS, 1);
+    let model = Model::from_bytes(&bytes).unwrap();
+    assert_eq!(model.input_range(1), Some((-10.0, 10.0)));
+    let mut e = Estimator::new(model, Kernel::detect());
+    let inside = e.push(&[1.0, 9.5]);
+    assert_eq!(inside.flags & f::OUT_OF_RANGE, 0);
+    // A 40 V DC link on a model trained to 10 V: a number, but flagged.
+    let outside = e.push(&[1.0, 40.0]);
+    assert!(outside.is_valid() && outside.force_n().is_finite());
+    assert_ne!(outside.flags & f::OUT_OF_RANGE, 0);
+    // The state remembers it: the hold keeps the flag on in-range samples, then drops it.
+    for k in 0..OUT_OF_RANGE_HOLD_SAMPLES {
+        let e = e.push(&[1.0, 9.5]);
+        assert_ne!(e.flags & f::OUT_OF_RANGE, 0, "hold sample {k}");
+    }
+    assert_eq!(e.push(&[1.0, 9.5]).flags & f::OUT_OF_RANGE, 0);
+    // NaN is invalid input (no number, state untouched), not out of range.
+    let bad = e.push(&[f32::NAN, 9.5]);
+    assert_eq!(bad.flags, f::INVALID_INPUT);
+    // A reset (publisher restart) ends a hold.
+    e.push(&[-11.0, 0.0]);
+    e.reset();
+    assert_eq!(e.push(&[1.0, 9.5]).flags & f::OUT_OF_RANGE, 0);
+}
+
+#[test]
+fn the_session_counts_out_of_range_samples() {
+    let bytes = table(&InputSignal::DEFAULT_INPUTS, 1);
+    let model = Model::from_bytes(&bytes).unwrap();
+    let mut s = Session::new(Estimator::new(model, Kernel::detect()), u64::MAX, 0);
+    let channel = |v: f32| MotorChannel {
+        dc_current_a: 1.0,
+        dc_voltage_v: v,
+        ..MotorChannel::default()
+    };
+    let first = s
+        .on_sample(&MotorSample::single(0, 1, channel(50.0)), 1)
+        .unwrap();
+    assert_ne!(first.flags & f::UNTRUSTED, 0, "out of range is untrusted");
+    s.on_sample(&MotorSample::single(1, 2, channel(5.0)), 2)
+        .unwrap();
+    assert_eq!(
+        s.stats().out_of_range,
+        2,
+        "the sample and the first of its hold"
+    );
+}
+
+fn robot_sample(seq: u64, steer_angle: f32) -> MotorSample {
+    let channel = |module, role: MotorRole| MotorChannel {
+        dc_current_a: 0.5,
+        dc_voltage_v: 9.0,
+        speed_rpm: 100.0,
+        motor_current_a: 2.0,
+        angle_rad: if role == MotorRole::Steer {
+            steer_angle
+        } else {
+            f32::NAN
+        },
+        role: role as u8,
+        module,
+        ..MotorChannel::default()
+    };
+    MotorSample::robot(
+        seq,
+        seq + 1,
+        &[
+            channel(0, MotorRole::Drive),
+            channel(0, MotorRole::Steer),
+            channel(1, MotorRole::Drive),
+            channel(1, MotorRole::Steer),
+        ],
+    )
+}
+
+#[test]
+fn a_robot_model_needs_its_mass_and_publishes_a_vector() {
+    let inputs = [
+        InputSignal::Module {
+            module: 0,
+            feature: ModuleFeature::DriveCurrentX,
+        },
+        InputSignal::Module {
+            module: 1,
+            feature: ModuleFeature::SteerCurrentY,
+        },
+        InputSignal::RobotMass,
+    ];
+    let mut m = FloatModel::pytorch_init(&inputs, 1, 8, 2, Mode::Streaming, 5);
+    m.input_min = vec![-10.0, -10.0, 40.0];
+    m.input_max = vec![10.0, 10.0, 150.0];
+    m.output_std = vec![50.0; 2];
+    let bytes = quantise(&m, PROVENANCE).unwrap();
+    let model = Model::from_bytes(&bytes).unwrap();
+    assert_eq!(
+        model.output_layout(),
+        OutputLayout::Vector {
+            x: 0,
+            y: 1,
+            torque: None
+        }
+    );
+    let unset = Estimator::new(model, Kernel::detect());
+    assert!(unset.needs_robot_mass());
+    let mut s = Session::new(unset, u64::MAX, 0);
+    let e = s.on_sample(&robot_sample(0, 0.3), 1).unwrap();
+    assert_eq!(e.flags, f::INVALID_INPUT, "no mass configured: no number");
+    assert!(e.force_x_n.is_nan() && e.force_n.is_nan());
+
+    let mut s = Session::new(
+        Estimator::new(model, Kernel::detect()).with_robot_mass(95.0),
+        u64::MAX,
+        0,
+    );
+    let e = s.on_sample(&robot_sample(0, 0.3), 1).unwrap();
+    assert_eq!(e.flags, 0);
+    assert!(e.force_x_n.is_finite() && e.force_y_n.is_finite());
+    assert!((e.force_n - e.force_x_n.hypot(e.force_y_n)).abs() < 1e-3);
+    assert!((e.direction_rad - e.force_y_n.atan2(e.force_x_n)).abs() < 5e-3);
+    assert!(e.torque_z_nm.is_nan(), "the model has no torque output");
+    // A single-motor sample lacks the modules: invalid, not a made-up number.
+    let single = MotorSample::single(1, 2, *robot_sample(0, 0.0).drive());
+    assert_eq!(s.on_sample(&single, 2).unwrap().flags, f::INVALID_INPUT);
+    // A mass outside the trained 40–150 kg is out of range.
+    let mut heavy = Estimator::new(model, Kernel::detect()).with_robot_mass(400.0);
+    assert_ne!(
+        heavy.push_sample(&robot_sample(0, 0.3)).flags & f::OUT_OF_RANGE,
+        0
+    );
+}
+
+#[test]
+fn tables_with_unusable_outputs_or_ranges_are_refused_by_name() {
+    let inputs = InputSignal::DEFAULT_INPUTS;
+    let quantised = |kinds: Vec<OutputKind>, min: f32| {
+        let n = kinds.len();
+        let mut m = FloatModel::pytorch_init(&inputs, 1, 4, n, Mode::Streaming, 2);
+        m.output_kinds = kinds;
+        m.input_min = vec![min; 2];
+        m.input_max = vec![1.0; 2];
+        quantise(&m, PROVENANCE)
+    };
+    let refused = |r: Result<Vec<u8>, _>| match r {
+        Err(pushsense_core::quantise::QuantiseError::Model(e)) => e,
+        other => panic!("expected a refused table, got {other:?}"),
+    };
+    assert_eq!(
+        refused(quantised(vec![OutputKind::ForceX, OutputKind::ForceX], 0.0)),
+        ModelError::BadOutputKinds
+    );
+    assert_eq!(
+        refused(quantised(vec![OutputKind::Force, OutputKind::ForceY], 0.0)),
+        ModelError::BadOutputKinds
+    );
+    let e = refused(quantised(vec![OutputKind::Force], 2.0));
+    assert_eq!(
+        e,
+        ModelError::BadInputRange {
+            index: 0,
+            min: 2.0,
+            max: 1.0
+        }
+    );
+    assert_eq!(
+        e.to_string(),
+        "weight table input 0 accepts 2..=1, expected min ≤ max"
+    );
+    assert!(
+        quantised(
+            vec![OutputKind::ForceY, OutputKind::ForceX, OutputKind::TorqueZ],
+            0.0
+        )
+        .is_ok()
+    );
+}

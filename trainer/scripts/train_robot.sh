@@ -1,0 +1,26 @@
+#!/bin/sh
+# Reproduces models/robot/ (the robot's push-vector model): generates the three robot
+# training families trainer/scenarios/robot-*.toml (3 s runs, seeds 14001-14003: driving and
+# turning with pushes, standing with pushes, hard manoeuvres without any push), trains
+# trainer/configs/robot.toml, exports the weight table, and writes the report with held-out
+# robot sets of fresh seeds (drive-sim's robot families, never used in training).
+# Usage: sh trainer/scripts/train_robot.sh
+# Data go to $PUSHSENSE_DATA (default target/pushsense-data); existing datasets are reused
+# (trainer/scripts/common.sh): remove them after changing a scenario file.
+set -eu
+. "$(dirname "$0")/common.sh"
+TRAIN=""
+for f in mixed standing quiet; do
+    gen "robot-$f" --scenario "trainer/scenarios/robot-$f.toml"
+    TRAIN="$TRAIN $DATA/robot-$f"
+done
+# Held-out sets: the robot families of drive-sim with seeds never used in training.
+gen robot-mixed-heldout --scenario drive-sim/scenarios/robot-mixed.toml --seed 71301 --runs 300
+gen robot-lean-heldout --scenario drive-sim/scenarios/robot-lean.toml --seed 71302 --runs 150
+
+rm -rf models/robot
+# shellcheck disable=SC2086 # TRAIN is a list of directories without spaces
+"$BIN/trainer" train --data $TRAIN --config trainer/configs/robot.toml --out models/robot
+"$BIN/trainer" export models/robot
+"$BIN/trainer" report models/robot --out models/robot/report --extra \
+    "$DATA/robot-mixed-heldout" "$DATA/robot-lean-heldout"
