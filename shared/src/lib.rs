@@ -31,6 +31,7 @@ pub mod clock;
 pub mod messages;
 pub mod names;
 pub mod observer_table;
+pub mod platform_table;
 pub mod rng;
 pub mod service;
 pub mod table_frame;

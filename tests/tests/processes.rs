@@ -430,8 +430,9 @@ fn runtime_with_the_disturbance_observer_answers_every_sample_live() {
 /// The metrics' JSON keys, the same for `pushsense-runtime eval --json` and `pushsense score
 /// --json` (serde_json sorts object keys); the vector and out-of-range keys are null where they
 /// do not apply.
-const EVAL_KEYS: [&str; 22] = [
+const EVAL_KEYS: [&str; 23] = [
     "detect_latency_ms_p50",
+    "direction_by_angle",
     "direction_err_deg_p50",
     "direction_err_deg_p95",
     "direction_err_deg_p99",

@@ -9,14 +9,8 @@
 # (trainer/scripts/common.sh): remove them after changing a scenario file.
 set -eu
 . "$(dirname "$0")/common.sh"
-TRAIN=""
-for f in mixed standing quiet; do
-    gen "robot-$f" --scenario "trainer/scenarios/robot-$f.toml"
-    TRAIN="$TRAIN $DATA/robot-$f"
-done
-# Held-out sets: the robot families of drive-sim with seeds never used in training.
-gen robot-mixed-heldout --scenario drive-sim/scenarios/robot-mixed.toml --seed 71301 --runs 300
-gen robot-lean-heldout --scenario drive-sim/scenarios/robot-lean.toml --seed 71302 --runs 150
+robot_training_data
+robot_heldout_data
 
 rm -rf models/robot
 # shellcheck disable=SC2086 # TRAIN is a list of directories without spaces

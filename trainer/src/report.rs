@@ -3,6 +3,8 @@
 //! * `loss.png`: training and validation loss per epoch (log scale).
 //! * `estimates.png`: true force, label, float and fixed-point estimates over several test runs.
 //! * `error_histogram.png`: fixed-point window errors (N).
+//! * `direction.png` (push-vector model): polar plot of the fixed point's p95 direction error
+//!   per push angle, one curve per scored set.
 //! * `summary.md`: architecture, training, float-vs-fixed metrics table.
 //!
 //! Text needs a TrueType font (registered by [`drive_sim::plot::text_available`]); without one
@@ -13,6 +15,7 @@ use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
 use pushsense_eval::metrics::WINDOW_LEN;
+use pushsense_eval::vector::{AngleSector, DIRECTION_MIN_N};
 
 use crate::data::{Corpus, RunRef};
 use crate::export::{Comparison, markdown};
@@ -48,6 +51,18 @@ impl core::error::Error for ReportError {}
 
 fn draw_err<E: std::fmt::Debug>(e: E) -> ReportError {
     ReportError::Draw(format!("{e:?}"))
+}
+
+/// Draws the series' labels (a framed box in the upper right).
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> Result<(), ReportError> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(draw_err)
 }
 
 /// Float and fixed estimates of the runs shown.
@@ -108,12 +123,7 @@ pub fn loss_plot(model: &TrainedModel, path: &Path) -> Result<(), ReportError> {
         }
     }
     if text {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(draw_err)?;
+        legend(&mut chart)?;
     }
     root.present().map_err(draw_err)
 }
@@ -244,6 +254,151 @@ pub fn error_histogram(errors: &[f64], path: &Path) -> Result<(), ReportError> {
     root.present().map_err(draw_err)
 }
 
+/// R2's bound on the direction error, degrees (the red ring of [`direction_plot`]).
+const R2_DEG: f64 = 10.0;
+
+/// Polar plot into `path`: per named set, the p95 direction error (°, the radius) at each
+/// sector's centre angle (the true push's direction); sectors without windows are skipped.
+pub fn direction_plot(sets: &[(&str, &[AngleSector])], path: &Path) -> Result<(), ReportError> {
+    let text = drive_sim::plot::text_available();
+    let root = BitMapBackend::new(path, (900, 900)).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err)?;
+    let largest = sets
+        .iter()
+        .flat_map(|(_, s)| s.iter().filter_map(|x| x.p95_deg))
+        .fold(2.0 * R2_DEG, f64::max);
+    let r = (largest / 10.0).ceil() * 10.0 * 1.1;
+    let mut chart = ChartBuilder::on(&root);
+    chart.margin(20);
+    if text {
+        chart.caption(
+            format!("p95 direction error (°) by push direction, pushes ≥ {DIRECTION_MIN_N} N; red: R2 ({R2_DEG}°)"),
+            ("sans-serif", 22),
+        );
+    }
+    let mut chart = chart.build_cartesian_2d(-r..r, -r..r).map_err(draw_err)?;
+    let ring = |radius: f64| -> Vec<(f64, f64)> {
+        (0..=72)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::TAU / 72.0;
+                (radius * a.cos(), radius * a.sin())
+            })
+            .collect()
+    };
+    let step = (r / 4.0 / 10.0).ceil().max(1.0) * 10.0;
+    let mut radius = step;
+    while radius < r {
+        chart
+            .draw_series(LineSeries::new(ring(radius), BLACK.mix(0.2)))
+            .map_err(draw_err)?;
+        if text {
+            chart
+                .draw_series([Text::new(
+                    format!("{radius:.0}°"),
+                    (radius * 0.71, radius * 0.71),
+                    ("sans-serif", 16),
+                )])
+                .map_err(draw_err)?;
+        }
+        radius += step;
+    }
+    chart
+        .draw_series(LineSeries::new(ring(R2_DEG), RED.stroke_width(2)))
+        .map_err(draw_err)?;
+    for k in 0..8 {
+        let a = k as f64 * std::f64::consts::FRAC_PI_4;
+        chart
+            .draw_series(LineSeries::new(
+                [(0.0, 0.0), (r * a.cos(), r * a.sin())],
+                BLACK.mix(0.2),
+            ))
+            .map_err(draw_err)?;
+    }
+    for (i, (name, sectors)) in sets.iter().enumerate() {
+        let colour = Palette99::pick(i).to_rgba();
+        let mut points: Vec<(f64, f64)> = sectors
+            .iter()
+            .filter_map(|s| {
+                let a = s.centre_deg.to_radians();
+                s.p95_deg.map(|e| (e * a.cos(), e * a.sin()))
+            })
+            .collect();
+        if let Some(&first) = points.first() {
+            points.push(first);
+        }
+        let series = chart
+            .draw_series(LineSeries::new(points.clone(), colour.stroke_width(3)))
+            .map_err(draw_err)?;
+        if text {
+            series
+                .label(*name)
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour));
+        }
+        chart
+            .draw_series(points.iter().map(|&p| Circle::new(p, 4, colour.filled())))
+            .map_err(draw_err)?;
+    }
+    if text {
+        legend(&mut chart)?;
+    }
+    root.present().map_err(draw_err)
+}
+
+/// The fixed point's direction errors per push angle of every set that has them (a
+/// push-vector model), named by the set.
+pub fn directions<'a>(
+    sets: impl IntoIterator<Item = &'a Comparison>,
+) -> Vec<(&'a str, &'a [AngleSector])> {
+    sets.into_iter()
+        .filter_map(|c| {
+            Some((
+                c.data.as_str(),
+                c.fixed.extra.direction_by_angle.as_deref()?,
+            ))
+        })
+        .collect()
+}
+
+/// Markdown table of [`directions`]: p50 / p95 / p99 (°) and the window count per sector.
+fn direction_table(sets: &[(&str, &[AngleSector])]) -> String {
+    let Some((_, first)) = sets.first() else {
+        return String::new();
+    };
+    let mut s = format!(
+        "## Direction error by push angle (fixed point, pushes ≥ {DIRECTION_MIN_N} N)
+
+         p50 / p95 / p99 (°) and windows per 45° sector of the true push's direction          (0° = +x forward, 90° = +y left); `direction.png` plots the p95.
+
+| sector |"
+    );
+    for (name, _) in sets {
+        s.push_str(&format!(" {name} |"));
+    }
+    s.push_str(
+        "
+|---|",
+    );
+    s.push_str(&"---|".repeat(sets.len()));
+    s.push('\n');
+    let deg = |v: Option<f64>| v.map_or("–".into(), |v| format!("{v:.1}"));
+    for (k, sector) in first.iter().enumerate() {
+        s.push_str(&format!("| {:.0}° |", sector.centre_deg));
+        for (_, sectors) in sets {
+            let x = &sectors[k];
+            s.push_str(&format!(
+                " {} / {} / {} ({}) |",
+                deg(x.p50_deg),
+                deg(x.p95_deg),
+                deg(x.p99_deg),
+                x.windows
+            ));
+        }
+        s.push('\n');
+    }
+    s.push('\n');
+    s
+}
+
 /// The Markdown summary.
 pub fn summary(model: &TrainedModel, test: &Comparison, extra: &[Comparison]) -> String {
     let c = &model.config;
@@ -282,6 +437,9 @@ pub fn summary(model: &TrainedModel, test: &Comparison, extra: &[Comparison]) ->
     for e in extra {
         s.push_str(&format!("## {}\n\n{}\n", e.data, markdown(e)));
     }
+    s.push_str(&direction_table(&directions(
+        std::iter::once(test).chain(extra),
+    )));
     s.push_str("## Loss per epoch\n\n| epoch | train | validation | s |\n|---:|---:|---:|---:|\n");
     for r in &model.history {
         s.push_str(&format!(
@@ -293,8 +451,12 @@ pub fn summary(model: &TrainedModel, test: &Comparison, extra: &[Comparison]) ->
         ));
     }
     s.push_str(
-        "\nPlots: `loss.png`, `estimates.png` (test runs), `error_histogram.png` (fixed point, test split).\n",
+        "\nPlots: `loss.png`, `estimates.png` (test runs), `error_histogram.png` (fixed point, test split)",
     );
+    if test.fixed.extra.direction_by_angle.is_some() {
+        s.push_str(", `direction.png` (p95 direction error by push angle)");
+    }
+    s.push_str(".\n");
     s
 }
 

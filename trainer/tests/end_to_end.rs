@@ -327,5 +327,45 @@ fn cli_train_export_eval_report() {
     ] {
         assert!(report.join(f).exists(), "{f}");
     }
+    // One array-job share of the search (trial 0 only) on a one-epoch budget, then --collect.
+    let search = dir.join("search");
+    let (ok, err) = trainer_cli(&[
+        "search".as_ref(),
+        "--data".as_ref(),
+        data.as_os_str(),
+        "--config".as_ref(),
+        cfg.as_os_str(),
+        "--grid=small".as_ref(),
+        "--trial=0/36".as_ref(),
+        "--max-epochs=1".as_ref(),
+        "--out".as_ref(),
+        search.as_os_str(),
+    ]);
+    assert!(ok, "{err}");
+    let trial: trainer::search::TrialResult =
+        serde_json::from_slice(&std::fs::read(search.join("trial-000.json")).unwrap()).unwrap();
+    assert_eq!((trial.trial.hidden, trial.epochs), (16, 1));
+    assert_eq!(
+        std::fs::read_dir(&search).unwrap().count(),
+        1,
+        "no checkpoint left"
+    );
+    let (ok, err) = trainer_cli(&[
+        "search".as_ref(),
+        "--collect".as_ref(),
+        "--out".as_ref(),
+        search.as_os_str(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(search.join("summary.md").exists());
+    let (ok, err) = trainer_cli(&[
+        "search".as_ref(),
+        "--data".as_ref(),
+        data.as_os_str(),
+        "--max-epochs=0".as_ref(),
+        "--out".as_ref(),
+        search.as_os_str(),
+    ]);
+    assert!(!ok && err.contains("--max-epochs"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -139,6 +139,17 @@ fn a_push_vector_model_trains_exports_and_scores_the_same_on_both_paths() {
         "pushes ≥ 80 N are scored"
     );
     assert!(b.vector_window_rmse_n.is_some_and(f64::is_finite));
+    assert_eq!(a.direction_by_angle, b.direction_by_angle);
+    // The report's R2 per push angle: a table of the eight sectors and the polar plot.
+    let scored = trainer::export::compare(&model, &bytes, &corpus, &runs, "all".into(), 2).unwrap();
+    let md = trainer::report::summary(&model, &scored, &[]);
+    assert!(md.contains("## Direction error by push angle"), "{md}");
+    assert!(md.contains("| 0° |") && md.contains("| 315° |"), "{md}");
+    let sets = trainer::report::directions([&scored]);
+    assert_eq!(sets.len(), 1);
+    let png = dir.join("direction.png");
+    trainer::report::direction_plot(&sets, &png).unwrap();
+    assert!(std::fs::metadata(&png).unwrap().len() > 1000);
     // Configured 300 kg, outside the trained 40–150 kg: every sample is out of range.
     let heavy = pushsense_eval::evaluate_robot_model(rt, &ds, Some(300.0)).unwrap();
     assert_eq!(heavy.metrics.extra.out_of_range_rate, Some(1.0));

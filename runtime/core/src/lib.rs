@@ -107,10 +107,19 @@
 //! motor (f32, no allocation) whose friction model is identified by `trainer identify`. It goes
 //! through the same [`session`] policy ([`DobSession`]) and the same process code.
 //!
+//! # The platform observer
+//!
+//! [`platform`] is the classical baseline on the whole robot: the push vector from the
+//! platform's equations of motion with the robot's mass and the tyre-force gains and rolling
+//! resistance identified by `trainer identify-platform` (f32, no allocation), through the same
+//! [`session`] policy ([`PlatformSession`]).
+//!
 //! # The shipped tables
 //!
-//! [`DEFAULT_MODEL`] and [`DEFAULT_DOB`] are the repository's `models/default.pstable` and
-//! `models/dob/default.psdob`, embedded with `include_bytes!` (so a bare-metal build can use
+//! [`DEFAULT_MODEL`] (one motor), [`DEFAULT_ROBOT_MODEL`], [`DEFAULT_DOB`] and
+//! [`DEFAULT_PLATFORM`] are the repository's `models/default.pstable`,
+//! `models/robot/model.pstable`, `models/dob/default.psdob` and `models/platform/default.psplat`,
+//! embedded with `include_bytes!` (so a bare-metal build can use
 //! them too; they cost nothing when unused).
 //!
 //! # Features
@@ -139,6 +148,7 @@ pub mod fixed;
 pub mod float;
 pub mod kernel;
 pub mod model;
+pub mod platform;
 #[cfg(feature = "std")]
 pub mod quantise;
 pub mod session;
@@ -149,12 +159,29 @@ pub use dob::{Dob, DobParams};
 pub use estimator::{Estimate, Estimator, MAX_INPUT_Z, inputs_from_sample};
 pub use kernel::Kernel;
 pub use model::{Model, ModelError, OutputLayout};
-pub use session::{DobSession, EstimatorSession, SampleEstimator, Session, SessionStats};
+pub use platform::PlatformObserver;
+pub use session::{
+    DobSession, EstimatorSession, PlatformSession, SampleEstimator, Session, SessionStats,
+};
 
 /// The shipped default model (`models/default.pstable`).
 pub const DEFAULT_MODEL: &[u8] = include_bytes!(concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/../../models/default.pstable"
+));
+
+/// The shipped robot model (`models/robot/model.pstable`): the push vector from both swerve
+/// modules and the robot's configured mass.
+pub const DEFAULT_ROBOT_MODEL: &[u8] = include_bytes!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../models/robot/model.pstable"
+));
+
+/// The shipped platform-observer table (`models/platform/default.psplat`, written by
+/// `trainer identify-platform` on push-free runs of the robot's training family).
+pub const DEFAULT_PLATFORM: &[u8] = include_bytes!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../models/platform/default.psplat"
 ));
 
 /// The shipped default disturbance-observer table (`models/dob/default.psdob`, written by

@@ -25,14 +25,15 @@
 //!    (a valid estimate near 0 N) from "no data".
 //!
 //! The policy is the same for every estimator behind the [`SampleEstimator`] trait: the LSTM
-//! ([`Session`]) and the disturbance observer ([`DobSession`]).
+//! ([`Session`]), the disturbance observer ([`DobSession`]) and the platform observer
+//! ([`PlatformSession`]).
 //!
 //! Nothing here allocates.
 
 use pushsense_shared::{ForceEstimate, MotorSample, Push, estimate_flags};
 
-use crate::Estimator;
 use crate::dob::Dob;
+use crate::{Estimator, PlatformObserver};
 
 /// What an [`EstimatorSession`] needs from an estimator.
 pub trait SampleEstimator {
@@ -74,10 +75,26 @@ impl SampleEstimator for Dob {
     }
 }
 
+impl SampleEstimator for PlatformObserver {
+    fn model_id(&self) -> u32 {
+        self.id()
+    }
+
+    fn reset(&mut self) {
+        PlatformObserver::reset(self);
+    }
+
+    fn estimate(&mut self, sample: &MotorSample) -> Push {
+        self.push(sample)
+    }
+}
+
 /// The session of the fixed-point LSTM.
 pub type Session<'a> = EstimatorSession<Estimator<'a>>;
 /// The session of the disturbance observer.
 pub type DobSession = EstimatorSession<Dob>;
+/// The session of the platform observer.
+pub type PlatformSession = EstimatorSession<PlatformObserver>;
 
 /// Counters of a [`Session`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]

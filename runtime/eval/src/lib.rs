@@ -1,5 +1,5 @@
 //! pushsense-eval: the one evaluation path — an estimator (the fixed-point LSTM, the
-//! disturbance observer, any [`SampleEstimator`]) run sample by sample through the runtime's
+//! disturbance observer, the platform observer, any [`SampleEstimator`]) run sample by sample through the runtime's
 //! own [`EstimatorSession`] policy, and scored with the one set of [`metrics`].
 //!
 //! Used by `pushsense-runtime eval` (a dataset), `trainer export/eval/report/compare` (its
@@ -23,7 +23,8 @@ use std::collections::BTreeMap;
 use std::fmt;
 
 use pushsense_core::{
-    Dob, Estimator, EstimatorSession, Kernel, Model, OutputLayout, SampleEstimator,
+    Dob, Estimator, EstimatorSession, Kernel, Model, OutputLayout, PlatformObserver,
+    SampleEstimator,
 };
 use pushsense_shared::dataset::{Dataset, RobotDataset};
 use pushsense_shared::robot::{RobotRunParameters, module_channels_of_row};
@@ -266,6 +267,21 @@ pub fn evaluate_robot_model(
     let kernel = Kernel::detect();
     evaluate_robot_dataset(dataset, robot_magnitude_std(dataset).ok(), |run| {
         Estimator::new(model, kernel).with_robot_mass(robot_mass_kg.unwrap_or(run.mass_kg as f32))
+    })
+}
+
+/// The platform observer (a fresh copy per run, configured with `robot_mass_kg` or each run's
+/// mass) on every run of the robot dataset `dataset`; the magnitude's MSE is normalised by the
+/// data's own magnitude std.
+pub fn evaluate_platform(
+    observer: &PlatformObserver,
+    dataset: &RobotDataset,
+    robot_mass_kg: Option<f32>,
+) -> Result<Evaluation, EvalError> {
+    evaluate_robot_dataset(dataset, robot_magnitude_std(dataset).ok(), |run| {
+        let mut fresh = observer.clone();
+        fresh.reset();
+        fresh.with_robot_mass(robot_mass_kg.unwrap_or(run.mass_kg as f32))
     })
 }
 

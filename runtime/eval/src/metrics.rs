@@ -180,7 +180,8 @@ pub struct Metrics {
 ///
 /// Keys: `out_of_range_rate`, `vector_window_rmse_n`, `vector_window_max_err_n`,
 /// `vector_r1_pass_rate`, `direction_windows`, `direction_err_deg_p50`,
-/// `direction_err_deg_p95`, `direction_err_deg_p99`.
+/// `direction_err_deg_p95`, `direction_err_deg_p99`, `direction_by_angle` (a list of
+/// [`crate::vector::AngleSector`]).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ExtraFigures {
     /// Fraction of the scored samples flagged `OUT_OF_RANGE` (`None`: no flags, e.g. the
@@ -200,6 +201,8 @@ pub struct ExtraFigures {
     pub direction_err_deg_p95: Option<f64>,
     /// 99th percentile direction error, degrees.
     pub direction_err_deg_p99: Option<f64>,
+    /// The direction errors per sector of true push directions (R2 per push angle).
+    pub direction_by_angle: Option<Vec<crate::vector::AngleSector>>,
 }
 
 impl Metrics {
@@ -271,6 +274,16 @@ impl Metrics {
                     _ => "– (no window ≥ 80 N)".into(),
                 },
             ));
+        }
+        if let Some(sectors) = &x.direction_by_angle {
+            let cells: Vec<String> = sectors
+                .iter()
+                .map(|s| {
+                    let p95 = s.p95_deg.map_or("–".into(), |v| format!("{v:.1}"));
+                    format!("{:.0}°: {p95}", s.centre_deg)
+                })
+                .collect();
+            rows.push(("direction error p95 by push angle (°)", cells.join(" · ")));
         }
         rows
     }

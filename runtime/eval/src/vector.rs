@@ -13,7 +13,8 @@
 //! * **direction error** (R2): for every window whose mean true push is at least
 //!   [`DIRECTION_MIN_N`], the angle between the window-mean estimate and the window-mean truth,
 //!   in degrees (0–180); p50, p95 and p99 (nearest rank) over those windows.
-//!   [`VectorAccumulator::direction_by_angle`] splits them by the true push's direction.
+//!   [`VectorAccumulator::direction_by_angle`] (`direction_by_angle` in the metrics) splits
+//!   them by the true push's direction.
 
 use serde::{Deserialize, Serialize};
 
@@ -192,6 +193,7 @@ impl VectorAccumulator {
     pub fn finish(self) -> Metrics {
         let mut errs: Vec<f64> = self.directions.iter().map(|&(_, e)| e).collect();
         errs.sort_by(f64::total_cmp);
+        let sectors = self.direction_by_angle();
         let mut m = self.magnitude.finish();
         let per = |sum: f64| {
             if self.windows == 0 {
@@ -208,6 +210,7 @@ impl VectorAccumulator {
             direction_err_deg_p50: percentile(&errs, 50.0),
             direction_err_deg_p95: percentile(&errs, 95.0),
             direction_err_deg_p99: percentile(&errs, 99.0),
+            direction_by_angle: Some(sectors),
             ..m.extra
         };
         m
@@ -227,7 +230,7 @@ mod tests {
         ]
     }
 
-    fn score(runs: &[[Vec<f32>; 4]]) -> (Metrics, Vec<AngleSector>) {
+    fn score(runs: &[[Vec<f32>; 4]]) -> Metrics {
         let mut acc = VectorAccumulator::new(1000.0, None).unwrap();
         for r in runs {
             acc.add_run(&VectorSeries {
@@ -238,8 +241,7 @@ mod tests {
             })
             .unwrap();
         }
-        let sectors = acc.direction_by_angle();
-        (acc.finish(), sectors)
+        acc.finish()
     }
 
     #[test]
@@ -247,7 +249,8 @@ mod tests {
         // 100 N along +y estimated 100 N at 10° off: direction error 10°, vector error
         // 2·100·sin 5° = 17.43 N, magnitude error 0.
         let a = 10f32.to_radians();
-        let (m, sectors) = score(&[run((0.0, 100.0), (-100.0 * a.sin(), 100.0 * a.cos()), 300)]);
+        let m = score(&[run((0.0, 100.0), (-100.0 * a.sin(), 100.0 * a.cos()), 300)]);
+        let sectors = m.extra.direction_by_angle.clone().unwrap();
         let x = &m.extra;
         assert_eq!(x.direction_windows, Some(3));
         assert!((x.direction_err_deg_p95.unwrap() - 10.0).abs() < 1e-3);
@@ -264,7 +267,7 @@ mod tests {
     fn the_direction_error_wraps_and_small_pushes_are_not_scored_for_direction() {
         // Truth at 179°, estimate at −179°: 2° apart, not 358°.
         let (t, e) = (179f32.to_radians(), (-179f32).to_radians());
-        let (m, _) = score(&[
+        let m = score(&[
             run(
                 (100.0 * t.cos(), 100.0 * t.sin()),
                 (100.0 * e.cos(), 100.0 * e.sin()),
@@ -281,7 +284,7 @@ mod tests {
 
     #[test]
     fn false_alarms_count_the_estimate_magnitude_in_any_direction() {
-        let (m, _) = score(&[run((0.0, 0.0), (-30.0, -30.0), 200)]);
+        let m = score(&[run((0.0, 0.0), (-30.0, -30.0), 200)]);
         assert_eq!(m.quiet_samples, 200);
         assert_eq!(m.false_alarms, 200, "|(-30, -30)| = 42.4 N ≥ 40 N");
         assert_eq!(m.extra.direction_windows, Some(0));

@@ -8,8 +8,11 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 
 use pushsense_core::tables::{EMBEDDED_DOB_NAME, load_dob};
-use pushsense_core::{DEFAULT_MODEL, Dob, Estimator, Kernel, Model};
-use pushsense_eval::{evaluate_dob, evaluate_model, evaluate_robot_model};
+use pushsense_core::{
+    DEFAULT_MODEL, DEFAULT_PLATFORM, DEFAULT_ROBOT_MODEL, Dob, Estimator, Kernel, Model,
+    PlatformObserver,
+};
+use pushsense_eval::{evaluate_dob, evaluate_model, evaluate_platform, evaluate_robot_model};
 use pushsense_runtime::live::{Live, LiveOptions, WaitMode};
 use pushsense_shared::cli::Endpoint;
 use pushsense_shared::dataset::{Dataset, RobotDataset};
@@ -49,6 +52,8 @@ enum EstimatorArg {
     Lstm,
     /// The disturbance observer (observer parameter table).
     Dob,
+    /// The platform observer on a robot (platform parameter table; needs the robot's mass).
+    Platform,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -81,7 +86,9 @@ struct ModelArgs {
     /// Which estimator answers the samples.
     #[arg(long, value_enum, default_value = "lstm")]
     estimator: EstimatorArg,
-    /// LSTM: weight table (.pstable); default: the shipped model embedded in this binary.
+    /// LSTM: weight table (.pstable); default: a shipped model embedded in this binary — the
+    /// robot model on a robot (`run` with --robot-mass-kg, `eval` of a robot dataset), the
+    /// single-motor model otherwise.
     #[arg(long, value_name = "FILE")]
     model: Option<PathBuf>,
     /// LSTM: override the table's mode (window = reset every 100 samples).
@@ -99,6 +106,10 @@ struct ModelArgs {
     /// Observer: use the table's friction model or ignore friction.
     #[arg(long, value_enum, default_value = "identified")]
     dob_friction: FrictionArg,
+    /// Platform observer: parameter table (.psplat, `trainer identify-platform`); default:
+    /// the shipped table identified on drive-sim's robot, embedded in this binary.
+    #[arg(long, value_name = "FILE")]
+    platform_params: Option<PathBuf>,
 }
 
 /// The estimator chosen on the command line, validated before any IPC (one lives per process,
@@ -107,21 +118,54 @@ struct ModelArgs {
 enum Chosen<'b> {
     Lstm(Model<'b>),
     Dob(Dob),
+    Platform(PlatformObserver),
 }
 
-fn choose<'b>(args: &ModelArgs, bytes: &'b mut Vec<u8>) -> Result<Chosen<'b>> {
+/// `robot`: the samples come from a robot (picks the embedded robot model when no `--model`).
+fn choose<'b>(args: &ModelArgs, robot: bool, bytes: &'b mut Vec<u8>) -> Result<Chosen<'b>> {
+    let dob_options = args.dob_params.is_some() || args.dob_friction != FrictionArg::Identified;
+    let lstm_options = args.model.is_some() || args.mode.is_some();
+    if dob_options && args.estimator != EstimatorArg::Dob {
+        bail!("--dob-params and --dob-friction need --estimator dob");
+    }
+    if lstm_options && args.estimator != EstimatorArg::Lstm {
+        bail!("--model and --mode are for --estimator lstm");
+    }
+    if args.platform_params.is_some() && args.estimator != EstimatorArg::Platform {
+        bail!("--platform-params needs --estimator platform");
+    }
+    if let Some(kg) = args.robot_mass_kg
+        && !(kg.is_finite() && kg > 0.0)
+    {
+        bail!("--robot-mass-kg must be a positive number of kg, not {kg}");
+    }
     match args.estimator {
-        EstimatorArg::Lstm => {
-            if args.dob_params.is_some() || args.dob_friction != FrictionArg::Identified {
-                bail!("--dob-params and --dob-friction need --estimator dob");
-            }
-            Ok(Chosen::Lstm(load(args, bytes)?))
-        }
+        EstimatorArg::Lstm => Ok(Chosen::Lstm(load(args, robot, bytes)?)),
         EstimatorArg::Dob => {
-            if args.model.is_some() || args.mode.is_some() || args.robot_mass_kg.is_some() {
-                bail!("--model, --mode and --robot-mass-kg are for --estimator lstm");
+            if args.robot_mass_kg.is_some() {
+                bail!("--robot-mass-kg is for a robot estimator (lstm or platform)");
             }
             Ok(Chosen::Dob(dob_from_args(args)?))
+        }
+        EstimatorArg::Platform => {
+            let (source, observer) = match &args.platform_params {
+                Some(path) => {
+                    let bytes = std::fs::read(path).with_context(|| {
+                        format!("cannot read the platform table {}", path.display())
+                    })?;
+                    (
+                        path.display().to_string(),
+                        PlatformObserver::from_bytes(&bytes),
+                    )
+                }
+                None => (
+                    "<embedded platform table>".to_owned(),
+                    PlatformObserver::from_bytes(DEFAULT_PLATFORM),
+                ),
+            };
+            let observer = observer.with_context(|| format!("invalid platform table {source}"))?;
+            tracing::info!(table = %source, checksum = format_args!("{:08x}", observer.id()), "platform observer loaded");
+            Ok(Chosen::Platform(observer))
         }
     }
 }
@@ -183,13 +227,14 @@ struct EvalArgs {
 }
 
 /// Reads and validates the table (before any IPC); `bytes` keeps the file alive.
-fn load<'b>(args: &ModelArgs, bytes: &'b mut Vec<u8>) -> Result<Model<'b>> {
+fn load<'b>(args: &ModelArgs, robot: bool, bytes: &'b mut Vec<u8>) -> Result<Model<'b>> {
     let (source, table): (&Path, &'b [u8]) = match &args.model {
         Some(path) => {
             *bytes = std::fs::read(path)
                 .with_context(|| format!("cannot read the weight table {}", path.display()))?;
             (path, bytes.as_slice())
         }
+        None if robot => (Path::new("<embedded robot model>"), DEFAULT_ROBOT_MODEL),
         None => (Path::new("<embedded default model>"), DEFAULT_MODEL),
     };
     let model = Model::from_bytes(table)
@@ -207,15 +252,11 @@ fn load<'b>(args: &ModelArgs, bytes: &'b mut Vec<u8>) -> Result<Model<'b>> {
     let needs_mass = model
         .input_signals()
         .contains(&pushsense_shared::weight_table::InputSignal::RobotMass);
-    match (needs_mass, args.robot_mass_kg) {
-        (false, Some(_)) => bail!(
+    if !needs_mass && args.robot_mass_kg.is_some() {
+        bail!(
             "--robot-mass-kg is for a robot model; {} does not read the mass",
             source.display()
-        ),
-        (_, Some(kg)) if !(kg.is_finite() && kg > 0.0) => {
-            bail!("--robot-mass-kg must be a positive number of kg, not {kg}")
-        }
-        _ => {}
+        );
     }
     tracing::info!(
         table = %source.display(),
@@ -233,7 +274,8 @@ fn main() -> Result<()> {
     let mut bytes = Vec::new();
     match cli.command {
         Command::Run(args) => {
-            let chosen = choose(&args.model, &mut bytes)?;
+            let robot = args.model.robot_mass_kg.is_some();
+            let chosen = choose(&args.model, robot, &mut bytes)?;
             let options = LiveOptions {
                 domain: args.endpoint.domain,
                 drive: args.endpoint.drive,
@@ -257,13 +299,19 @@ fn main() -> Result<()> {
                 Chosen::Dob(dob) => {
                     Live::open(dob, options)?.run()?;
                 }
+                Chosen::Platform(observer) => {
+                    let Some(kg) = args.model.robot_mass_kg else {
+                        bail!("the platform observer needs the robot's mass: --robot-mass-kg KG");
+                    };
+                    Live::open(observer.with_robot_mass(kg), options)?.run()?;
+                }
             }
         }
         Command::Eval(args) => {
-            let chosen = choose(&args.model, &mut bytes)?;
             let robot = pushsense_shared::dataset::manifest(&args.data)?
                 .robot
                 .is_some();
+            let chosen = choose(&args.model, robot, &mut bytes)?;
             let evaluation = match (chosen, robot) {
                 (Chosen::Lstm(model), false) => evaluate_model(model, &Dataset::open(&args.data)?),
                 (Chosen::Lstm(model), true) => evaluate_robot_model(
@@ -274,6 +322,15 @@ fn main() -> Result<()> {
                 (Chosen::Dob(dob), false) => evaluate_dob(&dob, &Dataset::open(&args.data)?),
                 (Chosen::Dob(_), true) => bail!(
                     "the disturbance observer estimates one motor's force; {} is a robot dataset",
+                    args.data.display()
+                ),
+                (Chosen::Platform(observer), true) => evaluate_platform(
+                    &observer,
+                    &RobotDataset::open(&args.data)?,
+                    args.model.robot_mass_kg,
+                ),
+                (Chosen::Platform(_), false) => bail!(
+                    "the platform observer estimates a robot's push; {} is a single-motor dataset",
                     args.data.display()
                 ),
             };

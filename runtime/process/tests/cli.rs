@@ -1,5 +1,6 @@
-//! `pushsense-runtime eval` from the command line: both estimators on a drive-sim dataset,
-//! tables from files, and bad tables and mixed-up options refused with their reason.
+//! `pushsense-runtime eval` from the command line: both single-motor estimators on a drive-sim
+//! dataset, both robot estimators on a robot dataset, tables from files, and bad tables and
+//! mixed-up options refused with their reason.
 
 use std::process::Command;
 use std::sync::atomic::AtomicBool;
@@ -94,5 +95,89 @@ fn eval_estimator_dob_from_the_command_line() {
         .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--estimator lstm"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// 1 s standing runs of drive-sim's robot with a 100 N push at 45°.
+const ROBOT: &str = r#"
+duration_s = 1.0
+sample_rate_hz = 1000
+fidelity = "averaged"
+seed = 9090
+runs = 4
+
+[robot]
+mass_kg = { min = 70, max = 110 }
+
+[motion]
+speed_m_s = 0.0
+
+[[push]]
+start_s = 0.2
+duration_s = 0.7
+peak_n = 100
+rise_s = 0.03
+angle_deg = 45
+point_x_m = 0.0
+point_y_m = 0.0
+"#;
+
+#[test]
+fn eval_of_a_robot_dataset_with_both_robot_estimators() {
+    let dir = std::env::temp_dir().join(format!("pushsense-robot-eval-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("robot.toml");
+    std::fs::write(&file, ROBOT).unwrap();
+    let scenario = drive_sim::robot::RobotScenario::load(&file).unwrap();
+    let data = dir.join("robot");
+    drive_sim::dataset::generate_robot(&scenario, 4, 2, &data, &AtomicBool::new(false), &|| {})
+        .unwrap();
+    let run = |args: &[&str]| {
+        runtime()
+            .args(["eval", "--data"])
+            .arg(&data)
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let json = |args: &[&str]| -> serde_json::Value {
+        let out = run(&[args, &["--json"]].concat());
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let robot_model = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../models/robot/model.pstable"
+    );
+    // Without --model a robot dataset is answered by the embedded robot model.
+    let lstm = json(&[]);
+    assert_eq!(lstm, json(&["--model", robot_model]));
+    let platform = json(&["--estimator", "platform"]);
+    eprintln!("lstm {lstm}\nplatform {platform}");
+    for m in [&lstm, &platform] {
+        assert_eq!(m["runs"], 4);
+        // The standing 100 N push at 45° is seen in about its direction.
+        assert!(m["direction_windows"].as_u64().unwrap() > 0, "{m}");
+        assert!(m["direction_err_deg_p50"].as_f64().unwrap() < 20.0, "{m}");
+    }
+    // A configured mass outside the robot model's training range: every sample flagged.
+    let heavy = json(&["--model", robot_model, "--robot-mass-kg", "400"]);
+    assert_eq!(heavy["out_of_range_rate"], 1.0);
+    // The wrong estimator or option for the data is refused with the reason.
+    let out = run(&["--estimator", "dob"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is a robot dataset"));
+    let motor_model = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/default.pstable");
+    let out = run(&["--model", motor_model, "--robot-mass-kg", "80"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("does not read the mass"));
+    let out = run(&["--estimator", "platform", "--robot-mass-kg=0"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("positive number of kg"));
     std::fs::remove_dir_all(&dir).unwrap();
 }

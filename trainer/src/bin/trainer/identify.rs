@@ -2,13 +2,11 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::Args;
 use pushsense_shared::cli::named;
 use tracing::info;
 use trainer::identify::Term;
-
-use trainer::train::write_atomic;
 
 use crate::threads;
 
@@ -77,11 +75,7 @@ fn identify(
     let id = identify_scenario(&scenario, runs, self::threads(threads), &terms)?;
     let tool = concat!("trainer identify ", env!("CARGO_PKG_VERSION"));
     let bytes = id.table(time_constant_ms * 1e-3, tool)?;
-    write_atomic(&out, &bytes).with_context(|| format!("writing {}", out.display()))?;
-    let json = out.with_extension("json");
-    let mut text = serde_json::to_vec_pretty(&id)?;
-    text.push(b'\n');
-    write_atomic(&json, &text).with_context(|| format!("writing {}", json.display()))?;
+    let json = crate::write_table_and_details(&out, &bytes, &id)?;
     info!(
         linear_nm_per_rad_s = id.linear_nm_per_rad_s,
         quadratic_nm_per_rad_s2 = id.quadratic_nm_per_rad_s2,

@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 mod compare;
 mod export;
 mod identify;
+mod identify_platform;
 mod progress;
 mod report;
 mod search;
@@ -44,6 +45,9 @@ enum Command {
     /// runs and write its parameter table (.psdob) and, at the same path with the extension
     /// .json, the fit's details.
     Identify(identify::IdentifyArgs),
+    /// Identify the platform observer by least squares over push-free robot datasets and write
+    /// its parameter table (.psplat) and, at the same path with the extension .json, the fit.
+    IdentifyPlatform(identify_platform::IdentifyPlatformArgs),
     /// Compare the disturbance observer (identified friction, and friction ignored) with the
     /// LSTM (float and fixed point) on freshly simulated held-out sets — cases 1–6 and
     /// out-of-range pushes and speeds — with the shared metrics; writes Markdown and JSON.
@@ -63,6 +67,24 @@ fn sibling(dir: &Path, suffix: &str) -> PathBuf {
 }
 
 /// `--threads`, default all cores.
+/// Writes a parameter table to `out` and its details as pretty JSON beside it (the same path
+/// with the extension `.json`), each atomically; returns the JSON's path.
+fn write_table_and_details(
+    out: &Path,
+    table: &[u8],
+    details: &impl serde::Serialize,
+) -> Result<PathBuf> {
+    use anyhow::Context;
+    trainer::train::write_atomic(out, table)
+        .with_context(|| format!("writing {}", out.display()))?;
+    let json = out.with_extension("json");
+    let mut text = serde_json::to_vec_pretty(details)?;
+    text.push(b'\n');
+    trainer::train::write_atomic(&json, &text)
+        .with_context(|| format!("writing {}", json.display()))?;
+    Ok(json)
+}
+
 fn threads(t: Option<usize>) -> usize {
     t.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }
@@ -76,6 +98,7 @@ fn main() -> Result<()> {
         Command::Search(args) => search::run(args),
         Command::Report(args) => report::run(args),
         Command::Identify(args) => identify::run(args),
+        Command::IdentifyPlatform(args) => identify_platform::run(args),
         Command::Compare(args) => compare::run(args),
     }
 }

@@ -58,7 +58,8 @@ fn report(
 ) -> Result<()> {
     use trainer::evaluate::{fixed_estimates, float_estimates};
     use trainer::report::{
-        RunTraces, error_histogram, estimates_plot, loss_plot, summary, window_errors,
+        RunTraces, direction_plot, directions, error_histogram, estimates_plot, loss_plot, summary,
+        window_errors,
     };
     if out.exists() {
         bail!("{} already exists; not overwriting it", out.display());
@@ -112,6 +113,10 @@ fn report(
             &window_errors(&corpus, test, &fixed_est, streaming),
             &tmp.join("error_histogram.png"),
         )?;
+        let directions = directions(std::iter::once(&comparison).chain(&extras));
+        if !directions.is_empty() {
+            direction_plot(&directions, &tmp.join("direction.png"))?;
+        }
         std::fs::write(
             tmp.join("summary.md"),
             summary(&model, &comparison, &extras),

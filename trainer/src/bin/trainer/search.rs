@@ -34,6 +34,9 @@ pub struct SearchArgs {
     /// Hidden sizes to search.
     #[arg(long, value_parser = named::<Grid>(Grid::NAMES), default_value = "all")]
     grid: trainer::search::Grid,
+    /// Train each trial for at most this many epochs (default: the base configuration's).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    max_epochs: Option<u32>,
     /// Run only trials k with k mod N = i (i/N, 0-based).
     #[arg(long, value_name = "i/N")]
     trial: Option<trainer::search::Share>,
@@ -49,10 +52,11 @@ pub fn run(args: SearchArgs) -> Result<()> {
         config,
         out,
         grid,
+        max_epochs,
         trial,
         collect,
     } = args;
-    search(data, config, out, grid, trial, collect)
+    search(data, config, out, grid, max_epochs, trial, collect)
 }
 
 fn search(
@@ -60,6 +64,7 @@ fn search(
     config: Option<PathBuf>,
     out: PathBuf,
     grid: trainer::search::Grid,
+    max_epochs: Option<u32>,
     share: Option<trainer::search::Share>,
     collect: bool,
 ) -> Result<()> {
@@ -76,10 +81,13 @@ fn search(
         print!("{md}");
         return Ok(());
     }
-    let base = match &config {
+    let mut base = match &config {
         Some(path) => TrainConfig::load(path)?,
         None => TrainConfig::default(),
     };
+    if let Some(n) = max_epochs {
+        base.max_epochs = n as usize;
+    }
     let corpus = Corpus::load(&data, &base.signals(), &base.output_kinds())?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed))
