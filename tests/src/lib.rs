@@ -15,10 +15,25 @@ pub struct Watchdog {
     _cancel: std::sync::mpsc::Sender<()>,
 }
 
+/// The workspace's processes the tests start (package, binary).
+const PROCESSES: [(&str, &str); 4] = [
+    ("drive-sim", "drive-sim"),
+    ("pushsense-runtime", "pushsense-runtime"),
+    ("pushsense-bridge", "pushsense-bridge"),
+    ("pushsense-tools", "pushsense"),
+];
+
 /// Starts a watchdog thread: if the returned guard still lives after `limit`, SIGKILLs every
 /// child still alive and exits this process with status 101 (a failed test), so nothing can
-/// hang CI.
+/// hang CI. The first call of a test process first builds the workspace's processes (a no-op
+/// when up to date), so a cold build never counts against a test's limit.
 pub fn watchdog(what: &str, limit: Duration) -> Watchdog {
+    static BUILT: std::sync::Once = std::sync::Once::new();
+    BUILT.call_once(|| {
+        for (package, name) in PROCESSES {
+            binary(package, name).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+        }
+    });
     let what = what.to_owned();
     let (tx, rx) = std::sync::mpsc::channel::<()>();
     std::thread::spawn(move || {
