@@ -2,7 +2,7 @@
 # Cross-builds the deployable binaries for the Jetson (aarch64 Linux, JetPack 5 and 6) into
 # dist/aarch64/ and checks that none needs a glibc newer than the robot's.
 #
-#   scripts/jetson-dist.sh     # → dist/aarch64/{pushsense-runtime,drive-sim,pushsense-bridge,pushsense-latency}
+#   scripts/jetson-dist.sh     # → dist/aarch64/{pushsense-runtime,drive-sim,pushsense-bridge,pushsense-latency,pushsense-controller}
 #
 # The deployables (runtime, simulated drive, hardware bridge) and the latency harness, to
 # measure on the robot (tools/README.md, "Latency harness").
@@ -23,8 +23,8 @@ cd "$(dirname "$0")/.."
 
 GLIBC_MAX=2.31 # JetPack 5 (Ubuntu 20.04); JetPack 6 has 2.35.
 TRIPLE=aarch64-unknown-linux-gnu
-PACKAGES=(pushsense-runtime drive-sim pushsense-bridge pushsense-tools)
-BINARIES=(pushsense-runtime drive-sim pushsense-bridge pushsense-latency)
+PACKAGES=(pushsense-runtime drive-sim pushsense-bridge pushsense-tools pushsense-controller)
+BINARIES=(pushsense-runtime drive-sim pushsense-bridge pushsense-latency pushsense-controller)
 OUT=dist/aarch64
 
 die() {

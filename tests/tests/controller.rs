@@ -1,0 +1,127 @@
+//! `pushsense-controller run` over real iceoryx2, fed by this test as the estimator: no
+//! motion without a push; a trusted 150 N push makes it command a motion along the push; when
+//! the estimates stop (a dead estimator) the command falls to zero at no more than the
+//! deceleration limit; SIGTERM ends it with a last zero command. A watchdog bounds it.
+
+use std::time::{Duration, Instant};
+
+use pushsense_shared::clock::monotonic_ns;
+use pushsense_shared::ipc::{self, StreamPublisher, StreamSubscriber};
+use pushsense_shared::{DriveId, ForceEstimate, Stream, VelocityCommand, hypot};
+use pushsense_tests::{private_domain, spawn, watchdog};
+
+const LIMIT: Duration = Duration::from_secs(60);
+
+fn push(seq: u64, fx: f32, fy: f32) -> ForceEstimate {
+    ForceEstimate {
+        sample_seq: seq,
+        sample_timestamp_ns: monotonic_ns(),
+        estimate_timestamp_ns: monotonic_ns(),
+        force_n: hypot(fx, fy),
+        force_x_n: fx,
+        force_y_n: fy,
+        direction_rad: fy.atan2(fx),
+        torque_z_nm: f32::NAN,
+        ..ForceEstimate::default()
+    }
+}
+
+fn speed(c: &VelocityCommand) -> f32 {
+    hypot(c.vel_x_m_s, c.vel_y_m_s)
+}
+
+#[test]
+fn the_controller_follows_a_push_and_stops_safely_when_the_estimates_stop() {
+    let _watchdog = watchdog("controller_live", LIMIT);
+    let domain = private_domain("ctl");
+    let robot = DriveId::new("robot0").unwrap();
+    let node = ipc::node(&domain, "controller-test").unwrap();
+    let force = StreamPublisher::<ForceEstimate>::create(&node, &robot, Stream::Force).unwrap();
+    let cmd_vel =
+        StreamSubscriber::<VelocityCommand>::create(&node, &robot, Stream::CmdVel).unwrap();
+    let mut child = spawn(
+        "pushsense-controller",
+        "pushsense-controller",
+        &["run", "--domain", &domain, "--drive", "robot0"],
+    );
+    let mut commands = Vec::new();
+    let mut seq = 0u64;
+    // Sends `f` every millisecond for `seconds` (None: sends nothing), collecting commands.
+    let mut phase = |f: Option<(f32, f32)>, seconds: f64, commands: &mut Vec<VelocityCommand>| {
+        let start = Instant::now();
+        while start.elapsed().as_secs_f64() < seconds {
+            if let Some((fx, fy)) = f {
+                force.send(push(seq, fx, fy)).unwrap();
+                seq += 1;
+            }
+            while let Some(c) = cmd_vel.receive().unwrap() {
+                commands.push(c);
+            }
+            assert!(child.try_exit().is_none(), "the controller exited");
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    };
+    // Until the controller is up and has seen released estimates: nobody pushes.
+    phase(Some((0.0, 0.0)), 1.0, &mut commands);
+    assert!(commands.len() > 100, "{} commands in 1 s", commands.len());
+    assert!(
+        commands.iter().all(|c| speed(c) == 0.0),
+        "no motion without a push"
+    );
+    // A 150 N push to the left: a motion to the left.
+    let before = commands.len();
+    phase(Some((0.0, 150.0)), 2.0, &mut commands);
+    let last = *commands.last().unwrap();
+    assert!(
+        last.vel_y_m_s > 0.8 && last.vel_x_m_s.abs() < 1e-3,
+        "{last:?}"
+    );
+    assert!(commands[before..].iter().all(|c| speed(c) <= 2.9 + 1e-4));
+    // The estimator dies: the command falls to zero, never braking harder than 1 m/s².
+    let died_ns = monotonic_ns();
+    let before = commands.len();
+    phase(None, 2.5, &mut commands);
+    let after = &commands[before..];
+    let stopped = after
+        .iter()
+        .find(|c| speed(c) == 0.0)
+        .expect("the command reaches zero");
+    let stop_s = (stopped.timestamp_ns - died_ns) as f64 * 1e-9;
+    let v0 = after.iter().map(speed).fold(0.0, f32::max);
+    eprintln!("from {v0:.3} m/s to rest {stop_s:.3} s after the last estimate");
+    // 50 ms until the stream is stale, then about v / 1 m/s²; the bound leaves room for a
+    // loaded machine's scheduling (the exact 1.6 s bound is controller/tests/state_machine.rs's).
+    assert!(stop_s < v0 as f64 + 0.5, "{stop_s} s");
+    // Until the stream is stale (50 ms) the last push still holds; from then on it only
+    // slows down.
+    let (peak, top) = after
+        .iter()
+        .enumerate()
+        .max_by(|a, b| speed(a.1).total_cmp(&speed(b.1)))
+        .unwrap();
+    assert!((top.timestamp_ns - died_ns) as f64 * 1e-9 < 0.15, "{top:?}");
+    for w in after[peak..].windows(2) {
+        assert!(speed(&w[1]) <= speed(&w[0]) + 1e-6, "it only slows down");
+    }
+    // The deceleration over spans of 50 commands (≈ 50 ms: the send times' jitter is small
+    // against it).
+    for (a, b) in after.iter().zip(after.iter().skip(50)) {
+        let dt = (b.timestamp_ns - a.timestamp_ns) as f32 * 1e-9;
+        let decel = (speed(a) - speed(b)) / dt;
+        assert!(decel <= 1.0 + 0.05, "{decel} m/s² over {dt} s");
+    }
+    assert!(
+        after
+            .iter()
+            .skip_while(|c| speed(c) > 0.0)
+            .all(|c| speed(c) == 0.0)
+    );
+    // SIGTERM: exit 0 with a last zero command.
+    child.signal(libc::SIGTERM);
+    assert_eq!(child.wait_exit(Duration::from_secs(10)).unwrap(), 0);
+    let mut tail = None;
+    while let Some(c) = cmd_vel.receive().unwrap() {
+        tail = Some(c);
+    }
+    assert_eq!(tail.map(|c| speed(&c)), Some(0.0));
+}
