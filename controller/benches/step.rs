@@ -31,29 +31,13 @@ fn estimates() -> Vec<ForceEstimate> {
 /// A robot sample: both modules at 0.2 rad, wheels turning, some current.
 fn robot_sample(seq: u64) -> MotorSample {
     let t = seq as f32;
-    let channel = |module: u8, role: MotorRole| MotorChannel {
+    MotorSample::two_modules(seq, seq * 1_000_000, |_, role| MotorChannel {
         speed_rpm: if role == MotorRole::Drive { 900.0 } else { 1.0 },
         motor_current_a: 3.0 + 0.5 * (0.01 * t).sin(),
         dc_voltage_v: 24.0,
-        angle_rad: if role == MotorRole::Steer {
-            0.2
-        } else {
-            f32::NAN
-        },
-        role: role as u8,
-        module,
+        angle_rad: 0.2,
         ..MotorChannel::default()
-    };
-    MotorSample::robot(
-        seq,
-        seq * 1_000_000,
-        &[
-            channel(0, MotorRole::Drive),
-            channel(0, MotorRole::Steer),
-            channel(1, MotorRole::Drive),
-            channel(1, MotorRole::Steer),
-        ],
-    )
+    })
 }
 
 fn bench(c: &mut Criterion) {

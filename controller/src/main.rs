@@ -53,9 +53,7 @@ fn params(config: Option<&PathBuf>) -> Result<Params> {
     let Some(path) = config else {
         return Ok(Params::REFERENCE);
     };
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read the parameter file {}", path.display()))?;
-    Params::from_toml(&text).with_context(|| format!("invalid parameter file {}", path.display()))
+    Params::load(path).with_context(|| format!("parameter file {}", path.display()))
 }
 
 fn run(args: RunArgs) -> Result<()> {

@@ -169,6 +169,13 @@ impl Params {
         params.validate()?;
         Ok(params)
     }
+
+    /// Reads and parses a TOML parameter file ([`Params::from_toml`]).
+    #[cfg(feature = "std")]
+    pub fn load(path: &std::path::Path) -> Result<Params, ParamError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ParamError::Io(e.to_string()))?;
+        Params::from_toml(&text)
+    }
 }
 
 impl Default for Params {
@@ -205,6 +212,9 @@ pub enum ParamError {
     /// line).
     #[cfg(feature = "std")]
     Toml(std::string::String),
+    /// The file could not be read (the OS's reason).
+    #[cfg(feature = "std")]
+    Io(std::string::String),
 }
 
 impl fmt::Display for ParamError {
@@ -224,7 +234,7 @@ impl fmt::Display for ParamError {
                 "deadband.release_n ({release_n}) must not exceed deadband.engage_n ({engage_n})"
             ),
             #[cfg(feature = "std")]
-            ParamError::Toml(why) => write!(f, "{why}"),
+            ParamError::Toml(why) | ParamError::Io(why) => write!(f, "{why}"),
         }
     }
 }

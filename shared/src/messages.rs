@@ -173,6 +173,36 @@ impl MotorSample {
         }
     }
 
+    /// A sample of a two-module robot whose channels `channel(module, role)` makes, in
+    /// [`robot_channel_index`] order; the role and module are set here, and a drive
+    /// motor's `angle_rad` is NaN (it has no steer angle).
+    pub fn two_modules(
+        seq: u64,
+        timestamp_ns: u64,
+        channel: impl Fn(u8, MotorRole) -> MotorChannel,
+    ) -> Self {
+        let make = |module: u8, role: MotorRole| MotorChannel {
+            role: role as u8,
+            module,
+            angle_rad: if role == MotorRole::Steer {
+                channel(module, role).angle_rad
+            } else {
+                f32::NAN
+            },
+            ..channel(module, role)
+        };
+        Self::robot(
+            seq,
+            timestamp_ns,
+            &[
+                make(0, MotorRole::Drive),
+                make(0, MotorRole::Steer),
+                make(1, MotorRole::Drive),
+                make(1, MotorRole::Steer),
+            ],
+        )
+    }
+
     /// The drive motor's channel (entry 0).
     pub fn drive(&self) -> &MotorChannel {
         &self.channels[0]
@@ -530,6 +560,23 @@ pub fn hypot(x: f32, y: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_two_module_sample_has_each_channel_in_its_place() {
+        let s = MotorSample::two_modules(3, 4, |module, role| MotorChannel {
+            speed_rpm: f32::from(module) * 10.0 + role as u8 as f32,
+            angle_rad: 0.5,
+            ..MotorChannel::default()
+        });
+        assert_eq!((s.seq, s.timestamp_ns, s.channel_count), (3, 4, 4));
+        for module in 0..2u8 {
+            for role in [MotorRole::Drive, MotorRole::Steer] {
+                let c = s.robot_channel(module.into(), role).unwrap();
+                assert_eq!(c.speed_rpm, f32::from(module) * 10.0 + role as u8 as f32);
+                assert_eq!(c.angle_rad.is_nan(), role == MotorRole::Drive);
+            }
+        }
+    }
 
     #[test]
     fn messages_have_fixed_padding_free_sizes() {

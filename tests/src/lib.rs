@@ -16,11 +16,12 @@ pub struct Watchdog {
 }
 
 /// The workspace's processes the tests start (package, binary).
-const PROCESSES: [(&str, &str); 4] = [
+const PROCESSES: [(&str, &str); 5] = [
     ("drive-sim", "drive-sim"),
     ("pushsense-runtime", "pushsense-runtime"),
     ("pushsense-bridge", "pushsense-bridge"),
     ("pushsense-tools", "pushsense"),
+    ("pushsense-controller", "pushsense-controller"),
 ];
 
 /// Starts a watchdog thread: if the returned guard still lives after `limit`, SIGKILLs every

@@ -204,32 +204,15 @@ mod tests {
 
     /// Both modules steered to `theta`, wheels at `rpm`, drive and steer currents as given.
     fn sample(theta: f32, rpm: f32, drive_a: f32, steer_a: f32) -> MotorSample {
-        let channel = |module, role: MotorRole| MotorChannel {
-            speed_rpm: if role == MotorRole::Drive { rpm } else { 0.0 },
-            motor_current_a: if role == MotorRole::Drive {
-                drive_a
-            } else {
-                steer_a
-            },
-            angle_rad: if role == MotorRole::Steer {
-                theta
-            } else {
-                f32::NAN
-            },
-            role: role as u8,
-            module,
-            ..MotorChannel::default()
-        };
-        MotorSample::robot(
-            0,
-            0,
-            &[
-                channel(0, MotorRole::Drive),
-                channel(0, MotorRole::Steer),
-                channel(1, MotorRole::Drive),
-                channel(1, MotorRole::Steer),
-            ],
-        )
+        MotorSample::two_modules(0, 0, |_, role| {
+            let drive = role == MotorRole::Drive;
+            MotorChannel {
+                speed_rpm: if drive { rpm } else { 0.0 },
+                motor_current_a: if drive { drive_a } else { steer_a },
+                angle_rad: theta,
+                ..MotorChannel::default()
+            }
+        })
     }
 
     #[test]

@@ -7,7 +7,7 @@ use pushsense_core::quantise::quantise;
 use pushsense_core::{Estimator, Kernel, Model, ModelError, OutputLayout, Session};
 use pushsense_shared::estimate_flags::{self as f, OUT_OF_RANGE_HOLD_SAMPLES};
 use pushsense_shared::weight_table::{InputSignal, Mode, ModuleFeature, OutputKind, Provenance};
-use pushsense_shared::{MotorChannel, MotorRole, MotorSample};
+use pushsense_shared::{MotorChannel, MotorSample};
 
 const PROVENANCE: Provenance<'static> = Provenance {
     dataset_id: "trust-test",
@@ -75,30 +75,14 @@ fn the_session_counts_out_of_range_samples() {
 }
 
 fn robot_sample(seq: u64, steer_angle: f32) -> MotorSample {
-    let channel = |module, role: MotorRole| MotorChannel {
+    MotorSample::two_modules(seq, seq + 1, |_, _| MotorChannel {
         dc_current_a: 0.5,
         dc_voltage_v: 9.0,
         speed_rpm: 100.0,
         motor_current_a: 2.0,
-        angle_rad: if role == MotorRole::Steer {
-            steer_angle
-        } else {
-            f32::NAN
-        },
-        role: role as u8,
-        module,
+        angle_rad: steer_angle,
         ..MotorChannel::default()
-    };
-    MotorSample::robot(
-        seq,
-        seq + 1,
-        &[
-            channel(0, MotorRole::Drive),
-            channel(0, MotorRole::Steer),
-            channel(1, MotorRole::Drive),
-            channel(1, MotorRole::Steer),
-        ],
-    )
+    })
 }
 
 #[test]

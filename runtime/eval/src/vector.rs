@@ -69,8 +69,8 @@ pub struct VectorAccumulator {
     directions: Vec<(f64, f64)>,
 }
 
-/// Nearest-rank percentile of sorted values.
-fn percentile(sorted: &[f64], p: f64) -> Option<f64> {
+/// Nearest-rank percentile `p` (0–100) of sorted values; `None` when there are none.
+pub fn percentile(sorted: &[f64], p: f64) -> Option<f64> {
     if sorted.is_empty() {
         return None;
     }

@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
 use drive_sim::Scenario;
@@ -36,6 +36,68 @@ enum Cmd {
     /// --force-col …` feeds a running runtime), and when the estimates stop, print the
     /// counts, latencies and the shared accuracy metrics of the run.
     Score(ScoreArgs),
+    /// The closed loop in one process: a robot scenario's runs with the fixed-point robot
+    /// estimator and the compliance controller commanding the simulated robot, scored from
+    /// the simulator's truth (P2–P4 figures).
+    ClosedLoop(ClosedLoopArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct ClosedLoopArgs {
+    /// Robot scenario file (its pushes act; its `[motion]` only sets how the robot arrives: the
+    /// controller drives from the first sample).
+    #[arg(long, value_name = "FILE")]
+    scenario: PathBuf,
+    /// Runs (default: the scenario's).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    runs: Option<u32>,
+    /// The estimator in the loop: the robot LSTM or the platform observer.
+    #[arg(long, value_parser = ["lstm", "platform"], default_value = "lstm")]
+    estimator: String,
+    /// LSTM: robot weight table (default: the embedded robot model).
+    #[arg(long, value_name = "FILE")]
+    model: Option<PathBuf>,
+    /// Controller parameter file (default: the reference parameters).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+fn closed_loop(args: ClosedLoopArgs) -> Result<()> {
+    use pushsense_core::{DEFAULT_PLATFORM, DEFAULT_ROBOT_MODEL, Kernel, Model, PlatformObserver};
+    use pushsense_tools::closed_loop::RobotEstimator;
+    let scenario = drive_sim::robot::RobotScenario::load(&args.scenario)?;
+    let bytes = match &args.model {
+        Some(path) => std::fs::read(path)
+            .with_context(|| format!("cannot read the weight table {}", path.display()))?,
+        None => DEFAULT_ROBOT_MODEL.to_vec(),
+    };
+    let estimator = if args.estimator == "platform" {
+        RobotEstimator::Platform(PlatformObserver::from_bytes(DEFAULT_PLATFORM)?)
+    } else {
+        RobotEstimator::Lstm(
+            Model::from_bytes(&bytes).context("invalid weight table")?,
+            Kernel::detect(),
+        )
+    };
+    let params = match &args.config {
+        Some(path) => pushsense_controller::Params::load(path)
+            .with_context(|| format!("parameter file {}", path.display()))?,
+        None => pushsense_controller::Params::REFERENCE,
+    };
+    let runs = args.runs.map_or(scenario.file.runs, |n| n as usize);
+    let figures = pushsense_tools::closed_loop::evaluate(&scenario, runs, &estimator, params)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&figures)?);
+    } else {
+        let v = serde_json::to_value(&figures)?;
+        for (key, value) in v.as_object().into_iter().flatten() {
+            println!("{key:<28} {value}");
+        }
+    }
+    Ok(())
 }
 
 #[derive(Debug, clap::Args)]
@@ -271,6 +333,7 @@ fn main() -> Result<()> {
     match Cli::parse().command {
         Cmd::Demo(args) => demo(args),
         Cmd::Score(args) => score(args),
+        Cmd::ClosedLoop(args) => closed_loop(args),
     }
 }
 

@@ -1,0 +1,236 @@
+//! The closed loop in one process: drive-sim's robot, the fixed-point robot estimator through
+//! the runtime's session policy, and the compliance controller commanding the robot's
+//! velocity every sample — deterministic, for many runs — scored from the simulator's truth.
+//!
+//! Per run of a robot scenario (its `[[push]]`es act on the robot; its `[motion]` is ignored:
+//! the controller commands the robot from the start):
+//!
+//! * `max_accel_mps2`: the largest |Δv| / 20 ms of the true platform velocity (world frame),
+//!   over every sample (20 ms: what a person feels, above the tyres' millisecond ringing).
+//! * `max_speed_mps`: the largest true platform speed.
+//! * direction error (P2): at every engagement whose true push is at least 80 N, the angle
+//!   between the true velocity 0.5 s later and the true push then (robot frame); p50 and p95.
+//! * `drift_m`, `drift_yaw_deg`: the largest displacement and heading change from the first
+//!   moment the robot is at rest (below [`REST_M_S`]; a scenario may start in motion, which
+//!   then ends) while nobody has pushed yet (the whole run for a push-free scenario).
+//! * `engagements`, `engagements_without_push` (the true push below [`NO_PUSH_N`] when the
+//!   controller engaged), `safe_stops` (entries into the controller's fault state).
+
+use pushsense_controller::{Controller, Params, State};
+use pushsense_core::{EstimatorSession, Kernel, Model, PlatformObserver, SampleEstimator};
+use pushsense_eval::vector::DIRECTION_MIN_N;
+use pushsense_shared::MotorSample;
+use pushsense_shared::robot::PlatformVelocity;
+use serde::Serialize;
+
+use drive_sim::robot::RobotScenario;
+
+/// A true push below this much is nobody pushing, N (the false-alarm bound of the metrics).
+pub const NO_PUSH_N: f32 = 40.0;
+/// P2 looks at the motion this long after an engagement, s.
+pub const DIRECTION_AFTER_S: f64 = 0.5;
+/// The acceleration is the velocity change over this span, s.
+pub const ACCEL_SPAN_S: f64 = 0.02;
+/// Below this true speed the robot is at rest (where P4's drift is measured from), m/s.
+pub const REST_M_S: f64 = 0.01;
+/// The session's stale bound (as the runtime's default), ns.
+const STALE_NS: u64 = 50_000_000;
+
+/// The figures over every run (JSON keys as the field names).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ClosedLoopFigures {
+    /// Runs simulated.
+    pub runs: usize,
+    /// Largest true acceleration, m/s² (P3: ≤ 1).
+    pub max_accel_mps2: f64,
+    /// Largest true speed, m/s (P3: ≤ 3).
+    pub max_speed_mps: f64,
+    /// Engagements with a true push ≥ 80 N whose direction was scored.
+    pub direction_samples: usize,
+    /// Median direction error 0.5 s after engagement, degrees.
+    pub direction_err_deg_p50: Option<f64>,
+    /// 95th percentile, degrees (P2: ≤ 10).
+    pub direction_err_deg_p95: Option<f64>,
+    /// Largest displacement from rest before any push, m (P4: ≤ 0.01).
+    pub drift_m: f64,
+    /// Largest heading change from rest before any push, degrees (P4: ≤ 0.5).
+    pub drift_yaw_deg: f64,
+    /// Motions started.
+    pub engagements: u64,
+    /// Motions started while the true push was below [`NO_PUSH_N`] (P4: 0).
+    pub engagements_without_push: u64,
+    /// Entries into the controller's fault state (untrusted or missing estimates).
+    pub safe_stops: u64,
+}
+
+/// Why a closed loop could not run.
+#[derive(Debug)]
+pub enum ClosedLoopError {
+    /// The robot simulation refused the run.
+    Sim(drive_sim::sim::SimError),
+    /// The controller's parameters were refused.
+    Params(pushsense_controller::ParamError),
+}
+
+impl std::fmt::Display for ClosedLoopError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ClosedLoopError::Sim(e) => write!(f, "robot simulation: {e}"),
+            ClosedLoopError::Params(e) => write!(f, "controller parameters: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for ClosedLoopError {}
+
+/// What one run contributes.
+#[derive(Debug, Default)]
+struct RunFigures {
+    max_accel: f64,
+    max_speed: f64,
+    directions: Vec<f64>,
+    drift_m: f64,
+    drift_yaw_deg: f64,
+    engagements: u64,
+    without_push: u64,
+    safe_stops: u64,
+}
+
+/// The estimator in the loop (one per evaluation, so the variants' sizes do not matter).
+#[derive(Debug, Clone)]
+#[allow(clippy::large_enum_variant)]
+pub enum RobotEstimator<'a> {
+    /// A robot weight table in fixed point with this kernel.
+    Lstm(Model<'a>, Kernel),
+    /// The platform observer.
+    Platform(PlatformObserver),
+}
+
+/// Runs `runs` runs of `scenario` in closed loop with `estimator` (configured with each run's
+/// mass) and a controller of `params`.
+pub fn evaluate(
+    scenario: &RobotScenario,
+    runs: usize,
+    estimator: &RobotEstimator<'_>,
+    params: Params,
+) -> Result<ClosedLoopFigures, ClosedLoopError> {
+    let mut all = Vec::with_capacity(runs);
+    for index in 0..runs {
+        all.push(match estimator {
+            RobotEstimator::Lstm(model, kernel) => run(scenario, index, params, |kg| {
+                pushsense_core::Estimator::new(*model, *kernel).with_robot_mass(kg)
+            })?,
+            RobotEstimator::Platform(observer) => run(scenario, index, params, |kg| {
+                observer.clone().with_robot_mass(kg)
+            })?,
+        });
+    }
+    let mut directions: Vec<f64> = all.iter().flat_map(|r| r.directions.clone()).collect();
+    directions.sort_by(f64::total_cmp);
+    let max = |f: fn(&RunFigures) -> f64| all.iter().map(f).fold(0.0, f64::max);
+    let sum = |f: fn(&RunFigures) -> u64| all.iter().map(f).sum();
+    Ok(ClosedLoopFigures {
+        runs,
+        max_accel_mps2: max(|r| r.max_accel),
+        max_speed_mps: max(|r| r.max_speed),
+        direction_samples: directions.len(),
+        direction_err_deg_p50: pushsense_eval::vector::percentile(&directions, 50.0),
+        direction_err_deg_p95: pushsense_eval::vector::percentile(&directions, 95.0),
+        drift_m: max(|r| r.drift_m),
+        drift_yaw_deg: max(|r| r.drift_yaw_deg),
+        engagements: sum(|r| r.engagements),
+        engagements_without_push: sum(|r| r.without_push),
+        safe_stops: sum(|r| r.safe_stops),
+    })
+}
+
+/// Run `index`; `estimator` makes the estimator for the run's mass (kg).
+fn run<E: SampleEstimator>(
+    scenario: &RobotScenario,
+    index: usize,
+    params: Params,
+    estimator: impl FnOnce(f32) -> E,
+) -> Result<RunFigures, ClosedLoopError> {
+    let mut sim = scenario.simulation(index).map_err(ClosedLoopError::Sim)?;
+    let rate = scenario.file.sample_rate_hz;
+    let period_ns = (1e9 / rate) as u64;
+    let dt = (1.0 / rate) as f32;
+    let mut session = EstimatorSession::new(estimator(sim.mass_kg() as f32), STALE_NS, 0);
+    let mut controller = Controller::new(params).map_err(ClosedLoopError::Params)?;
+    sim.set_external_command(Some(PlatformVelocity::default()));
+    let span = ((ACCEL_SPAN_S * rate).round() as usize).max(1);
+    let after = (DIRECTION_AFTER_S * rate).round() as usize;
+    let mut world_velocity: Vec<[f64; 2]> = Vec::new();
+    let mut pending: Vec<usize> = Vec::new(); // sample indices of scored engagements
+    let mut out = RunFigures::default();
+    let mut pushed = false;
+    let mut start = None;
+    let mut state = controller.state();
+    let mut k = 0u64;
+    while let Some(s) = sim.next_sample() {
+        let t_ns = k * period_ns;
+        let sample = MotorSample::robot(k, t_ns, &s.channels_with(0));
+        let estimate = session.on_sample(&sample, t_ns);
+        let command = controller.step(estimate.as_ref(), dt);
+        sim.set_external_command(Some(PlatformVelocity {
+            vel_x_m_s: command.vel_x_m_s.into(),
+            vel_y_m_s: command.vel_y_m_s.into(),
+            yaw_rate_rad_s: command.yaw_rate_rad_s.into(),
+        }));
+        let p = s.platform;
+        let push = pushsense_shared::hypot(p.force_x_n, p.force_y_n);
+        // Engagements and safe stops.
+        let now = controller.state();
+        if now != state {
+            if now == State::Engaged {
+                out.engagements += 1;
+                if push < NO_PUSH_N {
+                    out.without_push += 1;
+                } else if push as f64 >= DIRECTION_MIN_N {
+                    pending.push(k as usize);
+                }
+            }
+            if matches!(now, State::Fault(_)) && !matches!(state, State::Fault(_)) {
+                out.safe_stops += 1;
+            }
+            state = now;
+        }
+        // Motion figures from the truth.
+        let (sin, cos) = (p.yaw_rad as f64).sin_cos();
+        let (vx, vy) = (p.vel_x_m_s as f64, p.vel_y_m_s as f64);
+        let v = [vx * cos - vy * sin, vx * sin + vy * cos];
+        out.max_speed = out.max_speed.max(vx.hypot(vy));
+        if world_velocity.len() >= span {
+            let old = world_velocity[world_velocity.len() - span];
+            let a = (v[0] - old[0]).hypot(v[1] - old[1]) / (span as f64 / rate);
+            out.max_accel = out.max_accel.max(a);
+        }
+        world_velocity.push(v);
+        // P2: the motion 0.5 s after an engagement against the push then.
+        if pending.first().is_some_and(|&e| k as usize == e + after) {
+            pending.remove(0);
+            if push as f64 >= DIRECTION_MIN_N && vx.hypot(vy) > 0.0 {
+                let err = (vy.atan2(vx) - (p.force_y_n as f64).atan2(p.force_x_n as f64))
+                    .rem_euclid(std::f64::consts::TAU);
+                out.directions
+                    .push(err.min(std::f64::consts::TAU - err).to_degrees());
+            }
+        }
+        // P4: drift before anybody pushed.
+        pushed |= push >= NO_PUSH_N;
+        let pose = (p.pose_x_m as f64, p.pose_y_m as f64, p.yaw_rad as f64);
+        if start.is_none() && vx.hypot(vy) < REST_M_S {
+            start = Some(pose);
+        }
+        if let Some(origin) = start.filter(|_| !pushed) {
+            out.drift_m = out
+                .drift_m
+                .max((pose.0 - origin.0).hypot(pose.1 - origin.1));
+            out.drift_yaw_deg = out
+                .drift_yaw_deg
+                .max((pose.2 - origin.2).abs().to_degrees());
+        }
+        k += 1;
+    }
+    Ok(out)
+}

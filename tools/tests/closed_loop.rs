@@ -1,0 +1,81 @@
+//! The closed loop in one process (`pushsense_tools::closed_loop`): nobody pushing leaves the
+//! robot where it is with either estimator (P4 at standstill); a 150 N shove with the
+//! platform observer moves it about the way it is pushed, within the speed limit.
+
+use drive_sim::robot::RobotScenario;
+use pushsense_controller::Params;
+use pushsense_core::{DEFAULT_PLATFORM, DEFAULT_ROBOT_MODEL, Kernel, Model, PlatformObserver};
+use pushsense_tools::closed_loop::{RobotEstimator, evaluate};
+
+const QUIET: &str = r#"
+duration_s = 5.0
+sample_rate_hz = 1000
+fidelity = "averaged"
+seed = 31
+runs = 3
+[robot]
+mass_kg = { min = 40, max = 150 }
+[motion]
+speed_m_s = 0.0
+heading_deg = 0.0
+yaw_rate_rad_s = 0.0
+"#;
+
+const SHOVE: &str = r#"
+duration_s = 4.0
+sample_rate_hz = 1000
+fidelity = "averaged"
+seed = 32
+runs = 4
+[robot]
+mass_kg = 80
+[motion]
+speed_m_s = 0.0
+heading_deg = 0.0
+yaw_rate_rad_s = 0.0
+[[push]]
+start_s = 0.5
+duration_s = 1.0
+peak_n = 150
+rise_s = 0.05
+angle_deg = { min = -180, max = 180 }
+"#;
+
+fn scenario(text: &str) -> RobotScenario {
+    RobotScenario::parse(text, std::path::Path::new("inline.toml")).unwrap()
+}
+
+#[test]
+fn nobody_pushing_leaves_the_robot_where_it_is() {
+    let quiet = scenario(QUIET);
+    let estimators = [
+        RobotEstimator::Lstm(
+            Model::from_bytes(DEFAULT_ROBOT_MODEL).unwrap(),
+            Kernel::detect(),
+        ),
+        RobotEstimator::Platform(PlatformObserver::from_bytes(DEFAULT_PLATFORM).unwrap()),
+    ];
+    for estimator in &estimators {
+        let f = evaluate(&quiet, 3, estimator, Params::REFERENCE).unwrap();
+        assert_eq!(
+            (f.runs, f.engagements, f.engagements_without_push),
+            (3, 0, 0),
+            "{f:?}"
+        );
+        assert!(f.drift_m <= 0.01 && f.drift_yaw_deg <= 0.5, "{f:?}");
+        assert!(f.max_speed_mps < 0.01, "{f:?}");
+        assert_eq!(f.direction_samples, 0);
+    }
+}
+
+#[test]
+fn a_shove_moves_the_robot_about_the_way_it_is_pushed() {
+    let observer =
+        RobotEstimator::Platform(PlatformObserver::from_bytes(DEFAULT_PLATFORM).unwrap());
+    let f = evaluate(&scenario(SHOVE), 4, &observer, Params::REFERENCE).unwrap();
+    eprintln!("{f:?}");
+    assert!(f.engagements >= 4 && f.direction_samples >= 3, "{f:?}");
+    assert!(f.direction_err_deg_p50.unwrap() < 20.0, "{f:?}");
+    assert!(f.max_speed_mps > 0.3 && f.max_speed_mps < 3.0, "{f:?}");
+    assert_eq!(f.engagements_without_push, 0);
+}
