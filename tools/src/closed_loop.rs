@@ -11,8 +11,8 @@
 //! * direction error (P2): at every engagement whose true push is at least 80 N, the angle
 //!   between the true velocity 0.5 s later and the true push then (robot frame); p50 and p95.
 //! * `drift_m`, `drift_yaw_deg`: the largest displacement and heading change from the first
-//!   moment the robot is at rest (below [`REST_M_S`]; a scenario may start in motion, which
-//!   then ends) while nobody has pushed yet (the whole run for a push-free scenario).
+//!   moment the robot is at rest (below [`REST_M_S`] and [`REST_RAD_S`]; a scenario may
+//!   start in motion, which then ends) while nobody has pushed yet (the whole run for a push-free scenario).
 //! * `engagements`, `engagements_without_push` (the true push below [`NO_PUSH_N`] when the
 //!   controller engaged), `safe_stops` (entries into the controller's fault state).
 
@@ -31,8 +31,11 @@ pub const NO_PUSH_N: f32 = 40.0;
 pub const DIRECTION_AFTER_S: f64 = 0.5;
 /// The acceleration is the velocity change over this span, s.
 pub const ACCEL_SPAN_S: f64 = 0.02;
-/// Below this true speed the robot is at rest (where P4's drift is measured from), m/s.
+/// Below this true speed and [`REST_RAD_S`] yaw rate the robot is at rest (where P4's drift
+/// is measured from), m/s.
 pub const REST_M_S: f64 = 0.01;
+/// The yaw rate of rest, rad/s.
+pub const REST_RAD_S: f64 = 0.01;
 /// The session's stale bound (as the runtime's default), ns.
 const STALE_NS: u64 = 50_000_000;
 
@@ -219,7 +222,10 @@ fn run<E: SampleEstimator>(
         // P4: drift before anybody pushed.
         pushed |= push >= NO_PUSH_N;
         let pose = (p.pose_x_m as f64, p.pose_y_m as f64, p.yaw_rad as f64);
-        if start.is_none() && vx.hypot(vy) < REST_M_S {
+        if start.is_none()
+            && vx.hypot(vy) < REST_M_S
+            && (p.yaw_rate_rad_s as f64).abs() < REST_RAD_S
+        {
             start = Some(pose);
         }
         if let Some(origin) = start.filter(|_| !pushed) {
