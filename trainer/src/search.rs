@@ -178,7 +178,16 @@ impl fmt::Display for CollectError {
 
 impl core::error::Error for CollectError {}
 
-/// Every `trial-*.json` in `dir`, by trial index.
+/// Whether `name` is a trial's result file, `trial-NNN.json` (not a running trial's
+/// `trial-NNN.checkpoint.json`).
+fn is_result_file(name: &str) -> bool {
+    name.strip_prefix("trial-")
+        .and_then(|n| n.strip_suffix(".json"))
+        .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// Every trial result (`trial-NNN.json`) in `dir`, by trial index; the checkpoints of
+/// trials still running or interrupted are left out.
 pub fn collect(dir: &Path) -> Result<Vec<TrialResult>, CollectError> {
     let io = |path: &Path| {
         let path = path.to_owned();
@@ -188,7 +197,7 @@ pub fn collect(dir: &Path) -> Result<Vec<TrialResult>, CollectError> {
     for entry in std::fs::read_dir(dir).map_err(io(dir))? {
         let path = entry.map_err(io(dir))?.path();
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
-        if !name.is_some_and(|n| n.starts_with("trial-") && n.ends_with(".json")) {
+        if !name.is_some_and(|n| is_result_file(&n)) {
             continue;
         }
         let bytes = std::fs::read(&path).map_err(io(&path))?;
@@ -289,6 +298,19 @@ mod tests {
         assert!(all.iter().enumerate().all(|(k, t)| t.index == k));
         assert_eq!(all[0].hidden, 16);
         assert_eq!(all[71].hidden, 152);
+    }
+
+    #[test]
+    fn only_result_files_are_collected() {
+        assert!(is_result_file("trial-007.json") && is_result_file("trial-123.json"));
+        for name in [
+            "trial-007.checkpoint.json",
+            "trial-.json",
+            "trial-7.json.tmp",
+            "summary.md",
+        ] {
+            assert!(!is_result_file(name), "{name}");
+        }
     }
 
     #[test]
