@@ -90,17 +90,6 @@ pub struct Command {
     pub yaw_rate_rad_s: f32,
 }
 
-/// What one estimate says, once classified.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Input {
-    /// A push that may be acted on: (fx, fy) N and the yaw torque N·m (0 when not estimated).
-    Trusted([f32; 2], f32),
-    /// A reason to stop.
-    Fault(FaultCause),
-    /// No estimate this step, not yet stale: the last trusted push holds.
-    Nothing,
-}
-
 /// The compliance controller (no allocation; one per robot).
 #[derive(Debug, Clone)]
 pub struct Controller {
@@ -164,27 +153,27 @@ impl Controller {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return self.command();
         }
-        let input = self.classify(estimate, dt_s);
-        self.transition(input, dt_s);
+        let fault = self.classify(estimate, dt_s);
+        self.transition(fault, dt_s);
         self.advance(dt_s);
         self.command()
     }
 
-    fn classify(&mut self, estimate: Option<&ForceEstimate>, dt_s: f32) -> Input {
+    /// Takes in the step's estimate: a reason to stop, or `None` when the last trusted push
+    /// (just updated, or held while no estimate came and the stream is not yet stale) is the
+    /// one to act on.
+    fn classify(&mut self, estimate: Option<&ForceEstimate>, dt_s: f32) -> Option<FaultCause> {
         let Some(e) = estimate else {
             self.since_estimate_s += dt_s;
-            return if self.since_estimate_s * 1e3 > self.params.safety.stale_after_ms {
-                Input::Fault(FaultCause::Stale)
-            } else {
-                Input::Nothing
-            };
+            return (self.since_estimate_s * 1e3 > self.params.safety.stale_after_ms)
+                .then_some(FaultCause::Stale);
         };
         self.since_estimate_s = 0.0;
         if e.flags & estimate_flags::UNTRUSTED != 0 {
-            return Input::Fault(FaultCause::Untrusted);
+            return Some(FaultCause::Untrusted);
         }
         if !(e.force_x_n.is_finite() && e.force_y_n.is_finite()) {
-            return Input::Fault(FaultCause::NoVector);
+            return Some(FaultCause::NoVector);
         }
         let torque = if e.torque_z_nm.is_finite() {
             e.torque_z_nm
@@ -192,23 +181,20 @@ impl Controller {
             0.0
         };
         self.push = ([e.force_x_n, e.force_y_n], torque);
-        Input::Trusted(self.push.0, torque)
+        None
     }
 
-    fn transition(&mut self, input: Input, dt_s: f32) {
+    fn transition(&mut self, fault: Option<FaultCause>, dt_s: f32) {
         let db = self.params.deadband;
         let at_rest = self.translation == Motion::REST && self.yaw == Motion::REST;
-        let magnitude = match input {
-            Input::Fault(cause) => {
-                if !matches!(self.state, State::Fault(_)) {
-                    self.state = State::Fault(cause);
-                }
-                self.recovered_s = 0.0;
-                return;
+        if let Some(cause) = fault {
+            if !matches!(self.state, State::Fault(_)) {
+                self.state = State::Fault(cause);
             }
-            Input::Trusted([x, y], _) => hypot(x, y),
-            Input::Nothing => hypot(self.push.0[0], self.push.0[1]),
-        };
+            self.recovered_s = 0.0;
+            return;
+        }
+        let magnitude = hypot(self.push.0[0], self.push.0[1]);
         self.state = match self.state {
             State::Idle | State::Stopping if magnitude >= db.engage_n => {
                 self.engagements += 1;
