@@ -51,9 +51,9 @@ struct ClosedLoopArgs {
     /// Runs (default: the scenario's).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     runs: Option<u32>,
-    /// The estimator in the loop: the robot LSTM or the platform observer.
-    #[arg(long, value_parser = ["lstm", "platform"], default_value = "lstm")]
-    estimator: String,
+    /// The estimator in the loop.
+    #[arg(long, value_enum, default_value = "lstm")]
+    estimator: LoopEstimator,
     /// LSTM: robot weight table (default: the embedded robot model).
     #[arg(long, value_name = "FILE")]
     model: Option<PathBuf>,
@@ -65,22 +65,38 @@ struct ClosedLoopArgs {
     json: bool,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum LoopEstimator {
+    /// The fixed-point robot LSTM.
+    Lstm,
+    /// The platform observer (the embedded table).
+    Platform,
+}
+
 fn closed_loop(args: ClosedLoopArgs) -> Result<()> {
     use pushsense_core::{DEFAULT_PLATFORM, DEFAULT_ROBOT_MODEL, Kernel, Model, PlatformObserver};
     use pushsense_tools::closed_loop::RobotEstimator;
     let scenario = drive_sim::robot::RobotScenario::load(&args.scenario)?;
-    let bytes = match &args.model {
-        Some(path) => std::fs::read(path)
-            .with_context(|| format!("cannot read the weight table {}", path.display()))?,
-        None => DEFAULT_ROBOT_MODEL.to_vec(),
+    if args.model.is_some() && args.estimator != LoopEstimator::Lstm {
+        bail!("--model is for --estimator lstm");
+    }
+    let file;
+    let table: &[u8] = match &args.model {
+        Some(path) => {
+            file = std::fs::read(path)
+                .with_context(|| format!("cannot read the weight table {}", path.display()))?;
+            &file
+        }
+        None => DEFAULT_ROBOT_MODEL,
     };
-    let estimator = if args.estimator == "platform" {
-        RobotEstimator::Platform(PlatformObserver::from_bytes(DEFAULT_PLATFORM)?)
-    } else {
-        RobotEstimator::Lstm(
-            Model::from_bytes(&bytes).context("invalid weight table")?,
+    let estimator = match args.estimator {
+        LoopEstimator::Platform => {
+            RobotEstimator::Platform(PlatformObserver::from_bytes(DEFAULT_PLATFORM)?)
+        }
+        LoopEstimator::Lstm => RobotEstimator::Lstm(
+            Model::from_bytes(table).context("invalid weight table")?,
             Kernel::detect(),
-        )
+        ),
     };
     let params = match &args.config {
         Some(path) => pushsense_controller::Params::load(path)
