@@ -12,11 +12,9 @@
 
 use std::time::Duration;
 
-use iceoryx2::node::Node;
-use iceoryx2::prelude::ipc as iox;
 use pushsense_shared::clock::monotonic_ns;
 use pushsense_shared::dataset::Dataset;
-use pushsense_shared::ipc::{self, SamplePublisher};
+use pushsense_shared::ipc::{self, DomainNode, SamplePublisher};
 use pushsense_shared::motor_flags;
 use pushsense_shared::pace::{Pace, Pacer};
 
@@ -146,10 +144,10 @@ pub struct ReplayOptions {
 
 /// The bridge's output: its node (signals, lingering) and the one sample(+truth) publisher.
 pub struct Output {
-    /// The iceoryx2 node.
-    pub node: Node<iox::Service>,
     /// The samples (and truth) publisher.
     pub publisher: SamplePublisher,
+    /// The iceoryx2 node, dropped after the publisher made from it (fields drop in order).
+    pub node: DomainNode,
 }
 
 impl Output {
@@ -161,7 +159,7 @@ impl Output {
     ) -> Result<Self, BridgeError> {
         let node = ipc::node(domain, "pushsense-bridge")?;
         let publisher = SamplePublisher::create(&node, drive, with_truth)?;
-        Ok(Self { node, publisher })
+        Ok(Self { publisher, node })
     }
 
     /// `false` once SIGINT/SIGTERM arrived.

@@ -13,14 +13,15 @@ use std::fmt;
 use std::time::{Duration, Instant};
 
 use iceoryx2::config::Config;
-use iceoryx2::node::{Node, NodeBuilder, NodeCreationFailure, node_name::NodeName};
+use iceoryx2::node::{Node, NodeBuilder, NodeCreationFailure, NodeState, node_name::NodeName};
 use iceoryx2::port::listener::{Listener, ListenerCreateError, ListenerWaitError};
 use iceoryx2::port::notifier::{Notifier, NotifierCreateError, NotifierNotifyError};
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::{Subscriber, SubscriberCreateError};
 use iceoryx2::port::{ReceiveError, SendError};
 use iceoryx2::prelude::{
-    FileName, SemanticString, SemanticStringError, SignalHandlingMode, ZeroCopySend, ipc,
+    CallbackProgression, FileName, SemanticString, SemanticStringError, SignalHandlingMode,
+    ZeroCopySend, ipc,
 };
 use iceoryx2::service::builder::event::EventOpenOrCreateError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
@@ -123,6 +124,22 @@ pub enum IpcError {
         /// iceoryx2's reason.
         source: ReceiveError,
     },
+    /// The domain's shared memory belongs to another user: pushsense refuses to join it.
+    ForeignDomain {
+        /// The file that showed it.
+        path: String,
+        /// Its owner.
+        owner_uid: u32,
+        /// This process's effective uid.
+        euid: u32,
+    },
+    /// The permissions of a domain file could not be set.
+    Permissions {
+        /// The file.
+        path: String,
+        /// The OS error.
+        reason: String,
+    },
     /// Waiting on a listener failed.
     Wait {
         /// The service.
@@ -174,6 +191,19 @@ impl fmt::Display for IpcError {
             IpcError::Receive { service, source } => {
                 write!(f, "receiving from '{service}' failed: {source}")
             }
+            IpcError::ForeignDomain {
+                path,
+                owner_uid,
+                euid,
+            } => write!(
+                f,
+                "the domain's shared memory ({path}) belongs to uid {owner_uid}, not to this \
+                 process (uid {euid}): run every process of a domain as the same user, or pick \
+                 another --domain"
+            ),
+            IpcError::Permissions { path, reason } => {
+                write!(f, "cannot make {path} owner-only: {reason}")
+            }
             IpcError::Wait { service, source } => {
                 write!(f, "waiting for '{service}' failed: {source}")
             }
@@ -192,20 +222,157 @@ pub fn config_for_domain(domain: &str) -> Result<Config, IpcError> {
     Ok(config)
 }
 
-/// Creates a node named `name` in `domain`. SIGINT/SIGTERM are recorded by iceoryx2 and seen by
+/// A node of a domain, owned the way pushsense owns its shared memory (README "Shared
+/// memory"): created only if the domain's files belong to this user, with the domain's
+/// `global_mgmt` file made owner-only (iceoryx2 creates it world-writable), and the resources
+/// of nodes that died in this domain (SIGKILL) removed first. The last node of the domain to go
+/// removes the `global_mgmt` file too, so a clean run leaves nothing in `/dev/shm`.
+///
+/// Dereferences to the iceoryx2 [`Node`]; drop it after the ports made from it.
+pub struct DomainNode {
+    node: Option<Node<ipc::Service>>,
+    config: Config,
+}
+
+impl fmt::Debug for DomainNode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("DomainNode")
+            .field("prefix", &self.config.global.prefix)
+            .finish_non_exhaustive()
+    }
+}
+
+impl core::ops::Deref for DomainNode {
+    type Target = Node<ipc::Service>;
+    fn deref(&self) -> &Self::Target {
+        self.node.as_ref().expect("the node lives until drop")
+    }
+}
+
+impl Drop for DomainNode {
+    fn drop(&mut self) {
+        drop(self.node.take());
+        if alive_nodes(&self.config) == 0 {
+            // SAFETY: no node of this domain is alive. A process creating one right now only
+            // loses the node counter, which iceoryx2 combines with the pid and creation time.
+            let _ = unsafe {
+                iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&self.config)
+            };
+        }
+    }
+}
+
+/// Nodes of the domain of `config` whose process is alive (or cannot be checked).
+fn alive_nodes(config: &Config) -> usize {
+    let mut alive = 0;
+    let _ = Node::<ipc::Service>::list(config, |state| {
+        if !matches!(state, NodeState::Dead(_)) {
+            alive += 1;
+        }
+        CallbackProgression::Continue
+    });
+    alive
+}
+
+/// Removes the resources of the nodes of `config`'s domain whose process died; how many.
+fn remove_dead_nodes(config: &Config) -> usize {
+    let mut removed = 0;
+    let _ = Node::<ipc::Service>::list(config, |state| {
+        if let NodeState::Dead(view) = state
+            && view.try_remove_stale_resources().is_ok()
+        {
+            removed += 1;
+        }
+        CallbackProgression::Continue
+    });
+    removed
+}
+
+/// Where POSIX shared memory lives.
+const SHM_DIR: &str = "/dev/shm";
+
+/// The `global_mgmt` file of the domain whose file prefix is `prefix`, if it exists:
+/// `<prefix><40 hex digits>_node.<version>.global_mgmt`.
+fn global_mgmt_file(prefix: &str) -> Option<std::path::PathBuf> {
+    let entries = std::fs::read_dir(SHM_DIR).ok()?;
+    entries.flatten().map(|e| e.path()).find(|path| {
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        name.strip_prefix(prefix)
+            .and_then(|rest| rest.split_once('_'))
+            .is_some_and(|(hash, rest)| {
+                hash.len() == 40
+                    && hash.bytes().all(|b| b.is_ascii_hexdigit())
+                    && rest.starts_with("node.")
+                    && rest.ends_with(".global_mgmt")
+            })
+    })
+}
+
+/// Refuses a domain whose `global_mgmt` file belongs to another user (mode is theirs to set).
+fn check_owner(prefix: &str) -> Result<(), IpcError> {
+    use std::os::unix::fs::MetadataExt;
+    let Some(path) = global_mgmt_file(prefix) else {
+        return Ok(());
+    };
+    let Ok(meta) = std::fs::metadata(&path) else {
+        return Ok(());
+    };
+    // SAFETY: geteuid has no preconditions.
+    let euid = unsafe { libc::geteuid() };
+    if meta.uid() != euid {
+        return Err(IpcError::ForeignDomain {
+            path: path.display().to_string(),
+            owner_uid: meta.uid(),
+            euid,
+        });
+    }
+    Ok(())
+}
+
+/// Makes the domain's `global_mgmt` file readable and writable by its owner only.
+fn restrict_global_mgmt(prefix: &str) -> Result<(), IpcError> {
+    use std::os::unix::fs::PermissionsExt;
+    let Some(path) = global_mgmt_file(prefix) else {
+        return Ok(());
+    };
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).map_err(|e| {
+        IpcError::Permissions {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        }
+    })
+}
+
+/// Creates a node named `name` in `domain` ([`DomainNode`]). SIGINT/SIGTERM are recorded by
+/// iceoryx2 from here on (its handler is installed now, not at the first wait) and seen by
 /// `node.wait()` / WaitSets, so the caller's loop can end cleanly.
-pub fn node(domain: &str, name: &str) -> Result<Node<ipc::Service>, IpcError> {
+pub fn node(domain: &str, name: &str) -> Result<DomainNode, IpcError> {
     let config = config_for_domain(domain)?;
+    let prefix = format!("ps_{domain}_");
+    check_owner(&prefix)?;
     let node_name = NodeName::new(name).map_err(|source| IpcError::NodeName {
         name: truncated(name),
         source,
     })?;
-    NodeBuilder::new()
+    let removed = remove_dead_nodes(&config);
+    if removed > 0 {
+        tracing::info!(domain, removed, "removed the resources of dead nodes");
+    }
+    let node = NodeBuilder::new()
         .config(&config)
         .name(&node_name)
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<ipc::Service>()
-        .map_err(IpcError::Node)
+        .map_err(IpcError::Node)?;
+    restrict_global_mgmt(&prefix)?;
+    // The first wait installs iceoryx2's SIGINT/SIGTERM handler; until then either signal
+    // would kill the process with its resources left behind.
+    let node = DomainNode {
+        node: Some(node),
+        config,
+    };
+    running(&node);
+    Ok(node)
 }
 
 fn truncated(s: &str) -> ServiceNameBuf {

@@ -16,11 +16,12 @@ pub struct Watchdog {
 }
 
 /// The workspace's processes the tests start (package, binary).
-const PROCESSES: [(&str, &str); 5] = [
+const PROCESSES: [(&str, &str); 6] = [
     ("drive-sim", "drive-sim"),
     ("pushsense-runtime", "pushsense-runtime"),
     ("pushsense-bridge", "pushsense-bridge"),
     ("pushsense-tools", "pushsense"),
+    ("pushsense-tools", "pushsense-latency"),
     ("pushsense-controller", "pushsense-controller"),
 ];
 

@@ -10,12 +10,11 @@ use iceoryx2::prelude::ipc;
 
 use iceoryx2::service::port_factory::PortFactory as _;
 use pushsense_shared::clock::monotonic_ns;
-use pushsense_shared::ipc::{StreamSubscriber, node, pubsub};
+use pushsense_shared::ipc::{DomainNode, StreamSubscriber, node, pubsub};
 use pushsense_shared::{DriveId, ForceEstimate, GroundTruth, MotorSample, Stream, Truth};
 
 /// Subscribes to the force and truth streams of one drive in one domain.
 pub struct Collector {
-    node: Node<ipc::Service>,
     force: StreamSubscriber<ForceEstimate>,
     truth: StreamSubscriber<GroundTruth>,
     domain: String,
@@ -28,6 +27,8 @@ pub struct Collector {
     pub heartbeats: Vec<ForceEstimate>,
     /// Truth per sequence number (of the current publisher run).
     pub truth_by_seq: BTreeMap<u64, GroundTruth>,
+    /// Dropped after the subscribers made from it (fields drop in order).
+    node: DomainNode,
 }
 
 impl std::fmt::Debug for Collector {
@@ -47,7 +48,6 @@ impl Collector {
         let force = StreamSubscriber::create(&node, drive, Stream::Force)?;
         let truth = StreamSubscriber::create(&node, drive, Stream::Truth)?;
         Ok(Self {
-            node,
             force,
             truth,
             domain: domain.to_owned(),
@@ -56,6 +56,7 @@ impl Collector {
             received_ns: Vec::new(),
             heartbeats: Vec::new(),
             truth_by_seq: BTreeMap::new(),
+            node,
         })
     }
 

@@ -73,7 +73,10 @@ fn build(package: &str, name: &str) -> Result<PathBuf> {
     Ok(path)
 }
 
-/// A child process that is SIGKILLed and reaped when dropped.
+/// How long a dropped [`Proc`] has to exit after SIGTERM before it is SIGKILLed.
+const TERM_GRACE: Duration = Duration::from_secs(2);
+
+/// A child process that is stopped (SIGTERM, then SIGKILL) and reaped when dropped.
 #[derive(Debug)]
 pub struct Proc {
     /// The child.
@@ -93,6 +96,15 @@ impl Proc {
             child,
             name: name.to_owned(),
         }
+    }
+
+    /// Spawns a prepared `command` (e.g. one run as another user), stdin closed.
+    pub fn spawn_command(name: &str, mut command: Command) -> Result<Self> {
+        let child = command
+            .stdin(Stdio::null())
+            .spawn()
+            .with_context(|| format!("cannot start {name}"))?;
+        Ok(Self::register(child, name))
     }
 
     /// Spawns `program` with `args`; stdout is captured, stderr inherited unless `quiet`.
@@ -169,9 +181,14 @@ impl Proc {
 }
 
 impl Drop for Proc {
+    /// SIGTERM first, so the child removes its shared memory; SIGKILL if it has not exited
+    /// within [`TERM_GRACE`].
     fn drop(&mut self) {
         if self.try_exit().is_none() {
-            let _ = self.child.kill();
+            self.signal(libc::SIGTERM);
+            if self.wait_exit(TERM_GRACE).is_err() {
+                let _ = self.child.kill();
+            }
             let _ = self.child.wait();
         }
         let id = self.child.id();

@@ -25,12 +25,11 @@
 use std::fmt;
 use std::time::Duration;
 
-use iceoryx2::node::Node;
-use iceoryx2::prelude::ipc as iox;
-
 use pushsense_core::{EstimatorSession, SampleEstimator, SessionStats};
 use pushsense_shared::clock::monotonic_ns;
-use pushsense_shared::ipc::{self, IpcError, StreamListener, StreamPublisher, StreamSubscriber};
+use pushsense_shared::ipc::{
+    self, DomainNode, IpcError, StreamListener, StreamPublisher, StreamSubscriber,
+};
 use pushsense_shared::{DriveId, ForceEstimate, MotorSample, Stream};
 
 /// How the loop waits for samples.
@@ -71,7 +70,6 @@ pub struct LiveReport {
 /// The runtime's iceoryx2 ports around a session of any estimator (the LSTM's
 /// [`pushsense_core::Estimator`] or the disturbance observer [`pushsense_core::Dob`]).
 pub struct Live<E> {
-    node: Node<iox::Service>,
     subscriber: StreamSubscriber<MotorSample>,
     listener: StreamListener,
     publisher: StreamPublisher<ForceEstimate>,
@@ -79,6 +77,8 @@ pub struct Live<E> {
     options: LiveOptions,
     published: u64,
     wakeups: core::cell::Cell<u32>,
+    /// Dropped after the ports made from it (fields drop in order).
+    node: DomainNode,
 }
 
 impl<E: SampleEstimator> fmt::Debug for Live<E> {
@@ -105,7 +105,6 @@ impl<E: SampleEstimator> Live<E> {
             monotonic_ns(),
         );
         Ok(Self {
-            node,
             subscriber,
             listener,
             publisher,
@@ -113,6 +112,7 @@ impl<E: SampleEstimator> Live<E> {
             options,
             published: 0,
             wakeups: core::cell::Cell::new(0),
+            node,
         })
     }
 

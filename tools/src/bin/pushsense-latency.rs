@@ -115,6 +115,8 @@ struct Tally {
     received: u64,
     /// Answers that arrived after the next sample's deadline.
     late: u64,
+    /// The latest answer: the first sequence number after it, and when it arrived.
+    after_last: (u64, u64),
 }
 
 impl Tally {
@@ -124,6 +126,7 @@ impl Tally {
             answered: vec![false; capacity as usize],
             received: 0,
             late: 0,
+            after_last: (0, monotonic_ns()),
         }
     }
 
@@ -132,18 +135,28 @@ impl Tally {
         self.sent = self.sent.max(seq + 1);
     }
 
-    /// The answer to `seq` arrived; `late` if after the next deadline. `false` for a
-    /// duplicate or a sequence number never sent.
-    fn answer(&mut self, seq: u64, late: bool) -> bool {
+    /// The answer to `seq` arrived at `now`; `late` if after the next deadline. `false` for
+    /// a duplicate or a sequence number never sent.
+    fn answer(&mut self, seq: u64, now: u64, late: bool) -> bool {
         match self.answered.get_mut(seq as usize) {
             Some(a) if !*a && seq < self.sent => {
                 *a = true;
                 self.received += 1;
                 self.late += u64::from(late);
+                if seq >= self.after_last.0 {
+                    self.after_last = (seq + 1, now);
+                }
                 true
             }
             _ => false,
         }
+    }
+
+    /// Samples of `seqs` (clipped to those sent) that were never answered.
+    fn unanswered(&self, seqs: core::ops::Range<u64>) -> u64 {
+        let end = seqs.end.min(self.sent);
+        let range = (seqs.start.min(end) as usize)..(end as usize);
+        self.answered[range].iter().filter(|a| !**a).count() as u64
     }
 
     /// Samples sent and never answered, whatever ended the run.
@@ -181,14 +194,156 @@ fn find_runtime(domain: &str) -> Result<u32> {
     }
 }
 
-/// utime + stime of `pid` in clock ticks.
-fn cpu_ticks(pid: u32) -> Result<u64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .with_context(|| format!("reading /proc/{pid}/stat"))?;
-    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
-    let rest = &stat[stat.rfind(')').context("malformed stat")? + 2..];
+/// utime + stime of `pid` in clock ticks; `None` once the process is gone (or a zombie).
+fn cpu_ticks(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the parenthesised command name: state is field 3, utime and stime 14, 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
     let f: Vec<&str> = rest.split_whitespace().collect();
-    Ok(f[11].parse::<u64>()? + f[12].parse::<u64>()?)
+    if matches!(f.first(), Some(&("Z" | "X")) | None) {
+        return None;
+    }
+    Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
+}
+
+/// A death and restart of the runtime seen during the run.
+#[derive(Debug, serde::Serialize)]
+struct Restart {
+    /// The runtime that died.
+    old_pid: u32,
+    /// The one that answered next (`None`: none did before the run ended).
+    new_pid: Option<u32>,
+    /// Seconds into the run when the death was noticed.
+    at_s: f64,
+    /// From the last answer of the old runtime to the first of the new one, ms.
+    gap_ms: f64,
+    /// Samples sent in that gap (from the first after the old runtime's last answer to the
+    /// first the new one answered) and never answered by the end of the run.
+    lost: u64,
+    /// That gap's sequence numbers, `first..end`.
+    #[serde(skip)]
+    seqs: core::ops::Range<u64>,
+}
+
+/// The runtime under measurement, followed across deaths and restarts (unless it was given
+/// by `--runtime-pid`): its CPU time summed over every process that served the run.
+#[derive(Debug)]
+struct Target {
+    /// The domain (to find a restarted runtime); `None` with `--runtime-pid`.
+    follow: Option<String>,
+    /// The runtime serving now; `None` while it is gone.
+    pid: Option<u32>,
+    /// CPU ticks of the current runtime when the run (or its service) began, and last read.
+    ticks_start: u64,
+    ticks_last: u64,
+    /// CPU ticks of the runtimes that died.
+    ticks_done: u64,
+    /// A death not yet followed by an answer: (first unanswered seq, time of the last answer,
+    /// old pid, time noticed).
+    gone: Option<(u64, u64, u32, u64)>,
+    restarts: Vec<Restart>,
+}
+
+impl Target {
+    fn new(pid: u32, follow: Option<String>) -> Result<Self> {
+        let ticks = cpu_ticks(pid).with_context(|| format!("runtime pid {pid} is not running"))?;
+        Ok(Self {
+            follow,
+            pid: Some(pid),
+            ticks_start: ticks,
+            ticks_last: ticks,
+            ticks_done: 0,
+            gone: None,
+            restarts: Vec::new(),
+        })
+    }
+
+    /// Reads the current runtime's CPU time; notices its death (the gap begins after the last
+    /// answer: `first_unanswered`, and the time that answer arrived).
+    fn check(&mut self, (first_unanswered, last_answer_ns): (u64, u64), now: u64) {
+        let Some(pid) = self.pid else { return };
+        match cpu_ticks(pid) {
+            Some(t) => self.ticks_last = t,
+            None => {
+                self.ticks_done += self.ticks_last - self.ticks_start;
+                self.pid = None;
+                self.gone = Some((first_unanswered, last_answer_ns, pid, now));
+            }
+        }
+    }
+
+    /// Whether the runtime is gone and no new one has answered yet.
+    fn is_gone(&self) -> bool {
+        self.gone.is_some()
+    }
+
+    /// Looks for the restarted runtime (only when following the domain).
+    fn find_new(&mut self) {
+        if self.pid.is_some() {
+            return;
+        }
+        let Some(domain) = &self.follow else { return };
+        if let Ok(pid) = find_runtime(domain)
+            && let Some(t) = cpu_ticks(pid)
+        {
+            self.pid = Some(pid);
+            self.ticks_start = t;
+            self.ticks_last = t;
+        }
+    }
+
+    /// The answer to `seq` arrived at `now`: closes an open gap.
+    fn answered(&mut self, seq: u64, now: u64, t0: u64) {
+        let Some((first, last_ns, old_pid, noticed)) = self.gone.take() else {
+            return;
+        };
+        self.find_new();
+        self.restarts.push(Restart {
+            old_pid,
+            new_pid: self.pid,
+            at_s: (noticed - t0) as f64 / 1e9,
+            gap_ms: (now - last_ns) as f64 / 1e6,
+            lost: 0,
+            seqs: first..seq,
+        });
+    }
+
+    /// Ends the run (`sent` samples): a gap still open becomes a restart without a new
+    /// runtime; each gap's losses are counted by `unanswered(first..end)`.
+    fn finish(
+        &mut self,
+        t0: u64,
+        end_ns: u64,
+        sent: u64,
+        unanswered: impl Fn(core::ops::Range<u64>) -> u64,
+    ) {
+        if let Some(t) = self.pid.and_then(cpu_ticks) {
+            self.ticks_last = t;
+        }
+        if let Some((first, last_ns, old_pid, noticed)) = self.gone.take() {
+            self.restarts.push(Restart {
+                old_pid,
+                new_pid: None,
+                at_s: (noticed - t0) as f64 / 1e9,
+                gap_ms: (end_ns - last_ns) as f64 / 1e6,
+                lost: 0,
+                seqs: first..sent,
+            });
+        }
+        for r in &mut self.restarts {
+            r.lost = unanswered(r.seqs.clone());
+        }
+    }
+
+    /// CPU ticks of every runtime that served the run.
+    fn ticks(&self) -> u64 {
+        let current = if self.pid.is_some() {
+            self.ticks_last - self.ticks_start
+        } else {
+            0
+        };
+        self.ticks_done + current
+    }
 }
 
 fn realtime_setup(args: &Args) -> Vec<String> {
@@ -260,7 +415,11 @@ fn main() -> Result<()> {
     let total = (args.duration.as_secs_f64() * args.rate).round() as u64;
     let mut hist = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)?;
     let mut tally = Tally::new(total);
-    let cpu0 = cpu_ticks(pid)?;
+    let follow = args
+        .runtime_pid
+        .is_none()
+        .then(|| args.endpoint.domain.clone());
+    let mut target = Target::new(pid, follow)?;
     let t0 = monotonic_ns();
     // Sequence numbers start at 0: a runtime that served an earlier run sees a restart.
     let mut pacer = Pacer::new(period_ns, period_ns, 0, t0);
@@ -269,13 +428,14 @@ fn main() -> Result<()> {
         if e.flags & estimate_flags::STALE != 0 || e.sample_timestamp_ns < t0 {
             return false;
         }
-        let fresh = tally.answer(e.sample_seq, now > next_deadline);
+        let fresh = tally.answer(e.sample_seq, now, now > next_deadline);
         if fresh {
             hist.saturating_record(now.saturating_sub(e.sample_timestamp_ns) / 1000);
         }
         fresh
     };
     let mut interrupted = false;
+    let mut runtime_exited = false;
     for seq in 0..total {
         if !pacer.sleep_until_due(seq, running) || !running() {
             interrupted = true;
@@ -286,16 +446,29 @@ fn main() -> Result<()> {
         let sent_ns = publisher.publish(seq, channel, None)?;
         tally.sent(seq);
         // Wait for this sample's estimate until ten periods after the next deadline (then it
-        // counts as lost, unless it still arrives later: then it is late).
-        let give_up = next_deadline + 10 * period_ns;
+        // counts as lost, unless it still arrives later: then it is late) — only until the
+        // next deadline while the runtime is gone.
+        let mut give_up = next_deadline + 10 * period_ns;
+        let mut checked = false;
         'answer: loop {
             while let Some(e) = force.receive()? {
                 let now = monotonic_ns();
-                if record(&e, now, next_deadline, &mut tally) && e.sample_seq == seq {
-                    break 'answer;
+                if record(&e, now, next_deadline, &mut tally) {
+                    target.answered(e.sample_seq, now, t0);
+                    if e.sample_seq == seq {
+                        break 'answer;
+                    }
                 }
             }
             let now = monotonic_ns();
+            if now >= next_deadline && !checked {
+                // Late: is the runtime still there?
+                checked = true;
+                target.check(tally.after_last, now);
+            }
+            if target.is_gone() {
+                give_up = give_up.min(next_deadline);
+            }
             if now >= give_up {
                 break;
             }
@@ -306,21 +479,39 @@ fn main() -> Result<()> {
                 WaitArg::BusyPoll => core::hint::spin_loop(),
             }
         }
+        if seq % 1000 == 0 {
+            target.check(tally.after_last, monotonic_ns());
+        }
+        if target.is_gone() {
+            if target.follow.is_none() {
+                runtime_exited = true;
+                break;
+            }
+            if seq % 50 == 0 {
+                target.find_new();
+            }
+        }
         pacer.account(seq, sent_ns);
     }
     // Stragglers.
     let end = monotonic_ns() + 100_000_000;
     while monotonic_ns() < end && tally.received < tally.sent {
         while let Some(e) = force.receive()? {
-            record(&e, monotonic_ns(), 0, &mut tally);
+            let now = monotonic_ns();
+            if record(&e, now, 0, &mut tally) {
+                target.answered(e.sample_seq, now, t0);
+            }
         }
         std::thread::sleep(Duration::from_millis(1));
     }
+    target.finish(t0, monotonic_ns(), tally.sent, |seqs| {
+        tally.unanswered(seqs)
+    });
     let wall_s = (monotonic_ns() - t0) as f64 / 1e9;
-    let cpu1 = cpu_ticks(pid)?;
     // SAFETY: sysconf has no preconditions.
     let tick = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
-    let cpu_percent = (cpu1 - cpu0) as f64 / tick / wall_s * 100.0;
+    let cpu_percent = target.ticks() as f64 / tick / wall_s * 100.0;
+    let lost_in_restarts: u64 = target.restarts.iter().map(|r| r.lost).sum();
     let q = |p: f64| hist.value_at_quantile(p);
     let report = serde_json::json!({
         "min_us": hist.min(),
@@ -334,6 +525,9 @@ fn main() -> Result<()> {
         "lost": tally.lost(),
         "late": tally.late,
         "interrupted": interrupted,
+        "runtime_exited": runtime_exited,
+        "restarts": target.restarts,
+        "lost_in_restarts": lost_in_restarts,
         "runtime_cpu_percent": cpu_percent,
     });
     if args.json {
@@ -344,7 +538,13 @@ fn main() -> Result<()> {
             tally.sent,
             args.rate,
             wall_s,
-            if interrupted { " (interrupted)" } else { "" },
+            if interrupted {
+                " (interrupted)"
+            } else if runtime_exited {
+                " (the runtime given by --runtime-pid exited)"
+            } else {
+                ""
+            },
             args.wait
         );
         for n in &notes {
@@ -365,6 +565,13 @@ fn main() -> Result<()> {
             tally.lost(),
             tally.late
         );
+        for r in &target.restarts {
+            let new = r.new_pid.map_or("none".to_owned(), |p| format!("pid {p}"));
+            println!(
+                "runtime pid {} died at {:.2} s; next answer from {new} after {:.1} ms, {} samples lost",
+                r.old_pid, r.at_s, r.gap_ms, r.lost
+            );
+        }
     }
     Ok(())
 }
@@ -380,9 +587,26 @@ mod tests {
             t.sent(seq);
         }
         // Answers for 0, 1 and 3 (3 late), a duplicate of 1, one for a sample never sent.
-        assert!(t.answer(0, false) && t.answer(1, false) && t.answer(3, true));
-        assert!(!t.answer(1, false), "a duplicate is not a second answer");
-        assert!(!t.answer(8, false), "never sent");
+        assert!(t.answer(0, 10, false) && t.answer(1, 11, false) && t.answer(3, 13, true));
+        assert!(
+            !t.answer(1, 14, false),
+            "a duplicate is not a second answer"
+        );
+        assert!(!t.answer(8, 15, false), "never sent");
         assert_eq!((t.sent, t.received, t.late, t.lost()), (6, 3, 1, 3));
+        // A gap after the latest answer (3, at 13): 4 and 5 unanswered; 2 is before it.
+        assert_eq!(t.after_last, (4, 13));
+        assert_eq!(t.unanswered(t.after_last.0..99), 2);
+        assert_eq!(t.unanswered(0..4), 1);
+        assert_eq!(t.unanswered(0..99), 3);
+        assert_eq!(t.unanswered(99..120), 0, "past the last sample sent");
+    }
+
+    #[test]
+    fn a_process_that_is_gone_has_no_cpu_time() {
+        let me = std::process::id();
+        assert!(cpu_ticks(me).is_some());
+        // pid_max is at most 2^22 on Linux.
+        assert_eq!(cpu_ticks(u32::MAX), None);
     }
 }

@@ -1,0 +1,144 @@
+//! What a domain leaves in shared memory and who may use it (README "Shared memory"): a clean
+//! exit leaves nothing, a killed process's resources are removed by the next one, and a second
+//! local user can neither publish samples into a domain nor read its estimates.
+
+use std::os::unix::process::CommandExt;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use pushsense_shared::DriveId;
+use pushsense_tests::{private_domain, runtime, watchdog};
+use pushsense_tools::collector::Collector;
+use pushsense_tools::proc::{Proc, binary};
+
+const LIMIT: Duration = Duration::from_secs(60);
+const WAIT: Duration = Duration::from_secs(30);
+
+/// Every file of `domain`'s iceoryx2 resources: segments in /dev/shm, node and service records
+/// under /tmp/iceoryx2.
+fn domain_files(domain: &str) -> Vec<String> {
+    let prefix = format!("ps_{domain}_");
+    let mut found = Vec::new();
+    let mut walk = vec![
+        std::path::PathBuf::from("/dev/shm"),
+        std::path::PathBuf::from("/tmp/iceoryx2"),
+    ];
+    while let Some(dir) = walk.pop() {
+        for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+            let path = e.path();
+            if path.is_dir() {
+                walk.push(path);
+            } else if e.file_name().to_string_lossy().starts_with(&prefix) {
+                found.push(path.display().to_string());
+            }
+        }
+    }
+    found
+}
+
+fn drive() -> DriveId {
+    DriveId::new(DriveId::DEFAULT).unwrap()
+}
+
+/// Waits until the runtime's force service exists (its publisher is up).
+fn runtime_up(domain: &str) {
+    let c = Collector::open(domain, &drive(), "probe").unwrap();
+    c.wait_for_runtime(WAIT).unwrap();
+}
+
+#[test]
+fn a_clean_exit_leaves_nothing_in_shared_memory_even_before_the_first_sample() {
+    let _watchdog = watchdog("shm_clean_exit", LIMIT);
+    let domain = private_domain("shmclean");
+    let mut rt = runtime(&domain);
+    runtime_up(&domain);
+    assert!(
+        domain_files(&domain)
+            .iter()
+            .any(|f| f.ends_with(".global_mgmt")),
+        "the running domain has its files"
+    );
+    // SIGTERM while the runtime has not yet seen a sample (nor waited on its node).
+    rt.signal(libc::SIGTERM);
+    assert_eq!(rt.wait_exit(WAIT).unwrap(), 0, "SIGTERM is a clean exit");
+    assert_eq!(domain_files(&domain), Vec::<String>::new());
+}
+
+#[test]
+fn the_next_process_removes_what_a_killed_one_left() {
+    let _watchdog = watchdog("shm_killed", LIMIT);
+    let domain = private_domain("shmkill");
+    let rt = runtime(&domain);
+    runtime_up(&domain);
+    rt.signal(libc::SIGKILL);
+    drop(rt);
+    assert!(
+        domain_files(&domain)
+            .iter()
+            .any(|f| f.ends_with(".node_monitor")),
+        "SIGKILL leaves the node's files behind"
+    );
+    let mut next = runtime(&domain);
+    runtime_up(&domain);
+    next.signal(libc::SIGTERM);
+    assert_eq!(next.wait_exit(WAIT).unwrap(), 0);
+    assert_eq!(domain_files(&domain), Vec::<String>::new());
+}
+
+/// Runs workspace binary `name` of `package` as uid/gid 65534 (nobody) with `args`; its exit
+/// code and stderr.
+fn as_nobody(package: &str, name: &str, args: &[&str]) -> (i32, String) {
+    let mut command = Command::new(binary(package, name).unwrap());
+    command
+        .args(args)
+        .uid(65534)
+        .gid(65534)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    let mut p = Proc::spawn_command(name, command).unwrap();
+    let code = p.wait_exit(WAIT).unwrap();
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut p.child.stderr.take().unwrap(), &mut err).unwrap();
+    (code, err)
+}
+
+#[test]
+fn a_second_user_can_neither_publish_into_a_domain_nor_read_its_estimates() {
+    // SAFETY: geteuid has no preconditions.
+    assert_eq!(
+        unsafe { libc::geteuid() },
+        0,
+        "this test switches to a second uid and needs root (CI runs as root); run it as root or \
+         skip it by name (--skip a_second_user)"
+    );
+    let _watchdog = watchdog("shm_second_user", LIMIT);
+    let domain = private_domain("shmuser");
+    let rt = runtime(&domain);
+    runtime_up(&domain);
+    let mut c = Collector::open(&domain, &drive(), "owner").unwrap();
+    for (package, name, args) in [
+        (
+            "drive-sim",
+            "drive-sim",
+            vec!["run", "--case", "5", "--domain", domain.as_str()],
+        ),
+        (
+            "pushsense-tools",
+            "pushsense",
+            vec!["score", "--domain", domain.as_str(), "--wait-s", "1"],
+        ),
+    ] {
+        let (code, err) = as_nobody(package, name, &args);
+        assert_ne!(code, 0, "{name} as nobody must fail: {err}");
+        assert!(
+            err.contains("belongs to uid 0") && err.contains("uid 65534"),
+            "{name} says why: {err}"
+        );
+    }
+    c.drain().unwrap();
+    assert!(
+        c.estimates.is_empty(),
+        "no sample from the second user was answered"
+    );
+    drop(rt);
+}
