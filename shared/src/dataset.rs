@@ -435,8 +435,16 @@ pub fn manifest(dir: &Path) -> Result<DatasetManifest, DatasetError> {
 fn read_manifest(dir: &Path) -> Result<(PathBuf, DatasetManifest), DatasetError> {
     let path = dir.join(MANIFEST_FILE);
     let text = fs::read_to_string(&path).map_err(io(&path))?;
+    let manifest = parse_manifest(&text, &path)?;
+    Ok((path, manifest))
+}
+
+/// Parses and checks (format, version, sample rate) the manifest `text` read from `path`
+/// (which errors name).
+pub fn parse_manifest(text: &str, path: &Path) -> Result<DatasetManifest, DatasetError> {
+    let path = path.to_owned();
     let manifest: DatasetManifest =
-        serde_json::from_str(&text).map_err(|e| DatasetError::Manifest {
+        serde_json::from_str(text).map_err(|e| DatasetError::Manifest {
             path: path.clone(),
             reason: e.to_string(),
         })?;
@@ -455,7 +463,7 @@ fn read_manifest(dir: &Path) -> Result<(PathBuf, DatasetManifest), DatasetError>
             ),
         });
     }
-    Ok((path, manifest))
+    Ok(manifest)
 }
 
 /// Loads the array `name` of the manifest at `path`, checking that it carries exactly the

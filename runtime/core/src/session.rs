@@ -171,7 +171,9 @@ impl<E: SampleEstimator> EstimatorSession<E> {
                 flags |= estimate_flags::PUBLISHER_RESTART;
             } else if sample.seq > last_seq + 1 {
                 self.stats.gaps += 1;
-                self.stats.lost += sample.seq - last_seq - 1;
+                // Saturating: two jumps to near u64::MAX (garbage sequence numbers) must
+                // not overflow the counter (found by fuzzing/).
+                self.stats.lost = self.stats.lost.saturating_add(sample.seq - last_seq - 1);
                 flags |= estimate_flags::SEQUENCE_GAP;
             }
         }

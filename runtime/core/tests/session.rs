@@ -74,6 +74,20 @@ fn a_sequence_gap_is_counted_flagged_once_and_keeps_the_state() {
 }
 
 #[test]
+fn huge_sequence_jumps_saturate_the_lost_counter() {
+    // Regression (fuzzing/, `session`): 0 → 2^64 − 2, restart, 0 → 2^64 − 2 again overflowed
+    // `lost` (a panic with overflow checks, a wrong count without).
+    let mut s = session();
+    feed(&mut s, 0, 0);
+    feed(&mut s, u64::MAX - 1, 1);
+    feed(&mut s, 0, 2);
+    let e = feed(&mut s, u64::MAX - 1, 3);
+    assert_ne!(e.flags & f::SEQUENCE_GAP, 0);
+    assert_eq!(s.stats().gaps, 2);
+    assert_eq!(s.stats().lost, u64::MAX);
+}
+
+#[test]
 fn a_publisher_restart_resets_the_state_and_is_flagged() {
     let mut s = session();
     for k in 0..50 {
