@@ -288,6 +288,29 @@ fn remove_dead_nodes(config: &Config) -> usize {
     removed
 }
 
+/// Every file of `domain`'s iceoryx2 resources: its segments in `/dev/shm`, its node and
+/// service records under `/tmp/iceoryx2` (for checks that a run left nothing behind).
+pub fn domain_files(domain: &str) -> Vec<String> {
+    let prefix = format!("ps_{domain}_");
+    let mut found = Vec::new();
+    let mut walk = vec![
+        std::path::PathBuf::from(SHM_DIR),
+        std::path::PathBuf::from("/tmp/iceoryx2"),
+    ];
+    while let Some(dir) = walk.pop() {
+        for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+            let path = e.path();
+            if path.is_dir() {
+                walk.push(path);
+            } else if e.file_name().to_string_lossy().starts_with(&prefix) {
+                found.push(path.display().to_string());
+            }
+        }
+    }
+    found.sort();
+    found
+}
+
 /// Where POSIX shared memory lives.
 const SHM_DIR: &str = "/dev/shm";
 

@@ -7,34 +7,13 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use pushsense_shared::DriveId;
+use pushsense_shared::ipc::domain_files;
 use pushsense_tests::{private_domain, runtime, watchdog};
 use pushsense_tools::collector::Collector;
 use pushsense_tools::proc::{Proc, binary};
 
 const LIMIT: Duration = Duration::from_secs(60);
 const WAIT: Duration = Duration::from_secs(30);
-
-/// Every file of `domain`'s iceoryx2 resources: segments in /dev/shm, node and service records
-/// under /tmp/iceoryx2.
-fn domain_files(domain: &str) -> Vec<String> {
-    let prefix = format!("ps_{domain}_");
-    let mut found = Vec::new();
-    let mut walk = vec![
-        std::path::PathBuf::from("/dev/shm"),
-        std::path::PathBuf::from("/tmp/iceoryx2"),
-    ];
-    while let Some(dir) = walk.pop() {
-        for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
-            let path = e.path();
-            if path.is_dir() {
-                walk.push(path);
-            } else if e.file_name().to_string_lossy().starts_with(&prefix) {
-                found.push(path.display().to_string());
-            }
-        }
-    }
-    found
-}
 
 fn drive() -> DriveId {
     DriveId::new(DriveId::DEFAULT).unwrap()

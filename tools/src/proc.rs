@@ -182,7 +182,7 @@ impl Proc {
 
 impl Drop for Proc {
     /// SIGTERM first, so the child removes its shared memory; SIGKILL if it has not exited
-    /// within [`TERM_GRACE`].
+    /// within 2 s.
     fn drop(&mut self) {
         if self.try_exit().is_none() {
             self.signal(libc::SIGTERM);

@@ -40,6 +40,86 @@ enum Cmd {
     /// estimator and the compliance controller commanding the simulated robot, scored from
     /// the simulator's truth (P2–P4 figures).
     ClosedLoop(ClosedLoopArgs),
+    /// The live robot chain (drive-sim → pushsense-runtime → pushsense-controller) at 1 kHz
+    /// with random SIGKILLs and restarts; every counter reconciled, estimates checked bit for
+    /// bit, RSS and shared memory watched (exit 1 on any violation).
+    Soak(SoakArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct SoakArgs {
+    /// How long, e.g. 60s, 10m, 1h.
+    #[arg(long, default_value = "60s", value_parser = parse_duration)]
+    duration: Duration,
+    /// Seed of the kill schedule.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Shortest time between two kills, s.
+    #[arg(long, default_value_t = 1.0)]
+    kill_min_s: f64,
+    /// Longest time between two kills, s.
+    #[arg(long, default_value_t = 4.0)]
+    kill_max_s: f64,
+    /// Longest delay before a killed process is restarted, s.
+    #[arg(long, default_value_t = 0.3)]
+    restart_delay_s: f64,
+    /// Robot scenario (fixed mass) drive-sim plays with --repeat.
+    #[arg(long, value_name = "FILE")]
+    scenario: Option<PathBuf>,
+    /// The scenario robot's mass, kg (given to the runtime).
+    #[arg(long, default_value_t = 80.0)]
+    mass_kg: f32,
+    /// Directory for the children's logs (default: a new one under the temp dir).
+    #[arg(long, value_name = "DIR")]
+    logs: Option<PathBuf>,
+    /// Print the report as one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+fn parse_duration(s: &str) -> Result<Duration, String> {
+    let (num, unit) = s
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .map_or((s, "s"), |i| (&s[..i], &s[i..]));
+    let v: f64 = num.parse().map_err(|_| format!("'{s}': not a duration"))?;
+    let secs = match unit {
+        "s" => v,
+        "m" | "min" => v * 60.0,
+        "h" => v * 3600.0,
+        _ => return Err(format!("'{s}': unit must be s, m or h")),
+    };
+    if !(secs.is_finite() && secs > 0.0) {
+        return Err(format!("'{s}': must be positive"));
+    }
+    Ok(Duration::from_secs_f64(secs))
+}
+
+fn soak(args: SoakArgs) -> Result<()> {
+    let log_dir = args.logs.unwrap_or_else(|| {
+        std::env::temp_dir().join(format!("pushsense-soak-{}", std::process::id()))
+    });
+    let options = pushsense_tools::soak::SoakOptions {
+        duration: args.duration,
+        seed: args.seed,
+        kill_every_s: (args.kill_min_s, args.kill_max_s),
+        restart_delay_s: args.restart_delay_s,
+        scenario: args
+            .scenario
+            .unwrap_or_else(pushsense_tools::soak::default_scenario),
+        mass_kg: args.mass_kg,
+        log_dir: log_dir.clone(),
+    };
+    let report = pushsense_tools::soak::run(&options)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        println!("children's logs in {}", log_dir.display());
+    }
+    if !report.violations.is_empty() {
+        bail!("soak failed: {}", report.violations.join("; "));
+    }
+    Ok(())
 }
 
 #[derive(Debug, clap::Args)]
@@ -350,6 +430,7 @@ fn main() -> Result<()> {
         Cmd::Demo(args) => demo(args),
         Cmd::Score(args) => score(args),
         Cmd::ClosedLoop(args) => closed_loop(args),
+        Cmd::Soak(args) => soak(args),
     }
 }
 

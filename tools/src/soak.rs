@@ -1,0 +1,633 @@
+//! `pushsense soak`: the live robot chain — drive-sim (a robot scenario, following the
+//! controller's `cmd_vel`) → pushsense-runtime (the robot LSTM) → pushsense-controller — at
+//! 1 kHz, with a random one of the three SIGKILLed at random times and restarted, and every
+//! counter reconciled from what this process sees on the three streams:
+//!
+//! * **samples**: each drive-sim run's sequence numbers arrive here without a gap (else this
+//!   harness itself lost some and the check is void: `soak_lost`);
+//! * **estimates**: every sample is answered, except those inside a *runtime kill window* (from
+//!   2 ms before the kill to the new runtime's first answer) — an unanswered sample outside one
+//!   is `lost_unexplained`;
+//! * **identity**: every estimate is bit-identical (forces, torque, flags) to the one a fresh
+//!   session on this machine computes from the same samples, starting where that runtime
+//!   started (`identity_mismatches`); against an uninterrupted session over every sample, the
+//!   time each restarted runtime takes to become bit-identical is reported (`converged_after_s`);
+//! * **commands**: the controller's commands arrive with consecutive sequence numbers, except
+//!   across a *controller kill window* (`command_gaps_unexplained`);
+//! * **memory**: each process's RSS (VmRSS), sampled once a second from 2 s after its start,
+//!   stays within 1 MiB of its first value (`rss_growth_kib`, over incarnations living ≥ 5 s);
+//! * **shared memory**: after everything stops (SIGTERM), nothing of the domain is left in
+//!   `/dev/shm` or `/tmp/iceoryx2` (`shm_leftovers`).
+//!
+//! Any failed check is listed in `violations`; the command exits non-zero then.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use pushsense_core::{DEFAULT_ROBOT_MODEL, Estimator, Kernel, Model, Session};
+use pushsense_shared::clock::monotonic_ns;
+use pushsense_shared::ipc::{self, StreamSubscriber};
+use pushsense_shared::rng::SplitMix64;
+use pushsense_shared::{
+    DriveId, ForceEstimate, GroundTruth, MotorSample, Stream, VelocityCommand, estimate_flags,
+};
+
+use crate::proc::{Proc, binary};
+
+/// What to run and how hard to hit it.
+#[derive(Debug, Clone)]
+pub struct SoakOptions {
+    /// How long the chain runs (kills included).
+    pub duration: Duration,
+    /// Seed of the kill schedule.
+    pub seed: u64,
+    /// Time between kills, drawn uniformly from this range, s.
+    pub kill_every_s: (f64, f64),
+    /// Longest delay before a killed process is restarted (uniform from 0), s.
+    pub restart_delay_s: f64,
+    /// The robot scenario drive-sim plays (`--repeat`).
+    pub scenario: PathBuf,
+    /// The robot's mass for the runtime (the scenario's, fixed), kg.
+    pub mass_kg: f32,
+    /// Where the children's logs go.
+    pub log_dir: PathBuf,
+}
+
+/// The three processes of the chain.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Role {
+    /// drive-sim, the robot.
+    DriveSim,
+    /// pushsense-runtime, the estimator.
+    Runtime,
+    /// pushsense-controller.
+    Controller,
+}
+
+const ROLES: [Role; 3] = [Role::DriveSim, Role::Runtime, Role::Controller];
+
+impl Role {
+    fn name(self) -> &'static str {
+        match self {
+            Role::DriveSim => "drive-sim",
+            Role::Runtime => "pushsense-runtime",
+            Role::Controller => "pushsense-controller",
+        }
+    }
+}
+
+/// The soak's figures; `violations` empty when every check held.
+#[derive(Debug, Default, serde::Serialize)]
+pub struct SoakReport {
+    /// Wall time of the run, s.
+    pub duration_s: f64,
+    /// SIGKILLs per process.
+    pub kills: BTreeMap<Role, u32>,
+    /// Samples seen on the samples stream.
+    pub samples: u64,
+    /// Samples this harness missed itself (gaps in a drive-sim run's sequence numbers).
+    pub soak_lost: u64,
+    /// Estimates (not heartbeats) received.
+    pub estimates: u64,
+    /// Unanswered samples inside a runtime kill window.
+    pub lost_in_kill_windows: u64,
+    /// Unanswered samples outside one.
+    pub lost_unexplained: u64,
+    /// Estimates compared bit for bit with a fresh session started where their runtime
+    /// started.
+    pub estimates_checked: u64,
+    /// Of them, different.
+    pub identity_mismatches: u64,
+    /// Per runtime restart: seconds until its estimates equal an uninterrupted session's bit
+    /// for bit (`null`: not before it was killed or the run ended).
+    pub converged_after_s: Vec<Option<f64>>,
+    /// Commands received.
+    pub commands: u64,
+    /// Commands missing across a controller kill window.
+    pub commands_lost_in_kill_windows: u64,
+    /// Commands missing elsewhere.
+    pub command_gaps_unexplained: u64,
+    /// Largest RSS growth of an incarnation after warm-up, per process, KiB.
+    pub rss_growth_kib: BTreeMap<Role, u64>,
+    /// Files of the domain left after the run.
+    pub shm_leftovers: Vec<String>,
+    /// Failed checks.
+    pub violations: Vec<String>,
+}
+
+/// A running incarnation of one role.
+struct Child {
+    proc: Proc,
+    started_ns: u64,
+    /// (first, largest) RSS after warm-up, KiB.
+    rss: Option<(u64, u64)>,
+    rss_span_ns: (u64, u64),
+}
+
+/// One of the three, running or waiting to be restarted.
+struct Slot {
+    role: Role,
+    child: Option<Child>,
+    restart_at_ns: u64,
+    /// Kill time of a window not yet closed by the restarted process's first output.
+    window_since: Option<u64>,
+    incarnations: u32,
+}
+
+/// How long after a start the RSS counts, and the span an incarnation needs for the figure.
+const RSS_WARMUP_NS: u64 = 2_000_000_000;
+const RSS_MIN_SPAN_NS: u64 = 5_000_000_000;
+/// Samples published this long before a kill may go unanswered with it.
+const KILL_MARGIN_NS: u64 = 2_000_000;
+
+/// The runtime's stale bound (its default), for the replica sessions.
+const STALE_AFTER_NS: u64 = 50_000_000;
+
+/// A session like the runtime's: the embedded robot model with the soak's mass.
+fn replica(model: Model<'static>, mass_kg: f32) -> Session<'static> {
+    let estimator = Estimator::new(model, Kernel::detect()).with_robot_mass(mass_kg);
+    Session::new(estimator, STALE_AFTER_NS, 0)
+}
+
+/// The numbers of an estimate that must match bit for bit.
+fn bits(e: &ForceEstimate) -> [u32; 6] {
+    [
+        e.force_n.to_bits(),
+        e.force_x_n.to_bits(),
+        e.force_y_n.to_bits(),
+        e.torque_z_nm.to_bits(),
+        e.direction_rad.to_bits(),
+        e.flags,
+    ]
+}
+
+/// VmRSS of `pid`, KiB.
+fn rss_kib(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// The estimate checks: a replica of the serving runtime, an uninterrupted reference, and
+/// the samples not yet answered.
+struct Checker {
+    model: Model<'static>,
+    mass_kg: f32,
+    pending: VecDeque<MotorSample>,
+    replica: Option<Session<'static>>,
+    reference: Session<'static>,
+    /// Reference estimates by sample timestamp, until the live one arrives.
+    expected: BTreeMap<u64, ForceEstimate>,
+    /// The current runtime incarnation: (started, last mismatch vs the reference).
+    incarnation: Option<(u64, Option<u64>)>,
+    /// Whether the current incarnation is a restart (the first one is not).
+    restarted: bool,
+    /// The latest sample's (seq, timestamp).
+    last_drive: Option<(u64, u64)>,
+    /// Estimates whose sample has not arrived here yet (the two streams are read one after
+    /// the other).
+    waiting: VecDeque<ForceEstimate>,
+}
+
+impl Checker {
+    fn new(mass_kg: f32) -> Result<Self> {
+        let model = Model::from_bytes(DEFAULT_ROBOT_MODEL).context("the embedded robot model")?;
+        Ok(Self {
+            model,
+            mass_kg,
+            pending: VecDeque::new(),
+            replica: None,
+            reference: replica(model, mass_kg),
+            expected: BTreeMap::new(),
+            incarnation: None,
+            restarted: false,
+            last_drive: None,
+            waiting: VecDeque::new(),
+        })
+    }
+
+    fn sample(&mut self, s: MotorSample, report: &mut SoakReport) {
+        report.samples += 1;
+        match self.last_drive {
+            Some((seq, _)) if s.seq > seq + 1 => report.soak_lost += s.seq - seq - 1,
+            // A restarted drive-sim starts over at 0.
+            _ => {}
+        }
+        self.last_drive = Some((s.seq, s.timestamp_ns));
+        if let Some(e) = self.reference.on_sample(&s, 0) {
+            self.expected.insert(s.timestamp_ns, e);
+        }
+        self.pending.push_back(s);
+    }
+
+    /// Checks the waiting estimates whose samples have arrived; the first one closes the
+    /// runtime's open kill `window`.
+    fn estimates(&mut self, window: &mut Option<u64>, report: &mut SoakReport) {
+        let newest = self.last_drive.map_or(0, |(_, t)| t);
+        while let Some(e) = self.waiting.front().copied() {
+            if e.sample_timestamp_ns > newest {
+                return;
+            }
+            self.waiting.pop_front();
+            self.estimate(&e, window.take(), report);
+        }
+    }
+
+    /// An estimate from the runtime whose sample has arrived; `window` is the runtime's open
+    /// kill window.
+    fn estimate(&mut self, e: &ForceEstimate, window: Option<u64>, report: &mut SoakReport) {
+        report.estimates += 1;
+        let Some(at) = self
+            .pending
+            .iter()
+            .position(|s| s.timestamp_ns == e.sample_timestamp_ns)
+        else {
+            // Not a sample seen here (or answered twice): the identity check says so.
+            report.identity_mismatches += 1;
+            return;
+        };
+        for s in self.pending.drain(..at) {
+            let in_window = window.is_some_and(|k| s.timestamp_ns + KILL_MARGIN_NS >= k);
+            if in_window {
+                report.lost_in_kill_windows += 1;
+            } else {
+                report.lost_unexplained += 1;
+            }
+        }
+        let Some(s) = self.pending.pop_front() else {
+            return;
+        };
+        let now = monotonic_ns();
+        if self.replica.is_none() {
+            self.replica = Some(replica(self.model, self.mass_kg));
+            self.incarnation = Some((now, None));
+        }
+        let Some(replica) = self.replica.as_mut() else {
+            return;
+        };
+        report.estimates_checked += 1;
+        if replica
+            .on_sample(&s, 0)
+            .is_none_or(|mine| bits(&mine) != bits(e))
+        {
+            report.identity_mismatches += 1;
+        }
+        let reference = self.expected.remove(&s.timestamp_ns);
+        self.expected.retain(|&t, _| t > s.timestamp_ns);
+        if reference.is_none_or(|r| bits(&r) != bits(e))
+            && let Some((_, last)) = self.incarnation.as_mut()
+        {
+            *last = Some(now);
+        }
+    }
+
+    /// The runtime was killed (and reaped, its estimates drained): the next estimate starts
+    /// a new replica. Closes the current incarnation's convergence figure.
+    fn runtime_killed(&mut self, report: &mut SoakReport) {
+        self.close_incarnation(report);
+        self.replica = None;
+        self.restarted = true;
+    }
+
+    fn close_incarnation(&mut self, report: &mut SoakReport) {
+        if let Some((start, last_mismatch)) = self.incarnation.take()
+            && std::mem::replace(&mut self.restarted, false)
+        {
+            let converged = match last_mismatch {
+                None => Some(0.0),
+                // Still different at its last estimates: not converged.
+                Some(t) if monotonic_ns().saturating_sub(t) < 500_000_000 => None,
+                Some(t) => Some((t - start) as f64 / 1e9),
+            };
+            report.converged_after_s.push(converged);
+        }
+    }
+
+    /// Samples never answered at the end (after drive-sim stopped): allowed only within
+    /// `margin` of the end of the samples.
+    fn finish(&mut self, report: &mut SoakReport) {
+        self.close_incarnation(report);
+        let mut none = None;
+        self.estimates(&mut none, report);
+        let last = self.pending.back().map_or(0, |s| s.timestamp_ns);
+        for s in self.pending.drain(..) {
+            if s.timestamp_ns + 20_000_000 >= last {
+                report.lost_in_kill_windows += 1;
+            } else {
+                report.lost_unexplained += 1;
+            }
+        }
+    }
+}
+
+/// The chain's processes and how to start them.
+struct Chain<'a> {
+    options: &'a SoakOptions,
+    domain: String,
+    mass: String,
+    scenario: String,
+}
+
+impl Chain<'_> {
+    fn start(&self, slot: &mut Slot) -> Result<()> {
+        let d = self.domain.as_str();
+        let args: Vec<&str> = match slot.role {
+            Role::DriveSim => vec![
+                "run",
+                "--scenario",
+                &self.scenario,
+                "--repeat",
+                "--cmd-vel",
+                "--domain",
+                d,
+                "--drive",
+                "robot0",
+                "--wait-subscribers",
+                "1",
+            ],
+            Role::Runtime => vec![
+                "run",
+                "--domain",
+                d,
+                "--drive",
+                "robot0",
+                "--robot-mass-kg",
+                &self.mass,
+                "--stats-s",
+                "0",
+            ],
+            Role::Controller => vec!["run", "--domain", d, "--drive", "robot0"],
+        };
+        let package = match slot.role {
+            Role::Runtime => "pushsense-runtime",
+            other => other.name(),
+        };
+        let bin = binary(package, slot.role.name())?;
+        slot.incarnations += 1;
+        let log =
+            self.options
+                .log_dir
+                .join(format!("{}-{}.log", slot.role.name(), slot.incarnations));
+        let proc = Proc::spawn_logged(slot.role.name(), &bin, &args, &log)?;
+        slot.child = Some(Child {
+            proc,
+            started_ns: monotonic_ns(),
+            rss: None,
+            rss_span_ns: (0, 0),
+        });
+        Ok(())
+    }
+}
+
+/// Folds a finished incarnation's RSS figure into the report.
+fn account_rss(role: Role, child: &Child, report: &mut SoakReport) {
+    if let Some((first, max)) = child.rss
+        && child.rss_span_ns.1 - child.rss_span_ns.0 >= RSS_MIN_SPAN_NS
+    {
+        let growth = report.rss_growth_kib.entry(role).or_default();
+        *growth = (*growth).max(max - first);
+    }
+}
+
+/// Runs the soak (see the module docs).
+pub fn run(options: &SoakOptions) -> Result<SoakReport> {
+    let (lo, hi) = options.kill_every_s;
+    if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi >= lo) {
+        bail!("the kill interval must be 0 < min ≤ max, not {lo}..{hi} s");
+    }
+    if !(options.mass_kg.is_finite() && options.mass_kg > 0.0) {
+        bail!("the robot mass must be a positive number of kg");
+    }
+    std::fs::create_dir_all(&options.log_dir)
+        .with_context(|| format!("creating {}", options.log_dir.display()))?;
+    let domain = format!("soak-{}", std::process::id());
+    let chain = Chain {
+        options,
+        domain: domain.clone(),
+        mass: options.mass_kg.to_string(),
+        scenario: options.scenario.display().to_string(),
+    };
+    let mut report = SoakReport::default();
+    let mut rng = SplitMix64::new(options.seed);
+    // Uniform in [lo, hi).
+    let mut uniform = |lo: f64, hi: f64| lo + (hi - lo) * 0.5 * (1.0 + rng.uniform_f64(1.0));
+    let robot = DriveId::new("robot0")?;
+    let start_ns = monotonic_ns();
+    {
+        let node = ipc::node(&domain, "pushsense-soak")?;
+        let samples = StreamSubscriber::<MotorSample>::create(&node, &robot, Stream::Samples)?;
+        let force = StreamSubscriber::<ForceEstimate>::create(&node, &robot, Stream::Force)?;
+        let cmd_vel = StreamSubscriber::<VelocityCommand>::create(&node, &robot, Stream::CmdVel)?;
+        // drive-sim waits for a subscriber on its truth stream too; its contents are not used.
+        let truth = StreamSubscriber::<GroundTruth>::create(&node, &robot, Stream::Truth)?;
+        let mut checker = Checker::new(options.mass_kg)?;
+        let mut slots: Vec<Slot> = ROLES
+            .iter()
+            .map(|&role| Slot {
+                role,
+                child: None,
+                restart_at_ns: 0,
+                window_since: None,
+                incarnations: 0,
+            })
+            .collect();
+        // Runtime and controller first, so the first sample is answered.
+        chain.start(&mut slots[1])?;
+        chain.start(&mut slots[2])?;
+        wait_for(&node, "the runtime and the controller", || {
+            Ok(force.publisher_count() > 0 && cmd_vel.publisher_count() > 0)
+        })?;
+        chain.start(&mut slots[0])?;
+        let end_ns = start_ns + options.duration.as_nanos() as u64;
+        let mut next_kill = monotonic_ns() + (uniform(lo, hi) * 1e9) as u64;
+        let mut next_rss = 0;
+        let mut last_command: Option<u64> = None;
+        let drain = |checker: &mut Checker,
+                     slots: &mut [Slot],
+                     report: &mut SoakReport,
+                     last_command: &mut Option<u64>|
+         -> Result<()> {
+            while truth.receive()?.is_some() {}
+            while let Some(e) = force.receive()? {
+                if e.flags & estimate_flags::STALE == 0 {
+                    checker.waiting.push_back(e);
+                }
+            }
+            // Samples after estimates: every answered sample has arrived by now.
+            while let Some(s) = samples.receive()? {
+                checker.sample(s, report);
+            }
+            checker.estimates(&mut slots[1].window_since, report);
+            while let Some(c) = cmd_vel.receive()? {
+                report.commands += 1;
+                let window = slots[2].window_since.take();
+                if let Some(last) = *last_command
+                    && c.seq > last + 1
+                {
+                    let missing = c.seq - last - 1;
+                    if window.is_some() {
+                        report.commands_lost_in_kill_windows += missing;
+                    } else {
+                        report.command_gaps_unexplained += missing;
+                    }
+                }
+                *last_command = Some(c.seq);
+            }
+            Ok(())
+        };
+        while monotonic_ns() < end_ns {
+            if !ipc::running(&node) {
+                bail!("interrupted");
+            }
+            drain(&mut checker, &mut slots, &mut report, &mut last_command)?;
+            let now = monotonic_ns();
+            for slot in slots.iter_mut() {
+                if let Some(child) = slot.child.as_mut()
+                    && let Some(code) = child.proc.try_exit()
+                {
+                    bail!(
+                        "{} exited by itself ({code}); its log: {}",
+                        slot.role.name(),
+                        options.log_dir.display()
+                    );
+                }
+                if slot.child.is_none() && now >= slot.restart_at_ns {
+                    chain.start(slot)?;
+                }
+            }
+            if now >= next_kill {
+                let victim = rng_pick(&mut uniform);
+                let slot = &mut slots[victim];
+                if let Some(mut child) = slot.child.take() {
+                    let killed_ns = monotonic_ns();
+                    child.proc.signal(libc::SIGKILL);
+                    child.proc.wait_exit(Duration::from_secs(5))?;
+                    let role = slot.role;
+                    account_rss(role, &child, &mut report);
+                    *report.kills.entry(role).or_default() += 1;
+                    slot.restart_at_ns =
+                        monotonic_ns() + (uniform(0.0, options.restart_delay_s) * 1e9) as u64;
+                    // Everything the dead process sent is in the queues now: checked as its.
+                    drain(&mut checker, &mut slots, &mut report, &mut last_command)?;
+                    slots[victim].window_since = Some(killed_ns);
+                    if role == Role::Runtime {
+                        checker.runtime_killed(&mut report);
+                    }
+                }
+                next_kill = monotonic_ns() + (uniform(lo, hi) * 1e9) as u64;
+            }
+            if now >= next_rss {
+                next_rss = now + 1_000_000_000;
+                for slot in slots.iter_mut() {
+                    if let Some(child) = slot.child.as_mut()
+                        && now >= child.started_ns + RSS_WARMUP_NS
+                        && let Some(kib) = rss_kib(child.proc.pid())
+                    {
+                        let (_, max) = child.rss.get_or_insert((kib, kib));
+                        *max = (*max).max(kib);
+                        if child.rss_span_ns.0 == 0 {
+                            child.rss_span_ns.0 = now;
+                        }
+                        child.rss_span_ns.1 = now;
+                    }
+                }
+            }
+            std::thread::sleep(Duration::from_micros(500));
+        }
+        // Stop drive-sim first (its last samples answered), then the others.
+        for k in [0, 1, 2] {
+            if let Some(mut child) = slots[k].child.take() {
+                child.proc.signal(libc::SIGTERM);
+                let code = child.proc.wait_exit(Duration::from_secs(10))?;
+                if code != 0 {
+                    report
+                        .violations
+                        .push(format!("{} exited {code} on SIGTERM", slots[k].role.name()));
+                }
+                account_rss(slots[k].role, &child, &mut report);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+            drain(&mut checker, &mut slots, &mut report, &mut last_command)?;
+        }
+        checker.finish(&mut report);
+    }
+    report.duration_s = (monotonic_ns() - start_ns) as f64 / 1e9;
+    report.shm_leftovers = ipc::domain_files(&domain);
+    check(&mut report);
+    Ok(report)
+}
+
+/// 0, 1 or 2 with equal odds.
+fn rng_pick(uniform: &mut impl FnMut(f64, f64) -> f64) -> usize {
+    (uniform(0.0, 3.0) as usize).min(2)
+}
+
+/// Waits (≤ 30 s) until `ready`.
+fn wait_for(
+    node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
+    what: &str,
+    mut ready: impl FnMut() -> Result<bool>,
+) -> Result<()> {
+    let end = monotonic_ns() + 30_000_000_000;
+    while !ready()? {
+        if monotonic_ns() > end {
+            bail!("{what} did not come up within 30 s");
+        }
+        if node.wait(Duration::from_millis(5)).is_err() {
+            bail!("interrupted");
+        }
+    }
+    Ok(())
+}
+
+/// Fills `violations` from the figures.
+fn check(report: &mut SoakReport) {
+    let mut v = Vec::new();
+    if report.soak_lost > 0 {
+        v.push(format!(
+            "the soak missed {} samples itself: its checks are void",
+            report.soak_lost
+        ));
+    }
+    if report.lost_unexplained > 0 {
+        v.push(format!(
+            "{} samples unanswered outside a runtime kill window",
+            report.lost_unexplained
+        ));
+    }
+    if report.identity_mismatches > 0 {
+        v.push(format!(
+            "{} estimates differ from a fresh session's",
+            report.identity_mismatches
+        ));
+    }
+    if report.command_gaps_unexplained > 0 {
+        v.push(format!(
+            "{} commands missing outside a controller kill window",
+            report.command_gaps_unexplained
+        ));
+    }
+    for (role, kib) in &report.rss_growth_kib {
+        if *kib > 1024 {
+            v.push(format!("{} grew by {kib} KiB after warm-up", role.name()));
+        }
+    }
+    if !report.shm_leftovers.is_empty() {
+        v.push(format!(
+            "{} files of the domain left behind",
+            report.shm_leftovers.len()
+        ));
+    }
+    if report.estimates == 0 || report.commands == 0 {
+        v.push("no estimates or no commands at all".into());
+    }
+    report.violations.extend(v);
+}
+
+/// The default soak scenario (`tools/scenarios/soak.toml`).
+pub fn default_scenario() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/soak.toml")
+}
