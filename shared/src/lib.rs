@@ -14,7 +14,8 @@
 //!   the one mapping of a dataset row onto a [`MotorChannel`] and a [`Truth`]; `npy`: its
 //!   `.npy` arrays.
 //! * `clock`, `pace` (feature `std`): CLOCK_MONOTONIC, and the one pacer (absolute deadlines,
-//!   lateness, resync) of every periodic publisher.
+//!   lateness, resync) of every periodic publisher; `realtime`: pinning, SCHED_FIFO, locked
+//!   memory, and reading what a process runs with.
 //! * `ipc` (feature `iceoryx2`): the iceoryx2 config for a `--domain` (so parallel instances
 //!   never see each other), services and ports, and the one sample(+truth) publisher.
 //! * `logging` (feature `logging`): the one `tracing` set-up every binary starts with;
@@ -47,6 +48,8 @@ pub mod logging;
 pub mod npy;
 #[cfg(feature = "std")]
 pub mod pace;
+#[cfg(feature = "std")]
+pub mod realtime;
 #[cfg(feature = "std")]
 pub mod robot;
 

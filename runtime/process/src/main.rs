@@ -10,7 +10,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use pushsense_core::tables::{EMBEDDED_DOB_NAME, load_dob};
 use pushsense_core::{
     DEFAULT_MODEL, DEFAULT_PLATFORM, DEFAULT_ROBOT_MODEL, Dob, Estimator, Kernel, Model,
-    PlatformObserver,
+    PlatformObserver, SampleEstimator,
 };
 use pushsense_eval::{evaluate_dob, evaluate_model, evaluate_platform, evaluate_robot_model};
 use pushsense_runtime::live::{Live, LiveOptions, WaitMode};
@@ -212,6 +212,59 @@ struct RunArgs {
     /// samples were lost adds a warning.
     #[arg(long, default_value_t = 10)]
     stats_s: u64,
+    #[command(flatten)]
+    realtime: RealtimeArgs,
+}
+
+/// Real-time settings of the live loop, applied after start-up (everything allocated);
+/// one that is not permitted fails the start, naming the missing privilege.
+#[derive(Debug, clap::Args)]
+struct RealtimeArgs {
+    /// Lock all memory in RAM (mlockall, after touching 256 KiB of stack): no page fault in
+    /// the loop. Needs CAP_IPC_LOCK or `ulimit -l unlimited`.
+    #[arg(long)]
+    lock_memory: bool,
+    /// Pin the process to CPU N (e.g. an isolated core).
+    #[arg(long, value_name = "N")]
+    pin: Option<usize>,
+    /// Run with SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE or an rtprio limit).
+    #[arg(long, value_name = "PRIO", value_parser = clap::value_parser!(i32).range(1..=99))]
+    fifo: Option<i32>,
+}
+
+impl RealtimeArgs {
+    fn apply(&self) -> Result<()> {
+        use pushsense_shared::realtime;
+        if let Some(cpu) = self.pin {
+            realtime::pin(cpu).with_context(|| format!("--pin {cpu}"))?;
+        }
+        if let Some(prio) = self.fifo {
+            realtime::fifo(prio).with_context(|| {
+                format!("--fifo {prio} (needs CAP_SYS_NICE or an rtprio limit)")
+            })?;
+        }
+        if self.lock_memory {
+            realtime::lock_memory()
+                .context("--lock-memory (needs CAP_IPC_LOCK or a large enough `ulimit -l`)")?;
+        }
+        if let Some(active) = realtime::describe(std::process::id()) {
+            tracing::info!(%active, "real-time settings");
+        }
+        Ok(())
+    }
+}
+
+/// Opens the live loop over `estimator`, applies the real-time settings, runs until a
+/// termination signal.
+fn serve<E: SampleEstimator>(
+    estimator: E,
+    options: LiveOptions,
+    realtime: &RealtimeArgs,
+) -> Result<()> {
+    let mut live = Live::open(estimator, options)?;
+    realtime.apply()?;
+    live.run()?;
+    Ok(())
 }
 
 #[derive(Debug, clap::Args)]
@@ -294,16 +347,14 @@ fn main() -> Result<()> {
                     } else if estimator.needs_robot_mass() {
                         bail!("this robot model needs the robot's mass: --robot-mass-kg KG");
                     }
-                    Live::open(estimator, options)?.run()?;
+                    serve(estimator, options, &args.realtime)?;
                 }
-                Chosen::Dob(dob) => {
-                    Live::open(dob, options)?.run()?;
-                }
+                Chosen::Dob(dob) => serve(dob, options, &args.realtime)?,
                 Chosen::Platform(observer) => {
                     let Some(kg) = args.model.robot_mass_kg else {
                         bail!("the platform observer needs the robot's mass: --robot-mass-kg KG");
                     };
-                    Live::open(observer.with_robot_mass(kg), options)?.run()?;
+                    serve(observer.with_robot_mass(kg), options, &args.realtime)?;
                 }
             }
         }

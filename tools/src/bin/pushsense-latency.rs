@@ -347,36 +347,18 @@ impl Target {
 }
 
 fn realtime_setup(args: &Args) -> Vec<String> {
+    use pushsense_shared::realtime;
     let mut notes = Vec::new();
     if let Some(cpu) = args.pin {
-        // SAFETY: a zeroed cpu_set_t with one bit set, for this thread.
-        let ok = unsafe {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            libc::CPU_SET(cpu, &mut set);
-            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
-        };
-        notes.push(if ok {
-            format!("pinned to CPU {cpu}")
-        } else {
-            format!(
-                "pinning to CPU {cpu} not permitted: {}",
-                std::io::Error::last_os_error()
-            )
+        notes.push(match realtime::pin(cpu) {
+            Ok(()) => format!("pinned to CPU {cpu}"),
+            Err(e) => format!("pinning to CPU {cpu} not permitted: {e}"),
         });
     }
     if let Some(prio) = args.fifo {
-        let param = libc::sched_param {
-            sched_priority: prio,
-        };
-        // SAFETY: a valid sched_param for this process.
-        let ok = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 };
-        notes.push(if ok {
-            format!("SCHED_FIFO priority {prio}")
-        } else {
-            format!(
-                "SCHED_FIFO not permitted: {}",
-                std::io::Error::last_os_error()
-            )
+        notes.push(match realtime::fifo(prio) {
+            Ok(()) => format!("SCHED_FIFO priority {prio}"),
+            Err(e) => format!("SCHED_FIFO not permitted: {e}"),
         });
     }
     notes
@@ -420,6 +402,10 @@ fn main() -> Result<()> {
         .is_none()
         .then(|| args.endpoint.domain.clone());
     let mut target = Target::new(pid, follow)?;
+    // What the two sides run with (scheduling policy, CPUs, locked memory).
+    let runtime_settings = pushsense_shared::realtime::describe(pid).unwrap_or_default();
+    let harness_settings =
+        pushsense_shared::realtime::describe(std::process::id()).unwrap_or_default();
     let t0 = monotonic_ns();
     // Sequence numbers start at 0: a runtime that served an earlier run sees a restart.
     let mut pacer = Pacer::new(period_ns, period_ns, 0, t0);
@@ -529,6 +515,9 @@ fn main() -> Result<()> {
         "restarts": target.restarts,
         "lost_in_restarts": lost_in_restarts,
         "runtime_cpu_percent": cpu_percent,
+        "runtime_settings": runtime_settings,
+        "harness_settings": harness_settings,
+        "harness_notes": notes,
     });
     if args.json {
         println!("{report}");
@@ -547,6 +536,7 @@ fn main() -> Result<()> {
             },
             args.wait
         );
+        println!("  runtime: {runtime_settings}; harness: {harness_settings}");
         for n in &notes {
             println!("  {n}");
         }
