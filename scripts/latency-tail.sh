@@ -34,6 +34,7 @@ run() { # name, wait mode, runtime flags, harness flags
 import json, sys
 r = json.loads(sys.stdin.read())
 print(f\"$name: p50 {r['p50_us']} p99 {r['p99_us']} p99.9 {r['p999_us']} max {r['max_us']} us, \"
+      f\"(in p99 {r['to_runtime']['p99_us']:.0f}, back p99 {r['back']['p99_us']:.0f}), \"
       f\"lost {r['lost']}, late {r['late']}, runtime CPU {r['runtime_cpu_percent']:.2f} %, \"
       f\"runtime [{r['runtime_settings']}], harness [{r['harness_settings']}]\")"
     kill -TERM "$pid"

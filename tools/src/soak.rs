@@ -586,29 +586,28 @@ fn wait_for(
 /// Fills `violations` from the figures.
 fn check(report: &mut SoakReport) {
     let mut v = Vec::new();
-    if report.soak_lost > 0 {
-        v.push(format!(
-            "the soak missed {} samples itself: its checks are void",
-            report.soak_lost
-        ));
-    }
-    if report.lost_unexplained > 0 {
-        v.push(format!(
-            "{} samples unanswered outside a runtime kill window",
-            report.lost_unexplained
-        ));
-    }
-    if report.identity_mismatches > 0 {
-        v.push(format!(
-            "{} estimates differ from a fresh session's",
-            report.identity_mismatches
-        ));
-    }
-    if report.command_gaps_unexplained > 0 {
-        v.push(format!(
-            "{} commands missing outside a controller kill window",
-            report.command_gaps_unexplained
-        ));
+    let must_be_zero = [
+        (
+            report.soak_lost,
+            "samples missed by the soak itself: its checks are void",
+        ),
+        (
+            report.lost_unexplained,
+            "samples unanswered outside a runtime kill window",
+        ),
+        (
+            report.identity_mismatches,
+            "estimates differ from a fresh session's",
+        ),
+        (
+            report.command_gaps_unexplained,
+            "commands missing outside a controller kill window",
+        ),
+    ];
+    for (count, what) in must_be_zero {
+        if count > 0 {
+            v.push(format!("{count} {what}"));
+        }
     }
     for (role, kib) in &report.rss_growth_kib {
         if *kib > 1024 {

@@ -42,7 +42,7 @@ struct Args {
     #[arg(long, default_value_t = 1000.0)]
     rate: f64,
     /// How long to play, e.g. 60s, 500ms, 2m.
-    #[arg(long, default_value = "60s", value_parser = parse_duration)]
+    #[arg(long, default_value = "60s", value_parser = pushsense_tools::parse_duration)]
     duration: Duration,
     /// How this harness waits for estimates (run the runtime with the same --wait).
     #[arg(long, value_enum, default_value = "blocking")]
@@ -64,20 +64,6 @@ struct Args {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
-}
-
-fn parse_duration(s: &str) -> Result<Duration, String> {
-    let (num, unit) = s
-        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
-        .map_or((s, "s"), |i| (&s[..i], &s[i..]));
-    let v: f64 = num.parse().map_err(|_| format!("'{s}': not a duration"))?;
-    let secs = match unit {
-        "s" => v,
-        "ms" => v / 1e3,
-        "m" | "min" => v * 60.0,
-        _ => return Err(format!("'{s}': unit must be ms, s or m")),
-    };
-    Ok(Duration::from_secs_f64(secs))
 }
 
 /// The samples to play (drive channel only).
@@ -396,6 +382,11 @@ fn main() -> Result<()> {
     let period_ns = (1e9 / args.rate).round() as u64;
     let total = (args.duration.as_secs_f64() * args.rate).round() as u64;
     let mut hist = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)?;
+    // The two legs, split at the runtime's receive time (the estimate's timestamp): the
+    // sample's way in (notify, wake-up, receive) and the estimate's way back (estimate, send,
+    // notify, this harness's wake-up and receive), in ns.
+    let mut leg_in = Histogram::<u64>::new_with_bounds(1, 10_000_000_000_000, 3)?;
+    let mut leg_back = leg_in.clone();
     let mut tally = Tally::new(total);
     let follow = args
         .runtime_pid
@@ -417,6 +408,11 @@ fn main() -> Result<()> {
         let fresh = tally.answer(e.sample_seq, now, now > next_deadline);
         if fresh {
             hist.saturating_record(now.saturating_sub(e.sample_timestamp_ns) / 1000);
+            leg_in.saturating_record(
+                e.estimate_timestamp_ns
+                    .saturating_sub(e.sample_timestamp_ns),
+            );
+            leg_back.saturating_record(now.saturating_sub(e.estimate_timestamp_ns));
         }
         fresh
     };
@@ -499,6 +495,16 @@ fn main() -> Result<()> {
     let cpu_percent = target.ticks() as f64 / tick / wall_s * 100.0;
     let lost_in_restarts: u64 = target.restarts.iter().map(|r| r.lost).sum();
     let q = |p: f64| hist.value_at_quantile(p);
+    let leg = |h: &Histogram<u64>| {
+        let us = |v: u64| v as f64 / 1e3;
+        serde_json::json!({
+            "p50_us": us(h.value_at_quantile(0.5)),
+            "p99_us": us(h.value_at_quantile(0.99)),
+            "p999_us": us(h.value_at_quantile(0.999)),
+            "max_us": us(h.max()),
+        })
+    };
+    let (legs_in, legs_back) = (leg(&leg_in), leg(&leg_back));
     let report = serde_json::json!({
         "min_us": hist.min(),
         "p50_us": q(0.5),
@@ -515,6 +521,8 @@ fn main() -> Result<()> {
         "restarts": target.restarts,
         "lost_in_restarts": lost_in_restarts,
         "runtime_cpu_percent": cpu_percent,
+        "to_runtime": legs_in,
+        "back": legs_back,
         "runtime_settings": runtime_settings,
         "harness_settings": harness_settings,
         "harness_notes": notes,
@@ -549,6 +557,12 @@ fn main() -> Result<()> {
             q(0.999),
             hist.max()
         );
+        for (name, h) in [("to the runtime", &legs_in), ("back", &legs_back)] {
+            println!(
+                "  {name}: p50 {} p99 {} p99.9 {} max {} µs",
+                h["p50_us"], h["p99_us"], h["p999_us"], h["max_us"]
+            );
+        }
         println!(
             "received {}, lost {}, late {}, runtime CPU {cpu_percent:.2} % of one core",
             tally.received,

@@ -49,7 +49,7 @@ enum Cmd {
 #[derive(Debug, clap::Args)]
 struct SoakArgs {
     /// How long, e.g. 60s, 10m, 1h.
-    #[arg(long, default_value = "60s", value_parser = parse_duration)]
+    #[arg(long, default_value = "60s", value_parser = pushsense_tools::parse_duration)]
     duration: Duration,
     /// Seed of the kill schedule.
     #[arg(long, default_value_t = 1)]
@@ -75,23 +75,6 @@ struct SoakArgs {
     /// Print the report as one JSON object on stdout.
     #[arg(long)]
     json: bool,
-}
-
-fn parse_duration(s: &str) -> Result<Duration, String> {
-    let (num, unit) = s
-        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
-        .map_or((s, "s"), |i| (&s[..i], &s[i..]));
-    let v: f64 = num.parse().map_err(|_| format!("'{s}': not a duration"))?;
-    let secs = match unit {
-        "s" => v,
-        "m" | "min" => v * 60.0,
-        "h" => v * 3600.0,
-        _ => return Err(format!("'{s}': unit must be s, m or h")),
-    };
-    if !(secs.is_finite() && secs > 0.0) {
-        return Err(format!("'{s}': must be positive"));
-    }
-    Ok(Duration::from_secs_f64(secs))
 }
 
 fn soak(args: SoakArgs) -> Result<()> {
