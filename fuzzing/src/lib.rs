@@ -205,29 +205,36 @@ pub fn controller_params(data: &[u8]) {
 
 /// Bytes → a stream of samples (sequence numbers, timestamps, receive times, channel counts,
 /// flags, roles and values including NaN, ±∞ and huge numbers) through the session policy of
-/// every shipped estimator, with heartbeats polled in between; the counters must add up and
-/// an estimate not flagged invalid must carry finite numbers.
+/// one shipped estimator, chosen by the first byte (0: LSTM, 1: robot LSTM, 2: disturbance
+/// observer, 3: platform observer, modulo 4), with heartbeats polled in between; the counters
+/// must add up and an estimate not flagged invalid must carry finite numbers.
 pub fn session(data: &[u8]) {
-    let lstm = Model::from_bytes(DEFAULT_MODEL).expect("the shipped model loads");
-    let robot = Model::from_bytes(DEFAULT_ROBOT_MODEL).expect("the shipped robot model loads");
-    run_session(
-        data,
-        EstimatorSession::new(Estimator::new(lstm, Kernel::detect()), 50_000_000, 0),
-    );
-    run_session(
-        data,
-        EstimatorSession::new(
-            Estimator::new(robot, Kernel::detect()).with_robot_mass(80.0),
-            50_000_000,
-            0,
-        ),
-    );
-    let dob = Dob::from_table(DEFAULT_DOB).expect("the shipped observer loads");
-    run_session(data, EstimatorSession::new(dob, 50_000_000, 0));
-    let platform = PlatformObserver::from_bytes(DEFAULT_PLATFORM)
-        .expect("the shipped platform table loads")
-        .with_robot_mass(80.0);
-    run_session(data, EstimatorSession::new(platform, 50_000_000, 0));
+    let Some((&which, stream)) = data.split_first() else {
+        return;
+    };
+    const STALE_NS: u64 = 50_000_000;
+    match which % 4 {
+        0 => {
+            let lstm = Model::from_bytes(DEFAULT_MODEL).expect("the shipped model loads");
+            let e = Estimator::new(lstm, Kernel::detect());
+            run_session(stream, EstimatorSession::new(e, STALE_NS, 0));
+        }
+        1 => {
+            let robot = Model::from_bytes(DEFAULT_ROBOT_MODEL).expect("the robot model loads");
+            let e = Estimator::new(robot, Kernel::detect()).with_robot_mass(80.0);
+            run_session(stream, EstimatorSession::new(e, STALE_NS, 0));
+        }
+        2 => {
+            let dob = Dob::from_table(DEFAULT_DOB).expect("the shipped observer loads");
+            run_session(stream, EstimatorSession::new(dob, STALE_NS, 0));
+        }
+        _ => {
+            let platform = PlatformObserver::from_bytes(DEFAULT_PLATFORM)
+                .expect("the shipped platform table loads")
+                .with_robot_mass(80.0);
+            run_session(stream, EstimatorSession::new(platform, STALE_NS, 0));
+        }
+    }
 }
 
 /// Reads little-endian values off the fuzzer's bytes (zeros once they run out).
@@ -413,7 +420,8 @@ fn manifest_seeds() -> Vec<Vec<u8>> {
 /// A small CSV log: header, rows, a blank line, a comment, a quoted field.
 const CSV_SEED: &str = "t,i,v,rpm,f\n0,0.5,12,1000,0\n1,0.6,12,1001,1.5\n\n# note\n2,\"0.7\",12.1,1002,3\n3,0.8,12.0,1003,4.5\n";
 
-/// Session inputs: a steady stream, one with a restart, one with NaN channels.
+/// Session inputs: a steady stream, one with a restart, one with NaN channels, each for every
+/// estimator.
 fn session_seeds() -> Vec<Vec<u8>> {
     let steady: Vec<u8> = (0..64u8)
         .flat_map(|k| {
@@ -431,5 +439,9 @@ fn session_seeds() -> Vec<Vec<u8>> {
     restart.extend([0x00, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1]);
     let mut nan = steady.clone();
     nan.extend([0x05, 1, 1, 0, 0, 0, 0xc0, 0x7f]);
-    vec![steady, restart, nan]
+    // Each stream through each of the four estimators.
+    [steady, restart, nan]
+        .iter()
+        .flat_map(|stream| (0..4u8).map(move |which| [&[which][..], stream].concat()))
+        .collect()
 }

@@ -110,3 +110,23 @@ fn harnesses_accept_the_empty_input_and_garbage() {
         harness(&garbage);
     }
 }
+
+/// Every input a fuzzer once crashed on (`regressions/<target>-<hash>.bin`, see README "Found
+/// and fixed") runs clean through its harness.
+#[test]
+fn every_saved_crash_input_is_handled() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("regressions");
+    let mut ran = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        let target = name.split('-').next().unwrap();
+        let (_, harness) = HARNESSES
+            .iter()
+            .find(|(n, _)| *n == target)
+            .unwrap_or_else(|| panic!("{name}: no harness '{target}'"));
+        harness(&std::fs::read(&path).unwrap());
+        ran += 1;
+    }
+    assert!(ran >= 1, "the saved inputs are there");
+}

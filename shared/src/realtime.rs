@@ -41,7 +41,7 @@ pub fn fifo(priority: i32) -> io::Result<()> {
 /// Bytes of stack [`lock_memory`] touches first, so the loop's stack is resident.
 const PREFAULT_STACK: usize = 256 * 1024;
 
-/// Touches [`PREFAULT_STACK`] bytes of stack, then locks every current and future page of the
+/// Touches 256 KiB of stack, then locks every current and future page of the
 /// process in RAM (mlockall MCL_CURRENT | MCL_FUTURE): no page fault in the loop after
 /// start-up. Needs CAP_IPC_LOCK or a large enough `ulimit -l`.
 pub fn lock_memory() -> io::Result<()> {

@@ -6,8 +6,8 @@
 //! * **samples**: each drive-sim run's sequence numbers arrive here without a gap (else this
 //!   harness itself lost some and the check is void: `soak_lost`);
 //! * **estimates**: every sample is answered, except those inside a *runtime kill window* (from
-//!   2 ms before the kill to the new runtime's first answer) — an unanswered sample outside one
-//!   is `lost_unexplained`;
+//!   the oldest sample the killed runtime had not answered — its queue dies with it — to the new
+//!   runtime's first answer) — an unanswered sample outside one is `lost_unexplained`;
 //! * **identity**: every estimate is bit-identical (forces, torque, flags) to the one a fresh
 //!   session on this machine computes from the same samples, starting where that runtime
 //!   started (`identity_mismatches`); against an uninterrupted session over every sample, the
@@ -23,6 +23,8 @@
 
 use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
@@ -140,8 +142,6 @@ struct Slot {
 /// How long after a start the RSS counts, and the span an incarnation needs for the figure.
 const RSS_WARMUP_NS: u64 = 2_000_000_000;
 const RSS_MIN_SPAN_NS: u64 = 5_000_000_000;
-/// Samples published this long before a kill may go unanswered with it.
-const KILL_MARGIN_NS: u64 = 2_000_000;
 
 /// The runtime's stale bound (its default), for the replica sessions.
 const STALE_AFTER_NS: u64 = 50_000_000;
@@ -250,7 +250,7 @@ impl Checker {
             return;
         };
         for s in self.pending.drain(..at) {
-            let in_window = window.is_some_and(|k| s.timestamp_ns + KILL_MARGIN_NS >= k);
+            let in_window = window.is_some_and(|k| s.timestamp_ns >= k);
             if in_window {
                 report.lost_in_kill_windows += 1;
             } else {
@@ -306,15 +306,16 @@ impl Checker {
         }
     }
 
-    /// Samples never answered at the end (after drive-sim stopped): allowed only within
-    /// `margin` of the end of the samples.
-    fn finish(&mut self, report: &mut SoakReport) {
+    /// Samples never answered at the end (after drive-sim stopped): allowed inside the
+    /// runtime's kill `window` if one is still open (killed, not answering again yet), and in
+    /// the last 20 ms of samples.
+    fn finish(&mut self, mut window: Option<u64>, report: &mut SoakReport) {
+        self.estimates(&mut window, report);
         self.close_incarnation(report);
-        let mut none = None;
-        self.estimates(&mut none, report);
         let last = self.pending.back().map_or(0, |s| s.timestamp_ns);
         for s in self.pending.drain(..) {
-            if s.timestamp_ns + 20_000_000 >= last {
+            let in_window = window.is_some_and(|k| s.timestamp_ns >= k);
+            if in_window || s.timestamp_ns + 20_000_000 >= last {
                 report.lost_in_kill_windows += 1;
             } else {
                 report.lost_unexplained += 1;
@@ -392,6 +393,221 @@ fn account_rss(role: Role, child: &Child, report: &mut SoakReport) {
     }
 }
 
+/// What the receiver thread saw, in the order it read it.
+enum Event {
+    Sample(MotorSample),
+    Estimate(ForceEstimate),
+    Command(VelocityCommand),
+    /// The runtime's force and the controller's commands have publishers.
+    Ready,
+    /// A pass over every queue ended at this time: everything sent before it has been read.
+    Pass(u64),
+    /// SIGINT/SIGTERM reached the soak.
+    Interrupted,
+}
+
+/// The soak's subscriptions, read by their own thread so a slow check never lets a queue
+/// overflow: every 200 µs each queue is drained into `tx` (estimates before samples, so an
+/// answered sample is always read by the time its estimate is handled), until `stop`.
+fn receive(
+    domain: &str,
+    robot: &DriveId,
+    stop: &AtomicBool,
+    tx: &mpsc::Sender<Event>,
+) -> Result<()> {
+    let node = ipc::node(domain, "pushsense-soak")?;
+    let samples = StreamSubscriber::<MotorSample>::create(&node, robot, Stream::Samples)?;
+    let force = StreamSubscriber::<ForceEstimate>::create(&node, robot, Stream::Force)?;
+    let cmd_vel = StreamSubscriber::<VelocityCommand>::create(&node, robot, Stream::CmdVel)?;
+    // drive-sim waits for a subscriber on its truth stream too; its contents are not used.
+    let truth = StreamSubscriber::<GroundTruth>::create(&node, robot, Stream::Truth)?;
+    let mut ready = false;
+    let send = |e| {
+        tx.send(e)
+            .map_err(|_| anyhow::anyhow!("the soak's checker is gone"))
+    };
+    while !stop.load(Ordering::Relaxed) {
+        if !ipc::running(&node) {
+            send(Event::Interrupted)?;
+            break;
+        }
+        while truth.receive()?.is_some() {}
+        while let Some(e) = force.receive()? {
+            if e.flags & estimate_flags::STALE == 0 {
+                send(Event::Estimate(e))?;
+            }
+        }
+        while let Some(s) = samples.receive()? {
+            send(Event::Sample(s))?;
+        }
+        while let Some(c) = cmd_vel.receive()? {
+            send(Event::Command(c))?;
+        }
+        if !ready && force.publisher_count() > 0 && cmd_vel.publisher_count() > 0 {
+            ready = true;
+            send(Event::Ready)?;
+        }
+        send(Event::Pass(monotonic_ns()))?;
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    Ok(())
+}
+
+/// The checking side: the events, the three slots and the report.
+struct Soak<'a> {
+    chain: Chain<'a>,
+    rx: mpsc::Receiver<Event>,
+    checker: Checker,
+    slots: Vec<Slot>,
+    report: SoakReport,
+    last_command: Option<u64>,
+    ready: bool,
+    /// Time of the latest completed receiver pass.
+    pass_ns: u64,
+}
+
+impl Soak<'_> {
+    fn handle(&mut self, event: Event) -> Result<()> {
+        match event {
+            Event::Sample(s) => self.checker.sample(s, &mut self.report),
+            Event::Estimate(e) => self.checker.waiting.push_back(e),
+            Event::Command(c) => {
+                self.report.commands += 1;
+                let window = self.slots[2].window_since.take();
+                if let Some(last) = self.last_command
+                    && c.seq > last + 1
+                {
+                    let missing = c.seq - last - 1;
+                    if window.is_some() {
+                        self.report.commands_lost_in_kill_windows += missing;
+                    } else {
+                        self.report.command_gaps_unexplained += missing;
+                    }
+                }
+                self.last_command = Some(c.seq);
+            }
+            Event::Ready => self.ready = true,
+            Event::Pass(t) => {
+                self.pass_ns = t;
+                self.checker
+                    .estimates(&mut self.slots[1].window_since, &mut self.report);
+            }
+            Event::Interrupted => bail!("interrupted"),
+        }
+        Ok(())
+    }
+
+    /// Handles every event received so far.
+    fn pump(&mut self) -> Result<()> {
+        while let Ok(e) = self.rx.try_recv() {
+            self.handle(e)?;
+        }
+        Ok(())
+    }
+
+    /// Handles events until the receiver has completed a pass that began after `t` (so
+    /// everything sent before `t` is handled), or `what` fails after 30 s.
+    fn pump_past(&mut self, t: u64, what: &str) -> Result<()> {
+        while self.pass_ns <= t {
+            match self.rx.recv_timeout(Duration::from_secs(30)) {
+                Ok(e) => self.handle(e)?,
+                Err(_) => bail!("the soak's receiver stopped ({what})"),
+            }
+        }
+        Ok(())
+    }
+
+    /// Starts, checks and restarts the children; SIGKILLs one when due.
+    fn tend(&mut self, now: u64) -> Result<()> {
+        for slot in self.slots.iter_mut() {
+            if let Some(child) = slot.child.as_mut()
+                && let Some(code) = child.proc.try_exit()
+            {
+                bail!(
+                    "{} exited by itself ({code}); its log: {}",
+                    slot.role.name(),
+                    self.chain.options.log_dir.display()
+                );
+            }
+            if slot.child.is_none() && now >= slot.restart_at_ns {
+                self.chain.start(slot)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// SIGKILLs the child in slot `victim` (if running), to be restarted after `delay_s`.
+    fn kill(&mut self, victim: usize, delay_s: f64) -> Result<()> {
+        let Some(mut child) = self.slots[victim].child.take() else {
+            return Ok(());
+        };
+        let role = self.slots[victim].role;
+        let killed_ns = monotonic_ns();
+        child.proc.signal(libc::SIGKILL);
+        child.proc.wait_exit(Duration::from_secs(5))?;
+        account_rss(role, &child, &mut self.report);
+        *self.report.kills.entry(role).or_default() += 1;
+        // Everything the dead process sent is read after this pass: checked as its.
+        self.pump_past(monotonic_ns(), "after a kill")?;
+        // A killed runtime's window opens at the oldest sample it had not answered: those in
+        // its queue die with it.
+        let window_start = match role {
+            Role::Runtime => self
+                .checker
+                .pending
+                .front()
+                .map_or(killed_ns, |s| s.timestamp_ns.min(killed_ns)),
+            _ => killed_ns,
+        };
+        let slot = &mut self.slots[victim];
+        slot.restart_at_ns = monotonic_ns() + (delay_s * 1e9) as u64;
+        slot.window_since = Some(window_start);
+        if role == Role::Runtime {
+            self.checker.runtime_killed(&mut self.report);
+        }
+        Ok(())
+    }
+
+    /// Samples every child's RSS (from 2 s after its start).
+    fn sample_rss(&mut self, now: u64) {
+        for slot in self.slots.iter_mut() {
+            if let Some(child) = slot.child.as_mut()
+                && now >= child.started_ns + RSS_WARMUP_NS
+                && let Some(kib) = rss_kib(child.proc.pid())
+            {
+                let (_, max) = child.rss.get_or_insert((kib, kib));
+                *max = (*max).max(kib);
+                if child.rss_span_ns.0 == 0 {
+                    child.rss_span_ns.0 = now;
+                }
+                child.rss_span_ns.1 = now;
+            }
+        }
+    }
+
+    /// SIGTERMs the children, drive-sim first (its last samples answered), then the others.
+    fn stop(&mut self) -> Result<()> {
+        for k in 0..self.slots.len() {
+            if let Some(mut child) = self.slots[k].child.take() {
+                child.proc.signal(libc::SIGTERM);
+                let code = child.proc.wait_exit(Duration::from_secs(10))?;
+                let role = self.slots[k].role;
+                if code != 0 {
+                    self.report
+                        .violations
+                        .push(format!("{} exited {code} on SIGTERM", role.name()));
+                }
+                account_rss(role, &child, &mut self.report);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+            self.pump_past(monotonic_ns(), "at the end")?;
+        }
+        let window = self.slots[1].window_since;
+        self.checker.finish(window, &mut self.report);
+        Ok(())
+    }
+}
+
 /// Runs the soak (see the module docs).
 pub fn run(options: &SoakOptions) -> Result<SoakReport> {
     let (lo, hi) = options.kill_every_s;
@@ -404,183 +620,89 @@ pub fn run(options: &SoakOptions) -> Result<SoakReport> {
     std::fs::create_dir_all(&options.log_dir)
         .with_context(|| format!("creating {}", options.log_dir.display()))?;
     let domain = format!("soak-{}", std::process::id());
-    let chain = Chain {
-        options,
-        domain: domain.clone(),
-        mass: options.mass_kg.to_string(),
-        scenario: options.scenario.display().to_string(),
-    };
-    let mut report = SoakReport::default();
     let mut rng = SplitMix64::new(options.seed);
     // Uniform in [lo, hi).
     let mut uniform = |lo: f64, hi: f64| lo + (hi - lo) * 0.5 * (1.0 + rng.uniform_f64(1.0));
     let robot = DriveId::new("robot0")?;
     let start_ns = monotonic_ns();
-    {
-        let node = ipc::node(&domain, "pushsense-soak")?;
-        let samples = StreamSubscriber::<MotorSample>::create(&node, &robot, Stream::Samples)?;
-        let force = StreamSubscriber::<ForceEstimate>::create(&node, &robot, Stream::Force)?;
-        let cmd_vel = StreamSubscriber::<VelocityCommand>::create(&node, &robot, Stream::CmdVel)?;
-        // drive-sim waits for a subscriber on its truth stream too; its contents are not used.
-        let truth = StreamSubscriber::<GroundTruth>::create(&node, &robot, Stream::Truth)?;
-        let mut checker = Checker::new(options.mass_kg)?;
-        let mut slots: Vec<Slot> = ROLES
-            .iter()
-            .map(|&role| Slot {
-                role,
-                child: None,
-                restart_at_ns: 0,
-                window_since: None,
-                incarnations: 0,
-            })
-            .collect();
-        // Runtime and controller first, so the first sample is answered.
-        chain.start(&mut slots[1])?;
-        chain.start(&mut slots[2])?;
-        wait_for(&node, "the runtime and the controller", || {
-            Ok(force.publisher_count() > 0 && cmd_vel.publisher_count() > 0)
-        })?;
-        chain.start(&mut slots[0])?;
-        let end_ns = start_ns + options.duration.as_nanos() as u64;
-        let mut next_kill = monotonic_ns() + (uniform(lo, hi) * 1e9) as u64;
-        let mut next_rss = 0;
-        let mut last_command: Option<u64> = None;
-        let drain = |checker: &mut Checker,
-                     slots: &mut [Slot],
-                     report: &mut SoakReport,
-                     last_command: &mut Option<u64>|
-         -> Result<()> {
-            while truth.receive()?.is_some() {}
-            while let Some(e) = force.receive()? {
-                if e.flags & estimate_flags::STALE == 0 {
-                    checker.waiting.push_back(e);
-                }
-            }
-            // Samples after estimates: every answered sample has arrived by now.
-            while let Some(s) = samples.receive()? {
-                checker.sample(s, report);
-            }
-            checker.estimates(&mut slots[1].window_since, report);
-            while let Some(c) = cmd_vel.receive()? {
-                report.commands += 1;
-                let window = slots[2].window_since.take();
-                if let Some(last) = *last_command
-                    && c.seq > last + 1
-                {
-                    let missing = c.seq - last - 1;
-                    if window.is_some() {
-                        report.commands_lost_in_kill_windows += missing;
-                    } else {
-                        report.command_gaps_unexplained += missing;
-                    }
-                }
-                *last_command = Some(c.seq);
-            }
-            Ok(())
+    let stop = AtomicBool::new(false);
+    let (tx, rx) = mpsc::channel();
+    let mut report = std::thread::scope(|scope| -> Result<SoakReport> {
+        let receiver = scope.spawn(|| {
+            let result = receive(&domain, &robot, &stop, &tx);
+            drop(tx);
+            result
+        });
+        let mut soak = Soak {
+            chain: Chain {
+                options,
+                domain: domain.clone(),
+                mass: options.mass_kg.to_string(),
+                scenario: options.scenario.display().to_string(),
+            },
+            rx,
+            checker: Checker::new(options.mass_kg)?,
+            slots: ROLES
+                .iter()
+                .map(|&role| Slot {
+                    role,
+                    child: None,
+                    restart_at_ns: 0,
+                    window_since: None,
+                    incarnations: 0,
+                })
+                .collect(),
+            report: SoakReport::default(),
+            last_command: None,
+            ready: false,
+            pass_ns: 0,
         };
-        while monotonic_ns() < end_ns {
-            if !ipc::running(&node) {
-                bail!("interrupted");
-            }
-            drain(&mut checker, &mut slots, &mut report, &mut last_command)?;
-            let now = monotonic_ns();
-            for slot in slots.iter_mut() {
-                if let Some(child) = slot.child.as_mut()
-                    && let Some(code) = child.proc.try_exit()
-                {
-                    bail!(
-                        "{} exited by itself ({code}); its log: {}",
-                        slot.role.name(),
-                        options.log_dir.display()
-                    );
+        let outcome = (|| -> Result<()> {
+            // Runtime and controller first, so the first sample is answered.
+            soak.chain.start(&mut soak.slots[1])?;
+            soak.chain.start(&mut soak.slots[2])?;
+            let up_by = monotonic_ns() + 30_000_000_000;
+            while !soak.ready {
+                if monotonic_ns() > up_by {
+                    bail!("the runtime and the controller did not come up within 30 s");
                 }
-                if slot.child.is_none() && now >= slot.restart_at_ns {
-                    chain.start(slot)?;
-                }
+                soak.pump_past(monotonic_ns(), "waiting for the runtime")?;
             }
-            if now >= next_kill {
-                let victim = rng_pick(&mut uniform);
-                let slot = &mut slots[victim];
-                if let Some(mut child) = slot.child.take() {
-                    let killed_ns = monotonic_ns();
-                    child.proc.signal(libc::SIGKILL);
-                    child.proc.wait_exit(Duration::from_secs(5))?;
-                    let role = slot.role;
-                    account_rss(role, &child, &mut report);
-                    *report.kills.entry(role).or_default() += 1;
-                    slot.restart_at_ns =
-                        monotonic_ns() + (uniform(0.0, options.restart_delay_s) * 1e9) as u64;
-                    // Everything the dead process sent is in the queues now: checked as its.
-                    drain(&mut checker, &mut slots, &mut report, &mut last_command)?;
-                    slots[victim].window_since = Some(killed_ns);
-                    if role == Role::Runtime {
-                        checker.runtime_killed(&mut report);
-                    }
+            soak.chain.start(&mut soak.slots[0])?;
+            let end_ns = start_ns + options.duration.as_nanos() as u64;
+            let mut next_kill = monotonic_ns() + (uniform(lo, hi) * 1e9) as u64;
+            let mut next_rss = 0;
+            while monotonic_ns() < end_ns {
+                soak.pump()?;
+                let now = monotonic_ns();
+                soak.tend(now)?;
+                if now >= next_kill {
+                    let victim = (uniform(0.0, 3.0) as usize).min(2);
+                    let delay = uniform(0.0, options.restart_delay_s);
+                    soak.kill(victim, delay)?;
+                    next_kill = monotonic_ns() + (uniform(lo, hi) * 1e9) as u64;
                 }
-                next_kill = monotonic_ns() + (uniform(lo, hi) * 1e9) as u64;
-            }
-            if now >= next_rss {
-                next_rss = now + 1_000_000_000;
-                for slot in slots.iter_mut() {
-                    if let Some(child) = slot.child.as_mut()
-                        && now >= child.started_ns + RSS_WARMUP_NS
-                        && let Some(kib) = rss_kib(child.proc.pid())
-                    {
-                        let (_, max) = child.rss.get_or_insert((kib, kib));
-                        *max = (*max).max(kib);
-                        if child.rss_span_ns.0 == 0 {
-                            child.rss_span_ns.0 = now;
-                        }
-                        child.rss_span_ns.1 = now;
-                    }
+                if now >= next_rss {
+                    next_rss = now + 1_000_000_000;
+                    soak.sample_rss(now);
                 }
+                std::thread::sleep(Duration::from_micros(500));
             }
-            std::thread::sleep(Duration::from_micros(500));
-        }
-        // Stop drive-sim first (its last samples answered), then the others.
-        for k in [0, 1, 2] {
-            if let Some(mut child) = slots[k].child.take() {
-                child.proc.signal(libc::SIGTERM);
-                let code = child.proc.wait_exit(Duration::from_secs(10))?;
-                if code != 0 {
-                    report
-                        .violations
-                        .push(format!("{} exited {code} on SIGTERM", slots[k].role.name()));
-                }
-                account_rss(slots[k].role, &child, &mut report);
-            }
-            std::thread::sleep(Duration::from_millis(50));
-            drain(&mut checker, &mut slots, &mut report, &mut last_command)?;
-        }
-        checker.finish(&mut report);
-    }
+            soak.stop()
+        })();
+        stop.store(true, Ordering::Relaxed);
+        // The receiver's node goes with its thread, before the shared memory is checked.
+        let received = receiver
+            .join()
+            .map_err(|_| anyhow::anyhow!("the soak's receiver panicked"))?;
+        outcome?;
+        received?;
+        Ok(soak.report)
+    })?;
     report.duration_s = (monotonic_ns() - start_ns) as f64 / 1e9;
     report.shm_leftovers = ipc::domain_files(&domain);
     check(&mut report);
     Ok(report)
-}
-
-/// 0, 1 or 2 with equal odds.
-fn rng_pick(uniform: &mut impl FnMut(f64, f64) -> f64) -> usize {
-    (uniform(0.0, 3.0) as usize).min(2)
-}
-
-/// Waits (≤ 30 s) until `ready`.
-fn wait_for(
-    node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
-    what: &str,
-    mut ready: impl FnMut() -> Result<bool>,
-) -> Result<()> {
-    let end = monotonic_ns() + 30_000_000_000;
-    while !ready()? {
-        if monotonic_ns() > end {
-            bail!("{what} did not come up within 30 s");
-        }
-        if node.wait(Duration::from_millis(5)).is_err() {
-            bail!("interrupted");
-        }
-    }
-    Ok(())
 }
 
 /// Fills `violations` from the figures.

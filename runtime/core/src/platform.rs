@@ -18,8 +18,10 @@
 //! ρ² are identified by least squares from push-free runs (`trainer identify-platform`).
 //! f32, no allocation, `no_std`.
 //!
-//! Invalid input (a module channel missing, a value NaN or ±∞, or no mass configured): the
-//! estimate is flagged `INVALID_INPUT` with NaN numbers and the state is left as it was.
+//! Invalid input (a module channel missing, a value NaN or ±∞ or beyond [`MAX_ABS_RPM`],
+//! [`MAX_ABS_CURRENT_A`], [`MAX_ABS_ANGLE_RAD`], no mass configured, or a result that is not
+//! finite): the estimate is flagged `INVALID_INPUT` with NaN numbers and the state is left as
+//! it was — one absurd sample never poisons the filters.
 //! A sequence gap is taken as one sample period (the filters are not stretched).
 
 use pushsense_shared::estimate_flags;
@@ -30,6 +32,12 @@ use pushsense_shared::{MotorRole, MotorSample, Push};
 const G: f32 = 9.806_65;
 /// Below this speed (m/s) the rolling resistance fades linearly to 0 (no direction at rest).
 const ROLLING_FADE_M_S: f32 = 0.05;
+/// Largest drive speed taken, rpm (far above any robot's drive).
+pub const MAX_ABS_RPM: f32 = 100_000.0;
+/// Largest motor current taken, A.
+pub const MAX_ABS_CURRENT_A: f32 = 10_000.0;
+/// Largest steer angle taken, rad (an encoder reports (−π, π]; a few turns are tolerated).
+pub const MAX_ABS_ANGLE_RAD: f32 = 4.0 * core::f32::consts::PI;
 
 /// The platform observer over a validated parameter table.
 #[derive(Debug, Clone)]
@@ -94,7 +102,7 @@ impl PlatformObserver {
 
     /// The platform velocity `(vx, vy, ω)` and the tyre forces' sum and moment
     /// `(Σ F_x, Σ F_y, Σ (r × F)_z)` of a sample; `None` if a module is missing or a value is
-    /// not finite.
+    /// not finite or beyond its bound.
     pub fn kinematics(&self, sample: &MotorSample) -> Option<([f32; 3], [f32; 3])> {
         let p = &self.params;
         let mut u = [[0f32; 2]; 2];
@@ -108,7 +116,17 @@ impl PlatformObserver {
                 drive.motor_current_a,
                 steer.motor_current_a,
             ];
-            if values.iter().any(|v| !v.is_finite()) {
+            let bounds = [
+                MAX_ABS_ANGLE_RAD,
+                MAX_ABS_RPM,
+                MAX_ABS_CURRENT_A,
+                MAX_ABS_CURRENT_A,
+            ];
+            if values
+                .iter()
+                .zip(bounds)
+                .any(|(v, b)| !v.is_finite() || v.abs() > b)
+            {
                 return None;
             }
             let (c, s) = cos_sin(steer.angle_rad);
@@ -144,18 +162,16 @@ impl PlatformObserver {
         };
         let p = &self.params;
         let dt = 1.0 / p.sample_rate_hz;
-        if !self.started {
-            self.velocity = now;
-            self.started = true;
-        }
+        // The new state is computed aside and kept only if every number is finite.
+        let mut velocity = if self.started { self.velocity } else { now };
         // Filtered derivative: rate = ω_c·(x − x_f); x_f += rate·dt.
         let wc = core::f32::consts::TAU * p.velocity_filter_hz;
         let mut rate = [0f32; 3];
-        for ((r, f), x) in rate.iter_mut().zip(&mut self.velocity).zip(now) {
+        for ((r, f), x) in rate.iter_mut().zip(&mut velocity).zip(now) {
             *r = wc * (x - *f);
             *f += *r * dt;
         }
-        let [vx, vy, omega] = self.velocity;
+        let [vx, vy, omega] = velocity;
         let accel = [rate[0] - omega * vy, rate[1] + omega * vx];
         let speed = pushsense_shared::hypot(vx, vy);
         let rolling = p.rolling_coefficient * m * G * (speed / ROLLING_FADE_M_S).min(1.0);
@@ -173,10 +189,15 @@ impl PlatformObserver {
             let w = core::f32::consts::TAU * p.output_filter_hz * dt;
             w / (1.0 + w)
         };
-        for (o, x) in self.output.iter_mut().zip(raw) {
+        let mut output = self.output;
+        for (o, x) in output.iter_mut().zip(raw) {
             *o += alpha * (x - *o);
         }
-        let [fx, fy, tz] = self.output;
+        if !velocity.iter().chain(&output).all(|v| v.is_finite()) {
+            return Push::none(estimate_flags::INVALID_INPUT);
+        }
+        (self.velocity, self.output, self.started) = (velocity, output, true);
+        let [fx, fy, tz] = output;
         Push::vector(fx, fy, tz, 0)
     }
 }
@@ -229,6 +250,43 @@ mod tests {
         assert!((last.force_x_n + 40.0).abs() < 0.5, "{last:?}");
         assert!((last.force_y_n + 100.0).abs() < 0.5, "{last:?}");
         assert_eq!(last.flags, 0);
+    }
+
+    #[test]
+    fn an_absurd_but_finite_sample_is_refused_and_leaves_the_filters_alone() {
+        // Regression (fuzzing/regressions/session-c4f5f641.bin): finite values whose products
+        // overflow made the output NaN with no flag, and every later estimate NaN too.
+        let mut o = PlatformObserver::new(params(), 7).with_robot_mass(80.0);
+        let mut clean = o.clone();
+        for _ in 0..50 {
+            o.push(&sample(0.3, 600.0, 1.0, 0.2));
+            clean.push(&sample(0.3, 600.0, 1.0, 0.2));
+        }
+        for bad in [
+            sample(0.3, 3.0e38, 1.0, 0.2),
+            sample(0.3, 600.0, 3.0e38, 0.2),
+            sample(0.3, 600.0, 1.0, -3.0e38),
+            sample(1.0e9, 600.0, 1.0, 0.2),
+            sample(0.3, MAX_ABS_RPM * 1.01, 1.0, 0.2),
+        ] {
+            let e = o.push(&bad);
+            assert_eq!(e.flags, estimate_flags::INVALID_INPUT, "{bad:?}");
+            assert!(e.force_x_n.is_nan());
+        }
+        // Big currents within the bounds: an overflow-free, finite estimate.
+        let mut big = PlatformObserver::new(params(), 7).with_robot_mass(80.0);
+        let e = big.push(&sample(
+            0.3,
+            MAX_ABS_RPM,
+            MAX_ABS_CURRENT_A,
+            MAX_ABS_CURRENT_A,
+        ));
+        assert!(e.force_x_n.is_finite() && e.flags == 0, "{e:?}");
+        let (a, b) = (
+            o.push(&sample(0.3, 600.0, 1.0, 0.2)),
+            clean.push(&sample(0.3, 600.0, 1.0, 0.2)),
+        );
+        assert_eq!(a, b, "the refused samples left the state as it was");
     }
 
     #[test]
