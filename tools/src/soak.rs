@@ -497,9 +497,13 @@ impl Soak<'_> {
         Ok(())
     }
 
-    /// Handles every event received so far.
+    /// Handles the events received so far, for at most 5 ms (a checker slower than the
+    /// stream falls behind, never the kill schedule).
     fn pump(&mut self) -> Result<()> {
-        while let Ok(e) = self.rx.try_recv() {
+        let until = monotonic_ns() + 5_000_000;
+        while monotonic_ns() < until
+            && let Ok(e) = self.rx.try_recv()
+        {
             self.handle(e)?;
         }
         Ok(())
