@@ -213,11 +213,16 @@ impl fmt::Display for IpcError {
 
 impl std::error::Error for IpcError {}
 
+/// The file prefix of `domain`'s iceoryx2 resources.
+fn file_prefix(domain: &str) -> String {
+    format!("ps_{domain}_")
+}
+
 /// The iceoryx2 config of `domain`: `Config::default()` with the file prefix `ps_<domain>_`.
 pub fn config_for_domain(domain: &str) -> Result<Config, IpcError> {
     validate_segment(domain).map_err(IpcError::Domain)?;
     let mut config = Config::default();
-    let prefix = format!("ps_{domain}_");
+    let prefix = file_prefix(domain);
     config.global.prefix = FileName::new(prefix.as_bytes()).map_err(IpcError::Prefix)?;
     Ok(config)
 }
@@ -291,7 +296,7 @@ fn remove_dead_nodes(config: &Config) -> usize {
 /// Every file of `domain`'s iceoryx2 resources: its segments in `/dev/shm`, its node and
 /// service records under `/tmp/iceoryx2` (for checks that a run left nothing behind).
 pub fn domain_files(domain: &str) -> Vec<String> {
-    let prefix = format!("ps_{domain}_");
+    let prefix = file_prefix(domain);
     let mut found = Vec::new();
     let mut walk = vec![
         std::path::PathBuf::from(SHM_DIR),
@@ -371,7 +376,7 @@ fn restrict_global_mgmt(prefix: &str) -> Result<(), IpcError> {
 /// `node.wait()` / WaitSets, so the caller's loop can end cleanly.
 pub fn node(domain: &str, name: &str) -> Result<DomainNode, IpcError> {
     let config = config_for_domain(domain)?;
-    let prefix = format!("ps_{domain}_");
+    let prefix = file_prefix(domain);
     check_owner(&prefix)?;
     let node_name = NodeName::new(name).map_err(|source| IpcError::NodeName {
         name: truncated(name),
