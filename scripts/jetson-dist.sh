@@ -2,10 +2,10 @@
 # Cross-builds the deployable binaries for the Jetson (aarch64 Linux, JetPack 5 and 6) into
 # dist/aarch64/ and checks that none needs a glibc newer than the robot's.
 #
-#   scripts/jetson-dist.sh     # → dist/aarch64/{pushsense-runtime,drive-sim,pushsense-bridge,pushsense-latency,pushsense-controller}
+#   scripts/jetson-dist.sh     # → dist/aarch64/{pushsense-runtime,drive-sim,pushsense-bridge,pushsense-latency,pushsense-controller,pushsense-ros2}
 #
-# The deployables (runtime, simulated drive, hardware bridge) and the latency harness, to
-# measure on the robot (tools/README.md, "Latency harness").
+# The deployables (runtime, simulated drive, hardware bridge, controller, ROS 2 node) and the
+# latency harness, to measure on the robot (tools/README.md, "Latency harness").
 #
 # The glibc trap: Debian 12's cross glibc is 2.36, so a plain `cargo build --target
 # aarch64-unknown-linux-gnu` links symbols versioned up to GLIBC_2.34, and the binary refuses to
@@ -15,7 +15,7 @@
 #
 # Needs: rustup target aarch64-unknown-linux-gnu, `pip install ziglang cargo-zigbuild`,
 # `rustup component add llvm-tools` (llvm-strip) and binutils' readelf (any ELF). One cargo
-# invocation builds all four binaries, so the fat-LTO release dependencies are built once.
+# invocation builds every binary, so the fat-LTO release dependencies are built once.
 # The copies in dist/ have their debug info stripped (symbols kept, for backtraces); the
 # unstripped binaries stay in target/aarch64-unknown-linux-gnu/release/.
 set -euo pipefail
@@ -23,8 +23,8 @@ cd "$(dirname "$0")/.."
 
 GLIBC_MAX=2.31 # JetPack 5 (Ubuntu 20.04); JetPack 6 has 2.35.
 TRIPLE=aarch64-unknown-linux-gnu
-PACKAGES=(pushsense-runtime drive-sim pushsense-bridge pushsense-tools pushsense-controller)
-BINARIES=(pushsense-runtime drive-sim pushsense-bridge pushsense-latency pushsense-controller)
+PACKAGES=(pushsense-runtime drive-sim pushsense-bridge pushsense-tools pushsense-controller pushsense-ros2)
+BINARIES=(pushsense-runtime drive-sim pushsense-bridge pushsense-latency pushsense-controller pushsense-ros2)
 OUT=dist/aarch64
 
 die() {

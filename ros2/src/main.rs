@@ -1,0 +1,360 @@
+//! `pushsense-ros2`: pushsense's force estimates, the controller's commands and the
+//! estimator's diagnostics on ROS 2 (pure-Rust DDS: ros2-client over RustDDS), and
+//! optionally ROS `/cmd_vel` into pushsense. One thread; the iceoryx2 side only ever reads,
+//! so nothing on ROS can slow the runtime (ros2/README.md "QoS").
+
+use std::time::Duration;
+
+use anyhow::{Context as _, Result, anyhow, bail};
+use clap::{Parser, Subcommand};
+use ros2_client::{
+    Context, ContextOptions, Node, NodeName, NodeOptions, Publisher, QosProfile, Subscription,
+    qos::{Durability, History, WhenFull},
+};
+
+use pushsense_ros2::convert::{self, Decimator, RosClock};
+use pushsense_ros2::health::Health;
+use pushsense_ros2::msgs::{self, DiagnosticArray, Header, Twist, WrenchStamped};
+use pushsense_ros2::resolve_topic;
+use pushsense_shared::cli::Endpoint;
+use pushsense_shared::clock::monotonic_ns;
+use pushsense_shared::ipc::{self, StreamListener, StreamPublisher, StreamSubscriber};
+use pushsense_shared::service::Stream;
+use pushsense_shared::{ForceEstimate, VelocityCommand};
+
+/// pushsense on ROS 2: force estimates, commands and diagnostics on ROS 2 topics.
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Publish pushsense/<robot>/force as a WrenchStamped (and, when enabled, the
+    /// controller's commands as a Twist) on ROS 2, with diagnostics at 1 Hz; stops on
+    /// SIGINT/SIGTERM.
+    Run(RunArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct RunArgs {
+    /// The iceoryx2 side: --domain and --drive (the robot id of the force stream).
+    #[command(flatten)]
+    endpoint: Endpoint,
+    /// ROS node name.
+    #[arg(long, default_value = "pushsense")]
+    node_name: String,
+    /// ROS namespace of the node.
+    #[arg(long, default_value = "/")]
+    namespace: String,
+    /// DDS domain (the ROS_DOMAIN_ID environment variable when not given; else 0).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(0..=232))]
+    ros_domain_id: Option<u16>,
+    /// Topic of the force estimates (geometry_msgs/WrenchStamped); `~/` is the node's own.
+    #[arg(long, default_value = "~/wrench")]
+    wrench_topic: String,
+    /// Frame of the wrench.
+    #[arg(long, default_value = "base_link")]
+    frame_id: String,
+    /// Wrench messages per second (one per period slot of the samples' time); default:
+    /// every trusted estimate (the sample rate).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    rate: Option<u32>,
+    /// Topic of the diagnostics (diagnostic_msgs/DiagnosticArray, 1 Hz).
+    #[arg(long, default_value = "/diagnostics")]
+    diagnostics_topic: String,
+    /// The estimator's name reported in the diagnostics (as the runtime was started).
+    #[arg(long, default_value = "lstm")]
+    estimator: String,
+    /// Publish the controller's pushsense/<robot>/cmd_vel as geometry_msgs/Twist on
+    /// --cmd-vel-topic (so a ROS base driver takes the compliance controller's commands).
+    #[arg(long, conflicts_with = "cmd_vel_in")]
+    cmd_vel_out: bool,
+    /// Take geometry_msgs/Twist from --cmd-vel-topic and publish it on
+    /// pushsense/<robot>/cmd_vel (a ROS-only set-up driving drive-sim; not with a
+    /// controller running).
+    #[arg(long)]
+    cmd_vel_in: bool,
+    /// Topic of the velocity commands.
+    #[arg(long, default_value = "/cmd_vel")]
+    cmd_vel_topic: String,
+    /// Twist messages per second with --cmd-vel-out (a stop is always sent at once).
+    #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    cmd_vel_rate: u32,
+}
+
+/// The wrench: best-effort, volatile, keep last 5 — ROS's sensor-data QoS. A best-effort
+/// writer never waits for a reader, so no ROS subscriber can hold up the stream; readers
+/// subscribe with sensor-data QoS (a reliable reader does not match).
+const WRENCH_QOS: QosProfile = QosProfile::subscription_default()
+    .reliability_best_effort()
+    .durability(Durability::Volatile)
+    .history(History::KeepLast { depth: 5 });
+
+/// Diagnostics and outgoing commands: reliable keep-last 10 (rclpy's and rclcpp's default,
+/// so every default subscriber matches), but failing at once instead of waiting when a
+/// reader's window is full: the message is dropped and counted.
+const RELIABLE_QOS: QosProfile = QosProfile::subscription_default()
+    .reliability_reliable(WhenFull::Fail)
+    .durability(Durability::Volatile)
+    .history(History::KeepLast { depth: 10 });
+
+/// Incoming commands: a best-effort reader matches reliable and best-effort writers alike
+/// and never asks a writer to resend.
+const CMD_VEL_IN_QOS: QosProfile = QosProfile::subscription_default()
+    .reliability_best_effort()
+    .durability(Durability::Volatile)
+    .history(History::KeepLast { depth: 10 });
+
+/// How long the loop sleeps at most without an estimate (bounds the latency of the other
+/// streams it forwards).
+const IDLE_WAIT: Duration = Duration::from_millis(1);
+
+/// The DDS domain: `--ros-domain-id`, else `ROS_DOMAIN_ID`, else 0.
+fn ros_domain_id(arg: Option<u16>) -> Result<u16> {
+    if let Some(id) = arg {
+        return Ok(id);
+    }
+    match std::env::var("ROS_DOMAIN_ID") {
+        Err(std::env::VarError::NotPresent) => Ok(0),
+        Ok(v) if v.trim().is_empty() => Ok(0),
+        Ok(v) => v
+            .trim()
+            .parse::<u16>()
+            .ok()
+            .filter(|&id| id <= 232)
+            .ok_or_else(|| anyhow!("ROS_DOMAIN_ID='{v}' is not a DDS domain id (0-232)")),
+        Err(e) => bail!("ROS_DOMAIN_ID: {e}"),
+    }
+}
+
+/// The ROS side: node, publishers, subscription.
+struct Ros {
+    wrench: Publisher<WrenchStamped>,
+    diagnostics: Publisher<DiagnosticArray>,
+    cmd_vel_out: Option<Publisher<Twist>>,
+    cmd_vel_in: Option<Subscription<Twist>>,
+    node: Node,
+}
+
+impl Ros {
+    fn create(args: &RunArgs) -> Result<Self> {
+        let domain_id = ros_domain_id(args.ros_domain_id)?;
+        let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
+            .map_err(|e| anyhow!("creating the DDS participant (domain {domain_id}): {e:?}"))?;
+        let name = NodeName::new(&args.namespace, &args.node_name).map_err(|e| {
+            anyhow!(
+                "node name '{}' in namespace '{}': {e}",
+                args.node_name,
+                args.namespace
+            )
+        })?;
+        let mut node = context
+            .new_node(name, NodeOptions::new().enable_rosout(false))
+            .map_err(|e| anyhow!("creating the ROS node: {e:?}"))?;
+        let topic = |node: &Node, t: &str, ty: ros2_client::MessageTypeName, qos| {
+            let name = resolve_topic(t, &args.namespace, &args.node_name)?;
+            node.create_topic(&name, ty, qos)
+                .map_err(|e| anyhow!("topic {t}: {e:?}"))
+        };
+        let wrench_topic = topic(
+            &node,
+            &args.wrench_topic,
+            msgs::wrench_stamped_type(),
+            &WRENCH_QOS,
+        )?;
+        let diagnostics_topic = topic(
+            &node,
+            &args.diagnostics_topic,
+            msgs::diagnostic_array_type(),
+            &RELIABLE_QOS,
+        )?;
+        let wrench = node
+            .create_publisher(&wrench_topic, None)
+            .map_err(|e| anyhow!("publisher {}: {e:?}", args.wrench_topic))?;
+        let diagnostics = node
+            .create_publisher(&diagnostics_topic, None)
+            .map_err(|e| anyhow!("publisher {}: {e:?}", args.diagnostics_topic))?;
+        let (mut cmd_vel_out, mut cmd_vel_in) = (None, None);
+        if args.cmd_vel_out {
+            let t = topic(
+                &node,
+                &args.cmd_vel_topic,
+                msgs::twist_type(),
+                &RELIABLE_QOS,
+            )?;
+            cmd_vel_out = Some(
+                node.create_publisher(&t, None)
+                    .map_err(|e| anyhow!("publisher {}: {e:?}", args.cmd_vel_topic))?,
+            );
+        }
+        if args.cmd_vel_in {
+            let t = topic(
+                &node,
+                &args.cmd_vel_topic,
+                msgs::twist_type(),
+                &CMD_VEL_IN_QOS,
+            )?;
+            cmd_vel_in = Some(
+                node.create_subscription(&t, None)
+                    .map_err(|e| anyhow!("subscription {}: {e:?}", args.cmd_vel_topic))?,
+            );
+        }
+        tracing::info!(
+            domain_id,
+            node = format_args!("{}", node.fully_qualified_name()),
+            distro = ?ros2_client::COMPILED_ROS_DISTRO,
+            "ROS 2 node up"
+        );
+        Ok(Self {
+            wrench,
+            diagnostics,
+            cmd_vel_out,
+            cmd_vel_in,
+            node,
+        })
+    }
+}
+
+/// Forwards the controller's commands to ROS: decimated, but a stop at once.
+struct CommandsOut {
+    subscriber: StreamSubscriber<VelocityCommand>,
+    decimator: Decimator,
+    last_was_stop: bool,
+}
+
+impl CommandsOut {
+    fn forward(&mut self, publisher: &Publisher<Twist>, health: &mut Health) -> Result<()> {
+        while let Some(c) = self.subscriber.receive()? {
+            let stop = convert::is_stop(&c);
+            let kept = self.decimator.keep(c.timestamp_ns);
+            if kept || (stop && !self.last_was_stop) {
+                if publisher.publish(convert::twist(&c)).is_err() {
+                    health.write_failed();
+                }
+                self.last_was_stop = stop;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Hands ROS commands to pushsense.
+struct CommandsIn {
+    publisher: StreamPublisher<VelocityCommand>,
+    seq: u64,
+    refused: u64,
+}
+
+impl CommandsIn {
+    fn forward(&mut self, subscription: &Subscription<Twist>, topic: &str) -> Result<()> {
+        loop {
+            let twist = match subscription.take() {
+                Ok(Some((twist, _info))) => twist,
+                Ok(None) => return Ok(()),
+                Err(e) => {
+                    tracing::warn!(topic, error = ?e, "unreadable message dropped");
+                    continue;
+                }
+            };
+            match convert::command(&twist, self.seq, monotonic_ns()) {
+                Ok(c) => {
+                    self.publisher.send(c)?;
+                    self.seq += 1;
+                }
+                Err(e) => {
+                    self.refused += 1;
+                    tracing::warn!(topic, refused = self.refused, "command refused: {e}");
+                }
+            }
+        }
+    }
+}
+
+fn run(args: RunArgs) -> Result<()> {
+    let ros = Ros::create(&args)?;
+    let robot = &args.endpoint.drive;
+    let node = ipc::node(&args.endpoint.domain, "pushsense-ros2")?;
+    let force = StreamSubscriber::<ForceEstimate>::create(&node, robot, Stream::Force)?;
+    let force_events = StreamListener::create(&node, robot, Stream::Force)?;
+    let mut commands_out = match ros.cmd_vel_out {
+        Some(_) => Some(CommandsOut {
+            subscriber: StreamSubscriber::create(&node, robot, Stream::CmdVel)?,
+            decimator: Decimator::new(Some(args.cmd_vel_rate)),
+            last_was_stop: false,
+        }),
+        None => None,
+    };
+    let mut commands_in = match ros.cmd_vel_in {
+        Some(_) => Some(CommandsIn {
+            publisher: StreamPublisher::create(&node, robot, Stream::CmdVel)?,
+            seq: 0,
+            refused: 0,
+        }),
+        None => None,
+    };
+    let clock = RosClock::anchor();
+    let mut decimator = Decimator::new(args.rate);
+    let mut health = Health::new(robot.as_str(), &args.estimator);
+    let mut next_diagnostics_ns = monotonic_ns() + 1_000_000_000;
+    tracing::info!(
+        robot = robot.as_str(),
+        wrench = args.wrench_topic,
+        rate = ?args.rate,
+        cmd_vel_out = args.cmd_vel_out,
+        cmd_vel_in = args.cmd_vel_in,
+        "forwarding"
+    );
+    while ipc::running(&node) {
+        force_events.wait(IDLE_WAIT)?;
+        while let Some(e) = force.receive()? {
+            health.estimate(&e, monotonic_ns());
+            if !(convert::publishable(&e) && decimator.keep(e.sample_timestamp_ns)) {
+                continue;
+            }
+            let Some(w) = convert::wrench(&e, &args.frame_id, &clock) else {
+                continue;
+            };
+            match ros.wrench.publish(w) {
+                Ok(()) => health.published(),
+                Err(_) => health.write_failed(),
+            }
+        }
+        if let (Some(c), Some(p)) = (commands_out.as_mut(), ros.cmd_vel_out.as_ref()) {
+            c.forward(p, &mut health)?;
+        }
+        if let (Some(c), Some(s)) = (commands_in.as_mut(), ros.cmd_vel_in.as_ref()) {
+            c.forward(s, &args.cmd_vel_topic)?;
+        }
+        let now = monotonic_ns();
+        if now >= next_diagnostics_ns {
+            next_diagnostics_ns += 1_000_000_000;
+            let status = health.status();
+            if status.level != msgs::Level::Ok as u8 {
+                tracing::warn!(level = status.level, "{}", status.message);
+            }
+            let array = DiagnosticArray {
+                header: Header {
+                    stamp: clock.stamp(now).unwrap_or_default(),
+                    frame_id: String::new(),
+                },
+                status: vec![status],
+            };
+            if ros.diagnostics.publish(array).is_err() {
+                health.write_failed();
+            }
+        }
+    }
+    tracing::info!(node = %ros.node.fully_qualified_name(), "stopped");
+    Ok(())
+}
+
+fn main() -> Result<()> {
+    // RustDDS logs discovery details at info: only its warnings.
+    pushsense_shared::logging::init("info,rustdds=warn,ros2_client=warn");
+    match Cli::parse().command {
+        Command::Run(args) => run(args).context("pushsense-ros2 run"),
+    }
+}

@@ -1,0 +1,528 @@
+//! `pushsense-ros2` against real ROS 2 and DDS peers: rclpy with Fast DDS and a bare Cyclone
+//! DDS reader (tests/ros2/peer.py, wheels pinned in tests/ros2/requirements.txt, installed by
+//! scripts/ros2-peers.sh). Every DDS participant runs inside a network namespace this test
+//! creates with only loopback up (root needed): nothing is sent to any other address.
+//!
+//! - live drive-sim → runtime → pushsense-ros2 at 100 Hz: both peers receive exactly the
+//!   estimates the documented rule selects from the iceoryx2 stream, in order, none dropped,
+//!   framed `base_link`, stamped with the samples' times; `/diagnostics` parses in rclpy;
+//! - rclpy publishes `/cmd_vel`: pushsense-ros2 hands it to iceoryx2 and drive-sim's robot
+//!   moves.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use pushsense_eval::vector::percentile;
+use pushsense_ros2::convert::{Decimator, publishable};
+use pushsense_shared::ipc::{self, StreamSubscriber};
+use pushsense_shared::{DriveId, ForceEstimate, GroundTruth, MotorSample, Stream, VelocityCommand};
+use pushsense_tests::{private_domain, spawn, watchdog};
+use pushsense_tools::proc::{Proc, binary};
+use serde_json::Value;
+
+const LIMIT: Duration = Duration::from_secs(240);
+/// The DDS domain of every participant here (honoured through `ROS_DOMAIN_ID`).
+const ROS_DOMAIN_ID: &str = "7";
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The peers' python (scripts/ros2-peers.sh installs the venv on first use).
+fn peer_python() -> PathBuf {
+    let out = Command::new(workspace().join("scripts/ros2-peers.sh"))
+        .stderr(Stdio::inherit())
+        .output()
+        .expect("running scripts/ros2-peers.sh");
+    assert!(
+        out.status.success(),
+        "scripts/ros2-peers.sh failed: the ROS 2 peers are not installed"
+    );
+    PathBuf::from(String::from_utf8(out.stdout).unwrap().trim())
+}
+
+/// A network namespace with only loopback (up, multicast on, a multicast route), held by a
+/// sleeping child; processes enter it with `nsenter`.
+struct NetNs {
+    holder: Proc,
+}
+
+impl NetNs {
+    fn new() -> Self {
+        assert_eq!(
+            unsafe { libc::geteuid() },
+            0,
+            "the ROS 2 interop tests create a network namespace: run them as root"
+        );
+        let mut command = Command::new("unshare");
+        command.args(["--net", "sleep", "3600"]);
+        let holder = Proc::spawn_command("netns holder", command).unwrap();
+        let ours = std::fs::read_link("/proc/self/ns/net").unwrap();
+        let path = format!("/proc/{}/ns/net", holder.pid());
+        let start = Instant::now();
+        while std::fs::read_link(&path).ok().is_none_or(|ns| ns == ours) {
+            assert!(
+                start.elapsed() < Duration::from_secs(5),
+                "unshare --net did not start"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let ns = Self { holder };
+        for args in [
+            &["link", "set", "lo", "up", "multicast", "on"][..],
+            &["route", "add", "224.0.0.0/4", "dev", "lo"][..],
+        ] {
+            let status = ns.command(Path::new("ip"), args).status().unwrap();
+            assert!(status.success(), "ip {args:?} in the namespace");
+        }
+        let links = ns
+            .command(Path::new("ip"), &["-o", "link"])
+            .output()
+            .unwrap();
+        let links = String::from_utf8_lossy(&links.stdout).into_owned();
+        assert_eq!(links.lines().count(), 1, "only loopback: {links}");
+        ns
+    }
+
+    /// `program args` inside the namespace, with the test's ROS domain.
+    fn command(&self, program: &Path, args: &[&str]) -> Command {
+        let mut c = Command::new("nsenter");
+        c.arg(format!("--net=/proc/{}/ns/net", self.holder.pid()))
+            .arg("--")
+            .arg(program)
+            .args(args)
+            .env("ROS_DOMAIN_ID", ROS_DOMAIN_ID);
+        c
+    }
+
+    /// A workspace binary inside the namespace, its stderr in `log`.
+    fn spawn(&self, package: &str, name: &str, args: &[&str], log: &Path) -> Proc {
+        let bin = binary(package, name).unwrap();
+        let mut c = self.command(&bin, args);
+        c.stdout(Stdio::null())
+            .stderr(std::fs::File::create(log).unwrap());
+        Proc::spawn_command(name, c).unwrap()
+    }
+}
+
+/// A running peer.py mode and the JSON lines it printed.
+struct Peer {
+    proc: Proc,
+    lines: Arc<Mutex<Vec<Value>>>,
+}
+
+impl Peer {
+    fn start(ns: &NetNs, python: &Path, mode: &str, args: &[&str]) -> Self {
+        let script = workspace().join("tests/ros2/peer.py");
+        let mut all = vec![script.to_str().unwrap(), mode];
+        all.extend_from_slice(args);
+        let mut c = ns.command(python, &all);
+        c.stdout(Stdio::piped()).stderr(Stdio::null());
+        let mut proc = Proc::spawn_command(mode, c).unwrap();
+        let stdout = proc.child.stdout.take().unwrap();
+        let lines = Arc::new(Mutex::new(Vec::new()));
+        let sink = Arc::clone(&lines);
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                let v: Value = serde_json::from_str(&line)
+                    .unwrap_or_else(|e| panic!("peer printed {line:?}: {e}"));
+                sink.lock().unwrap().push(v);
+            }
+        });
+        Self { proc, lines }
+    }
+
+    /// Waits until the peer has discovered its counterpart.
+    fn ready(&mut self, timeout: Duration) {
+        let start = Instant::now();
+        while !self
+            .lines
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|v| v["ready"] == true)
+        {
+            assert!(
+                self.proc.try_exit().is_none(),
+                "{} exited before discovery",
+                self.proc.name
+            );
+            assert!(
+                start.elapsed() < timeout,
+                "{}: no match in {timeout:?}",
+                self.proc.name
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// The messages printed so far (every line but "ready").
+    fn messages(&self) -> Vec<Value> {
+        self.lines
+            .lock()
+            .unwrap()
+            .iter()
+            .filter(|v| v.get("ready").is_none())
+            .cloned()
+            .collect()
+    }
+
+    /// Waits for the peer to exit 0 and returns its messages.
+    fn finish(mut self, timeout: Duration) -> Vec<Value> {
+        assert_eq!(
+            self.proc.wait_exit(timeout).unwrap(),
+            0,
+            "{} exit",
+            self.proc.name
+        );
+        std::thread::sleep(Duration::from_millis(100)); // the reader thread drains the pipe
+        self.messages()
+    }
+}
+
+fn log_path(domain: &str, what: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("{domain}-{what}.log"))
+}
+
+fn stamp_ns(m: &Value) -> i128 {
+    i128::from(m["sec"].as_i64().unwrap()) * 1_000_000_000
+        + i128::from(m["nanosec"].as_i64().unwrap())
+}
+
+/// Checks a peer's wrenches against the estimates the rule selects; returns the latency of
+/// each, iceoryx2 estimate → peer callback, µs.
+fn check_wrenches(peer: &str, got: &[Value], expected: &[ForceEstimate]) -> Vec<f64> {
+    assert_eq!(
+        got.len(),
+        expected.len(),
+        "{peer}: every selected estimate, none dropped"
+    );
+    let mut latency_us = Vec::new();
+    // The f32 estimate travels as a float64 and through JSON (whose parser may be off by one
+    // f64 ulp): back to f32, it must be the very same value.
+    let f32_of = |v: &Value| v.as_f64().unwrap() as f32;
+    for (i, (m, e)) in got.iter().zip(expected).enumerate() {
+        assert_eq!(m["frame_id"], "base_link", "{peer} #{i}");
+        assert_eq!(f32_of(&m["fx"]), e.force_x_n, "{peer} #{i} fx");
+        assert_eq!(f32_of(&m["fy"]), e.force_y_n, "{peer} #{i} fy");
+        assert_eq!(m["fz"].as_f64().unwrap(), 0.0);
+        // Stamps advance exactly as the answered samples' monotonic timestamps.
+        let since_first = stamp_ns(m) - stamp_ns(&got[0]);
+        let expected_since =
+            i128::from(e.sample_timestamp_ns) - i128::from(expected[0].sample_timestamp_ns);
+        assert_eq!(since_first, expected_since, "{peer} #{i} stamp");
+        let recv_ns = m["recv_ns"].as_u64().unwrap();
+        latency_us.push(recv_ns.saturating_sub(e.estimate_timestamp_ns) as f64 * 1e-3);
+    }
+    latency_us.sort_by(f64::total_cmp);
+    latency_us
+}
+
+#[test]
+fn rclpy_and_cyclone_dds_receive_the_live_estimates_and_diagnostics() {
+    let _watchdog = watchdog("ros2_wrench", LIMIT);
+    let python = peer_python();
+    let ns = NetNs::new();
+    let domain = private_domain("ros2w");
+    let robot = DriveId::new("robot0").unwrap();
+    let node = ipc::node(&domain, "ros2-test").unwrap();
+    let force = StreamSubscriber::<ForceEstimate>::create(&node, &robot, Stream::Force).unwrap();
+    let _truth = StreamSubscriber::<GroundTruth>::create(&node, &robot, Stream::Truth).unwrap();
+    let _runtime = spawn(
+        "pushsense-runtime",
+        "pushsense-runtime",
+        &[
+            "run",
+            "--domain",
+            &domain,
+            "--drive",
+            "robot0",
+            "--robot-mass-kg",
+            "80",
+            "--stats-s",
+            "0",
+        ],
+    );
+    let ros2_log = log_path(&domain, "pushsense-ros2");
+    let mut bridge = ns.spawn(
+        "pushsense-ros2",
+        "pushsense-ros2",
+        &[
+            "run", "--domain", &domain, "--drive", "robot0", "--rate", "100",
+        ],
+        &ros2_log,
+    );
+    let wait = ["--idle", "3", "--count", "1000000", "--timeout", "120"];
+    let mut rclpy = Peer::start(
+        &ns,
+        &python,
+        "rclpy-wrench",
+        &[&["--topic", "/pushsense/wrench"][..], &wait].concat(),
+    );
+    let mut cyclone = Peer::start(
+        &ns,
+        &python,
+        "cyclone-wrench",
+        &[&["--topic", "/pushsense/wrench"][..], &wait].concat(),
+    );
+    let mut diagnostics = Peer::start(
+        &ns,
+        &python,
+        "rclpy-diagnostics",
+        &[
+            "--topic",
+            "/diagnostics",
+            "--count",
+            "1000",
+            "--timeout",
+            "120",
+        ],
+    );
+    for p in [&mut rclpy, &mut cyclone, &mut diagnostics] {
+        p.ready(Duration::from_secs(60));
+    }
+    assert!(
+        bridge.try_exit().is_none(),
+        "{}",
+        Proc::log_tail(&ros2_log, 20)
+    );
+    let scenario = workspace().join("drive-sim/scenarios/robot-push45.toml");
+    let mut sim = spawn(
+        "drive-sim",
+        "drive-sim",
+        &[
+            "run",
+            "--scenario",
+            scenario.to_str().unwrap(),
+            "--domain",
+            &domain,
+            "--drive",
+            "robot0",
+            "--wait-subscribers",
+            "1",
+        ],
+    );
+    let mut estimates = Vec::new();
+    // Collects estimates for `duration` (the runtime keeps answering, stale, after the drive).
+    let collect = |estimates: &mut Vec<ForceEstimate>, duration: Duration| {
+        let start = Instant::now();
+        loop {
+            while let Some(e) = force.receive().unwrap() {
+                estimates.push(e);
+            }
+            if start.elapsed() >= duration {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    };
+    let start = Instant::now();
+    while sim.try_exit().is_none() {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "drive-sim did not finish"
+        );
+        collect(&mut estimates, Duration::from_millis(1));
+    }
+    let sim_end_ns = pushsense_shared::clock::monotonic_ns();
+    collect(&mut estimates, Duration::from_millis(500));
+    // The documented rule: trusted estimates with a number, one per 10 ms slot of the
+    // samples' time.
+    let mut decimator = Decimator::new(Some(100));
+    let expected: Vec<ForceEstimate> = estimates
+        .iter()
+        .filter(|e| publishable(e) && decimator.keep(e.sample_timestamp_ns))
+        .copied()
+        .collect();
+    assert!(
+        expected.len() > 200,
+        "{} estimates selected of {}",
+        expected.len(),
+        estimates.len()
+    );
+    let rclpy_latency = check_wrenches("rclpy", &rclpy.finish(Duration::from_secs(30)), &expected);
+    let cyclone_latency = check_wrenches(
+        "cyclone",
+        &cyclone.finish(Duration::from_secs(30)),
+        &expected,
+    );
+    for (peer, l) in [
+        ("rclpy (Fast DDS)", &rclpy_latency),
+        ("Cyclone DDS", &cyclone_latency),
+    ] {
+        eprintln!(
+            "iceoryx2 estimate -> {peer} at 100 Hz: p50 {:.0} us, p99 {:.0} us, max {:.0} us ({} messages)",
+            percentile(l, 50.0).unwrap(),
+            percentile(l, 99.0).unwrap(),
+            percentile(l, 100.0).unwrap(),
+            l.len()
+        );
+    }
+    // Diagnostics: parsed by rclpy, counting what the stream carried; after the drive stops,
+    // the runtime's estimates are stale and the status says so.
+    let start = Instant::now();
+    while !diagnostics
+        .messages()
+        .iter()
+        .any(|m| m["recv_ns"].as_u64().unwrap() > sim_end_ns + 2_500_000_000)
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "no diagnostics after the run"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let arrays = diagnostics.messages();
+    let model_id = format!("{:08x}", expected[0].model_id);
+    for a in &arrays {
+        let s = &a["status"][0];
+        assert_eq!(s["name"], "pushsense: force estimator (robot0)");
+        assert_eq!(s["hardware_id"], "robot0");
+        assert!((0..=2).contains(&s["level"].as_u64().unwrap()), "{s}");
+    }
+    let during = arrays
+        .iter()
+        .map(|a| &a["status"][0])
+        .filter(|s| s["values"]["published_last_window"] != "0")
+        .collect::<Vec<_>>();
+    assert!(
+        during.len() >= 2,
+        "windows with published estimates: {arrays:?}"
+    );
+    for s in &during {
+        assert_eq!(s["values"]["model_id"], model_id.as_str());
+        assert_eq!(s["values"]["estimator"], "lstm");
+        assert_eq!(s["values"]["lost_last_window"], "0");
+        assert_ne!(s["values"]["runtime_latency_p99_us"], "n/a");
+    }
+    let last = &arrays.last().unwrap()["status"][0];
+    assert_eq!(last["level"], 2, "{last}");
+    assert_eq!(
+        last["values"]["published_total"],
+        expected.len().to_string().as_str(),
+        "{last}"
+    );
+    assert!(
+        bridge.try_exit().is_none(),
+        "{}",
+        Proc::log_tail(&ros2_log, 20)
+    );
+    bridge.signal(libc::SIGTERM);
+    assert_eq!(
+        bridge.wait_exit(Duration::from_secs(10)).unwrap(),
+        0,
+        "SIGTERM: clean exit"
+    );
+}
+
+#[test]
+fn a_cmd_vel_from_rclpy_moves_the_simulated_robot() {
+    let _watchdog = watchdog("ros2_cmd_vel", LIMIT);
+    let python = peer_python();
+    let ns = NetNs::new();
+    let domain = private_domain("ros2c");
+    let robot = DriveId::new("robot0").unwrap();
+    let node = ipc::node(&domain, "ros2-test").unwrap();
+    let commands =
+        StreamSubscriber::<VelocityCommand>::create(&node, &robot, Stream::CmdVel).unwrap();
+    let truth = StreamSubscriber::<GroundTruth>::create(&node, &robot, Stream::Truth).unwrap();
+    let _samples = StreamSubscriber::<MotorSample>::create(&node, &robot, Stream::Samples).unwrap();
+    let ros2_log = log_path(&domain, "pushsense-ros2");
+    let mut bridge = ns.spawn(
+        "pushsense-ros2",
+        "pushsense-ros2",
+        &[
+            "run",
+            "--domain",
+            &domain,
+            "--drive",
+            "robot0",
+            "--cmd-vel-in",
+        ],
+        &ros2_log,
+    );
+    // 0.5 m/s forward and 0.2 rad/s, at 50 Hz for 6 s.
+    let mut peer = Peer::start(
+        &ns,
+        &python,
+        "rclpy-cmd-vel",
+        &[
+            "--topic",
+            "/cmd_vel",
+            "--count",
+            "300",
+            "--vx",
+            "0.5",
+            "--wz",
+            "0.2",
+            "--timeout",
+            "120",
+        ],
+    );
+    peer.ready(Duration::from_secs(60));
+    let scenario = workspace().join("drive-sim/scenarios/robot-push45.toml");
+    let mut sim = spawn(
+        "drive-sim",
+        "drive-sim",
+        &[
+            "run",
+            "--scenario",
+            scenario.to_str().unwrap(),
+            "--domain",
+            &domain,
+            "--drive",
+            "robot0",
+            "--cmd-vel",
+            "--wait-subscribers",
+            "1",
+        ],
+    );
+    let (mut received, mut last_truth) = (Vec::new(), None);
+    let start = Instant::now();
+    while sim.try_exit().is_none() {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "drive-sim did not finish"
+        );
+        while let Some(c) = commands.receive().unwrap() {
+            received.push(c);
+        }
+        while let Some(t) = truth.receive().unwrap() {
+            last_truth = Some(t.platform);
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert!(
+        received.len() > 50,
+        "{} commands reached iceoryx2",
+        received.len()
+    );
+    assert!(
+        received
+            .iter()
+            .all(|c| (c.vel_x_m_s, c.vel_y_m_s, c.yaw_rate_rad_s) == (0.5, 0.0, 0.2)),
+        "the commands as sent"
+    );
+    assert!(
+        received.windows(2).all(|w| w[1].seq == w[0].seq + 1),
+        "numbered in order"
+    );
+    // The scenario starts at 1 m/s straight ahead; at its end the robot follows the command.
+    let end = last_truth.expect("truth of the run");
+    assert!(
+        (end.vel_x_m_s - 0.5).abs() < 0.05 && end.vel_y_m_s.abs() < 0.05,
+        "the robot drives at the commanded 0.5 m/s: {end:?}"
+    );
+    assert!(
+        (end.yaw_rate_rad_s - 0.2).abs() < 0.03,
+        "and turns at 0.2 rad/s: {end:?}"
+    );
+    assert!(
+        bridge.try_exit().is_none(),
+        "{}",
+        Proc::log_tail(&ros2_log, 20)
+    );
+}
