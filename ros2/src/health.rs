@@ -12,8 +12,8 @@ use crate::msgs::{DiagnosticStatus, KeyValue, Level};
 pub const WINDOW_CAPACITY: usize = 4096;
 
 /// Runtime latency p99 above which the status is WARN, µs (the runtime's budget: a sample
-/// answered within a tenth of the 1 kHz period).
-pub const RUNTIME_P99_WARN_US: f64 = 100.0;
+/// answered within half the 1 kHz period, so the estimate is out before the next sample).
+pub const RUNTIME_P99_WARN_US: f64 = 500.0;
 
 /// Counters of one kind, since start and in the current window.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -295,14 +295,14 @@ mod tests {
     fn a_slow_runtime_or_failed_writes_warn() {
         let mut h = Health::new("robot", "platform");
         let mut e = estimate(1, 0);
-        e.estimate_timestamp_ns = e.sample_timestamp_ns + 500_000;
+        e.estimate_timestamp_ns = e.sample_timestamp_ns + 800_000;
         h.estimate(&e, 0);
         h.write_failed();
         let s = h.status();
         assert_eq!(s.level, Level::Warn as u8);
         assert_eq!(
             s.message,
-            "1 ROS writes failed, runtime latency p99 500 us > 100 us"
+            "1 ROS writes failed, runtime latency p99 800 us > 500 us"
         );
     }
 }

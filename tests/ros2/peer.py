@@ -198,7 +198,43 @@ def cyclone_wrench(args):
     return True
 
 
+def rclpy_wrench_latency(args):
+    """For --duration seconds: how long after its sample's time each wrench reached the
+    callback (ROS time = the system clock on both sides), and gaps in the stamps."""
+    rclpy, node = rclpy_node("pushsense_bench_wrench")
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.qos import qos_profile_sensor_data
+
+    lat_us, stamps = [], []
+
+    def on_wrench(m):
+        stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+        lat_us.append((time.time_ns() - stamp) / 1e3)
+        stamps.append(stamp)
+
+    node.create_subscription(WrenchStamped, args.topic, on_wrench, qos_profile_sensor_data)
+    if not spin_until(rclpy, node, lambda: node.count_publishers(args.topic) > 0, args.timeout):
+        return False
+    emit({"ready": True})
+    end = time.monotonic() + args.duration
+    spin_until(rclpy, node, lambda: time.monotonic() > end, args.duration + 5)
+    lat_us.sort()
+    steps = sorted(b - a for a, b in zip(stamps, stamps[1:]))
+    pct = lambda v, p: v[min(len(v) - 1, int(p / 100 * len(v)))] if v else None
+    emit(
+        {
+            "messages": len(lat_us),
+            "sample_to_callback_p50_us": pct(lat_us, 50),
+            "sample_to_callback_p99_us": pct(lat_us, 99),
+            "sample_to_callback_max_us": lat_us[-1] if lat_us else None,
+            "stamp_steps_over_1_5_ms": sum(1 for s in steps if s > 1_500_000),
+        }
+    )
+    return True
+
+
 MODES = {
+    "rclpy-wrench-latency": rclpy_wrench_latency,
     "rclpy-wrench": rclpy_wrench,
     "rclpy-diagnostics": rclpy_diagnostics,
     "rclpy-cmd-vel": rclpy_cmd_vel,
@@ -212,6 +248,7 @@ def main():
     p.add_argument("--topic", required=True)
     p.add_argument("--count", type=int, default=1)
     p.add_argument("--idle", type=float, default=None)
+    p.add_argument("--duration", type=float, default=10.0)
     p.add_argument("--timeout", type=float, default=30.0)
     p.add_argument("--vx", type=float, default=0.0)
     p.add_argument("--vy", type=float, default=0.0)
