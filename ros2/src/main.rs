@@ -141,9 +141,9 @@ struct Ros {
 
 impl Ros {
     fn create(args: &RunArgs) -> Result<Self> {
+        // Every name is checked before the DDS participant exists: a bad flag never
+        // announces a participant on the network.
         let domain_id = ros_domain_id(args.ros_domain_id)?;
-        let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
-            .map_err(|e| anyhow!("creating the DDS participant (domain {domain_id}): {e:?}"))?;
         let name = NodeName::new(&args.namespace, &args.node_name).map_err(|e| {
             anyhow!(
                 "node name '{}' in namespace '{}': {e}",
@@ -151,23 +151,28 @@ impl Ros {
                 args.namespace
             )
         })?;
+        let resolve = |t: &str| resolve_topic(t, &args.namespace, &args.node_name);
+        let wrench_name = resolve(&args.wrench_topic)?;
+        let diagnostics_name = resolve(&args.diagnostics_topic)?;
+        let cmd_vel_name = resolve(&args.cmd_vel_topic)?;
+        let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
+            .map_err(|e| anyhow!("creating the DDS participant (domain {domain_id}): {e:?}"))?;
         let mut node = context
             .new_node(name, NodeOptions::new().enable_rosout(false))
             .map_err(|e| anyhow!("creating the ROS node: {e:?}"))?;
-        let topic = |node: &Node, t: &str, ty: ros2_client::MessageTypeName, qos| {
-            let name = resolve_topic(t, &args.namespace, &args.node_name)?;
-            node.create_topic(&name, ty, qos)
-                .map_err(|e| anyhow!("topic {t}: {e:?}"))
+        let topic = |node: &Node, name: &ros2_client::Name, ty, qos| {
+            node.create_topic(name, ty, qos)
+                .map_err(|e| anyhow!("topic {name}: {e:?}"))
         };
         let wrench_topic = topic(
             &node,
-            &args.wrench_topic,
+            &wrench_name,
             msgs::wrench_stamped_type(),
             &WRENCH_QOS,
         )?;
         let diagnostics_topic = topic(
             &node,
-            &args.diagnostics_topic,
+            &diagnostics_name,
             msgs::diagnostic_array_type(),
             &RELIABLE_QOS,
         )?;
@@ -179,24 +184,14 @@ impl Ros {
             .map_err(|e| anyhow!("publisher {}: {e:?}", args.diagnostics_topic))?;
         let (mut cmd_vel_out, mut cmd_vel_in) = (None, None);
         if args.cmd_vel_out {
-            let t = topic(
-                &node,
-                &args.cmd_vel_topic,
-                msgs::twist_type(),
-                &RELIABLE_QOS,
-            )?;
+            let t = topic(&node, &cmd_vel_name, msgs::twist_type(), &RELIABLE_QOS)?;
             cmd_vel_out = Some(
                 node.create_publisher(&t, None)
                     .map_err(|e| anyhow!("publisher {}: {e:?}", args.cmd_vel_topic))?,
             );
         }
         if args.cmd_vel_in {
-            let t = topic(
-                &node,
-                &args.cmd_vel_topic,
-                msgs::twist_type(),
-                &CMD_VEL_IN_QOS,
-            )?;
+            let t = topic(&node, &cmd_vel_name, msgs::twist_type(), &CMD_VEL_IN_QOS)?;
             cmd_vel_in = Some(
                 node.create_subscription(&t, None)
                     .map_err(|e| anyhow!("subscription {}: {e:?}", args.cmd_vel_topic))?,
