@@ -19,8 +19,8 @@ use pushsense_eval::vector::percentile;
 use pushsense_ros2::convert::{Decimator, publishable};
 use pushsense_shared::ipc::{self, StreamSubscriber};
 use pushsense_shared::{DriveId, ForceEstimate, GroundTruth, MotorSample, Stream, VelocityCommand};
-use pushsense_tests::{private_domain, spawn, watchdog};
-use pushsense_tools::proc::{Proc, binary};
+use pushsense_tests::{NetNs, private_domain, spawn, watchdog};
+use pushsense_tools::proc::Proc;
 use serde_json::Value;
 
 const LIMIT: Duration = Duration::from_secs(240);
@@ -42,70 +42,6 @@ fn peer_python() -> PathBuf {
         "scripts/ros2-peers.sh failed: the ROS 2 peers are not installed"
     );
     PathBuf::from(String::from_utf8(out.stdout).unwrap().trim())
-}
-
-/// A network namespace with only loopback (up, multicast on, a multicast route), held by a
-/// sleeping child; processes enter it with `nsenter`.
-struct NetNs {
-    holder: Proc,
-}
-
-impl NetNs {
-    fn new() -> Self {
-        assert_eq!(
-            unsafe { libc::geteuid() },
-            0,
-            "the ROS 2 interop tests create a network namespace: run them as root"
-        );
-        let mut command = Command::new("unshare");
-        command.args(["--net", "sleep", "3600"]);
-        let holder = Proc::spawn_command("netns holder", command).unwrap();
-        let ours = std::fs::read_link("/proc/self/ns/net").unwrap();
-        let path = format!("/proc/{}/ns/net", holder.pid());
-        let start = Instant::now();
-        while std::fs::read_link(&path).ok().is_none_or(|ns| ns == ours) {
-            assert!(
-                start.elapsed() < Duration::from_secs(5),
-                "unshare --net did not start"
-            );
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        let ns = Self { holder };
-        for args in [
-            &["link", "set", "lo", "up", "multicast", "on"][..],
-            &["route", "add", "224.0.0.0/4", "dev", "lo"][..],
-        ] {
-            let status = ns.command(Path::new("ip"), args).status().unwrap();
-            assert!(status.success(), "ip {args:?} in the namespace");
-        }
-        let links = ns
-            .command(Path::new("ip"), &["-o", "link"])
-            .output()
-            .unwrap();
-        let links = String::from_utf8_lossy(&links.stdout).into_owned();
-        assert_eq!(links.lines().count(), 1, "only loopback: {links}");
-        ns
-    }
-
-    /// `program args` inside the namespace, with the test's ROS domain.
-    fn command(&self, program: &Path, args: &[&str]) -> Command {
-        let mut c = Command::new("nsenter");
-        c.arg(format!("--net=/proc/{}/ns/net", self.holder.pid()))
-            .arg("--")
-            .arg(program)
-            .args(args)
-            .env("ROS_DOMAIN_ID", ROS_DOMAIN_ID);
-        c
-    }
-
-    /// A workspace binary inside the namespace, its stderr in `log`.
-    fn spawn(&self, package: &str, name: &str, args: &[&str], log: &Path) -> Proc {
-        let bin = binary(package, name).unwrap();
-        let mut c = self.command(&bin, args);
-        c.stdout(Stdio::null())
-            .stderr(std::fs::File::create(log).unwrap());
-        Proc::spawn_command(name, c).unwrap()
-    }
 }
 
 /// A running peer.py mode and the JSON lines it printed.
@@ -225,7 +161,7 @@ fn check_wrenches(peer: &str, got: &[Value], expected: &[ForceEstimate]) -> Vec<
 fn rclpy_and_cyclone_dds_receive_the_live_estimates_and_diagnostics() {
     let _watchdog = watchdog("ros2_wrench", LIMIT);
     let python = peer_python();
-    let ns = NetNs::new();
+    let ns = NetNs::new(ROS_DOMAIN_ID);
     let domain = private_domain("ros2w");
     let robot = DriveId::new("robot0").unwrap();
     let node = ipc::node(&domain, "ros2-test").unwrap();
@@ -422,7 +358,7 @@ fn rclpy_and_cyclone_dds_receive_the_live_estimates_and_diagnostics() {
 fn a_cmd_vel_from_rclpy_moves_the_simulated_robot() {
     let _watchdog = watchdog("ros2_cmd_vel", LIMIT);
     let python = peer_python();
-    let ns = NetNs::new();
+    let ns = NetNs::new(ROS_DOMAIN_ID);
     let domain = private_domain("ros2c");
     let robot = DriveId::new("robot0").unwrap();
     let node = ipc::node(&domain, "ros2-test").unwrap();

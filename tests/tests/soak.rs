@@ -1,13 +1,14 @@
-//! The soak in CI: `pushsense soak --duration 60s` — the live robot chain with random SIGKILLs
-//! of each of its three processes, every counter reconciled, estimates bit-identical to a fresh
-//! session's, RSS flat, nothing left in shared memory (`tools/src/soak.rs`). Longer runs:
-//! BENCHMARKS.md "Soak".
+//! The soak in CI: `pushsense soak --duration 60s --with-ros2` — the live robot chain and the
+//! ROS 2 node with random SIGKILLs of each of its four processes, every counter reconciled,
+//! estimates bit-identical to a fresh session's, RSS flat, nothing left in shared memory
+//! (`tools/src/soak.rs`); inside a loopback-only network namespace (the node's DDS
+//! participant), so root. Longer runs: BENCHMARKS.md "Soak".
 
 use std::time::Duration;
 
 use std::io::Read;
 
-use pushsense_tests::{spawn, watchdog};
+use pushsense_tests::{NetNs, private_domain, watchdog};
 use pushsense_tools::proc::Proc;
 
 /// The exit code and the JSON report (printed even when the soak fails).
@@ -27,16 +28,27 @@ fn exit_and_json(mut p: Proc, wait: Duration) -> (i32, serde_json::Value) {
 #[test]
 fn the_chain_survives_random_kills_with_every_counter_reconciled() {
     let _watchdog = watchdog("soak", Duration::from_secs(240));
-    // Seed 1 kills each of the three processes within the minute (24 kills here).
-    let soak = spawn(
+    // Seed 1 kills each of the four processes within the minute.
+    let ns = NetNs::new("9");
+    let log = std::env::temp_dir().join(format!("{}.log", private_domain("soak")));
+    let soak = ns.spawn(
         "pushsense-tools",
         "pushsense",
-        &["soak", "--duration", "60s", "--seed", "1", "--json"],
+        &[
+            "soak",
+            "--duration",
+            "60s",
+            "--seed",
+            "1",
+            "--with-ros2",
+            "--json",
+        ],
+        &log,
     );
     let (code, report) = exit_and_json(soak, Duration::from_secs(200));
     assert_eq!(report["violations"], serde_json::json!([]), "{report}");
     assert_eq!(code, 0, "{report}");
-    for role in ["drive-sim", "runtime", "controller"] {
+    for role in ["drive-sim", "runtime", "controller", "ros2"] {
         assert!(
             report["kills"][role].as_u64().unwrap_or(0) >= 1,
             "{role} killed at least once: {report}"

@@ -1,7 +1,9 @@
 //! `pushsense soak`: the live robot chain — drive-sim (a robot scenario, following the
-//! controller's `cmd_vel`) → pushsense-runtime (the robot LSTM) → pushsense-controller — at
-//! 1 kHz, with a random one of the three SIGKILLed at random times and restarted, and every
-//! counter reconciled from what this process sees on the three streams:
+//! controller's `cmd_vel`) → pushsense-runtime (the robot LSTM) → pushsense-controller, and
+//! with `--with-ros2` pushsense-ros2 (wrench at 100 Hz, the commands out) — at 1 kHz, with a
+//! random one of them SIGKILLed at random times and restarted, and every counter reconciled
+//! from what this process sees on the three streams (so a dying ROS node that disturbed the
+//! iceoryx2 side would show here):
 //!
 //! * **samples**: each drive-sim run's sequence numbers arrive here without a gap (else this
 //!   harness itself lost some and the check is void: `soak_lost`);
@@ -55,9 +57,11 @@ pub struct SoakOptions {
     pub mass_kg: f32,
     /// Where the children's logs go.
     pub log_dir: PathBuf,
+    /// Also run (and kill) pushsense-ros2; only where loopback is the only network interface.
+    pub with_ros2: bool,
 }
 
-/// The three processes of the chain.
+/// The processes of the chain.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Role {
@@ -67,9 +71,9 @@ pub enum Role {
     Runtime,
     /// pushsense-controller.
     Controller,
+    /// pushsense-ros2 (with `--with-ros2`).
+    Ros2,
 }
-
-const ROLES: [Role; 3] = [Role::DriveSim, Role::Runtime, Role::Controller];
 
 impl Role {
     fn name(self) -> &'static str {
@@ -77,6 +81,7 @@ impl Role {
             Role::DriveSim => "drive-sim",
             Role::Runtime => "pushsense-runtime",
             Role::Controller => "pushsense-controller",
+            Role::Ros2 => "pushsense-ros2",
         }
     }
 }
@@ -129,7 +134,7 @@ struct Child {
     rss_span_ns: (u64, u64),
 }
 
-/// One of the three, running or waiting to be restarted.
+/// One of the processes, running or waiting to be restarted.
 struct Slot {
     role: Role,
     child: Option<Child>,
@@ -361,6 +366,16 @@ impl Chain<'_> {
                 "0",
             ],
             Role::Controller => vec!["run", "--domain", d, "--drive", "robot0"],
+            Role::Ros2 => vec![
+                "run",
+                "--domain",
+                d,
+                "--drive",
+                "robot0",
+                "--rate",
+                "100",
+                "--cmd-vel-out",
+            ],
         };
         let package = match slot.role {
             Role::Runtime => "pushsense-runtime",
@@ -453,7 +468,8 @@ fn receive(
     Ok(())
 }
 
-/// The checking side: the events, the three slots and the report.
+/// The checking side: the events, the slots (drive-sim, runtime, controller, then
+/// pushsense-ros2 if it runs) and the report.
 struct Soak<'a> {
     chain: Chain<'a>,
     rx: mpsc::Receiver<Event>,
@@ -621,6 +637,9 @@ pub fn run(options: &SoakOptions) -> Result<SoakReport> {
     if !(options.mass_kg.is_finite() && options.mass_kg > 0.0) {
         bail!("the robot mass must be a positive number of kg");
     }
+    if options.with_ros2 {
+        only_loopback()?;
+    }
     std::fs::create_dir_all(&options.log_dir)
         .with_context(|| format!("creating {}", options.log_dir.display()))?;
     let domain = format!("soak-{}", std::process::id());
@@ -646,9 +665,10 @@ pub fn run(options: &SoakOptions) -> Result<SoakReport> {
             },
             rx,
             checker: Checker::new(options.mass_kg)?,
-            slots: ROLES
-                .iter()
-                .map(|&role| Slot {
+            slots: [Role::DriveSim, Role::Runtime, Role::Controller, Role::Ros2]
+                .into_iter()
+                .filter(|&role| role != Role::Ros2 || options.with_ros2)
+                .map(|role| Slot {
                     role,
                     child: None,
                     restart_at_ns: 0,
@@ -662,9 +682,10 @@ pub fn run(options: &SoakOptions) -> Result<SoakReport> {
             pass_ns: 0,
         };
         let outcome = (|| -> Result<()> {
-            // Runtime and controller first, so the first sample is answered.
-            soak.chain.start(&mut soak.slots[1])?;
-            soak.chain.start(&mut soak.slots[2])?;
+            // Runtime and controller (and the ROS node) first, so the first sample is answered.
+            for k in 1..soak.slots.len() {
+                soak.chain.start(&mut soak.slots[k])?;
+            }
             let up_by = monotonic_ns() + 30_000_000_000;
             while !soak.ready {
                 if monotonic_ns() > up_by {
@@ -681,7 +702,8 @@ pub fn run(options: &SoakOptions) -> Result<SoakReport> {
                 let now = monotonic_ns();
                 soak.tend(now)?;
                 if now >= next_kill {
-                    let victim = (uniform(0.0, 3.0) as usize).min(2);
+                    let n = soak.slots.len();
+                    let victim = (uniform(0.0, n as f64) as usize).min(n - 1);
                     let delay = uniform(0.0, options.restart_delay_s);
                     soak.kill(victim, delay)?;
                     next_kill = monotonic_ns() + (uniform(lo, hi) * 1e9) as u64;
@@ -707,6 +729,33 @@ pub fn run(options: &SoakOptions) -> Result<SoakReport> {
     report.shm_leftovers = ipc::domain_files(&domain);
     check(&mut report);
     Ok(report)
+}
+
+/// pushsense-ros2's DDS participant announces itself on every network interface: the soak
+/// starts it only inside a network namespace where loopback is the only one (`unshare --net`),
+/// read from `/proc/self/net/dev` (per namespace, unlike `/sys/class/net`).
+fn only_loopback() -> Result<()> {
+    let dev =
+        std::fs::read_to_string("/proc/self/net/dev").context("reading /proc/self/net/dev")?;
+    let others = interfaces_but_loopback(&dev);
+    if !others.is_empty() {
+        bail!(
+            "--with-ros2 runs a DDS participant, which talks on every network interface; this \
+             namespace has {}: run the soak inside `unshare --net` (loopback only)",
+            others.join(", ")
+        );
+    }
+    Ok(())
+}
+
+/// The interfaces of a `/proc/net/dev` listing other than `lo`.
+fn interfaces_but_loopback(dev: &str) -> Vec<&str> {
+    dev.lines()
+        .skip(2)
+        .filter_map(|l| l.split_once(':'))
+        .map(|(name, _)| name.trim())
+        .filter(|name| *name != "lo")
+        .collect()
 }
 
 /// Fills `violations` from the figures.
@@ -755,4 +804,21 @@ fn check(report: &mut SoakReport) {
 /// The default soak scenario (`tools/scenarios/soak.toml`).
 pub fn default_scenario() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/soak.toml")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_loopback_counts_as_no_network() {
+        let header = "Inter-|   Receive\n face |bytes    packets\n";
+        let lo = "    lo: 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0\n";
+        assert!(interfaces_but_loopback(&format!("{header}{lo}")).is_empty());
+        let eth = "  eth0: 9 1 0 0 0 0 0 0 9 1 0 0 0 0 0 0\n";
+        assert_eq!(
+            interfaces_but_loopback(&format!("{header}{lo}{eth}")),
+            ["eth0"]
+        );
+    }
 }

@@ -75,6 +75,10 @@ struct SoakArgs {
     /// Print the report as one JSON object on stdout.
     #[arg(long)]
     json: bool,
+    /// Also run and kill pushsense-ros2 (inside a network namespace with only loopback:
+    /// `unshare --net`).
+    #[arg(long)]
+    with_ros2: bool,
 }
 
 fn soak(args: SoakArgs) -> Result<()> {
@@ -91,6 +95,7 @@ fn soak(args: SoakArgs) -> Result<()> {
             .unwrap_or_else(pushsense_tools::soak::default_scenario),
         mass_kg: args.mass_kg,
         log_dir: log_dir.clone(),
+        with_ros2: args.with_ros2,
     };
     let report = pushsense_tools::soak::run(&options)?;
     if args.json {
