@@ -36,6 +36,14 @@ def spin_until(rclpy, node, done, timeout_s):
     return True
 
 
+def ready_when_published(rclpy, node, args):
+    """Spins until a publisher of --topic is discovered, then says ready; False on timeout."""
+    if not spin_until(rclpy, node, lambda: node.count_publishers(args.topic) > 0, args.timeout):
+        return False
+    emit({"ready": True})
+    return True
+
+
 class Received:
     """Counts messages; done after --count, or --idle seconds after the last one."""
 
@@ -80,9 +88,8 @@ def rclpy_wrench(args):
         emit(wrench_line(m))
 
     node.create_subscription(WrenchStamped, args.topic, on_wrench, qos_profile_sensor_data)
-    if not spin_until(rclpy, node, lambda: node.count_publishers(args.topic) > 0, args.timeout):
+    if not ready_when_published(rclpy, node, args):
         return False
-    emit({"ready": True})
     return spin_until(rclpy, node, got.done, args.timeout)
 
 
@@ -114,9 +121,8 @@ def rclpy_diagnostics(args):
         )
 
     node.create_subscription(DiagnosticArray, args.topic, on_array, 10)
-    if not spin_until(rclpy, node, lambda: node.count_publishers(args.topic) > 0, args.timeout):
+    if not ready_when_published(rclpy, node, args):
         return False
-    emit({"ready": True})
     return spin_until(rclpy, node, got.done, args.timeout)
 
 
@@ -213,9 +219,8 @@ def rclpy_wrench_latency(args):
         stamps.append(stamp)
 
     node.create_subscription(WrenchStamped, args.topic, on_wrench, qos_profile_sensor_data)
-    if not spin_until(rclpy, node, lambda: node.count_publishers(args.topic) > 0, args.timeout):
+    if not ready_when_published(rclpy, node, args):
         return False
-    emit({"ready": True})
     end = time.monotonic() + args.duration
     spin_until(rclpy, node, lambda: time.monotonic() > end, args.duration + 5)
     lat_us.sort()

@@ -119,6 +119,24 @@ impl Peer {
     }
 }
 
+/// drive-sim playing the robot scenario `robot-push45` into `domain` once a subscriber is up.
+fn robot_sim(domain: &str, extra: &[&str]) -> Proc {
+    let scenario = workspace().join("drive-sim/scenarios/robot-push45.toml");
+    let mut args = vec![
+        "run",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--domain",
+        domain,
+        "--drive",
+        "robot0",
+        "--wait-subscribers",
+        "1",
+    ];
+    args.extend_from_slice(extra);
+    spawn("drive-sim", "drive-sim", &args)
+}
+
 fn log_path(domain: &str, what: &str) -> PathBuf {
     std::env::temp_dir().join(format!("{domain}-{what}.log"))
 }
@@ -225,22 +243,7 @@ fn rclpy_and_cyclone_dds_receive_the_live_estimates_and_diagnostics() {
         "{}",
         Proc::log_tail(&ros2_log, 20)
     );
-    let scenario = workspace().join("drive-sim/scenarios/robot-push45.toml");
-    let mut sim = spawn(
-        "drive-sim",
-        "drive-sim",
-        &[
-            "run",
-            "--scenario",
-            scenario.to_str().unwrap(),
-            "--domain",
-            &domain,
-            "--drive",
-            "robot0",
-            "--wait-subscribers",
-            "1",
-        ],
-    );
+    let mut sim = robot_sim(&domain, &[]);
     let mut estimates = Vec::new();
     // Collects estimates for `duration` (the runtime keeps answering, stale, after the drive).
     let collect = |estimates: &mut Vec<ForceEstimate>, duration: Duration| {
@@ -399,23 +402,7 @@ fn a_cmd_vel_from_rclpy_moves_the_simulated_robot() {
         ],
     );
     peer.ready(Duration::from_secs(60));
-    let scenario = workspace().join("drive-sim/scenarios/robot-push45.toml");
-    let mut sim = spawn(
-        "drive-sim",
-        "drive-sim",
-        &[
-            "run",
-            "--scenario",
-            scenario.to_str().unwrap(),
-            "--domain",
-            &domain,
-            "--drive",
-            "robot0",
-            "--cmd-vel",
-            "--wait-subscribers",
-            "1",
-        ],
-    );
+    let mut sim = robot_sim(&domain, &["--cmd-vel"]);
     let (mut received, mut last_truth) = (Vec::new(), None);
     let start = Instant::now();
     while sim.try_exit().is_none() {
