@@ -101,7 +101,10 @@ pub struct SoakReport {
     pub estimates: u64,
     /// Unanswered samples inside a runtime kill window.
     pub lost_in_kill_windows: u64,
-    /// Unanswered samples outside one.
+    /// Unanswered samples outside one that the runtime never received: its next estimate is
+    /// flagged `SEQUENCE_GAP` (its subscriber queue overflowed: it fell behind the stream).
+    pub lost_runtime_fell_behind: u64,
+    /// Unanswered samples outside a kill window the runtime did not report as a gap.
     pub lost_unexplained: u64,
     /// Estimates compared bit for bit with a fresh session started where their runtime
     /// started.
@@ -254,10 +257,13 @@ impl Checker {
             report.identity_mismatches += 1;
             return;
         };
+        let runtime_saw_gap = e.flags & estimate_flags::SEQUENCE_GAP != 0;
         for s in self.pending.drain(..at) {
             let in_window = window.is_some_and(|k| s.timestamp_ns >= k);
             if in_window {
                 report.lost_in_kill_windows += 1;
+            } else if runtime_saw_gap {
+                report.lost_runtime_fell_behind += 1;
             } else {
                 report.lost_unexplained += 1;
             }
@@ -767,8 +773,12 @@ fn check(report: &mut SoakReport) {
             "samples missed by the soak itself: its checks are void",
         ),
         (
+            report.lost_runtime_fell_behind,
+            "samples the runtime never received outside a kill window (it fell behind)",
+        ),
+        (
             report.lost_unexplained,
-            "samples unanswered outside a runtime kill window",
+            "samples unanswered outside a runtime kill window, not reported as a gap",
         ),
         (
             report.identity_mismatches,
@@ -809,6 +819,43 @@ pub fn default_scenario() -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn losses_the_runtime_flagged_as_a_gap_are_told_from_unexplained_ones() {
+        let mut checker = Checker::new(80.0).unwrap();
+        let mut report = SoakReport::default();
+        let sample = |seq: u64| MotorSample {
+            seq,
+            timestamp_ns: 1_000_000 * (seq + 1),
+            ..MotorSample::default()
+        };
+        for seq in 0..8 {
+            checker.sample(sample(seq), &mut report);
+        }
+        let answer = |seq: u64, flags: u32| ForceEstimate {
+            sample_seq: seq,
+            sample_timestamp_ns: sample(seq).timestamp_ns,
+            flags,
+            ..ForceEstimate::default()
+        };
+        // Samples 0 and 1 unanswered, then 2 answered flagged as a gap: the runtime never
+        // got them. Sample 3 unanswered, then 4 answered without a flag: unexplained.
+        checker.estimate(&answer(2, estimate_flags::SEQUENCE_GAP), None, &mut report);
+        checker.estimate(&answer(4, 0), None, &mut report);
+        assert_eq!(report.lost_runtime_fell_behind, 2);
+        assert_eq!(report.lost_unexplained, 1);
+        // Samples 5 and 6 unanswered inside an open kill window: neither.
+        checker.estimate(
+            &answer(7, estimate_flags::SEQUENCE_GAP),
+            Some(0),
+            &mut report,
+        );
+        assert_eq!(report.lost_in_kill_windows, 2);
+        assert_eq!(
+            (report.lost_runtime_fell_behind, report.lost_unexplained),
+            (2, 1)
+        );
+    }
 
     #[test]
     fn only_loopback_counts_as_no_network() {
