@@ -268,8 +268,40 @@ impl CommandsIn {
     }
 }
 
+/// Sets the calling thread's signal mask (`SIG_SETMASK`, or `SIG_BLOCK` with `all` for every
+/// signal); returns the previous one. Threads it starts inherit the mask.
+fn signal_mask(how: libc::c_int, set: Option<&libc::sigset_t>) -> Result<libc::sigset_t> {
+    // SAFETY: sigset_t is plain data; sigfillset initialises it before use, pthread_sigmask
+    // only reads `set` and writes `old` and this thread's mask.
+    let (rc, old) = unsafe {
+        let mut all: libc::sigset_t = std::mem::zeroed();
+        libc::sigfillset(&mut all);
+        let mut old: libc::sigset_t = std::mem::zeroed();
+        let rc = libc::pthread_sigmask(how, set.unwrap_or(&all), &mut old);
+        (rc, old)
+    };
+    if rc != 0 {
+        bail!("pthread_sigmask: {}", std::io::Error::from_raw_os_error(rc));
+    }
+    Ok(old)
+}
+
+/// The ROS side, created with every signal blocked, so RustDDS's threads (which inherit the
+/// mask) never take one: a signal with a handler (SIGTERM, SIGINT, SIGCONT…) delivered to its
+/// event loop interrupts its `epoll_wait`, which it treats as fatal — the participant stops
+/// and this loop would run on, deaf to ROS, and to the SIGTERM iceoryx2's handler then never
+/// reports. A signal arriving meanwhile waits and is delivered to this thread when its mask is
+/// restored (SIGTERM's default action then ends the process, before any iceoryx2 resource
+/// exists).
+fn ros_with_signals_for_this_thread(args: &RunArgs) -> Result<Ros> {
+    let old = signal_mask(libc::SIG_BLOCK, None)?;
+    let ros = Ros::create(args);
+    signal_mask(libc::SIG_SETMASK, Some(&old))?;
+    ros
+}
+
 fn run(args: RunArgs) -> Result<()> {
-    let ros = Ros::create(&args)?;
+    let ros = ros_with_signals_for_this_thread(&args)?;
     let robot = &args.endpoint.drive;
     let node = ipc::node(&args.endpoint.domain, "pushsense-ros2")?;
     let force = StreamSubscriber::<ForceEstimate>::create(&node, robot, Stream::Force)?;
