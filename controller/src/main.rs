@@ -59,9 +59,16 @@ fn params(config: Option<&PathBuf>) -> Result<Params> {
 fn run(args: RunArgs) -> Result<()> {
     let mut controller = Controller::new(params(args.config.as_ref())?)?;
     let robot = &args.endpoint.drive;
-    let node = ipc::node(&args.endpoint.domain, "pushsense-controller")?;
-    let force = StreamSubscriber::<ForceEstimate>::create(&node, robot, Stream::Force)?;
-    let cmd_vel = StreamPublisher::<VelocityCommand>::create(&node, robot, Stream::CmdVel)?;
+    let opened = (|| {
+        let node = ipc::node(&args.endpoint.domain, "pushsense-controller")?;
+        let force = StreamSubscriber::<ForceEstimate>::create(&node, robot, Stream::Force)?;
+        let cmd_vel = StreamPublisher::<VelocityCommand>::create(&node, robot, Stream::CmdVel)?;
+        Ok((node, force, cmd_vel))
+    })();
+    let Some((node, force, cmd_vel)) = ipc::unless_interrupted(opened)? else {
+        tracing::info!("stopped by signal during start-up");
+        return Ok(());
+    };
     let period_ns = 1_000_000_000 / u64::from(args.rate_hz);
     let mut pacer = Pacer::start(period_ns, period_ns / 2, 0);
     tracing::info!(

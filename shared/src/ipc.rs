@@ -23,8 +23,10 @@ use iceoryx2::prelude::{
     CallbackProgression, FileName, SemanticString, SemanticStringError, SignalHandlingMode,
     ZeroCopySend, ipc,
 };
-use iceoryx2::service::builder::event::EventOpenOrCreateError;
-use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::builder::event::{EventCreateError, EventOpenError, EventOpenOrCreateError};
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeCreateError, PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
 use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::event::PortFactory as EventPortFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
@@ -147,6 +149,29 @@ pub enum IpcError {
         /// iceoryx2's reason.
         source: ListenerWaitError,
     },
+    /// A termination signal (SIGINT/SIGTERM) arrived while a service was being opened (iceoryx2
+    /// waits for a service another process is creating or cleaning up): not a failure, the
+    /// process was asked to stop during its start-up ([`IpcError::is_interrupted`]).
+    Interrupted {
+        /// The service.
+        service: ServiceNameBuf,
+    },
+}
+
+impl IpcError {
+    /// Whether this is [`IpcError::Interrupted`]: a process stops cleanly on it.
+    pub fn is_interrupted(&self) -> bool {
+        matches!(self, IpcError::Interrupted { .. })
+    }
+}
+
+/// What a process opened at start-up, or `None` where a termination signal interrupted the
+/// opening ([`IpcError::Interrupted`]: the process should stop cleanly, exit status 0).
+pub fn unless_interrupted<T>(opened: Result<T, IpcError>) -> Result<Option<T>, IpcError> {
+    match opened {
+        Err(e) if e.is_interrupted() => Ok(None),
+        opened => opened.map(Some),
+    }
 }
 
 impl fmt::Display for IpcError {
@@ -190,6 +215,9 @@ impl fmt::Display for IpcError {
             }
             IpcError::Receive { service, source } => {
                 write!(f, "receiving from '{service}' failed: {source}")
+            }
+            IpcError::Interrupted { service } => {
+                write!(f, "a termination signal arrived while opening '{service}'")
             }
             IpcError::ForeignDomain {
                 path,
@@ -258,6 +286,8 @@ impl Drop for DomainNode {
     fn drop(&mut self) {
         drop(self.node.take());
         if alive_nodes(&self.config) == 0 {
+            // Nobody alive is creating a service: every half-created one is an orphan.
+            remove_orphaned_services(&self.config, Duration::ZERO);
             // SAFETY: no node of this domain is alive. A process creating one right now only
             // loses the node counter, which iceoryx2 combines with the pid and creation time.
             let _ = unsafe {
@@ -291,6 +321,41 @@ fn remove_dead_nodes(config: &Config) -> usize {
         CallbackProgression::Continue
     });
     removed
+}
+
+/// How old a service without a dynamic config must be to count as orphaned while other nodes
+/// are alive: iceoryx2's `creation_timeout` (a live creator finishes within microseconds).
+const ORPHAN_AGE: Duration = Duration::from_secs(1);
+
+/// Where iceoryx2 keeps the services' static configs.
+const SERVICES_DIR: &str = "/tmp/iceoryx2/services";
+
+/// Removes the static configs of the services of `config`'s domain that have no dynamic config
+/// and whose file is at least `min_age` old; how many. A process killed while it was creating
+/// a service leaves one (iceoryx2 writes the static config first, the dynamic one last), and
+/// iceoryx2 then reports that service as hanging in creation to every later process, for
+/// ever: the dead node's clean-up finds no service to leave and keeps the file.
+fn remove_orphaned_services(config: &Config, min_age: Duration) -> usize {
+    let mut orphans = Vec::new();
+    let _ = <ipc::Service as iceoryx2::service::Service>::list(config, |details| {
+        if details.dynamic_details.is_none() {
+            orphans.push(details.static_details.service_hash().as_str().to_owned());
+        }
+        CallbackProgression::Continue
+    });
+    let prefix = config.global.prefix.to_string();
+    orphans
+        .iter()
+        .map(|hash| std::path::Path::new(SERVICES_DIR).join(format!("{prefix}{hash}.service")))
+        .filter(|path| {
+            let age = std::fs::metadata(path)
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| t.elapsed().ok());
+            age.is_some_and(|age| age >= min_age) && std::fs::remove_file(path).is_ok()
+        })
+        .inspect(|path| tracing::warn!(file = %path.display(), "removed an orphaned service"))
+        .count()
 }
 
 /// Every file of `domain`'s iceoryx2 resources: its segments in `/dev/shm`, its node and
@@ -386,6 +451,7 @@ pub fn node(domain: &str, name: &str) -> Result<DomainNode, IpcError> {
     if removed > 0 {
         tracing::info!(domain, removed, "removed the resources of dead nodes");
     }
+    remove_orphaned_services(&config, ORPHAN_AGE);
     let node = NodeBuilder::new()
         .config(&config)
         .name(&node_name)
@@ -457,19 +523,35 @@ pub fn pubsub<T: Debug + ZeroCopySend + 'static>(
 ) -> Result<PortFactory<ipc::Service, T, ()>, IpcError> {
     let (name, service) = checked_name(drive, stream)?;
     let s = ServiceSettings::of(stream);
-    node.service_builder(&service)
-        .publish_subscribe::<T>()
-        .subscriber_max_buffer_size(s.subscriber_max_buffer_size)
-        .history_size(s.history_size)
-        .enable_safe_overflow(s.enable_safe_overflow)
-        .max_publishers(s.max_publishers)
-        .max_subscribers(s.max_subscribers)
-        .max_nodes(s.max_nodes)
-        .open_or_create()
-        .map_err(|source| IpcError::PubSub {
+    let open = || {
+        node.service_builder(&service)
+            .publish_subscribe::<T>()
+            .subscriber_max_buffer_size(s.subscriber_max_buffer_size)
+            .history_size(s.history_size)
+            .enable_safe_overflow(s.enable_safe_overflow)
+            .max_publishers(s.max_publishers)
+            .max_subscribers(s.max_subscribers)
+            .max_nodes(s.max_nodes)
+            .open_or_create()
+    };
+    let opened = match open() {
+        Err(PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            PublishSubscribeOpenError::HangsInCreation,
+        )) if remove_orphaned_services(node.config(), ORPHAN_AGE) > 0 => open(),
+        opened => opened,
+    };
+    opened.map_err(|source| match source {
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            PublishSubscribeOpenError::Interrupt,
+        )
+        | PublishSubscribeOpenOrCreateError::PublishSubscribeCreateError(
+            PublishSubscribeCreateError::Interrupt,
+        ) => IpcError::Interrupted { service: name },
+        source => IpcError::PubSub {
             service: name,
             source,
-        })
+        },
+    })
 }
 
 /// Opens (or creates) the event service of `stream` for `drive`: same name as the
@@ -482,16 +564,32 @@ pub fn event(
 ) -> Result<EventPortFactory<ipc::Service>, IpcError> {
     let (name, service) = checked_name(drive, stream)?;
     let s = ServiceSettings::of(stream);
-    node.service_builder(&service)
-        .event()
-        .max_notifiers(s.max_publishers)
-        .max_listeners(s.max_subscribers)
-        .max_nodes(s.max_nodes)
-        .open_or_create()
-        .map_err(|source| IpcError::Event {
+    let open = || {
+        node.service_builder(&service)
+            .event()
+            .max_notifiers(s.max_publishers)
+            .max_listeners(s.max_subscribers)
+            .max_nodes(s.max_nodes)
+            .open_or_create()
+    };
+    let opened = match open() {
+        Err(EventOpenOrCreateError::EventOpenError(EventOpenError::HangsInCreation))
+            if remove_orphaned_services(node.config(), ORPHAN_AGE) > 0 =>
+        {
+            open()
+        }
+        opened => opened,
+    };
+    opened.map_err(|source| match source {
+        EventOpenOrCreateError::EventOpenError(EventOpenError::Interrupt)
+        | EventOpenOrCreateError::EventCreateError(EventCreateError::Interrupt) => {
+            IpcError::Interrupted { service: name }
+        }
+        source => IpcError::Event {
             service: name,
             source,
-        })
+        },
+    })
 }
 
 /// A subscriber to `stream` of `drive` that remembers its service name for errors.

@@ -25,6 +25,17 @@ fn runtime_up(domain: &str) {
     c.wait_for_runtime(WAIT).unwrap();
 }
 
+/// Waits until the runtime's loop runs (its first heartbeat arrived): its start-up, every port
+/// of it, is complete.
+fn runtime_running(domain: &str) {
+    let mut c = Collector::open(domain, &drive(), "probe").unwrap();
+    c.wait_for_runtime(WAIT).unwrap();
+    c.until("the runtime's first heartbeat", WAIT, |c| {
+        !c.heartbeats.is_empty()
+    })
+    .unwrap();
+}
+
 #[test]
 fn a_clean_exit_leaves_nothing_in_shared_memory_even_before_the_first_sample() {
     let _watchdog = watchdog("shm_clean_exit", LIMIT);
@@ -48,7 +59,9 @@ fn the_next_process_removes_what_a_killed_one_left() {
     let _watchdog = watchdog("shm_killed", LIMIT);
     let domain = private_domain("shmkill");
     let rt = runtime(&domain);
-    runtime_up(&domain);
+    // Killed while running (a kill in the middle of its start-up can leave a half-created
+    // port that iceoryx2's clean-up of the dead node does not remove: README "Shared memory").
+    runtime_running(&domain);
     rt.signal(libc::SIGKILL);
     drop(rt);
     assert!(
@@ -57,11 +70,24 @@ fn the_next_process_removes_what_a_killed_one_left() {
             .any(|f| f.ends_with(".node_monitor")),
         "SIGKILL leaves the node's files behind"
     );
-    let mut next = runtime(&domain);
+    // The next runtime's log, to say why if it does not exit cleanly.
+    let log = std::env::temp_dir().join(format!("pushsense-{domain}.log"));
+    let bin = binary("pushsense-runtime", "pushsense-runtime").unwrap();
+    let args = ["run", "--domain", &domain, "--stats-s", "0"];
+    let mut next = Proc::spawn_logged("pushsense-runtime", &bin, &args, &log).unwrap();
+    // SIGTERM as soon as its force publisher exists, maybe during its start-up: still a
+    // clean exit.
     runtime_up(&domain);
     next.signal(libc::SIGTERM);
-    assert_eq!(next.wait_exit(WAIT).unwrap(), 0);
+    let code = next.wait_exit(WAIT).unwrap();
+    assert_eq!(
+        code,
+        0,
+        "the next runtime's log:\n{}",
+        Proc::log_tail(&log, 30)
+    );
     assert_eq!(domain_files(&domain), Vec::<String>::new());
+    let _ = std::fs::remove_file(&log);
 }
 
 /// Runs workspace binary `name` of `package` as uid/gid 65534 (nobody) with `args`; its exit

@@ -261,7 +261,11 @@ fn serve<E: SampleEstimator>(
     options: LiveOptions,
     realtime: &RealtimeArgs,
 ) -> Result<()> {
-    let mut live = Live::open(estimator, options)?;
+    let Some(mut live) = pushsense_shared::ipc::unless_interrupted(Live::open(estimator, options))?
+    else {
+        tracing::info!("stopped by signal during start-up");
+        return Ok(());
+    };
     realtime.apply()?;
     live.run()?;
     Ok(())
