@@ -53,7 +53,7 @@ fn current(xs: &[RobotSample], range: std::ops::Range<usize>, motor: usize) -> f
 
 #[test]
 fn momentum_changes_by_the_applied_impulse() {
-    // Driving, turning, and two pushes at angles off the centre of mass.
+    // Driving, turning, two pushes at angles off the centre of mass and a person walking.
     let s = scenario(
         2.0,
         "mass_kg = 90\ncom_x_m = 0.04",
@@ -75,6 +75,14 @@ duration_s = 1.0
 peak_n = 90
 rise_s = 0.05
 angle_deg = -45
+[[person]]
+start_s = 0.3
+duration_s = 1.2
+speed_m_s = 1.5
+ramp_s = 0.3
+angle_deg = 60
+turn_rate_rad_s = 0.5
+point_y_m = -0.2
 "#,
     );
     let mut sim = s.simulation(0).unwrap();
@@ -255,6 +263,63 @@ fn standing_still_without_a_push_does_not_move() {
     assert!(f64::from(last.yaw_rad).abs() < 1e-3);
 }
 
+/// A person walking forward at 1 m/s from the rear handle (ramps 0.5 s) from 0.5 s to 4.5 s.
+const WALKER: &str =
+    "[[person]]\nstart_s = 0.5\nduration_s = 4.0\nspeed_m_s = 1.0\nmax_force_n = 150\n";
+
+/// Largest and mean over samples `range` of the true push along x.
+fn push_x(xs: &[RobotSample], range: std::ops::Range<usize>) -> (f64, f64) {
+    let fx = || {
+        xs[range.clone()]
+            .iter()
+            .map(|x| f64::from(x.platform.force_x_n))
+    };
+    (fx().fold(f64::MIN, f64::max), mean(fx()))
+}
+
+#[test]
+fn a_person_pushing_a_robot_that_holds_its_place_pushes_with_their_maximum() {
+    let (_, xs) = run(&scenario(5.0, "", WALKER));
+    let (_, before) = push_x(&xs, 0..500);
+    let (most, held) = push_x(&xs, 3000..4400);
+    let moved = f64::from(xs[4400].platform.pose_x_m);
+    eprintln!("held robot: push {held:.2} N (largest {most:.2}), moved {moved:.4} m");
+    assert_eq!(before, 0.0, "nobody pushes before start_s");
+    assert!(
+        (held - 150.0).abs() < 0.5 && most <= 150.0 + 1e-3,
+        "{held} N, at most {most}"
+    );
+    assert!(moved.abs() < 0.01, "the wheels hold it: moved {moved} m");
+}
+
+#[test]
+fn a_person_walking_a_robot_that_follows_needs_little_force() {
+    // The robot's command is the person's walk (ramps of 1 m/s², inside the motion
+    // controller's 1.5 m/s² limit): the arm stays nearly relaxed (5 N here).
+    let follow = "[motion]\n[[motion.change]]\nt_s = 0.5\nspeed_m_s = 1.0\nramp_s = 1.0\n\
+                  [[motion.change]]\nt_s = 3.5\nspeed_m_s = 0.0\nramp_s = 1.0\n";
+    let (_, xs) = run(&scenario(
+        5.0,
+        "",
+        &format!("{follow}{WALKER}ramp_s = 1.0\n"),
+    ));
+    let largest = xs
+        .iter()
+        .map(|x| f64::from(x.platform.force_x_n).abs())
+        .fold(0.0, f64::max);
+    let speed = mean(
+        xs[2000..3500]
+            .iter()
+            .map(|x| f64::from(x.platform.vel_x_m_s)),
+    );
+    eprintln!("followed walk: largest push {largest:.2} N at {speed:.3} m/s");
+    assert!((speed - 1.0).abs() < 0.02, "{speed} m/s");
+    assert!(
+        largest < 15.0,
+        "the robot follows, yet the hand pushed {largest} N"
+    );
+}
+
 #[test]
 fn a_robot_scenario_names_its_bad_key() {
     let bad = "duration_s = 1.0\n[robot]\nmass_kg = -3\n";
@@ -266,6 +331,15 @@ fn a_robot_scenario_names_its_bad_key() {
     let late = "duration_s = 1.0\n[robot]\n[[push]]\nstart_s = 0.8\nduration_s = 0.5\npeak_n = 50\nrise_s = 0.01\n";
     let e = RobotScenario::parse(late, Path::new("bad.toml")).unwrap_err();
     assert!(e.to_string().contains("push[0].duration_s"), "{e}");
+    let ramps = "duration_s = 2.0\n[robot]\n[[person]]\nstart_s = 0.1\nduration_s = 1.0\nspeed_m_s = 1\nramp_s = 0.6\n";
+    let e = RobotScenario::parse(ramps, Path::new("bad.toml")).unwrap_err();
+    assert!(e.to_string().contains("person[0].ramp_s"), "{e}");
+    let release = "duration_s = 1.0\n[robot]\n[[person]]\nstart_s = 0.1\nduration_s = 0.8\nspeed_m_s = 1\nramp_s = 0.1\n";
+    let e = RobotScenario::parse(release, Path::new("bad.toml")).unwrap_err();
+    assert!(
+        e.to_string().contains("person[0].duration_s"),
+        "let go after the run: {e}"
+    );
     let drive = "duration_s = 1.0\n[robot.drive]\nno_such_key = 1\n";
     let e = RobotScenario::parse(drive, Path::new("bad.toml")).unwrap_err();
     assert!(e.to_string().contains("robot.drive"), "{e}");

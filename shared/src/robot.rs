@@ -263,6 +263,45 @@ pub struct VectorPush {
     pub torque_z_nm: f64,
 }
 
+/// A person's hand on the robot: it takes hold of a point of the robot at `start_s` and walks
+/// a profile — speed ramped up to `speed_m_s` over `ramp_s`, held, ramped down to 0 by the end
+/// of `duration_s` — in a direction (robot frame at `start_s`) that turns at `turn_rate_rad_s`
+/// while walking; the arm between the person and the robot is a spring-damper whose force
+/// saturates at `max_force_n`. After the walk the hand lets go over `release_s`. Unlike a
+/// [`VectorPush`], the force depends on how the robot moves: a robot that follows feels light,
+/// one that lags is pushed harder, up to the person's maximum.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Person {
+    /// When the hand takes hold, seconds from sample 0.
+    pub start_s: f64,
+    /// Length of the walk (both ramps included), s.
+    pub duration_s: f64,
+    /// Walking speed, m/s.
+    pub speed_m_s: f64,
+    /// Length of each speed ramp, s.
+    pub ramp_s: f64,
+    /// Direction of walking in the robot frame at `start_s`, degrees (0 = forward, 90 = left).
+    pub angle_deg: f64,
+    /// How fast the walking direction turns, rad/s (counter-clockwise positive).
+    pub turn_rate_rad_s: f64,
+    /// Most force the person applies, N.
+    pub max_force_n: f64,
+    /// Stiffness of the arm, N/m.
+    pub stiffness_n_per_m: f64,
+    /// Damping of the arm, N·s/m.
+    pub damping_n_s_per_m: f64,
+    /// Where the hand holds, robot x, m.
+    pub point_x_m: f64,
+    /// Where the hand holds, robot y, m.
+    pub point_y_m: f64,
+    /// Whether the hand grips (it can pull); an open hand only pushes along the walking
+    /// direction and loses contact when the robot runs ahead of it.
+    pub grip: bool,
+    /// How long letting go takes after the walk, s (the force fades linearly).
+    pub release_s: f64,
+}
+
 /// What was drawn for one motor of a robot run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -309,6 +348,9 @@ pub struct RobotRunParameters {
     pub commands: Vec<VelocityStep>,
     /// Pushes (they add up).
     pub pushes: Vec<VectorPush>,
+    /// People's hands (they add to the pushes; absent from manifests without any).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub people: Vec<Person>,
     /// Per motor, in channel order (drive, steer per module).
     pub motors: Vec<MotorDraw>,
 }

@@ -15,12 +15,16 @@
 //!   start in motion, which then ends) while nobody has pushed yet (the whole run for a push-free scenario).
 //! * `engagements`, `engagements_without_push` (the true push below [`NO_PUSH_N`] when the
 //!   controller engaged), `safe_stops` (entries into the controller's fault state).
+//! * `walking_force_n`, `walking_speed_mps` (the robot's "feel"): for a scenario with people
+//!   walking the robot (`[[person]]`), the mean true hand force and the mean true speed over
+//!   the second half of every walk's steady part (between the speed ramps), over every run;
+//!   `None` without a walk that has one.
 
 use pushsense_controller::{Controller, Params, State};
 use pushsense_core::{EstimatorSession, Kernel, Model, PlatformObserver, SampleEstimator};
 use pushsense_eval::vector::DIRECTION_MIN_N;
-use pushsense_shared::MotorSample;
 use pushsense_shared::robot::PlatformVelocity;
+use pushsense_shared::{ForceEstimate, MotorSample, PlatformTruth, Push};
 use serde::Serialize;
 
 use drive_sim::robot::RobotScenario;
@@ -64,6 +68,10 @@ pub struct ClosedLoopFigures {
     pub engagements_without_push: u64,
     /// Entries into the controller's fault state (untrusted or missing estimates).
     pub safe_stops: u64,
+    /// Mean hand force while people walk the robot steadily, N.
+    pub walking_force_n: Option<f64>,
+    /// Mean speed of the robot then, m/s.
+    pub walking_speed_mps: Option<f64>,
 }
 
 /// Why a closed loop could not run.
@@ -97,6 +105,8 @@ struct RunFigures {
     engagements: u64,
     without_push: u64,
     safe_stops: u64,
+    /// (hand force, speed) at the samples of the walks' steady parts.
+    walking: Vec<(f64, f64)>,
 }
 
 /// The estimator in the loop (one per evaluation, so the variants' sizes do not matter).
@@ -107,6 +117,46 @@ pub enum RobotEstimator<'a> {
     Lstm(Model<'a>, Kernel),
     /// The platform observer.
     Platform(PlatformObserver),
+    /// The simulator's true push as the estimate, at once: not an estimator but the bound
+    /// the controller and the robot reach with a perfect one.
+    Truth,
+}
+
+/// Where a run's estimates come from.
+trait LoopEstimate {
+    /// The estimate for `sample` (whose true platform is `truth`) at `now_ns`.
+    fn estimate(
+        &mut self,
+        sample: &MotorSample,
+        truth: &PlatformTruth,
+        now_ns: u64,
+    ) -> Option<ForceEstimate>;
+}
+
+impl<E: SampleEstimator> LoopEstimate for EstimatorSession<E> {
+    fn estimate(
+        &mut self,
+        sample: &MotorSample,
+        _: &PlatformTruth,
+        now_ns: u64,
+    ) -> Option<ForceEstimate> {
+        self.on_sample(sample, now_ns)
+    }
+}
+
+/// [`RobotEstimator::Truth`].
+struct Oracle;
+
+impl LoopEstimate for Oracle {
+    fn estimate(
+        &mut self,
+        sample: &MotorSample,
+        truth: &PlatformTruth,
+        now_ns: u64,
+    ) -> Option<ForceEstimate> {
+        let push = Push::vector(truth.force_x_n, truth.force_y_n, truth.torque_z_nm, 0);
+        Some(push.message(sample.seq, sample.timestamp_ns, now_ns, 0))
+    }
 }
 
 /// Runs `runs` runs of `scenario` in closed loop with `estimator` (configured with each run's
@@ -121,13 +171,19 @@ pub fn evaluate(
     for index in 0..runs {
         all.push(match estimator {
             RobotEstimator::Lstm(model, kernel) => run(scenario, index, params, |kg| {
-                pushsense_core::Estimator::new(*model, *kernel).with_robot_mass(kg)
+                let lstm = pushsense_core::Estimator::new(*model, *kernel).with_robot_mass(kg);
+                EstimatorSession::new(lstm, STALE_NS, 0)
             })?,
             RobotEstimator::Platform(observer) => run(scenario, index, params, |kg| {
-                observer.clone().with_robot_mass(kg)
+                EstimatorSession::new(observer.clone().with_robot_mass(kg), STALE_NS, 0)
             })?,
+            RobotEstimator::Truth => run(scenario, index, params, |_| Oracle)?,
         });
     }
+    let walking: Vec<(f64, f64)> = all.iter().flat_map(|r| r.walking.clone()).collect();
+    let walking_mean = |f: fn(&(f64, f64)) -> f64| {
+        (!walking.is_empty()).then(|| walking.iter().map(f).sum::<f64>() / walking.len() as f64)
+    };
     let mut directions: Vec<f64> = all.iter().flat_map(|r| r.directions.clone()).collect();
     directions.sort_by(f64::total_cmp);
     let max = |f: fn(&RunFigures) -> f64| all.iter().map(f).fold(0.0, f64::max);
@@ -144,21 +200,33 @@ pub fn evaluate(
         engagements: sum(|r| r.engagements),
         engagements_without_push: sum(|r| r.without_push),
         safe_stops: sum(|r| r.safe_stops),
+        walking_force_n: walking_mean(|w| w.0),
+        walking_speed_mps: walking_mean(|w| w.1),
     })
 }
 
-/// Run `index`; `estimator` makes the estimator for the run's mass (kg).
-fn run<E: SampleEstimator>(
+/// Run `index`; `estimator` makes the estimates' source for the run's mass (kg).
+fn run<E: LoopEstimate>(
     scenario: &RobotScenario,
     index: usize,
     params: Params,
     estimator: impl FnOnce(f32) -> E,
 ) -> Result<RunFigures, ClosedLoopError> {
     let mut sim = scenario.simulation(index).map_err(ClosedLoopError::Sim)?;
+    let steady_walks: Vec<(f64, f64)> = sim
+        .run_parameters()
+        .people
+        .iter()
+        .filter(|p| p.speed_m_s > 0.0 && p.duration_s > 2.0 * p.ramp_s)
+        .map(|p| {
+            let end = p.start_s + p.duration_s - p.ramp_s;
+            (end - 0.5 * (p.duration_s - 2.0 * p.ramp_s), end)
+        })
+        .collect();
     let rate = scenario.file.sample_rate_hz;
     let period_ns = (1e9 / rate) as u64;
     let dt = (1.0 / rate) as f32;
-    let mut session = EstimatorSession::new(estimator(sim.mass_kg() as f32), STALE_NS, 0);
+    let mut estimator = estimator(sim.mass_kg() as f32);
     let mut controller = Controller::new(params).map_err(ClosedLoopError::Params)?;
     sim.set_external_command(Some(PlatformVelocity::default()));
     let span = ((ACCEL_SPAN_S * rate).round() as usize).max(1);
@@ -173,7 +241,7 @@ fn run<E: SampleEstimator>(
     while let Some(s) = sim.next_sample() {
         let t_ns = k * period_ns;
         let sample = MotorSample::robot(k, t_ns, &s.channels_with(0));
-        let estimate = session.on_sample(&sample, t_ns);
+        let estimate = estimator.estimate(&sample, &s.platform, t_ns);
         let command = controller.step(estimate.as_ref(), dt);
         sim.set_external_command(Some(PlatformVelocity {
             vel_x_m_s: command.vel_x_m_s.into(),
@@ -209,6 +277,13 @@ fn run<E: SampleEstimator>(
             out.max_accel = out.max_accel.max(a);
         }
         world_velocity.push(v);
+        let t = k as f64 / rate;
+        if steady_walks
+            .iter()
+            .any(|&(from, to)| (from..to).contains(&t))
+        {
+            out.walking.push((push as f64, vx.hypot(vy)));
+        }
         // P2: the motion 0.5 s after an engagement against the push then.
         if pending.first().is_some_and(|&e| k as usize == e + after) {
             pending.remove(0);

@@ -1,6 +1,7 @@
 //! The closed loop in one process (`pushsense_tools::closed_loop`): nobody pushing leaves the
 //! robot where it is with either estimator (P4 at standstill); a 150 N shove with the
-//! platform observer moves it about the way it is pushed, within the speed limit.
+//! platform observer moves it about the way it is pushed, within the speed limit; a person
+//! walking the robot (drive-sim's person model) with a perfect estimate walks it at their pace.
 
 use drive_sim::robot::RobotScenario;
 use pushsense_controller::Params;
@@ -78,4 +79,40 @@ fn a_shove_moves_the_robot_about_the_way_it_is_pushed() {
     assert!(f.direction_err_deg_p50.unwrap() < 20.0, "{f:?}");
     assert!(f.max_speed_mps > 0.3 && f.max_speed_mps < 3.0, "{f:?}");
     assert_eq!(f.engagements_without_push, 0);
+}
+
+const WALK: &str = r#"
+duration_s = 8.0
+sample_rate_hz = 1000
+fidelity = "averaged"
+seed = 33
+runs = 2
+[robot]
+mass_kg = { min = 60, max = 120 }
+[[person]]
+start_s = 0.5
+duration_s = 7.0
+speed_m_s = 1.0
+ramp_s = 1.5
+angle_deg = { min = -20, max = 20 }
+"#;
+
+#[test]
+fn a_person_walking_the_robot_with_a_perfect_estimate_walks_it_at_their_pace() {
+    let f = evaluate(
+        &scenario(WALK),
+        2,
+        &RobotEstimator::Truth,
+        Params::REFERENCE,
+    )
+    .unwrap();
+    eprintln!("{f:?}");
+    let speed = f.walking_speed_mps.unwrap();
+    let force = f.walking_force_n.unwrap();
+    assert!((0.8..1.2).contains(&speed), "{f:?}");
+    // The reference admittance: 1 m/s needs (80 N deadband) + 40 N·s/m · 1 m/s.
+    assert!((100.0..200.0).contains(&force), "{f:?}");
+    assert!(f.max_speed_mps < 2.0, "{f:?}");
+    assert_eq!(f.engagements_without_push, 0, "{f:?}");
+    assert!(f.direction_err_deg_p50.unwrap() < 10.0, "{f:?}");
 }

@@ -21,6 +21,9 @@
 //!   free to swivel (no lateral force).
 //! * **Pushes**: trapezoids of a force at a fixed angle in the robot frame, applied at a
 //!   point (a handle), with an optional yaw torque.
+//! * **People** ([`person`]): a hand that walks a speed profile and pulls or pushes the
+//!   handle through a spring-damper arm, saturating at the person's maximum force — the
+//!   push that yields when the robot moves, for closed-loop runs.
 //! * **Command**: a platform velocity (vx, vy, ωz) of the robot origin, from the scenario's
 //!   timeline or live; inverse kinematics gives each module's angle and wheel speed, turning
 //!   the module by the shortest way (never more than 90°: it reverses the wheel instead of
@@ -36,6 +39,7 @@
 
 pub mod command;
 pub mod params;
+pub mod person;
 pub mod plot;
 pub mod scenario;
 pub mod sim;

@@ -10,14 +10,16 @@
 //! `noise_std_nm`, `noise_bandwidth_hz`; `motion.speed_m_s`, `heading_deg`,
 //! `yaw_rate_rad_s`; each `motion.change`'s `t_s`, `speed_m_s`, `heading_deg`,
 //! `yaw_rate_rad_s`, `ramp_s`; each push's `start_s`, `duration_s`, `peak_n`, `rise_s`,
-//! `angle_deg`, `point_x_m`, `point_y_m`, `torque_z_nm` and its occurrence; then per motor
+//! `angle_deg`, `point_x_m`, `point_y_m`, `torque_z_nm` and its occurrence; each person's
+//! `start_s`, `duration_s`, `speed_m_s`, `ramp_s`, `angle_deg`, `turn_rate_rad_s`,
+//! `max_force_n`, `stiffness_n_per_m`, `damping_n_s_per_m`, `point_x_m`, `point_y_m`; then per motor
 //! (channel order) its resistance, flux and inertia scales (uniform in `1 ± motor_tolerance`)
 //! and its initial electrical angle. The simulation's noise continues on the same stream.
 
 use std::path::{Path, PathBuf};
 
 use pushsense_shared::robot::{
-    MotorDraw, PlatformVelocity, RobotRunParameters, VectorPush, VelocityStep,
+    MotorDraw, Person, PlatformVelocity, RobotRunParameters, VectorPush, VelocityStep,
 };
 use serde::{Deserialize, Serialize};
 
@@ -218,6 +220,72 @@ pub struct RobotPushSection {
     pub probability: f64,
 }
 
+/// One `[[person]]`: a hand that walks the robot ([`Person`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PersonSection {
+    /// When the hand takes hold, s.
+    pub start_s: Value,
+    /// Length of the walk, s.
+    pub duration_s: Value,
+    /// Walking speed, m/s.
+    pub speed_m_s: Value,
+    /// Each speed ramp's length, s (default 0.5).
+    #[serde(default = "person_ramp")]
+    pub ramp_s: Value,
+    /// Walking direction in the robot frame, degrees (0 = forward, 90 = left).
+    #[serde(default = "zero")]
+    pub angle_deg: Value,
+    /// Turn rate of the walking direction, rad/s.
+    #[serde(default = "zero")]
+    pub turn_rate_rad_s: Value,
+    /// Most force the person applies, N (default 200).
+    #[serde(default = "person_max_force")]
+    pub max_force_n: Value,
+    /// Arm stiffness, N/m (default 1000).
+    #[serde(default = "person_stiffness")]
+    pub stiffness_n_per_m: Value,
+    /// Arm damping, N·s/m (default 100).
+    #[serde(default = "person_damping")]
+    pub damping_n_s_per_m: Value,
+    /// Where the hand holds, robot x, m (default: the rear handle, −0.45 m).
+    #[serde(default = "handle_x")]
+    pub point_x_m: Value,
+    /// Where the hand holds, robot y, m.
+    #[serde(default = "zero")]
+    pub point_y_m: Value,
+    /// Whether the hand grips (default true); an open hand only pushes.
+    #[serde(default = "yes")]
+    pub grip: bool,
+    /// Letting go after the walk, s (default 0.2).
+    #[serde(default = "person_release")]
+    pub release_s: f64,
+}
+
+fn person_ramp() -> Value {
+    fixed(0.5)
+}
+
+fn person_max_force() -> Value {
+    fixed(200.0)
+}
+
+fn person_stiffness() -> Value {
+    fixed(1000.0)
+}
+
+fn person_damping() -> Value {
+    fixed(100.0)
+}
+
+fn person_release() -> f64 {
+    0.2
+}
+
+fn yes() -> bool {
+    true
+}
+
 /// A parsed robot scenario file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -253,6 +321,9 @@ pub struct RobotScenarioFile {
     /// Pushes.
     #[serde(default)]
     pub push: Vec<RobotPushSection>,
+    /// People walking the robot.
+    #[serde(default)]
+    pub person: Vec<PersonSection>,
 }
 
 impl RobotScenarioFile {
@@ -535,6 +606,9 @@ impl RobotScenario {
                 ));
             }
         }
+        for (n, p) in f.person.iter().enumerate() {
+            self.validate_person(n, p)?;
+        }
         // The support must carry every centre of mass the family can draw.
         for (x, y) in [
             (r.com_x_m.lo(), r.com_y_m.lo()),
@@ -558,6 +632,46 @@ impl RobotScenario {
                     ),
                 ));
             }
+        }
+        Ok(())
+    }
+
+    /// Checks `[[person]]` number `n`.
+    fn validate_person(&self, n: usize, p: &PersonSection) -> Result<(), ScenarioError> {
+        let f = &self.file;
+        let check = self.check();
+        let key = |k: &str| format!("person[{n}].{k}");
+        check.value(&key("start_s"), &p.start_s, 0.0, f.duration_s)?;
+        check.value(&key("duration_s"), &p.duration_s, 0.0, f.duration_s)?;
+        if p.duration_s.lo() <= 0.0 {
+            return Err(check.invalid(key("duration_s"), "must be > 0"));
+        }
+        check.value(&key("speed_m_s"), &p.speed_m_s, 0.0, MAX_SPEED_M_S)?;
+        check.value(&key("ramp_s"), &p.ramp_s, 0.0, f.duration_s)?;
+        check.value(&key("angle_deg"), &p.angle_deg, -360.0, 360.0)?;
+        let yaw = MAX_YAW_RATE_RAD_S;
+        check.value(&key("turn_rate_rad_s"), &p.turn_rate_rad_s, -yaw, yaw)?;
+        check.value(&key("max_force_n"), &p.max_force_n, 0.0, MAX_PUSH_N)?;
+        check.value(&key("stiffness_n_per_m"), &p.stiffness_n_per_m, 1.0, 1e5)?;
+        check.value(&key("damping_n_s_per_m"), &p.damping_n_s_per_m, 0.0, 1e4)?;
+        check.value(&key("point_x_m"), &p.point_x_m, -2.0, 2.0)?;
+        check.value(&key("point_y_m"), &p.point_y_m, -2.0, 2.0)?;
+        check.fixed(&key("release_s"), p.release_s, 0.0, 5.0)?;
+        let end = p.start_s.hi() + p.duration_s.hi() + p.release_s;
+        if end > f.duration_s + 1e-9 {
+            return Err(check.invalid(
+                key("duration_s"),
+                format!(
+                    "the person can let go at {end} s, after the run's duration_s = {} s",
+                    f.duration_s
+                ),
+            ));
+        }
+        if 2.0 * p.ramp_s.hi() > p.duration_s.lo() + 1e-12 {
+            return Err(check.invalid(
+                key("ramp_s"),
+                "the speed-up and slow-down ramps (2 · ramp_s) must fit in duration_s",
+            ));
         }
         Ok(())
     }
@@ -625,6 +739,25 @@ impl RobotScenario {
                 push
             })
             .collect();
+        let people = f
+            .person
+            .iter()
+            .map(|p| Person {
+                start_s: p.start_s.draw(&mut r),
+                duration_s: p.duration_s.draw(&mut r),
+                speed_m_s: p.speed_m_s.draw(&mut r),
+                ramp_s: p.ramp_s.draw(&mut r),
+                angle_deg: p.angle_deg.draw(&mut r),
+                turn_rate_rad_s: p.turn_rate_rad_s.draw(&mut r),
+                max_force_n: p.max_force_n.draw(&mut r),
+                stiffness_n_per_m: p.stiffness_n_per_m.draw(&mut r),
+                damping_n_s_per_m: p.damping_n_s_per_m.draw(&mut r),
+                point_x_m: p.point_x_m.draw(&mut r),
+                point_y_m: p.point_y_m.draw(&mut r),
+                grip: p.grip,
+                release_s: p.release_s,
+            })
+            .collect();
         let tol = rb.motor_tolerance;
         let scale = |r: &mut DatasetRng| 1.0 + tol * (2.0 * r.uniform() - 1.0);
         let motors = (0..2 * self.robot.modules.len())
@@ -651,6 +784,7 @@ impl RobotScenario {
             initial,
             commands,
             pushes,
+            people,
             motors,
         };
         (params, r)

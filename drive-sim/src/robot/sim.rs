@@ -9,6 +9,7 @@ use crate::drive::{Drive, DriveTick, RAD_S_TO_RPM, StepSums};
 use crate::params::DriveParams;
 use crate::rng::DatasetRng;
 use crate::robot::params::{Point, RobotParams};
+use crate::robot::person::Hand;
 use crate::sim::{Fidelity, Sampling, SimError, check_periods};
 
 /// Standard gravity, m/s².
@@ -340,6 +341,8 @@ pub struct RobotSimulation {
     run: RobotRunParameters,
     /// The run's pushes with the `(sin, cos)` of their angles.
     pushes: Vec<(VectorPush, (f64, f64))>,
+    /// The run's people's hands.
+    hands: Vec<Hand>,
     rng: DatasetRng,
     switching: bool,
     sampling: Sampling,
@@ -532,6 +535,7 @@ impl RobotSimulation {
                 .iter()
                 .map(|p| (*p, p.angle_deg.to_radians().sin_cos()))
                 .collect(),
+            hands: run.people.iter().copied().map(Hand::new).collect(),
             run,
         };
         while sim.tick < 0 {
@@ -560,6 +564,11 @@ impl RobotSimulation {
     /// Time spent in the motors' plant steps since [`Self::time_motor_steps`], s.
     pub fn motor_step_s(&self) -> f64 {
         self.motor_step_time.map_or(0.0, |d| d.as_secs_f64())
+    }
+
+    /// What was drawn for this run.
+    pub fn run_parameters(&self) -> &RobotRunParameters {
+        &self.run
     }
 
     /// Number of swerve modules.
@@ -747,11 +756,34 @@ impl RobotSimulation {
         let t = self.tick as f64 * self.period_s;
         let cmd = self.ramp_toward(self.current_command(t));
         self.command = cmd;
-        let (push, push_tau_origin, push_tau_com) = if t >= 0.0 {
+        let (mut push, mut push_tau_origin, mut push_tau_com) = if t >= 0.0 {
             push_load(&self.pushes, t, self.com)
         } else {
             ([0.0; 2], 0.0, 0.0)
         };
+        if t >= 0.0 {
+            for hand in &mut self.hands {
+                let at = hand.point();
+                let arm = [at[0] - self.com[0], at[1] - self.com[1]];
+                let handle = self.body.body_to_world(arm);
+                let handle_velocity = self.body.body_to_world(cross_z(self.body.yaw_rate, arm));
+                let f = hand.force(
+                    t,
+                    self.period_s,
+                    self.body.yaw,
+                    [self.body.pos[0] + handle[0], self.body.pos[1] + handle[1]],
+                    [
+                        self.body.vel[0] + handle_velocity[0],
+                        self.body.vel[1] + handle_velocity[1],
+                    ],
+                );
+                let f = self.body.world_to_body(f);
+                push[0] += f[0];
+                push[1] += f[1];
+                push_tau_origin += moment(at, f);
+                push_tau_com += moment(arm, f);
+            }
+        }
         if self.noise_b != 0.0 {
             for x in &mut self.noise_nm {
                 *x = self.noise_a * *x + self.noise_b * self.rng.gaussian();

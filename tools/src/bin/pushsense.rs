@@ -139,6 +139,8 @@ enum LoopEstimator {
     Lstm,
     /// The platform observer (the embedded table).
     Platform,
+    /// The simulator's true push, at once (the bound a perfect estimator reaches).
+    Truth,
 }
 
 fn closed_loop(args: ClosedLoopArgs) -> Result<()> {
@@ -161,6 +163,7 @@ fn closed_loop(args: ClosedLoopArgs) -> Result<()> {
         LoopEstimator::Platform => {
             RobotEstimator::Platform(PlatformObserver::from_bytes(DEFAULT_PLATFORM)?)
         }
+        LoopEstimator::Truth => RobotEstimator::Truth,
         LoopEstimator::Lstm => RobotEstimator::Lstm(
             Model::from_bytes(table).context("invalid weight table")?,
             Kernel::detect(),
