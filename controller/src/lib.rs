@@ -19,7 +19,7 @@
 //! | state | command | leaves for |
 //! |---|---|---|
 //! | [`State::Idle`] | exactly zero (the standstill latch) | `Engaged` on a trusted push ≥ `engage_n` |
-//! | [`State::Engaged`] | the admittance model through the limits | `Stopping` when the push falls below `release_n` |
+//! | [`State::Engaged`] | the admittance model through the limits | `Stopping` when the push has stayed below `release_n` for `release_hold_ms` |
 //! | [`State::Stopping`] | brakes to rest within the limits | `Engaged` on a push ≥ `engage_n` again; `Idle` at rest |
 //! | [`State::Fault`] | brakes to rest (at `fault_jerk`), then zero | `Idle` after `recover_ms` at rest of trusted estimates below `release_n` |
 //!
@@ -102,6 +102,8 @@ pub struct Controller {
     since_estimate_s: f32,
     /// In `Fault`: how long the estimates have been trusted and released at rest.
     recovered_s: f32,
+    /// In `Engaged`: how long the push has been below `release_n`.
+    released_s: f32,
     engagements: u64,
 }
 
@@ -117,6 +119,7 @@ impl Controller {
             push: ([0.0; 2], 0.0),
             since_estimate_s: 0.0,
             recovered_s: 0.0,
+            released_s: 0.0,
             engagements: 0,
         })
     }
@@ -198,9 +201,21 @@ impl Controller {
         self.state = match self.state {
             State::Idle | State::Stopping if magnitude >= db.engage_n => {
                 self.engagements += 1;
+                self.released_s = 0.0;
                 State::Engaged
             }
-            State::Engaged if magnitude < db.release_n => State::Stopping,
+            State::Engaged if magnitude < db.release_n => {
+                self.released_s += dt_s;
+                if self.released_s * 1e3 >= db.release_hold_ms {
+                    State::Stopping
+                } else {
+                    State::Engaged
+                }
+            }
+            State::Engaged => {
+                self.released_s = 0.0;
+                State::Engaged
+            }
             State::Stopping if at_rest => State::Idle,
             State::Fault(cause) => {
                 if at_rest && magnitude < db.release_n {

@@ -42,6 +42,10 @@ pub struct Deadband {
     pub engage_n: f32,
     /// Below this much the push has ended and the robot stops, N (≤ `engage_n`).
     pub release_n: f32,
+    /// The push must stay below `release_n` this long before the motion ends, ms: a walking
+    /// hand that dips for a moment (the robot ran ahead of it) does not brake the robot, the
+    /// admittance model slows it instead (0: the first sample below ends it).
+    pub release_hold_ms: f32,
     /// Yaw: torque beyond which the push turns the robot, N·m.
     pub torque_deadband_nm: f32,
 }
@@ -77,7 +81,8 @@ pub struct Safety {
 }
 
 impl Params {
-    /// The reference work's numbers: deadband 80 N (release 60 N), 3 m/s at 200 N
+    /// The reference work's numbers: deadband 80 N (release below 60 N for 300 ms: measured
+    /// with a person walking the robot, a shorter hold oscillates), 3 m/s at 200 N
     /// (D = 120 N / 3 m/s = 40 N·s/m) with M = 20 kg (τ = M/D = 0.5 s) under explicit limits
     /// of 2.9 m/s (a margin under P3's 3 m/s for the base's tracking), 1 m/s² (P3's bound
     /// itself: a safe stop from 1.5 m/s must end within 1.6 s) and 3 m/s³; yaw off; a safe
@@ -92,6 +97,7 @@ impl Params {
         deadband: Deadband {
             engage_n: 80.0,
             release_n: 60.0,
+            release_hold_ms: 300.0,
             torque_deadband_nm: 10.0,
         },
         limits: Limits {
@@ -133,6 +139,7 @@ impl Params {
             }
         }
         let non_negative = [
+            ("deadband.release_hold_ms", d.release_hold_ms),
             ("admittance.yaw_inertia_kg_m2", a.yaw_inertia_kg_m2),
             (
                 "admittance.yaw_damping_n_m_s_per_rad",

@@ -79,9 +79,11 @@ fn between_release_and_engage_it_stays_engaged_and_below_release_it_stops_withou
     let slower = hold(&mut c, Some(estimate(0.0, 70.0, 0)), 0.5);
     assert_eq!(c.state(), State::Engaged);
     assert!(speed(slower) < 2.0);
-    // 50 N: released. Brakes to rest within v / a_max + 1 s, never backwards.
+    // 50 N: released. Still engaged (slowing by the model) for release_hold_ms, then brakes;
+    // at rest within v / a_max + 1 s, never backwards.
     let v0 = speed(slower);
     let released = estimate(0.0, 50.0, 0);
+    let hold_s = Params::REFERENCE.deadband.release_hold_ms * 1e-3;
     let mut t = 0.0;
     let mut previous = v0;
     loop {
@@ -95,9 +97,15 @@ fn between_release_and_engage_it_stays_engaged_and_below_release_it_stops_withou
         if c.state() == State::Idle {
             break;
         }
-        assert_eq!(c.state(), State::Stopping);
+        // (Within a step of the hold's end either: the time is summed in f32.)
+        if t < hold_s - DT / 2.0 {
+            assert_eq!(c.state(), State::Engaged, "at {t} s");
+        } else if t > hold_s + 1.5 * DT {
+            assert_eq!(c.state(), State::Stopping, "at {t} s");
+        }
         assert!(t < v0 / 1.0 + 1.0, "at rest within v/a + 1 s");
     }
+    assert_eq!(c.engagements(), 1);
     assert_eq!(c.command(), Command::default());
     // The standstill latch: 70 N does not move it again.
     assert_eq!(
@@ -110,10 +118,32 @@ fn between_release_and_engage_it_stays_engaged_and_below_release_it_stops_withou
 fn a_new_push_while_stopping_engages_again() {
     let mut c = controller();
     hold(&mut c, Some(estimate(150.0, 0.0, 0)), 3.0);
-    hold(&mut c, Some(estimate(0.0, 0.0, 0)), 0.3);
+    hold(&mut c, Some(estimate(0.0, 0.0, 0)), 0.5);
     assert_eq!(c.state(), State::Stopping);
     hold(&mut c, Some(estimate(150.0, 0.0, 0)), 0.3);
     assert_eq!((c.state(), c.engagements()), (State::Engaged, 2));
+}
+
+#[test]
+fn a_dip_below_release_shorter_than_the_hold_keeps_the_motion_and_a_longer_one_ends_it() {
+    let mut c = controller();
+    let pushed = hold(&mut c, Some(estimate(150.0, 0.0, 0)), 3.0);
+    // A walking hand relaxing for 200 ms (the robot ran ahead): the model slows it, no brake,
+    // no new engagement when the push comes back.
+    let dipped = hold(&mut c, Some(estimate(20.0, 0.0, 0)), 0.2);
+    assert_eq!(c.state(), State::Engaged);
+    assert!(
+        speed(dipped) < speed(pushed) && speed(dipped) > 0.5,
+        "{dipped:?}"
+    );
+    hold(&mut c, Some(estimate(150.0, 0.0, 0)), 1.0);
+    assert_eq!((c.state(), c.engagements()), (State::Engaged, 1));
+    // The hold counts from the latest dip: 250 ms more below release is still a dip...
+    hold(&mut c, Some(estimate(20.0, 0.0, 0)), 0.25);
+    assert_eq!(c.state(), State::Engaged);
+    // ...and past 300 ms in all the motion has ended.
+    hold(&mut c, Some(estimate(20.0, 0.0, 0)), 0.1);
+    assert_eq!(c.state(), State::Stopping);
 }
 
 /// Moving at about 1.5 m/s along +x.
