@@ -15,6 +15,12 @@
 //!   start in motion, which then ends) while nobody has pushed yet (the whole run for a push-free scenario).
 //! * `engagements`, `engagements_without_push` (the true push below [`NO_PUSH_N`] when the
 //!   controller engaged), `safe_stops` (entries into the controller's fault state).
+//! * `stops`, `stops_late`, `stops_overshooting`, `stops_reversing` (no runaway, no
+//!   oscillation): every time a true push of at least 80 N ends (falls below [`NO_PUSH_N`])
+//!   with the robot moving at v₀ ≥ [`REST_M_S`], until it is at rest (a push of
+//!   [`NO_PUSH_N`] or more before that makes it no stop): late if
+//!   rest takes longer than v₀ / `max_accel` + 1 s (or the run ends first, past that), and
+//!   whether its speed rose above 1.05 · v₀ or its velocity turned against v₀'s meanwhile.
 //! * `walking_force_n`, `walking_speed_mps` (the robot's "feel"): for a scenario with people
 //!   walking the robot (`[[person]]`), the mean true hand force and the mean true speed over
 //!   the second half of every walk's steady part (between the speed ramps), over every run;
@@ -68,6 +74,15 @@ pub struct ClosedLoopFigures {
     pub engagements_without_push: u64,
     /// Entries into the controller's fault state (untrusted or missing estimates).
     pub safe_stops: u64,
+    /// Pushes of at least 80 N that ended with the robot moving and no push until it was at
+    /// rest (each a stop scored).
+    pub stops: u64,
+    /// Of them, not at rest within v₀ / max_accel + 1 s.
+    pub stops_late: u64,
+    /// Of them, faster than 1.05 · v₀ at some point.
+    pub stops_overshooting: u64,
+    /// Of them, moving against v₀ at some point.
+    pub stops_reversing: u64,
     /// Mean hand force while people walk the robot steadily, N.
     pub walking_force_n: Option<f64>,
     /// Mean speed of the robot then, m/s.
@@ -107,6 +122,19 @@ struct RunFigures {
     safe_stops: u64,
     /// (hand force, speed) at the samples of the walks' steady parts.
     walking: Vec<(f64, f64)>,
+    stops: u64,
+    stops_late: u64,
+    stops_overshooting: u64,
+    stops_reversing: u64,
+}
+
+/// A stop being scored: the push ended at `t0_s` with the robot at `v0` (world frame).
+#[derive(Debug, Clone, Copy)]
+struct Stop {
+    t0_s: f64,
+    v0: [f64; 2],
+    overshot: bool,
+    reversed: bool,
 }
 
 /// The estimator in the loop (one per evaluation, so the variants' sizes do not matter).
@@ -200,6 +228,10 @@ pub fn evaluate(
         engagements: sum(|r| r.engagements),
         engagements_without_push: sum(|r| r.without_push),
         safe_stops: sum(|r| r.safe_stops),
+        stops: sum(|r| r.stops),
+        stops_late: sum(|r| r.stops_late),
+        stops_overshooting: sum(|r| r.stops_overshooting),
+        stops_reversing: sum(|r| r.stops_reversing),
         walking_force_n: walking_mean(|w| w.0),
         walking_speed_mps: walking_mean(|w| w.1),
     })
@@ -235,6 +267,9 @@ fn run<E: LoopEstimate>(
     let mut pending: Vec<usize> = Vec::new(); // sample indices of scored engagements
     let mut out = RunFigures::default();
     let mut pushed = false;
+    let mut pushing = false; // a push of at least 80 N since the last one ended
+    let mut stop: Option<Stop> = None;
+    let max_accel = f64::from(params.limits.max_accel_m_s2);
     let mut start = None;
     let mut state = controller.state();
     let mut k = 0u64;
@@ -294,6 +329,35 @@ fn run<E: LoopEstimate>(
                     .push(err.min(std::f64::consts::TAU - err).to_degrees());
             }
         }
+        // No runaway: how the robot comes to rest after a push ends.
+        let speed = v[0].hypot(v[1]);
+        if push >= NO_PUSH_N {
+            stop = None; // pushed again: not a free stop
+            pushing |= push as f64 >= DIRECTION_MIN_N;
+        } else if pushing {
+            pushing = false;
+            if speed >= REST_M_S {
+                stop = Some(Stop {
+                    t0_s: t,
+                    v0: v,
+                    overshot: false,
+                    reversed: false,
+                });
+            }
+        }
+        if let Some(st) = &mut stop {
+            let v0 = st.v0[0].hypot(st.v0[1]);
+            st.overshot |= speed > 1.05 * v0;
+            st.reversed |= speed >= REST_M_S && v[0] * st.v0[0] + v[1] * st.v0[1] < 0.0;
+            let late = t - st.t0_s > v0 / max_accel + 1.0;
+            if speed < REST_M_S || late {
+                out.stops += 1;
+                out.stops_late += u64::from(late);
+                out.stops_overshooting += u64::from(st.overshot);
+                out.stops_reversing += u64::from(st.reversed);
+                stop = None;
+            }
+        }
         // P4: drift before anybody pushed.
         pushed |= push >= NO_PUSH_N;
         let pose = (p.pose_x_m as f64, p.pose_y_m as f64, p.yaw_rad as f64);
@@ -312,6 +376,12 @@ fn run<E: LoopEstimate>(
                 .max((pose.2 - origin.2).abs().to_degrees());
         }
         k += 1;
+    }
+    if let Some(st) = stop {
+        // The run ended before rest but within the bound: what it did so far.
+        out.stops += 1;
+        out.stops_overshooting += u64::from(st.overshot);
+        out.stops_reversing += u64::from(st.reversed);
     }
     Ok(out)
 }

@@ -115,4 +115,7 @@ fn a_person_walking_the_robot_with_a_perfect_estimate_walks_it_at_their_pace() {
     assert!(f.max_speed_mps < 2.0, "{f:?}");
     assert_eq!(f.engagements_without_push, 0, "{f:?}");
     assert!(f.direction_err_deg_p50.unwrap() < 10.0, "{f:?}");
+    // The walk ends: the robot comes to rest within v / a_max + 1 s (no runaway).
+    assert!(f.stops >= 2, "{f:?}");
+    assert_eq!(f.stops_late, 0, "{f:?}");
 }
