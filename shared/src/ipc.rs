@@ -514,6 +514,42 @@ fn checked_name(
     Ok((name, service))
 }
 
+/// What an iceoryx2 `open_or_create` failure means to [`open_or_create`].
+enum Opening {
+    /// A service record without its dynamic part: perhaps an orphan, removed and retried.
+    HangsInCreation,
+    /// A termination signal: [`IpcError::Interrupted`].
+    Interrupted,
+    /// Anything else: the caller's error.
+    Failed,
+}
+
+/// Runs `open` (one service's `open_or_create`) under the policy both kinds of service
+/// share: when it hangs in creation and an orphaned record was removed
+/// ([`remove_orphaned_services`]), once more; a termination signal is
+/// [`IpcError::Interrupted`]; any other failure is `failed(service, error)`.
+fn open_or_create<R, E>(
+    node: &Node<ipc::Service>,
+    service: ServiceNameBuf,
+    open: impl Fn() -> Result<R, E>,
+    classify: impl Fn(&E) -> Opening,
+    failed: impl FnOnce(ServiceNameBuf, E) -> IpcError,
+) -> Result<R, IpcError> {
+    let opened = match open() {
+        Err(e)
+            if matches!(classify(&e), Opening::HangsInCreation)
+                && remove_orphaned_services(node.config(), ORPHAN_AGE) > 0 =>
+        {
+            open()
+        }
+        opened => opened,
+    };
+    opened.map_err(|e| match classify(&e) {
+        Opening::Interrupted => IpcError::Interrupted { service },
+        _ => failed(service, e),
+    })
+}
+
 /// Opens (or creates) the publish-subscribe service of `stream` for `drive`, with the
 /// settings from [`ServiceSettings::of`].
 pub fn pubsub<T: Debug + ZeroCopySend + 'static>(
@@ -534,24 +570,24 @@ pub fn pubsub<T: Debug + ZeroCopySend + 'static>(
             .max_nodes(s.max_nodes)
             .open_or_create()
     };
-    let opened = match open() {
-        Err(PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-            PublishSubscribeOpenError::HangsInCreation,
-        )) if remove_orphaned_services(node.config(), ORPHAN_AGE) > 0 => open(),
-        opened => opened,
-    };
-    opened.map_err(|source| match source {
-        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-            PublishSubscribeOpenError::Interrupt,
-        )
-        | PublishSubscribeOpenOrCreateError::PublishSubscribeCreateError(
-            PublishSubscribeCreateError::Interrupt,
-        ) => IpcError::Interrupted { service: name },
-        source => IpcError::PubSub {
-            service: name,
-            source,
+    open_or_create(
+        node,
+        name,
+        open,
+        |e| match e {
+            PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                PublishSubscribeOpenError::HangsInCreation,
+            ) => Opening::HangsInCreation,
+            PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                PublishSubscribeOpenError::Interrupt,
+            )
+            | PublishSubscribeOpenOrCreateError::PublishSubscribeCreateError(
+                PublishSubscribeCreateError::Interrupt,
+            ) => Opening::Interrupted,
+            _ => Opening::Failed,
         },
-    })
+        |service, source| IpcError::PubSub { service, source },
+    )
 }
 
 /// Opens (or creates) the event service of `stream` for `drive`: same name as the
@@ -572,24 +608,22 @@ pub fn event(
             .max_nodes(s.max_nodes)
             .open_or_create()
     };
-    let opened = match open() {
-        Err(EventOpenOrCreateError::EventOpenError(EventOpenError::HangsInCreation))
-            if remove_orphaned_services(node.config(), ORPHAN_AGE) > 0 =>
-        {
-            open()
-        }
-        opened => opened,
-    };
-    opened.map_err(|source| match source {
-        EventOpenOrCreateError::EventOpenError(EventOpenError::Interrupt)
-        | EventOpenOrCreateError::EventCreateError(EventCreateError::Interrupt) => {
-            IpcError::Interrupted { service: name }
-        }
-        source => IpcError::Event {
-            service: name,
-            source,
+    open_or_create(
+        node,
+        name,
+        open,
+        |e| match e {
+            EventOpenOrCreateError::EventOpenError(EventOpenError::HangsInCreation) => {
+                Opening::HangsInCreation
+            }
+            EventOpenOrCreateError::EventOpenError(EventOpenError::Interrupt)
+            | EventOpenOrCreateError::EventCreateError(EventCreateError::Interrupt) => {
+                Opening::Interrupted
+            }
+            _ => Opening::Failed,
         },
-    })
+        |service, source| IpcError::Event { service, source },
+    )
 }
 
 /// A subscriber to `stream` of `drive` that remembers its service name for errors.

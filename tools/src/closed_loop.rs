@@ -305,7 +305,8 @@ fn run<E: LoopEstimate>(
         let (sin, cos) = (p.yaw_rad as f64).sin_cos();
         let (vx, vy) = (p.vel_x_m_s as f64, p.vel_y_m_s as f64);
         let v = [vx * cos - vy * sin, vx * sin + vy * cos];
-        out.max_speed = out.max_speed.max(vx.hypot(vy));
+        let speed = vx.hypot(vy);
+        out.max_speed = out.max_speed.max(speed);
         if world_velocity.len() >= span {
             let old = world_velocity[world_velocity.len() - span];
             let a = (v[0] - old[0]).hypot(v[1] - old[1]) / (span as f64 / rate);
@@ -317,12 +318,12 @@ fn run<E: LoopEstimate>(
             .iter()
             .any(|&(from, to)| (from..to).contains(&t))
         {
-            out.walking.push((push as f64, vx.hypot(vy)));
+            out.walking.push((push as f64, speed));
         }
         // P2: the motion 0.5 s after an engagement against the push then.
         if pending.first().is_some_and(|&e| k as usize == e + after) {
             pending.remove(0);
-            if push as f64 >= DIRECTION_MIN_N && vx.hypot(vy) > 0.0 {
+            if push as f64 >= DIRECTION_MIN_N && speed > 0.0 {
                 let err = (vy.atan2(vx) - (p.force_y_n as f64).atan2(p.force_x_n as f64))
                     .rem_euclid(std::f64::consts::TAU);
                 out.directions
@@ -330,7 +331,6 @@ fn run<E: LoopEstimate>(
             }
         }
         // No runaway: how the robot comes to rest after a push ends.
-        let speed = v[0].hypot(v[1]);
         if push >= NO_PUSH_N {
             stop = None; // pushed again: not a free stop
             pushing |= push as f64 >= DIRECTION_MIN_N;
@@ -361,10 +361,7 @@ fn run<E: LoopEstimate>(
         // P4: drift before anybody pushed.
         pushed |= push >= NO_PUSH_N;
         let pose = (p.pose_x_m as f64, p.pose_y_m as f64, p.yaw_rad as f64);
-        if start.is_none()
-            && vx.hypot(vy) < REST_M_S
-            && (p.yaw_rate_rad_s as f64).abs() < REST_RAD_S
-        {
+        if start.is_none() && speed < REST_M_S && (p.yaw_rate_rad_s as f64).abs() < REST_RAD_S {
             start = Some(pose);
         }
         if let Some(origin) = start.filter(|_| !pushed) {
