@@ -4,7 +4,8 @@
 //! `cargo bench -p drive-sim --bench throughput` runs everything; add `-- --quick` to skip
 //! the six-case generation (about 18,132 simulated seconds), `-- --quick averaged` (or
 //! `switching`) to measure one fidelity only (e.g. under a profiler). The FOC drive's rates
-//! (`scenarios/foc-vesc-hub.toml`) are printed beside the six-step drive's, with their ratio.
+//! (`scenarios/foc-vesc-hub.toml`, at its own default steps) are printed beside the six-step
+//! drive's, both ways, with their ratio.
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -63,26 +64,27 @@ fn main() {
         if only.is_some_and(|f| f != fidelity) {
             continue;
         }
+        let mut foc_at = foc.clone();
+        foc_at.set_fidelity(fidelity);
         for pairs in [true, false] {
+            let how = if pairs {
+                "interleaved pairs"
+            } else {
+                "one run at a time"
+            };
             let (rate, checksum) = sim_rate(&six_step, fidelity, runs, pairs);
             println!(
-                "{:<10} step {:>4.0} µs, {}: {rate:>8.1} simulated s per CPU s (settling included; checksum {checksum:.3})",
+                "{:<10} step {:>4.0} µs, {how}: {rate:>8.1} simulated s per CPU s (settling included; checksum {checksum:.3})",
                 fidelity.as_str(),
                 fidelity.default_step_s() * 1e6,
-                if pairs {
-                    "interleaved pairs"
-                } else {
-                    "one run at a time"
-                },
             );
-            if !pairs {
-                let (foc_rate, checksum) = sim_rate(&foc, fidelity, runs / 2, false);
-                println!(
-                    "{:<10} FOC (foc-vesc-hub), one run at a time: {foc_rate:>8.1} simulated s per CPU s ({:.2}× the six-step drive; checksum {checksum:.3})",
-                    fidelity.as_str(),
-                    foc_rate / rate
-                );
-            }
+            let (foc_rate, checksum) = sim_rate(&foc, fidelity, runs / 2, pairs);
+            println!(
+                "{:<10} step {:>4.0} µs, FOC (foc-vesc-hub), {how}: {foc_rate:>8.1} simulated s per CPU s ({:.2}× the six-step drive; checksum {checksum:.3})",
+                fidelity.as_str(),
+                foc_at.step_s() * 1e6,
+                foc_rate / rate
+            );
         }
     }
     if quick {

@@ -328,6 +328,11 @@ impl SixStepDrive {
 
 /// One motor's drive, of either kind (see the module docs).
 #[derive(Debug, Clone)]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "a simulation holds one to four drives and steps them in its hot loop: a box \
+              would add an indirection per step to save a few hundred bytes"
+)]
 pub(crate) enum Drive {
     /// Trapezoidal BLDC, six-step, buck DC link.
     SixStep(SixStepDrive),

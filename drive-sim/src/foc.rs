@@ -22,12 +22,21 @@
 //! device losses modelled).
 //!
 //! # Integrator
-//! Fixed step `h`, explicit Euler from the start-of-step state (the loop-carried dependency
-//! chains stay one update long); the angle is carried as `(cos, sin)` at the middle of the
-//! next step and turned by a truncated series each step (renormalised once a PWM period).
-//! The electrical modes are `−R/L ± jω_e`; explicit Euler is stable while
-//! `(hω_e)² < 2hR/L` (to first order): at 20 µs and 3 m/s on the shipped hub motor
-//! `(hω_e)² = 1.2e-4` against `2hR/L = 0.024`.
+//! Fixed step `h`, second order throughout (against gym-electric-motor: 6e-5 RMS at 20 µs,
+//! against the same runs at 5 µs: ≤ 1.1e-4 at 100 µs):
+//! * the currents take the trapezoidal rule at the step's electrical speed — A-stable (the
+//!   electrical modes `−R/L ± jω_e` decay at any step, so `averaged` takes whole PWM
+//!   periods) — solved by Cramer's rule, the determinant
+//!   `(1 + hR/2L_d)(1 + hR/2L_q) + (hω_e/2)²` inverted by a series in `(hω_e/2)²` (relative
+//!   error below `1e-6` while `hω_e < 0.2`: no division per step);
+//! * the speed takes the step-mean torque, the encoder angle the step-mean speed;
+//! * the electrical speed over the step, and the turn of the mid-step angle to the next
+//!   step's middle, are extrapolated from the speeds at the starts of the two steps before:
+//!   second order, and the currents' update does not wait for the last step's new speed, so
+//!   the loop-carried chain from speed to currents to torque to speed spans two steps.
+//!
+//! The angle is carried as `(cos, sin)` at the middle of the next step and turned by a
+//! truncated series each step (renormalised once a PWM period).
 //!
 //! # Controller
 //! What ODrive's and VESC's firmware do, reduced to their essentials:
@@ -253,8 +262,25 @@ struct MotorCoeffs {
     l_d: f64,
     l_q: f64,
     psi: f64,
-    h_over_l_d: f64,
-    h_over_l_q: f64,
+    /// `(1 + hR/2L_q)(1 − hR/2L_d)`, `(1 + hR/2L_d)(1 − hR/2L_q)`: the trapezoid's
+    /// diagonal at standstill, times its determinant there.
+    keep_d: f64,
+    keep_q: f64,
+    /// `(1 + hR/2L_q) h/L_d`, `(1 + hR/2L_d) h/L_q`: the voltage gains at standstill, times
+    /// the determinant.
+    gain_d: f64,
+    gain_q: f64,
+    /// `hL_q/L_d`, `hL_d/L_q`: twice the cross-coupling per unit `ω_e`.
+    couple_d: f64,
+    couple_q: f64,
+    /// `h/2L_q`, `h/2L_d`: the crossed voltage gains per unit of `couple_*`.
+    half_h_over_l_q: f64,
+    half_h_over_l_d: f64,
+    /// `(h/2)²`: the coupling's determinant term per unit `ω_e²`.
+    quarter_h2: f64,
+    /// `1 / ((1 + hR/2L_d)(1 + hR/2L_q))`, and `(h/2)²` times it.
+    inv_det0: f64,
+    det_per_w2: f64,
     torque_gain: f64,
     h_over_j: f64,
     h_over_2pi: f64,
@@ -283,6 +309,10 @@ pub struct Pmsm {
     pub i_q_a: f64,
     /// Mechanical speed, rad/s.
     pub speed_rad_s: f64,
+    /// The speeds one and two steps earlier, rad/s: they extrapolate the speed over the
+    /// step (second order, and without waiting for the last step's new speed: the
+    /// currents' update does not lengthen the loop-carried chain through the speed).
+    previous_speeds: (f64, f64),
     /// Electrical angle at the middle of the next step (at the present speed; to within
     /// `p·h·(ω − ω₀)/2`, see [`Self::step`]) as `(cos, sin)`: the angle the step's voltages
     /// are turned into the rotor frame at.
@@ -297,16 +327,33 @@ impl Pmsm {
     pub fn new(p: &DriveParams, step_s: f64, linear: f64, quadratic: f64) -> Self {
         let pp = f64::from(p.pole_pairs);
         let f = &p.foc;
+        let (h, r, l_d, l_q) = (
+            step_s,
+            p.phase_resistance_ohm,
+            f.d_inductance_h,
+            f.q_inductance_h,
+        );
+        let (a_d, a_q) = (0.5 * h * r / l_d, 0.5 * h * r / l_q);
+        let inv_det0 = 1.0 / ((1.0 + a_d) * (1.0 + a_q));
         Self {
             c: MotorCoeffs {
-                h: step_s,
+                h,
                 p: pp,
-                r: p.phase_resistance_ohm,
-                l_d: f.d_inductance_h,
-                l_q: f.q_inductance_h,
+                r,
+                l_d,
+                l_q,
                 psi: p.flux_linkage_wb,
-                h_over_l_d: step_s / f.d_inductance_h,
-                h_over_l_q: step_s / f.q_inductance_h,
+                keep_d: (1.0 + a_q) * (1.0 - a_d),
+                keep_q: (1.0 + a_d) * (1.0 - a_q),
+                gain_d: (1.0 + a_q) * h / l_d,
+                gain_q: (1.0 + a_d) * h / l_q,
+                couple_d: h * l_q / l_d,
+                couple_q: h * l_d / l_q,
+                half_h_over_l_q: 0.5 * h / l_q,
+                half_h_over_l_d: 0.5 * h / l_d,
+                quarter_h2: 0.25 * h * h,
+                inv_det0,
+                det_per_w2: 0.25 * h * h * inv_det0,
                 torque_gain: 1.5 * pp,
                 h_over_j: step_s / p.total_inertia_kg_m2(),
                 h_over_2pi: step_s / TAU,
@@ -316,6 +363,7 @@ impl Pmsm {
             i_d_a: 0.0,
             i_q_a: 0.0,
             speed_rad_s: 0.0,
+            previous_speeds: (0.0, 0.0),
             mid_angle: (1.0, 0.0),
             turns: 0.0,
         }
@@ -326,6 +374,7 @@ impl Pmsm {
     pub fn set_state(&mut self, turns: f64, speed_rad_s: f64) {
         self.turns = turns;
         self.speed_rad_s = speed_rad_s;
+        self.previous_speeds = (speed_rad_s, speed_rad_s);
         let theta = TAU * self.c.p * turns + self.half_turn();
         self.mid_angle = (theta.cos(), theta.sin());
     }
@@ -391,27 +440,44 @@ impl Pmsm {
     pub fn step(&mut self, u_alpha: f64, u_beta: f64, load_nm: f64) -> PmsmPower {
         let c = self.c;
         let w = self.speed_rad_s;
-        let w_e = c.p * w;
+        let (w1, w2) = self.previous_speeds;
+        // The electrical speed at the middle of this step and at its end (the mid-angle's
+        // turn to the next step's middle), extrapolated from the two earlier steps' starts.
+        let w_e = c.p * (2.5 * w1 - 1.5 * w2);
+        let w_e_next = c.p * (3.0 * w1 - 2.0 * w2);
         let (cm, sm) = self.mid_angle;
         let u_d = cm * u_alpha + sm * u_beta;
-        let u_q = -sm * u_alpha + cm * u_beta;
+        let u_q = -sm * u_alpha + cm * u_beta - w_e * c.psi;
         let (i_d0, i_q0) = (self.i_d_a, self.i_q_a);
-        let torque = self.torque_nm();
-        let i_d = i_d0 + c.h_over_l_d * (u_d - c.r * i_d0 + w_e * c.l_q * i_q0);
-        let i_q = i_q0 + c.h_over_l_q * (u_q - c.r * i_q0 - w_e * (c.l_d * i_d0 + c.psi));
+        // The trapezoid (I − hA/2) i' = (I + hA/2) i + h/L u, A the currents' 2 × 2 system
+        // at ω_e (u_q with the back-EMF), solved by Cramer's rule: i' = N / det, with
+        // 1/det ≈ (1/det₀)(1 − ε + ε²), ε = (hω_e/2)²/det₀.
+        let w_e2 = w_e * w_e;
+        let (c2_d, c2_q) = (w_e * c.couple_d, w_e * c.couple_q);
+        let cross = w_e2 * c.quarter_h2;
+        let eps = w_e2 * c.det_per_w2;
+        let inv_det = c.inv_det0 * (1.0 - eps * (1.0 - eps));
+        let n_d =
+            (c.keep_d - cross) * i_d0 + c2_d * (i_q0 + c.half_h_over_l_q * u_q) + c.gain_d * u_d;
+        let n_q =
+            (c.keep_q - cross) * i_q0 - c2_q * (i_d0 + c.half_h_over_l_d * u_d) + c.gain_q * u_q;
+        let (i_d, i_q) = (n_d * inv_det, n_q * inv_det);
         self.i_d_a = i_d;
         self.i_q_a = i_q;
-        let total_load = load_nm + self.friction_nm(w);
-        let w_new = w + c.h_over_j * (torque - total_load);
-        self.speed_rad_s = w_new;
-        // Turned by the step's start speed, as `turns` (the encoder's angle): the middle of
-        // the next step is then off by `p·h·(ω − ω₀)/2`, bounded, not accumulating — and
-        // the rotation does not wait for this step's new speed.
-        self.mid_angle = rotate_unnormalised(self.mid_angle, w_e * c.h);
-        self.turns += c.h_over_2pi * w;
         let (m_d, m_q) = (0.5 * (i_d + i_d0), 0.5 * (i_q + i_q0));
+        let torque = c.torque_gain * (c.psi * m_q + (c.l_d - c.l_q) * m_d * m_q);
+        // `w + h/J (T − load − friction(w))`, grouped so that the chain from `w` to its
+        // successor is one multiply and two adds.
+        let (lin, quad) = (self.linear_friction, self.quadratic_friction);
+        let w_new = w * (1.0 - c.h_over_j * lin) + c.h_over_j * (torque - load_nm)
+            - c.h_over_j * quad * w * w.abs();
+        let total_load = load_nm + self.friction_nm(w);
+        self.speed_rad_s = w_new;
+        self.previous_speeds = (w, w1);
+        self.mid_angle = rotate_unnormalised(self.mid_angle, w_e_next * c.h);
+        self.turns += c.h_over_2pi * 0.5 * (w + w_new);
         PmsmPower {
-            electrical_w: 1.5 * (u_d * m_d + u_q * m_q),
+            electrical_w: 1.5 * (u_d * m_d + (u_q + w_e * c.psi) * m_q),
             copper_w: 1.5 * c.r * (m_d * m_d + m_q * m_q),
             load_w: total_load * 0.5 * (w + w_new),
         }

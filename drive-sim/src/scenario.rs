@@ -21,9 +21,10 @@ use pushsense_shared::dataset::{Push, RunParameters, SpeedStep};
 use serde::de::{self, Deserializer, MapAccess, Visitor};
 use serde::{Deserialize, Serialize};
 
+use crate::foc::DriveKind;
 use crate::params::DriveParams;
 use crate::rng::{self, DatasetRng};
-use crate::sim::{Fidelity, RunConfig, Sampling};
+use crate::sim::{FOC_AVERAGED_MAX_STEP_S, Fidelity, RunConfig, Sampling};
 
 /// Default linear friction, N·m per rad/s.
 pub const DEFAULT_LINEAR_FRICTION: f64 = 0.001;
@@ -42,7 +43,9 @@ pub const MAX_RPM: f64 = 3000.0;
 pub const MAX_PUSH_N: f64 = 400.0;
 /// Largest accepted run duration, s.
 pub const MAX_DURATION_S: f64 = 3600.0;
-/// Largest accepted integrator step, s (the stability bound in [`crate::plant`]).
+/// Largest accepted integrator step of a six-step drive, s (the stability bound in
+/// [`crate::plant`]; a FOC drive's is [`FOC_AVERAGED_MAX_STEP_S`]: its integrator is
+/// A-stable).
 pub const MAX_STEP_S: f64 = 20e-6;
 
 /// A number or a uniform range.
@@ -267,6 +270,11 @@ impl ScenarioFile {
             seed: self.seed,
             runs: self.runs,
             step_s: self.step_s,
+            default_step_s: self.fidelity.default_step_s_for(&self.drive),
+            max_step_s: match self.drive.kind {
+                DriveKind::SixStep => MAX_STEP_S,
+                DriveKind::Foc => FOC_AVERAGED_MAX_STEP_S,
+            },
             settle_s: self.settle_s,
             sampling: self.sampling,
         }
@@ -288,6 +296,10 @@ pub struct FamilyKeys {
     pub runs: usize,
     /// Integrator step, s, if the file fixes it.
     pub step_s: Option<f64>,
+    /// The step when the file does not fix it, s ([`Fidelity::default_step_s_for`]).
+    pub default_step_s: f64,
+    /// The longest step the file may fix, s.
+    pub max_step_s: f64,
     /// Discarded settling time, s, if the file fixes it.
     pub settle_s: Option<f64>,
     /// Sample representation.
@@ -297,8 +309,7 @@ pub struct FamilyKeys {
 impl FamilyKeys {
     /// The integrator step in use (the fidelity's default unless fixed).
     pub fn step_s(&self) -> f64 {
-        self.step_s
-            .unwrap_or_else(|| self.fidelity.default_step_s())
+        self.step_s.unwrap_or(self.default_step_s)
     }
 
     /// Samples per run.
@@ -320,7 +331,7 @@ impl FamilyKeys {
             return Err(check.invalid("runs", "must be at least 1"));
         }
         if let Some(step) = self.step_s {
-            check.fixed("step_s", step, 1e-7, MAX_STEP_S)?;
+            check.fixed("step_s", step, 1e-7, self.max_step_s)?;
         }
         if let Some(settle) = self.settle_s {
             check.fixed("settle_s", settle, 0.0, 10.0)?;

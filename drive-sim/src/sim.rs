@@ -2,8 +2,9 @@
 //!
 //! # Time base
 //! The controller runs every `1/control_hz` (100 µs), the plant every step `h` (5 µs
-//! switching, 20 µs averaged); the control period, the PWM period and the sample period must
-//! be whole multiples of `h`, and the sample period a whole multiple of the control period.
+//! switching, 20 µs averaged; a FOC drive's averaged step is [`foc_averaged_step_s`]); the
+//! control period, the PWM period and the sample period must be whole multiples of `h`, and
+//! the sample period a whole multiple of the control period.
 //! The speed reference, the push force and the noise torque are evaluated at each control
 //! tick and held for its steps.
 //!
@@ -37,6 +38,7 @@ use pushsense_shared::{MotorChannel, Truth};
 use serde::{Deserialize, Serialize};
 
 use crate::drive::{Drive, DriveStart, DriveTick, RAD_S_TO_RPM, StepSums};
+use crate::foc::DriveKind;
 use crate::params::DriveParams;
 use crate::rng::DatasetRng;
 
@@ -47,16 +49,26 @@ pub enum Fidelity {
     /// Buck PWM resolved (step ≤ 5 µs by default); reproduces the ripple.
     #[default]
     Switching,
-    /// Duty as a continuous input (20 µs step); faster, no PWM ripple.
+    /// Duty as a continuous input (20 µs step; FOC: up to a PWM period); faster, no PWM
+    /// ripple.
     Averaged,
 }
 
 impl Fidelity {
-    /// The default integrator step in seconds.
+    /// The default integrator step in seconds (the six-step drive's and a robot's).
     pub fn default_step_s(self) -> f64 {
         match self {
             Fidelity::Switching => 5e-6,
             Fidelity::Averaged => 20e-6,
+        }
+    }
+
+    /// The default integrator step for a motor on drive `p`, s: [`Self::default_step_s`],
+    /// but a FOC drive's `averaged` step is [`foc_averaged_step_s`].
+    pub fn default_step_s_for(self, p: &DriveParams) -> f64 {
+        match (self, p.kind) {
+            (Fidelity::Averaged, DriveKind::Foc) => foc_averaged_step_s(p),
+            _ => self.default_step_s(),
         }
     }
 
@@ -66,6 +78,39 @@ impl Fidelity {
             Fidelity::Switching => "switching",
             Fidelity::Averaged => "averaged",
         }
+    }
+}
+
+/// The longest step the FOC drive's `averaged` fidelity takes by default, s.
+pub const FOC_AVERAGED_MAX_STEP_S: f64 = 100e-6;
+/// The largest electrical angle a default FOC step turns at the motor's no-load speed, rad
+/// (the trapezoid's frequency error for the rotating current mode is `(hω_e)²/12`: 0.19 %).
+const FOC_MAX_TURN_PER_STEP_RAD: f64 = 0.15;
+
+/// The default `averaged` step of FOC drive `p`, s: the longest that divides its PWM and
+/// control periods (the mean-value inverter's voltage is constant over a PWM period), at
+/// most [`FOC_AVERAGED_MAX_STEP_S`] and 0.15 electrical rad at the no-load speed of a full
+/// battery (`ω_e = V_full / (√3 ψ)`). Periods that are not whole nanoseconds, or a common
+/// divisor below 1 µs, give the six-step default (20 µs), which the timing check then
+/// judges.
+pub fn foc_averaged_step_s(p: &DriveParams) -> f64 {
+    let ns = |period_s: f64| (period_s * 1e9).round() as u64;
+    let whole = |period_s: f64| ((period_s * 1e9).round() - period_s * 1e9).abs() < 1e-3;
+    let (pwm_s, control_s) = (1.0 / p.pwm_hz, 1.0 / p.control_hz);
+    let no_load_w_e = p.foc.battery_full_v / (3f64.sqrt() * p.flux_linkage_wb);
+    let longest = FOC_AVERAGED_MAX_STEP_S.min(FOC_MAX_TURN_PER_STEP_RAD / no_load_w_e);
+    let (mut a, mut b) = (ns(pwm_s), ns(control_s));
+    while b != 0 {
+        (a, b) = (b, a % b);
+    }
+    let common = a;
+    let longest_ns = ns(longest).max(1);
+    let parts = (common.div_ceil(longest_ns)..=common).find(|k| common % k == 0);
+    match parts {
+        Some(k) if whole(pwm_s) && whole(control_s) && common / k >= 1000 => {
+            (common / k) as f64 / 1e9
+        }
+        _ => Fidelity::Averaged.default_step_s(),
     }
 }
 
@@ -364,6 +409,20 @@ impl Simulation {
                     for _ in 0..n {
                         da.step::<false>(&tick_a.drive, &mut sa);
                         db.step::<false>(&tick_b.drive, &mut sb);
+                    }
+                }
+                (Drive::Foc(da), Drive::Foc(db)) if switching_a == switching_b => {
+                    let (la, lb) = (tick_a.drive.external_nm, tick_b.drive.external_nm);
+                    if switching_a {
+                        for _ in 0..n {
+                            da.step::<true>(la, &mut sa);
+                            db.step::<true>(lb, &mut sb);
+                        }
+                    } else {
+                        for _ in 0..n {
+                            da.step::<false>(la, &mut sa);
+                            db.step::<false>(lb, &mut sb);
+                        }
                     }
                 }
                 (da, db) => {

@@ -196,10 +196,11 @@ fn compare_with_gem(rows: &[GemRow], p: &DriveParams, substeps: usize) {
     for (name, [err, reference]) in ["i_d", "i_q", "speed", "torque"].iter().zip(sums) {
         let relative = (err / reference).sqrt();
         println!("step {h:.0e} s: {name}: RMS error / RMS value = {relative:.2e}");
-        assert!(relative < 0.01, "step {h} s: {name}: {relative}");
+        // The bound is 1 %; the second-order integrator is at 6e-5 at 20 µs.
+        assert!(relative < 1e-3, "step {h} s: {name}: {relative}");
     }
     println!("step {h:.0e} s: electrical angle: worst error {worst_angle:.2e} rad");
-    assert!(worst_angle < 0.01, "step {h} s: {worst_angle} rad");
+    assert!(worst_angle < 1e-3, "step {h} s: {worst_angle} rad");
 }
 
 /// The plant alone, driven by rotating stator voltages: the electrical energy in is the
@@ -283,4 +284,72 @@ fn the_shipped_foc_scenarios_run_on_their_batteries() {
         n += 1;
     }
     assert_eq!(n, 2000);
+}
+
+/// `averaged` takes whole PWM periods (or the longest step dividing them and the control
+/// period) by default; its samples match the same runs at a 5 µs step — with the current and
+/// encoder quantisation off, which otherwise lets the two closed loops part by an LSB now
+/// and then (at 10 µs as much as at 40 µs: a flip, not the integrator's error).
+#[test]
+fn the_default_averaged_step_matches_a_fine_step() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    for (name, step) in [("foc-odrive-hub", 100e-6), ("foc-vesc-hub", 40e-6)] {
+        let mut coarse = Scenario::load(&dir.join(format!("{name}.toml"))).expect(name);
+        assert_eq!(coarse.step_s(), step, "{name}");
+        coarse.file.drive.foc.current_lsb_a = 0.0;
+        coarse.file.drive.foc.encoder_cpr = 1 << 20;
+        let mut fine = coarse.clone();
+        fine.file.step_s = Some(5e-6);
+        let channels: [(&str, Channel); 4] = [
+            ("motor_current_a", |x| x.motor_current_a),
+            ("dc_current_a", |x| x.dc_current_a),
+            ("dc_voltage_v", |x| x.dc_voltage_v),
+            ("speed_rpm", |x| x.speed_rpm),
+        ];
+        for run in 0..4 {
+            let samples = |s: &Scenario| {
+                let mut sim = s.simulation(run).unwrap();
+                std::iter::from_fn(move || sim.next_sample()).collect::<Vec<Sample>>()
+            };
+            let (a, b) = (samples(&coarse), samples(&fine));
+            for (channel, f) in channels {
+                let err = a
+                    .iter()
+                    .zip(&b)
+                    .map(|(x, y)| (f(x) - f(y)).powi(2))
+                    .sum::<f64>();
+                let rms = b.iter().map(|y| f(y).powi(2)).sum::<f64>();
+                let relative = (err / rms).sqrt();
+                println!("{name} run {run} {channel}: RMS difference / RMS {relative:.2e}");
+                assert!(relative < 1e-3, "{name} run {run} {channel}: {relative}");
+            }
+        }
+    }
+}
+
+#[test]
+fn the_default_averaged_step_divides_the_periods_and_bounds_the_turn() {
+    use drive_sim::sim::foc_averaged_step_s;
+    let mut p = DriveParams {
+        kind: DriveKind::Foc,
+        pwm_hz: 12_500.0,
+        control_hz: 1000.0,
+        flux_linkage_wb: 0.023,
+        ..DriveParams::default()
+    };
+    p.foc.battery_full_v = 42.0;
+    // VESC: 80 µs PWM, 1 ms control: 40 µs divides both.
+    assert_eq!(foc_averaged_step_s(&p), 40e-6);
+    (p.pwm_hz, p.control_hz) = (10_000.0, 10_000.0);
+    assert_eq!(foc_averaged_step_s(&p), 100e-6);
+    p.pwm_hz = 25_000.0;
+    assert_eq!(foc_averaged_step_s(&p), 20e-6);
+    // A fast motor (no-load ω_e = 48 V / (√3 · 5 mWb) = 5543 rad/s): 0.15 rad is 27 µs, so
+    // the 100 µs period is cut in four.
+    (p.pwm_hz, p.flux_linkage_wb, p.foc.battery_full_v) = (10_000.0, 0.005, 48.0);
+    assert_eq!(foc_averaged_step_s(&p), 25e-6);
+    // 24 kHz is no whole number of nanoseconds: the six-step default, for the timing check
+    // to judge.
+    p.pwm_hz = 24_000.0;
+    assert_eq!(foc_averaged_step_s(&p), 20e-6);
 }

@@ -29,7 +29,7 @@ use crate::rng::{self, DatasetRng};
 use crate::robot::params::{Point, RobotParams, default_drive_motor, default_steer_motor};
 use crate::robot::sim::{RobotRunConfig, RobotSimulation};
 use crate::scenario::{
-    Check, FamilyKeys, MAX_DURATION_S, MAX_PUSH_N, Scenario, ScenarioError, Value,
+    Check, FamilyKeys, MAX_DURATION_S, MAX_PUSH_N, MAX_STEP_S, Scenario, ScenarioError, Value,
 };
 use crate::sim::{Fidelity, Sampling, SimError, check_periods};
 
@@ -341,6 +341,9 @@ impl RobotScenarioFile {
             seed: self.seed,
             runs: self.runs,
             step_s: self.step_s,
+            // The motors share one step: the six-step drive's default and bound.
+            default_step_s: self.fidelity.default_step_s(),
+            max_step_s: MAX_STEP_S,
             settle_s: self.settle_s,
             sampling: self.sampling,
         }
