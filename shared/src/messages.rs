@@ -97,6 +97,12 @@ impl Default for MotorChannel {
 }
 
 impl MotorChannel {
+    /// Whether the drive reports a fault for this motor ([`motor_flags::DRIVE_FAULT`]): its
+    /// currents and speed are then not the motor's, and no estimator reads them.
+    pub fn drive_fault(&self) -> bool {
+        self.flags & motor_flags::DRIVE_FAULT != 0
+    }
+
     /// The motor's role; `None` when the `role` byte names none (a newer or broken sender).
     pub fn role(&self) -> Option<MotorRole> {
         MotorRole::from_byte(self.role)
@@ -211,6 +217,11 @@ impl MotorSample {
     /// The valid channels (`channel_count` of them, at most [`MAX_MOTOR_CHANNELS`]).
     pub fn valid_channels(&self) -> &[MotorChannel] {
         &self.channels[..(self.channel_count as usize).min(MAX_MOTOR_CHANNELS)]
+    }
+
+    /// Whether a drive reports a fault on any valid channel ([`MotorChannel::drive_fault`]).
+    pub fn drive_fault(&self) -> bool {
+        self.valid_channels().iter().any(MotorChannel::drive_fault)
     }
 
     /// The channel of `module`'s motor of `role`, when the sample has it and it says so.

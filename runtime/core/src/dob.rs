@@ -80,7 +80,7 @@ use pushsense_shared::observer_table::{
     self, CurrentSign, Friction, ObserverBody, ObserverTableError,
 };
 use pushsense_shared::table_frame::crc32;
-use pushsense_shared::{MotorChannel, MotorSample, motor_flags};
+use pushsense_shared::{MotorChannel, MotorSample};
 
 /// rad/s per rpm.
 const RAD_S_PER_RPM: f32 = core::f32::consts::TAU / 60.0;
@@ -247,8 +247,7 @@ impl Dob {
         let dc_in_bounds =
             p.current_sign == CurrentSign::Signed || channel.dc_current_a.abs() <= p.max_current_a;
         // NaN fails every comparison.
-        let untrusted = channel.flags & motor_flags::DRIVE_FAULT != 0;
-        if untrusted
+        if channel.drive_fault()
             || !(w.abs() <= p.max_speed_rad_s && i.abs() <= p.max_current_a && dc_in_bounds)
         {
             return (f32::NAN, estimate_flags::INVALID_INPUT);
@@ -298,6 +297,7 @@ impl Dob {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pushsense_shared::motor_flags;
     use pushsense_shared::observer_table::{Filter, Identification, Mechanics};
 
     fn params(friction: Friction) -> DobParams {

@@ -142,7 +142,8 @@ impl<'a> Estimator<'a> {
     }
 
     /// One step on `sample`: the model's inputs computed from it ([`inputs_from_sample`]),
-    /// the robot's mass from the configuration, then [`Self::push`].
+    /// the robot's mass from the configuration, then [`Self::push`]. A sample with a channel
+    /// flagged `DRIVE_FAULT` ([`MotorSample::drive_fault`]) is `INVALID_INPUT`.
     pub fn push_sample(&mut self, sample: &MotorSample) -> Estimate {
         let mut x = [0.0; MAX_INPUTS];
         inputs_from_sample(sample, self.model.input_signals(), &mut x);
@@ -150,6 +151,10 @@ impl<'a> Estimator<'a> {
             if *signal == InputSignal::RobotMass {
                 *slot = self.robot_mass_kg;
             }
+        }
+        if sample.drive_fault() {
+            // A faulted drive's signals are not the motor's: invalid, the state untouched.
+            x.fill(f32::NAN);
         }
         let n = self.model.architecture.inputs as usize;
         self.push(&x[..n])

@@ -153,10 +153,13 @@ impl PlatformObserver {
     }
 
     /// One sample: the push `(fx, fy)` and yaw torque, flags `INVALID_INPUT` when it cannot be
-    /// estimated (state untouched).
+    /// estimated (state untouched): a signal missing or out of bounds, no mass, a channel
+    /// flagged `DRIVE_FAULT`.
     pub fn push(&mut self, sample: &MotorSample) -> Push {
         let m = self.mass_kg;
-        let Some((now, force)) = self.kinematics(sample).filter(|_| m.is_finite() && m > 0.0)
+        let Some((now, force)) = self
+            .kinematics(sample)
+            .filter(|_| m.is_finite() && m > 0.0 && !sample.drive_fault())
         else {
             return Push::none(estimate_flags::INVALID_INPUT);
         };
@@ -290,7 +293,7 @@ mod tests {
     }
 
     #[test]
-    fn steady_driving_without_current_is_no_push_and_bad_input_is_refused() {
+    fn steady_driving_without_current_is_no_push_and_bad_input_or_a_fault_is_refused() {
         let mut o = PlatformObserver::new(params(), 7).with_robot_mass(80.0);
         for _ in 0..300 {
             let e = o.push(&sample(0.3, 600.0, 0.0, 0.0));
@@ -300,6 +303,10 @@ mod tests {
         let e = o.push(&sample(f32::NAN, 600.0, 0.0, 0.0));
         assert_eq!(e.flags, estimate_flags::INVALID_INPUT);
         assert_eq!(o.output, before.output);
+        assert_eq!(o.velocity, before.velocity);
+        let mut faulted = sample(0.3, 600.0, 0.0, 0.0);
+        faulted.channels[1].flags |= pushsense_shared::motor_flags::DRIVE_FAULT;
+        assert_eq!(o.push(&faulted).flags, estimate_flags::INVALID_INPUT);
         assert_eq!(o.velocity, before.velocity);
         let mut unset = PlatformObserver::new(params(), 7);
         assert_eq!(

@@ -13,9 +13,10 @@
 //!    lost milliseconds perturb a streaming LSTM far less than a cold start would; the
 //!    disturbance observer integrates over the gap (and restarts after a long one).
 //! 4. **Invalid input** (NaN, ±∞, |z| > `MAX_INPUT_Z`; for the observer, speed or current
-//!    beyond its table's bounds): the estimator flags it
-//!    `INVALID_INPUT` with a NaN force and leaves its state untouched; the sample still counts
-//!    as seen (sequence and timestamp advance).
+//!    beyond its table's bounds; for every estimator, a channel flagged `DRIVE_FAULT`: a
+//!    faulted drive's currents are not the motor's): the estimator flags it `INVALID_INPUT`
+//!    with a NaN force and leaves its state untouched; the sample still counts as seen
+//!    (sequence and timestamp advance).
 //! 5. **Out of range** (an input outside the LSTM table's trained range, and the
 //!    `OUT_OF_RANGE_HOLD_SAMPLES` after it): estimated as usual, flagged `OUT_OF_RANGE`,
 //!    counted in [`SessionStats::out_of_range`].

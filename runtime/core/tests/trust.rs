@@ -185,3 +185,67 @@ fn tables_with_unusable_outputs_or_ranges_are_refused_by_name() {
         .is_ok()
     );
 }
+
+/// A drive that reports a fault (ODrive's `Axis_Error`, a bridge's `DRIVE_FAULT`) has
+/// currents that are not the motor's: every estimator answers `INVALID_INPUT` with no number
+/// and keeps its state, as for NaN.
+#[test]
+fn a_drive_fault_is_invalid_input_and_leaves_the_state_alone() {
+    let faulted = |mut s: MotorSample, channel: usize| {
+        s.channels[channel].flags |= pushsense_shared::motor_flags::DRIVE_FAULT;
+        s
+    };
+    // The single-motor LSTM: the faulted sample changes nothing that follows.
+    let bytes = table(&InputSignal::DEFAULT_INPUTS, 1);
+    let model = Model::from_bytes(&bytes).unwrap();
+    let (mut clean, mut dirty) = (
+        Estimator::new(model, Kernel::Portable),
+        Estimator::new(model, Kernel::Portable),
+    );
+    for k in 0..50 {
+        let s = MotorSample::single(
+            k,
+            k + 1,
+            MotorChannel {
+                dc_current_a: (k as f32 * 0.3).sin() * 5.0,
+                dc_voltage_v: 6.0,
+                ..MotorChannel::default()
+            },
+        );
+        if k % 7 == 3 {
+            let e = dirty.push_sample(&faulted(s, 0));
+            assert_eq!(e.flags, f::INVALID_INPUT, "sample {k}");
+            assert!(e.force_n().is_nan());
+        }
+        assert_eq!(clean.push_sample(&s), dirty.push_sample(&s), "sample {k}");
+    }
+    // A robot model: a fault on any motor, a steer motor's too, invalidates the sample.
+    let robot = [
+        InputSignal::Module {
+            module: 0,
+            feature: ModuleFeature::DriveCurrentX,
+        },
+        InputSignal::RobotMass,
+    ];
+    let mut m = FloatModel::pytorch_init(&robot, 1, 8, 2, Mode::Streaming, 5);
+    m.input_min = vec![-10.0, 40.0];
+    m.input_max = vec![10.0, 150.0];
+    m.output_std = vec![50.0; 2];
+    let bytes = quantise(&m, PROVENANCE).unwrap();
+    let model = Model::from_bytes(&bytes).unwrap();
+    let mut s = Session::new(
+        Estimator::new(model, Kernel::detect()).with_robot_mass(95.0),
+        u64::MAX,
+        0,
+    );
+    assert_eq!(s.on_sample(&robot_sample(0, 0.3), 1).unwrap().flags, 0);
+    for (seq, channel) in [(1, 0), (2, 3)] {
+        let e = s
+            .on_sample(&faulted(robot_sample(seq, 0.3), channel), seq + 1)
+            .unwrap();
+        assert_eq!(e.flags, f::INVALID_INPUT, "channel {channel}");
+        assert!(e.force_x_n.is_nan() && e.force_n.is_nan());
+    }
+    assert_eq!(s.stats().invalid, 2);
+    assert_eq!(s.on_sample(&robot_sample(3, 0.3), 4).unwrap().flags, 0);
+}
