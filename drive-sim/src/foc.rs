@@ -46,8 +46,12 @@
 //!   `current_bandwidth_hz` by pole-zero cancellation (`K_p = L ω_c`, `K_i = R ω_c`), with
 //!   the back-EMF and cross-coupling decoupled; the voltage vector limited to
 //!   `max_modulation · V_bus / √3` (the linear range of space-vector PWM), integrators frozen
-//!   while it is limited; inverse Park at the period's mid-angle; min-max (space-vector)
-//!   common-mode injection into three leg duties.
+//!   while it is limited; min-max (space-vector) common-mode injection into three leg
+//!   duties. As in the firmware, the duties computed from the currents sampled at a period's
+//!   start are loaded for the next period (the compute delay), so the inverse Park turns
+//!   them by the PLL angle advanced 1.5 periods — the middle of the period they act in
+//!   (ODrive's `pwm_phase = phase + 1.5 · current_meas_period · phase_vel`). The delay also
+//!   takes the current loop off the plant steps' critical path.
 //! * **Encoder PLL**, at the current-loop rate: the encoder count (`encoder_cpr` per
 //!   mechanical turn; a hub motor's Hall sensors give `6 · pole pairs`) tracked by a
 //!   second-order PLL (ODrive's: `K_p = 2 ω_pll`, `K_i = K_p² / 4`); its position is the
@@ -220,12 +224,20 @@ fn rotate(a: (f64, f64), d: f64) -> (f64, f64) {
     renormalised(rotate_unnormalised(a, d))
 }
 
-/// `⌊x⌋` for `|x| < 2⁶³` (a conversion and a compare, not a library call: the x86-64
-/// baseline has no rounding instruction).
+/// `x` rounded to the nearest integer (ties to even) for `|x| < 2⁵¹`: adding and taking away
+/// `1.5 · 2⁵²` leaves no fraction bits (two adds: no conversion and no library call, the
+/// x86-64 baseline has no rounding instruction).
+#[inline(always)]
+fn round(x: f64) -> f64 {
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    (x + SHIFT) - SHIFT
+}
+
+/// `⌊x⌋` for `|x| < 2⁵¹` (see [`round`]).
 #[inline(always)]
 fn floor(x: f64) -> f64 {
-    let t = x as i64 as f64;
-    if t > x { t - 1.0 } else { t }
+    let r = round(x);
+    if r > x { r - 1.0 } else { r }
 }
 
 /// [`rotate`] without the renormalisation: the length drifts by rounding only (the
@@ -243,6 +255,18 @@ fn rotate_unnormalised((c, s): (f64, f64), d: f64) -> (f64, f64) {
 fn renormalised((c, s): (f64, f64)) -> (f64, f64) {
     let norm = 1.5 - 0.5 * (c * c + s * s);
     (c * norm, s * norm)
+}
+
+/// The legs' duties for the stator-frame voltages `(m_α, m_β)` per volt of the bus:
+/// min-max (space-vector) common mode, clipped to `[0, 1]` (which the linear range, `|m| ≤
+/// 1/√3`, never reaches).
+#[inline(always)]
+fn duties((m_alpha, m_beta): (f64, f64)) -> [f64; 3] {
+    let m_a = m_alpha;
+    let m_b = -0.5 * m_alpha + 0.5 * SQRT_3 * m_beta;
+    let m_c = -0.5 * m_alpha - 0.5 * SQRT_3 * m_beta;
+    let common = -0.5 * (m_a.max(m_b).max(m_c) + m_a.min(m_b).min(m_c));
+    [m_a, m_b, m_c].map(|m| limit(0.5 + m + common, 0.0, 1.0))
 }
 
 /// The fraction of step `j` (of `n` in the PWM period) during which a centre-aligned leg of
@@ -317,8 +341,11 @@ pub struct Pmsm {
     /// `p·h·(ω − ω₀)/2`, see [`Self::step`]) as `(cos, sin)`: the angle the step's voltages
     /// are turned into the rotor frame at.
     mid_angle: (f64, f64),
-    /// Mechanical angle, turns (unwrapped: the encoder counts it).
-    pub turns: f64,
+    /// The mechanical angle by the steps' start speeds, turns (unwrapped: the encoder counts
+    /// it; [`Self::turns`] makes it the trapezoid's).
+    left_turns: f64,
+    /// The speed `left_turns` started from, rad/s.
+    start_speed_rad_s: f64,
 }
 
 impl Pmsm {
@@ -365,14 +392,16 @@ impl Pmsm {
             speed_rad_s: 0.0,
             previous_speeds: (0.0, 0.0),
             mid_angle: (1.0, 0.0),
-            turns: 0.0,
+            left_turns: 0.0,
+            start_speed_rad_s: 0.0,
         }
     }
 
     /// Sets the mechanical angle (and with it the electrical one), turns, and the speed,
     /// rad/s.
     pub fn set_state(&mut self, turns: f64, speed_rad_s: f64) {
-        self.turns = turns;
+        self.left_turns = turns;
+        self.start_speed_rad_s = speed_rad_s;
         self.speed_rad_s = speed_rad_s;
         self.previous_speeds = (speed_rad_s, speed_rad_s);
         let theta = TAU * self.c.p * turns + self.half_turn();
@@ -394,7 +423,16 @@ impl Pmsm {
     /// The electrical angle now as `(cos, sin)`.
     #[inline(always)]
     fn angle(&self) -> (f64, f64) {
-        rotate(self.mid_angle, -self.half_turn())
+        // Unit to rounding: `mid_angle` is renormalised once a PWM period and turned by the
+        // series only, whose gain is 1 + O(d⁸).
+        rotate_unnormalised(self.mid_angle, -self.half_turn())
+    }
+
+    /// The mechanical angle, turns (unwrapped): the step-mean speeds' sum, which is the start
+    /// speeds' plus half a step of the speed gained since [`Self::set_state`] (kept so that
+    /// no step waits for its new speed).
+    pub fn turns(&self) -> f64 {
+        self.left_turns + 0.5 * self.c.h_over_2pi * (self.speed_rad_s - self.start_speed_rad_s)
     }
 
     /// The electrical angle in `(−π, π]`, rad.
@@ -475,7 +513,7 @@ impl Pmsm {
         self.speed_rad_s = w_new;
         self.previous_speeds = (w, w1);
         self.mid_angle = rotate_unnormalised(self.mid_angle, w_e_next * c.h);
-        self.turns += c.h_over_2pi * 0.5 * (w + w_new);
+        self.left_turns += c.h_over_2pi * w;
         PmsmPower {
             electrical_w: 1.5 * (u_d * m_d + (u_q + w_e * c.psi) * m_q),
             copper_w: 1.5 * c.r * (m_d * m_d + m_q * m_q),
@@ -521,9 +559,17 @@ pub(crate) struct FocDrive {
     inv_bus_v: f64,
     /// Sum of the bus current over this PWM period's steps, A.
     period_bus_a: f64,
+    /// The legs' duties over this period (`switching` only), and those computed at its start
+    /// for the next.
     duty: [f64; 3],
-    /// The period's mean stator-frame voltages `(u_α, u_β)` (what `averaged` applies).
+    next_duty: [f64; 3],
+    /// This period's mean stator-frame voltages `(u_α, u_β)`, what `averaged` applies: the
+    /// commanded vector — which the limit keeps in the linear range of space-vector PWM,
+    /// where no duty clips and the legs' mean voltages are exactly it — on this period's bus.
     mean_voltage: (f64, f64),
+    /// The vector computed for the next period per volt of the bus it was computed with (the
+    /// inverter applies duties: the bus then may differ).
+    next_modulation: (f64, f64),
     int_d: f64,
     int_q: f64,
     iq_ref: f64,
@@ -584,7 +630,13 @@ impl FocDrive {
         motor.i_q_a = iq;
         let open = f.open_circuit_v(f.state_of_charge);
         let bus_a = 1.5 * (p.phase_resistance_ohm * iq + pp * speed_rad_s * c.psi) * iq / open;
-        Self {
+        // The first period's voltages: the steady state's, at that period's middle angle.
+        let w_e = pp * speed_rad_s;
+        let (u_d, u_q) = (-w_e * c.l_q * iq, p.phase_resistance_ohm * iq + w_e * c.psi);
+        let (cm, sm) = rotate(motor.angle(), 0.5 * w_e * pwm_period);
+        let steady = (cm * u_d - sm * u_q, sm * u_d + cm * u_q);
+        let bus_v = open - f.battery_resistance_ohm * bus_a;
+        let mut drive = Self {
             c,
             foc: f,
             pll_angle: motor.angle(),
@@ -593,11 +645,17 @@ impl FocDrive {
             steps_per_pwm,
             pwm_step: 0,
             soc: f.state_of_charge,
-            bus_v: open - f.battery_resistance_ohm * bus_a,
-            inv_bus_v: 1.0 / (open - f.battery_resistance_ohm * bus_a),
+            bus_v,
+            inv_bus_v: 1.0 / bus_v,
             period_bus_a: bus_a * steps_per_pwm as f64,
             duty: [0.5; 3],
-            mean_voltage: (0.0, 0.0),
+            next_duty: [0.5; 3],
+            mean_voltage: steady,
+            next_modulation: if bus_v > 0.0 {
+                (steady.0 / bus_v, steady.1 / bus_v)
+            } else {
+                (0.0, 0.0)
+            },
             int_d: 0.0,
             int_q: p.phase_resistance_ohm * iq,
             iq_ref: iq,
@@ -605,7 +663,9 @@ impl FocDrive {
             pll_pos: angle_turns * cpr,
             pll_vel: speed_rad_s / c.counts_to_rad,
             iq_measured: iq,
-        }
+        };
+        drive.next_duty = duties(drive.next_modulation);
+        drive
     }
 
     /// The speed loop, once per control period: the `i_q` reference for `ref_rpm`.
@@ -630,9 +690,9 @@ impl FocDrive {
     }
 
     /// The start of a PWM period: the battery after the last period's charge, then the
-    /// current loop and the PLL.
+    /// current loop and the PLL (and with `SWITCHING` the legs' duties).
     #[inline(always)]
-    fn period_start(&mut self) {
+    fn period_start<const SWITCHING: bool>(&mut self) {
         let n = self.steps_per_pwm as f64;
         self.soc -= self.c.h_per_charge * self.period_bus_a;
         let mean_a = self.period_bus_a / n;
@@ -640,16 +700,21 @@ impl FocDrive {
         self.bus_v = self.foc.open_circuit_v(self.soc) - self.foc.battery_resistance_ohm * mean_a;
         self.inv_bus_v = 1.0 / self.bus_v;
         self.motor.renormalise();
-        self.current_loop();
+        let (m_alpha, m_beta) = self.next_modulation;
+        self.mean_voltage = (m_alpha * self.bus_v, m_beta * self.bus_v);
+        if SWITCHING {
+            self.duty = self.next_duty;
+        }
+        self.current_loop::<SWITCHING>();
     }
 
-    /// The current loop and the PLL.
+    /// The current loop and the PLL (and with `SWITCHING` the legs' duties).
     #[inline(always)]
-    fn current_loop(&mut self) {
+    fn current_loop<const SWITCHING: bool>(&mut self) {
         let c = self.c;
         let t = c.pwm_period;
         // Encoder and PLL.
-        let count = floor(self.motor.turns * c.cpr) + 0.5;
+        let count = floor(self.motor.turns() * c.cpr) + 0.5;
         let predicted = self.pll_pos + t * self.pll_vel;
         let err = count - predicted;
         let new_pos = predicted + t * c.pll_kp * err;
@@ -667,7 +732,7 @@ impl FocDrive {
         let lsb = self.foc.current_lsb_a;
         let q = |x: f64| {
             if lsb > 0.0 {
-                floor(x * c.inv_lsb + 0.5) * lsb
+                round(x * c.inv_lsb) * lsb
             } else {
                 x
             }
@@ -695,17 +760,14 @@ impl FocDrive {
             self.int_d = int_d;
             self.int_q = int_q;
         }
-        // Inverse Park at the period's mid-angle, min-max common mode, duties.
-        let (cm, sm) = rotate(self.pll_angle, 0.5 * w_e * t);
-        let u_alpha = cm * u_d - sm * u_q;
-        let u_beta = sm * u_d + cm * u_q;
-        let u_a = u_alpha;
-        let u_b = -0.5 * u_alpha + 0.5 * SQRT_3 * u_beta;
-        let u_c = -0.5 * u_alpha - 0.5 * SQRT_3 * u_beta;
-        let common = -0.5 * (u_a.max(u_b).max(u_c) + u_a.min(u_b).min(u_c));
+        // Inverse Park at the next period's mid-angle (the firmware's 1.5-period phase
+        // advance for its compute delay), for the legs' duties.
+        let (cm, sm) = rotate_unnormalised(self.pll_angle, 1.5 * w_e * t);
         let inv_v = if v_bus > 0.0 { self.inv_bus_v } else { 0.0 };
-        self.duty = [u_a, u_b, u_c].map(|u| limit(0.5 + (u + common) * inv_v, 0.0, 1.0));
-        self.mean_voltage = self.stator_voltage(self.duty);
+        self.next_modulation = ((cm * u_d - sm * u_q) * inv_v, (sm * u_d + cm * u_q) * inv_v);
+        if SWITCHING {
+            self.next_duty = duties(self.next_modulation);
+        }
     }
 
     /// The stator-frame phase voltages `(u_α, u_β)` of legs on for `legs` of the step: the
@@ -724,7 +786,7 @@ impl FocDrive {
     #[inline(always)]
     pub fn step<const SWITCHING: bool>(&mut self, load_nm: f64, sums: &mut StepSums) {
         if self.pwm_step == 0 {
-            self.period_start();
+            self.period_start::<SWITCHING>();
         }
         let (u_alpha, u_beta) = if SWITCHING {
             let (j, n) = (self.pwm_step as f64, self.steps_per_pwm as f64);
@@ -771,6 +833,26 @@ mod tests {
             control_hz: 10_000.0,
             wheel_radius_m: 0.0826,
             ..DriveParams::default()
+        }
+    }
+
+    #[test]
+    fn floor_and_round_by_addition_match_the_library() {
+        for x in [
+            0.0,
+            -0.0,
+            0.1,
+            -0.1,
+            2.5,
+            -2.5,
+            3.0,
+            -3.0,
+            1e15 + 0.5,
+            -1e15 - 0.25,
+            12345.999,
+        ] {
+            assert_eq!(floor(x), x.floor(), "floor {x}");
+            assert_eq!(round(x), x.round_ties_even(), "round {x}");
         }
     }
 
@@ -897,18 +979,34 @@ mod tests {
             },
             ..hub()
         };
-        let mut d = locked(&p, 20e-6);
-        d.iq_ref = 1000.0;
-        let mut sums = StepSums::default();
-        for _ in 0..5000 {
-            d.step::<false>(0.0, &mut sums);
+        for switching in [false, true] {
+            let mut d = locked(&p, 20e-6);
+            d.iq_ref = 1000.0;
+            let mut sums = StepSums::default();
+            for _ in 0..5000 {
+                if switching {
+                    d.step::<true>(0.0, &mut sums);
+                } else {
+                    d.step::<false>(0.0, &mut sums);
+                }
+            }
+            let v_bus = d.open_circuit_v();
+            let u_max = p.foc.max_modulation * v_bus / SQRT_3;
+            // At standstill the steady current is u / R (amplitude-invariant).
+            let i = d.motor.i_q_a.hypot(d.motor.i_d_a);
+            assert!((i - u_max / 2.0).abs() < 0.01 * u_max / 2.0, "{i} A");
+            if switching {
+                // In the linear range no duty clips, and the legs' mean voltages are the
+                // commanded vector (what `averaged` applies).
+                assert!(
+                    d.duty.iter().all(|x| (0.0..1.0).contains(x)),
+                    "{:?}",
+                    d.duty
+                );
+                let (a, b) = (d.stator_voltage(d.duty), d.mean_voltage);
+                assert!((a.0 - b.0).abs() + (a.1 - b.1).abs() < 1e-12 * v_bus);
+            }
         }
-        let v_bus = d.open_circuit_v();
-        let u_max = p.foc.max_modulation * v_bus / SQRT_3;
-        // At standstill the steady current is u / R (amplitude-invariant).
-        let i = d.motor.i_q_a.hypot(d.motor.i_d_a);
-        assert!((i - u_max / 2.0).abs() < 0.01 * u_max / 2.0, "{i} A");
-        assert!(d.duty.iter().all(|x| (0.0..=1.0).contains(x)));
     }
 
     #[test]
@@ -942,7 +1040,7 @@ mod tests {
             period_a += (sums.dc_current - before) / per_pwm as f64;
         }
         // The last period's charge is drawn at the next period's start.
-        d.period_start();
+        d.period_start::<false>();
         let drained = (soc0 - d.soc) * 3600.0 * p.foc.battery_capacity_ah;
         assert!(
             charge > 0.0 && (drained - charge).abs() < 1e-9 * charge,
