@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 use crate::foc::DriveKind;
 use crate::params::DriveParams;
 use crate::rng::{self, DatasetRng};
-use crate::sim::{FOC_AVERAGED_MAX_STEP_S, Fidelity, RunConfig, Sampling};
+use crate::sim::{Fidelity, MAX_FOC_STEP_S, RunConfig, Sampling};
 
 /// Default linear friction, N·m per rad/s.
 pub const DEFAULT_LINEAR_FRICTION: f64 = 0.001;
@@ -44,7 +44,7 @@ pub const MAX_PUSH_N: f64 = 400.0;
 /// Largest accepted run duration, s.
 pub const MAX_DURATION_S: f64 = 3600.0;
 /// Largest accepted integrator step of a six-step drive, s (the stability bound in
-/// [`crate::plant`]; a FOC drive's is [`FOC_AVERAGED_MAX_STEP_S`]: its integrator is
+/// [`crate::plant`]; a FOC drive's is [`MAX_FOC_STEP_S`]: its integrator is
 /// A-stable).
 pub const MAX_STEP_S: f64 = 20e-6;
 
@@ -273,7 +273,7 @@ impl ScenarioFile {
             default_step_s: self.fidelity.default_step_s_for(&self.drive),
             max_step_s: match self.drive.kind {
                 DriveKind::SixStep => MAX_STEP_S,
-                DriveKind::Foc => FOC_AVERAGED_MAX_STEP_S,
+                DriveKind::Foc => MAX_FOC_STEP_S,
             },
             settle_s: self.settle_s,
             sampling: self.sampling,

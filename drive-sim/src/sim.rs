@@ -81,31 +81,34 @@ impl Fidelity {
     }
 }
 
-/// The longest step the FOC drive's `averaged` fidelity takes by default, s.
-pub const FOC_AVERAGED_MAX_STEP_S: f64 = 100e-6;
+/// The longest step of a FOC drive, s: the cap of its default `averaged` step and the longest
+/// a scenario may fix (its integrator is A-stable).
+pub const MAX_FOC_STEP_S: f64 = 100e-6;
 /// The largest electrical angle a default FOC step turns at the motor's no-load speed, rad
 /// (the trapezoid's frequency error for the rotating current mode is `(hω_e)²/12`: 0.19 %).
 const FOC_MAX_TURN_PER_STEP_RAD: f64 = 0.15;
 
 /// The default `averaged` step of FOC drive `p`, s: the longest that divides its PWM and
 /// control periods (the mean-value inverter's voltage is constant over a PWM period), at
-/// most [`FOC_AVERAGED_MAX_STEP_S`] and 0.15 electrical rad at the no-load speed of a full
-/// battery (`ω_e = V_full / (√3 ψ)`). Periods that are not whole nanoseconds, or a common
-/// divisor below 1 µs, give the six-step default (20 µs), which the timing check then
-/// judges.
+/// most [`MAX_FOC_STEP_S`] and 0.15 electrical rad at the no-load speed of a full
+/// battery (`ω_e = V_full / (√3 ψ)`). Periods that are not whole nanoseconds, a common
+/// divisor below 1 µs, or none among the 1000 candidates past the longest step, give the
+/// six-step default (20 µs), which the timing check then judges.
 pub fn foc_averaged_step_s(p: &DriveParams) -> f64 {
     let ns = |period_s: f64| (period_s * 1e9).round() as u64;
     let whole = |period_s: f64| ((period_s * 1e9).round() - period_s * 1e9).abs() < 1e-3;
     let (pwm_s, control_s) = (1.0 / p.pwm_hz, 1.0 / p.control_hz);
     let no_load_w_e = p.foc.battery_full_v / (3f64.sqrt() * p.flux_linkage_wb);
-    let longest = FOC_AVERAGED_MAX_STEP_S.min(FOC_MAX_TURN_PER_STEP_RAD / no_load_w_e);
+    let longest = MAX_FOC_STEP_S.min(FOC_MAX_TURN_PER_STEP_RAD / no_load_w_e);
     let (mut a, mut b) = (ns(pwm_s), ns(control_s));
     while b != 0 {
         (a, b) = (b, a % b);
     }
     let common = a;
-    let longest_ns = ns(longest).max(1);
-    let parts = (common.div_ceil(longest_ns)..=common).find(|k| common % k == 0);
+    // The fewest parts of the common period that make a short enough step: one to four for
+    // any real drive; the search is bounded (pathological periods fall back).
+    let first = common.div_ceil(ns(longest).max(1)).max(1);
+    let parts = (first..first.saturating_add(1000)).find(|k| common % k == 0);
     match parts {
         Some(k) if whole(pwm_s) && whole(control_s) && common / k >= 1000 => {
             (common / k) as f64 / 1e9

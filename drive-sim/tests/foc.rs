@@ -352,4 +352,8 @@ fn the_default_averaged_step_divides_the_periods_and_bounds_the_turn() {
     // to judge.
     p.pwm_hz = 24_000.0;
     assert_eq!(foc_averaged_step_s(&p), 20e-6);
+    // Periods of hours whose common divisor is a large prime number of nanoseconds: the
+    // search is bounded (found by reading the code: an unbounded one would not return).
+    (p.pwm_hz, p.control_hz) = (1e9 / 999_999_999_989.0, 1e9 / (2.0 * 999_999_999_989.0));
+    assert_eq!(foc_averaged_step_s(&p), 20e-6);
 }
