@@ -302,9 +302,8 @@ struct MotorCoeffs {
     half_h_over_l_d: f64,
     /// `(h/2)²`: the coupling's determinant term per unit `ω_e²`.
     quarter_h2: f64,
-    /// `1 / ((1 + hR/2L_d)(1 + hR/2L_q))`, and `(h/2)²` times it.
+    /// `1 / ((1 + hR/2L_d)(1 + hR/2L_q))`.
     inv_det0: f64,
-    det_per_w2: f64,
     torque_gain: f64,
     h_over_j: f64,
     h_over_2pi: f64,
@@ -380,7 +379,6 @@ impl Pmsm {
                 half_h_over_l_d: 0.5 * h / l_d,
                 quarter_h2: 0.25 * h * h,
                 inv_det0,
-                det_per_w2: 0.25 * h * h * inv_det0,
                 torque_gain: 1.5 * pp,
                 h_over_j: step_s / p.total_inertia_kg_m2(),
                 h_over_2pi: step_s / TAU,
@@ -493,7 +491,7 @@ impl Pmsm {
         let w_e2 = w_e * w_e;
         let (c2_d, c2_q) = (w_e * c.couple_d, w_e * c.couple_q);
         let cross = w_e2 * c.quarter_h2;
-        let eps = w_e2 * c.det_per_w2;
+        let eps = cross * c.inv_det0;
         let inv_det = c.inv_det0 * (1.0 - eps * (1.0 - eps));
         let n_d =
             (c.keep_d - cross) * i_d0 + c2_d * (i_q0 + c.half_h_over_l_q * u_q) + c.gain_d * u_d;
@@ -633,13 +631,14 @@ impl FocDrive {
         // The first period's voltages: the steady state's, at that period's middle angle.
         let w_e = pp * speed_rad_s;
         let (u_d, u_q) = (-w_e * c.l_q * iq, p.phase_resistance_ohm * iq + w_e * c.psi);
-        let (cm, sm) = rotate(motor.angle(), 0.5 * w_e * pwm_period);
+        let angle = motor.angle();
+        let (cm, sm) = rotate(angle, 0.5 * w_e * pwm_period);
         let steady = (cm * u_d - sm * u_q, sm * u_d + cm * u_q);
         let bus_v = open - f.battery_resistance_ohm * bus_a;
         let mut drive = Self {
             c,
             foc: f,
-            pll_angle: motor.angle(),
+            pll_angle: angle,
             motor,
             steps_per_tick,
             steps_per_pwm,

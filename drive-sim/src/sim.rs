@@ -320,6 +320,16 @@ pub struct Simulation {
     torque_per_newton: f64,
 }
 
+/// `n` steps of two plants, alternated so that the CPU overlaps their (latency-bound)
+/// integrations.
+#[inline(always)]
+fn interleaved(n: usize, mut a: impl FnMut(), mut b: impl FnMut()) {
+    for _ in 0..n {
+        a();
+        b();
+    }
+}
+
 impl Simulation {
     /// Sets up a run at its initial steady state and simulates (and discards) the settling
     /// time. `rng` continues the run's stream after its parameters were drawn.
@@ -401,36 +411,40 @@ impl Simulation {
             let (tick_a, tick_b) = (a.begin_tick(), b.begin_tick());
             let (mut sa, mut sb) = (StepSums::default(), StepSums::default());
             let n = a.drive.steps_per_tick();
+            let (ta, tb) = (&tick_a.drive, &tick_b.drive);
+            let (la, lb) = (ta.external_nm, tb.external_nm);
             match (&mut a.drive, &mut b.drive) {
                 (Drive::SixStep(da), Drive::SixStep(db)) if switching_a && switching_b => {
-                    for _ in 0..n {
-                        da.step::<true>(&tick_a.drive, &mut sa);
-                        db.step::<true>(&tick_b.drive, &mut sb);
-                    }
+                    interleaved(
+                        n,
+                        || da.step::<true>(ta, &mut sa),
+                        || db.step::<true>(tb, &mut sb),
+                    );
                 }
                 (Drive::SixStep(da), Drive::SixStep(db)) if !switching_a && !switching_b => {
-                    for _ in 0..n {
-                        da.step::<false>(&tick_a.drive, &mut sa);
-                        db.step::<false>(&tick_b.drive, &mut sb);
-                    }
+                    interleaved(
+                        n,
+                        || da.step::<false>(ta, &mut sa),
+                        || db.step::<false>(tb, &mut sb),
+                    );
                 }
-                (Drive::Foc(da), Drive::Foc(db)) if switching_a == switching_b => {
-                    let (la, lb) = (tick_a.drive.external_nm, tick_b.drive.external_nm);
-                    if switching_a {
-                        for _ in 0..n {
-                            da.step::<true>(la, &mut sa);
-                            db.step::<true>(lb, &mut sb);
-                        }
-                    } else {
-                        for _ in 0..n {
-                            da.step::<false>(la, &mut sa);
-                            db.step::<false>(lb, &mut sb);
-                        }
-                    }
+                (Drive::Foc(da), Drive::Foc(db)) if switching_a && switching_b => {
+                    interleaved(
+                        n,
+                        || da.step::<true>(la, &mut sa),
+                        || db.step::<true>(lb, &mut sb),
+                    );
+                }
+                (Drive::Foc(da), Drive::Foc(db)) if !switching_a && !switching_b => {
+                    interleaved(
+                        n,
+                        || da.step::<false>(la, &mut sa),
+                        || db.step::<false>(lb, &mut sb),
+                    );
                 }
                 (da, db) => {
-                    da.run_steps(switching_a, &tick_a.drive, &mut sa);
-                    db.run_steps(switching_b, &tick_b.drive, &mut sb);
+                    da.run_steps(switching_a, ta, &mut sa);
+                    db.run_steps(switching_b, tb, &mut sb);
                 }
             }
             a.end_tick(&tick_a, &sa, &mut acc_a);

@@ -85,8 +85,9 @@ fn robot_sample(seq: u64, steer_angle: f32) -> MotorSample {
     })
 }
 
-#[test]
-fn a_robot_model_needs_its_mass_and_publishes_a_vector() {
+/// A random robot model (push vector out) reading module 0's drive current, module 1's steer
+/// current and the robot's mass, trained on `[-10, 10]` A and 40–150 kg.
+fn robot_table() -> Vec<u8> {
     let inputs = [
         InputSignal::Module {
             module: 0,
@@ -102,7 +103,12 @@ fn a_robot_model_needs_its_mass_and_publishes_a_vector() {
     m.input_min = vec![-10.0, -10.0, 40.0];
     m.input_max = vec![10.0, 10.0, 150.0];
     m.output_std = vec![50.0; 2];
-    let bytes = quantise(&m, PROVENANCE).unwrap();
+    quantise(&m, PROVENANCE).unwrap()
+}
+
+#[test]
+fn a_robot_model_needs_its_mass_and_publishes_a_vector() {
+    let bytes = robot_table();
     let model = Model::from_bytes(&bytes).unwrap();
     assert_eq!(
         model.output_layout(),
@@ -219,19 +225,9 @@ fn a_drive_fault_is_invalid_input_and_leaves_the_state_alone() {
         }
         assert_eq!(clean.push_sample(&s), dirty.push_sample(&s), "sample {k}");
     }
-    // A robot model: a fault on any motor, a steer motor's too, invalidates the sample.
-    let robot = [
-        InputSignal::Module {
-            module: 0,
-            feature: ModuleFeature::DriveCurrentX,
-        },
-        InputSignal::RobotMass,
-    ];
-    let mut m = FloatModel::pytorch_init(&robot, 1, 8, 2, Mode::Streaming, 5);
-    m.input_min = vec![-10.0, 40.0];
-    m.input_max = vec![10.0, 150.0];
-    m.output_std = vec![50.0; 2];
-    let bytes = quantise(&m, PROVENANCE).unwrap();
+    // A robot model: a fault on any motor invalidates the sample — one the model reads
+    // (module 0's drive), a steer motor and a drive motor it does not read.
+    let bytes = robot_table();
     let model = Model::from_bytes(&bytes).unwrap();
     let mut s = Session::new(
         Estimator::new(model, Kernel::detect()).with_robot_mass(95.0),
@@ -239,13 +235,13 @@ fn a_drive_fault_is_invalid_input_and_leaves_the_state_alone() {
         0,
     );
     assert_eq!(s.on_sample(&robot_sample(0, 0.3), 1).unwrap().flags, 0);
-    for (seq, channel) in [(1, 0), (2, 3)] {
+    for (seq, channel) in [(1, 0), (2, 1), (3, 2)] {
         let e = s
             .on_sample(&faulted(robot_sample(seq, 0.3), channel), seq + 1)
             .unwrap();
         assert_eq!(e.flags, f::INVALID_INPUT, "channel {channel}");
         assert!(e.force_x_n.is_nan() && e.force_n.is_nan());
     }
-    assert_eq!(s.stats().invalid, 2);
-    assert_eq!(s.on_sample(&robot_sample(3, 0.3), 4).unwrap().flags, 0);
+    assert_eq!(s.stats().invalid, 3);
+    assert_eq!(s.on_sample(&robot_sample(4, 0.3), 5).unwrap().flags, 0);
 }
