@@ -517,10 +517,10 @@ impl DatasetArgs {
         // if nothing is written.
         let writer = pushsense_shared::dataset::DatasetWriter::begin(dir)?;
         let assumed = self.push_free.then(|| pushsense_shared::Truth::force(0.0));
-        let (inputs, truth, cut) = replay::cut_into_runs(source, per_run, assumed)?;
+        let (inputs, truth, flags, cut) = replay::cut_into_runs(source, per_run, assumed)?;
         if cut.runs == 0 {
             bail!(
-                "no run of {per_run} clean samples in {} ({cut:?}); nothing written",
+                "no run of {per_run} consecutive samples in {} ({cut:?}); nothing written",
                 log.display()
             );
         }
@@ -538,7 +538,7 @@ impl DatasetArgs {
             drive,
             Vec::new(),
         );
-        writer.finish(&inputs, &truth, &manifest)?;
+        writer.finish(&inputs, &truth, Some(&flags), &manifest)?;
         if json {
             println!("{}", serde_json::to_string(&cut)?);
         }

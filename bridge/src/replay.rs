@@ -256,14 +256,15 @@ pub fn run(
 /// Every tick of one pass of `source` cut into dataset runs of `per_run` samples
 /// ([`RunCutter`]: the same decoding, grid and staleness as a replay, so a dataset imported
 /// from a log and the live inputs of the same log cannot differ): a tick without a sample (a
-/// silent stretch) or with a `STALE` one ends the run in progress. A tick without a truth
-/// takes `assumed_truth` if given (a push-free log: no force, for the observer's
-/// identification), else ends the run too.
+/// silent stretch) ends the run in progress; a `STALE` one is kept, flagged (the trainer
+/// masks it). A tick without a truth takes `assumed_truth` if given (a push-free log: no
+/// force, for the observer's identification), else ends the run too. Returns the inputs,
+/// truth and flags arrays.
 pub fn cut_into_runs(
     source: &mut dyn TickSource,
     per_run: usize,
     assumed_truth: Option<Truth>,
-) -> Result<(Array3, Array3, CutReport), BridgeError> {
+) -> Result<(Array3, Array3, Array3, CutReport), BridgeError> {
     let mut cutter = RunCutter::new(per_run);
     while let Some(tick) = source.next_tick()? {
         if let Some(channel) = &tick.channel {

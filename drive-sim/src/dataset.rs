@@ -410,7 +410,7 @@ fn write_dataset(
     let writer = DatasetWriter::begin(out).map_err(generate_error)?;
     let (inputs, truth, manifest) = make()?;
     writer
-        .finish(&inputs, &truth, &manifest)
+        .finish(&inputs, &truth, None, &manifest)
         .map_err(generate_error)?;
     Ok(manifest)
 }

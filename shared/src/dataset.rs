@@ -3,7 +3,9 @@
 //! A dataset is a directory with a [`MANIFEST_FILE`] and one `.npy` array per entry of
 //! [`DatasetManifest::arrays`] (little-endian `float32`, C order, shape
 //! `[runs, samples_per_run, channels]`): [`INPUTS_FILE`] with the [`INPUT_CHANNELS`] and
-//! [`TRUTH_FILE`] with the [`TRUTH_CHANNELS`]. The manifest says what every channel is, in
+//! [`TRUTH_FILE`] with the [`TRUTH_CHANNELS`], and in a recorded dataset [`FLAGS_FILE`] with
+//! [`FLAGS_CHANNELS`] (each sample's drive flags: a `STALE` or `DRIVE_FAULT` sample is kept,
+//! flagged, not dropped — the trainer masks it). The manifest says what every channel is, in
 //! which unit, at which sample rate, and how every run was drawn (its seed and scenario
 //! parameters), so a dataset is self-describing and reproducible. `drive-sim generate` writes
 //! datasets; [`Dataset::open`] reads and checks them, and [`Dataset::motor_channel`] /
@@ -29,6 +31,8 @@ pub const MANIFEST_FILE: &str = "manifest.json";
 pub const INPUTS_FILE: &str = "inputs.npy";
 /// File name of the ground-truth array.
 pub const TRUTH_FILE: &str = "truth.npy";
+/// File name of the per-sample drive flags array (optional; absent: every sample's flags 0).
+pub const FLAGS_FILE: &str = "flags.npy";
 /// The `fidelity` (and `sampling`) of a dataset recorded from a live drive rather than
 /// simulated (`pushsense record`): it has no `run_parameters` (nothing was drawn).
 pub const RECORDED: &str = "recorded";
@@ -78,6 +82,14 @@ pub const INPUT_CHANNELS: [ChannelSpec; 4] = [
         description: "motor current: half the sum of the phase current magnitudes",
     },
 ];
+
+/// The channel of [`FLAGS_FILE`]: [`MotorChannel::flags`] (stored as a float, exact for the
+/// flag bits).
+pub const FLAGS_CHANNELS: [ChannelSpec; 1] = [ChannelSpec {
+    name: "motor_flags",
+    unit: "",
+    description: "the drive's motor_flags bits of the sample (STALE 1, DRIVE_FAULT 2)",
+}];
 
 /// The ground-truth channels (`truth.npy`), in order: the fields of a [`Truth`].
 pub const TRUTH_CHANNELS: [ChannelSpec; 4] = [
@@ -349,14 +361,21 @@ impl DatasetWriter {
         })
     }
 
-    /// Writes the arrays and the manifest and renames the directory to `out`.
+    /// Writes the arrays (`flags` as [`FLAGS_FILE`] when given) and the manifest and renames
+    /// the directory to `out`.
     pub fn finish(
         mut self,
         inputs: &Array3,
         truth: &Array3,
+        flags: Option<&Array3>,
         manifest: &DatasetManifest,
     ) -> Result<(), DatasetError> {
-        for (file, array) in [(INPUTS_FILE, inputs), (TRUTH_FILE, truth)] {
+        let arrays = [
+            (INPUTS_FILE, Some(inputs)),
+            (TRUTH_FILE, Some(truth)),
+            (FLAGS_FILE, flags),
+        ];
+        for (file, array) in arrays.into_iter().filter_map(|(f, a)| Some((f, a?))) {
             let path = self.tmp.join(file);
             let f = fs::File::create(&path).map_err(io(&path))?;
             npy::write_f32(std::io::BufWriter::new(f), &array.shape, &array.data)
@@ -425,6 +444,8 @@ pub struct Dataset {
     pub inputs: Array3,
     /// `truth.npy`: [`TRUTH_CHANNELS`].
     pub truth: Array3,
+    /// [`FLAGS_FILE`], when the dataset has one: [`FLAGS_CHANNELS`].
+    pub flags: Option<Array3>,
 }
 
 impl Dataset {
@@ -459,11 +480,27 @@ impl Dataset {
         };
         let inputs = load_array(dir, &path, &manifest, "inputs", &names(&INPUT_CHANNELS))?;
         let truth = load_array(dir, &path, &manifest, "truth", &names(&TRUTH_CHANNELS))?;
+        let flags = manifest
+            .arrays
+            .iter()
+            .any(|a| a.name == "flags")
+            .then(|| load_array(dir, &path, &manifest, "flags", &names(&FLAGS_CHANNELS)))
+            .transpose()?;
+        let bit_set = |v: f32| (0.0..=u32::MAX as f32).contains(&v) && v.fract() == 0.0;
+        let flag_values = flags.iter().flat_map(|f| f.data.iter().copied());
+        if let Some((k, v)) = flag_values.enumerate().find(|&(_, v)| !bit_set(v)) {
+            let (run, sample) = (k / manifest.samples_per_run, k % manifest.samples_per_run);
+            return Err(DatasetError::Array {
+                path: dir.join(FLAGS_FILE),
+                reason: format!("run {run} sample {sample}: flags {v} are not a bit set"),
+            });
+        }
         Ok(Self {
             dir: dir.to_owned(),
             manifest,
             inputs,
             truth,
+            flags,
         })
     }
 
@@ -492,10 +529,16 @@ impl Dataset {
         (1e9 / self.manifest.sample_rate_hz).round() as u64
     }
 
-    /// Row `sample` of run `run` as the drive's [`MotorChannel`] (flags 0: a stored row is
-    /// never stale).
+    /// Row `sample` of run `run` as the drive's [`MotorChannel`], with its flags from
+    /// [`FLAGS_FILE`] (0 without one).
     pub fn motor_channel(&self, run: usize, sample: usize) -> MotorChannel {
-        channel_of_row(self.inputs.row(run, sample))
+        MotorChannel {
+            flags: self
+                .flags
+                .as_ref()
+                .map_or(0, |f| f.get(run, sample, 0) as u32),
+            ..channel_of_row(self.inputs.row(run, sample))
+        }
     }
 
     /// Row `sample` of run `run` of the truth array.

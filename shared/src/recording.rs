@@ -3,19 +3,22 @@
 //! fixed length of clean consecutive samples, [`recorded_manifest`] describes the result.
 //!
 //! The format's arrays are `[runs, samples, channels]`, so every run has the same length. A
-//! run holds only clean consecutive samples: a sequence gap (a lost sample, or a silent tick
-//! of a log), a sequence number that does not rise (a publisher restart), a sample flagged
-//! `STALE` or `DRIVE_FAULT`, an infinite input or a missing truth ends the run in progress,
-//! which is dropped and counted — nothing is interpolated or held. A NaN input is kept: it
-//! is a signal the source does not have (a log without a motor-current column), and the
-//! trainer refuses it by run and sample only if a model reads that signal.
+//! run holds consecutive samples: a sequence gap (a lost sample, or a silent tick of a log),
+//! a sequence number that does not rise (a publisher restart) or a missing truth ends the run
+//! in progress, which is dropped and counted — nothing is interpolated or held. A sample
+//! flagged `STALE` or `DRIVE_FAULT`, or with an infinite input, is kept as it came, with its
+//! flags in the [`FLAGS_FILE`] array (an infinite input gains `STALE`): the trainer masks it
+//! (the runtime answers it `INVALID_INPUT` and leaves its state alone; training holds the
+//! network's state across it and scores nothing there). A NaN input in an unflagged sample
+//! is a signal the source does not have (a log without a motor-current column), which the
+//! trainer refuses by run and sample only if a model reads that signal.
 
 use serde::Serialize;
 
 use crate::dataset::{
     Array3, ArrayInfo, ChannelSpec, DATASET_FORMAT, DATASET_VERSION, DatasetManifest,
-    INPUT_CHANNELS, INPUTS_FILE, NamedValue, RECORDED, TRUTH_CHANNELS, TRUTH_FILE, input_row,
-    truth_row,
+    FLAGS_CHANNELS, FLAGS_FILE, INPUT_CHANNELS, INPUTS_FILE, NamedValue, RECORDED, TRUTH_CHANNELS,
+    TRUTH_FILE, input_row, truth_row,
 };
 use crate::messages::{MotorChannel, Truth, motor_flags};
 
@@ -35,10 +38,10 @@ pub struct CutReport {
     pub samples_lost: u64,
     /// Times the sequence did not rise (a publisher restart).
     pub publisher_restarts: u64,
-    /// Samples flagged `STALE`/`DRIVE_FAULT` or with an infinite input.
+    /// Samples flagged `STALE`/`DRIVE_FAULT` or with an infinite input (kept, flagged).
     pub samples_flagged: u64,
-    /// Clean samples in runs dropped unfinished (a gap, a flag, a missing truth, the end), and
-    /// clean samples without a truth.
+    /// Samples in runs dropped unfinished (a gap, a restart, a missing truth, the end), and
+    /// samples without a truth.
     pub samples_in_partial_runs: u64,
     /// Runs complete.
     pub runs: usize,
@@ -53,9 +56,11 @@ pub struct RunCutter {
     next_seq: Option<u64>,
     current_inputs: Vec<f32>,
     current_truth: Vec<f32>,
+    current_flags: Vec<f32>,
     current_len: usize,
     inputs: Vec<f32>,
     truth: Vec<f32>,
+    flags: Vec<f32>,
     report: CutReport,
 }
 
@@ -67,9 +72,11 @@ impl RunCutter {
             next_seq: None,
             current_inputs: Vec::new(),
             current_truth: Vec::new(),
+            current_flags: Vec::new(),
             current_len: 0,
             inputs: Vec::new(),
             truth: Vec::new(),
+            flags: Vec::new(),
             report: CutReport::default(),
         }
     }
@@ -94,20 +101,28 @@ impl RunCutter {
             _ => {}
         }
         self.next_seq = Some(seq + 1);
-        let clean = channel.flags & (motor_flags::STALE | motor_flags::DRIVE_FAULT) == 0
-            && !input_row(channel).iter().any(|v| v.is_infinite());
-        let Some(truth) = truth.filter(|_| clean) else {
-            self.report.samples_flagged += u64::from(!clean);
-            self.report.samples_in_partial_runs += u64::from(clean);
+        let Some(truth) = truth else {
+            self.report.samples_in_partial_runs += 1;
             self.drop_current();
             return;
         };
-        self.current_inputs.extend(input_row(channel));
+        let row = input_row(channel);
+        let flags = channel.flags
+            | if row.iter().any(|v| v.is_infinite()) {
+                motor_flags::STALE
+            } else {
+                0
+            };
+        self.report.samples_flagged +=
+            u64::from(flags & (motor_flags::STALE | motor_flags::DRIVE_FAULT) != 0);
+        self.current_inputs.extend(row);
         self.current_truth.extend(truth_row(truth));
+        self.current_flags.push(flags as f32);
         self.current_len += 1;
         if self.current_len == self.per_run {
             self.inputs.append(&mut self.current_inputs);
             self.truth.append(&mut self.current_truth);
+            self.flags.append(&mut self.current_flags);
             self.current_len = 0;
             self.report.runs += 1;
             self.report.samples_written += self.per_run as u64;
@@ -119,12 +134,13 @@ impl RunCutter {
         self.report.samples_in_partial_runs += self.current_len as u64;
         self.current_inputs.clear();
         self.current_truth.clear();
+        self.current_flags.clear();
         self.current_len = 0;
     }
 
-    /// The complete runs' inputs and truth arrays (the run in progress dropped), and the
-    /// counts.
-    pub fn finish(mut self) -> (Array3, Array3, CutReport) {
+    /// The complete runs' inputs, truth and flags arrays (the run in progress dropped), and
+    /// the counts.
+    pub fn finish(mut self) -> (Array3, Array3, Array3, CutReport) {
         self.drop_current();
         let runs = self.report.runs;
         let array = |width: usize, data: Vec<f32>| Array3 {
@@ -134,13 +150,14 @@ impl RunCutter {
         (
             array(INPUT_CHANNELS.len(), self.inputs),
             array(TRUTH_CHANNELS.len(), self.truth),
+            array(FLAGS_CHANNELS.len(), self.flags),
             self.report,
         )
     }
 }
 
-/// The manifest of `runs` recorded runs of `per_run` samples at `sample_rate_hz`, written by
-/// `generator`: `fidelity` and `sampling` [`RECORDED`], no run parameters, the scenario text
+/// The manifest of `runs` recorded runs of `per_run` samples at `sample_rate_hz` (inputs,
+/// truth and flags), written by `generator`: `fidelity` and `sampling` [`RECORDED`], no run parameters, the scenario text
 /// and drive parameters as provenance (empty when unknown).
 pub fn recorded_manifest(
     generator: String,
@@ -173,6 +190,7 @@ pub fn recorded_manifest(
         arrays: vec![
             array("inputs", INPUTS_FILE, &INPUT_CHANNELS),
             array("truth", TRUTH_FILE, &TRUTH_CHANNELS),
+            array("flags", FLAGS_FILE, &FLAGS_CHANNELS),
         ],
         drive,
         run_parameters: Vec::new(),
@@ -224,11 +242,13 @@ mod tests {
                 Some(&Truth::force(k as f32)),
             );
         }
-        let (inputs, truth, r) = cut.finish();
+        let (inputs, truth, flags, r) = cut.finish();
         assert_eq!(
             (r.runs, r.samples_written, r.samples_in_partial_runs),
             (2, 6, 2)
         );
+        assert_eq!((flags.shape, r.samples_flagged), ([2, 3, 1], 0));
+        assert!(flags.data.iter().all(|&f| f == 0.0));
         assert_eq!(inputs.shape, [2, 3, INPUT_CHANNELS.len()]);
         assert_eq!(speeds(&inputs), [100.0, 101.0, 102.0, 103.0, 104.0, 105.0]);
         let forces: Vec<f32> = truth
@@ -240,7 +260,7 @@ mod tests {
     }
 
     #[test]
-    fn a_gap_a_flag_a_missing_truth_and_a_restart_each_end_the_run_in_progress() {
+    fn a_gap_a_missing_truth_and_a_restart_end_the_run_in_progress_a_flag_does_not() {
         let mut cut = RunCutter::new(3);
         let t = Truth::force(0.0);
         let mut push = |seq: u64, flags: u32, speed: f32, truth: bool| {
@@ -251,21 +271,31 @@ mod tests {
         push(4, 0, 1.0, true); // 2 and 3 lost: the run of 0, 1 is dropped
         push(5, 0, 1.0, true);
         push(6, 0, 1.0, true); // 4, 5, 6 complete
-        push(7, motor_flags::STALE, 1.0, true);
+        push(7, motor_flags::STALE, 3.0, true);
         push(8, 0, f32::INFINITY, true);
-        push(9, 0, 1.0, true);
-        push(10, 0, 1.0, false); // its truth never came
+        push(9, motor_flags::DRIVE_FAULT, 4.0, true); // 7, 8, 9 complete, flagged
+        push(10, 0, 1.0, true);
+        push(11, 0, 1.0, false); // its truth never came: 10 dropped
         for k in 0..3 {
             push(k, 0, 2.0, true); // a restart: 0, 1, 2 complete
         }
-        let (inputs, _, r) = cut.finish();
-        assert_eq!(r.samples_received, 12);
+        let (inputs, _, flags, r) = cut.finish();
+        assert_eq!(r.samples_received, 13);
         assert_eq!(r.samples_lost, 2);
-        assert_eq!(r.samples_flagged, 2);
+        assert_eq!(r.samples_flagged, 3);
         assert_eq!(r.publisher_restarts, 1);
-        assert_eq!(r.runs, 2, "{r:?}");
-        // Dropped unfinished: 0, 1 (the gap), 9 and 10 (the missing truth).
+        assert_eq!(r.runs, 3, "{r:?}");
+        // Dropped unfinished: 0, 1 (the gap), 10 and 11 (the missing truth).
         assert_eq!(r.samples_in_partial_runs, 4, "{r:?}");
-        assert_eq!(speeds(&inputs), [1.0, 1.0, 1.0, 2.0, 2.0, 2.0]);
+        assert_eq!(
+            speeds(&inputs),
+            [1.0, 1.0, 1.0, 3.0, f32::INFINITY, 4.0, 2.0, 2.0, 2.0],
+            "kept as they came"
+        );
+        let (stale, fault) = (motor_flags::STALE as f32, motor_flags::DRIVE_FAULT as f32);
+        assert_eq!(
+            flags.data,
+            [0.0, 0.0, 0.0, stale, stale, fault, 0.0, 0.0, 0.0]
+        );
     }
 }

@@ -568,8 +568,8 @@ fn a_csv_log_with_a_force_column_becomes_a_dataset_of_its_clean_runs() {
 }
 
 /// `can --candump … --to-dataset --push-free`: a CAN log (no force sensor) written as a
-/// push-free dataset for the observer's identification: runs of the clean ticks around the
-/// fixture's stale ones, every truth 0 N, the drive description stored; without
+/// push-free dataset for the observer's identification: runs of every tick, the fixture's
+/// stale ones kept and flagged, every truth 0 N, the drive description stored; without
 /// `--push-free` a log without labels is refused.
 #[test]
 fn a_candump_log_becomes_a_push_free_dataset_for_the_identification() {
@@ -598,15 +598,23 @@ fn a_candump_log_becomes_a_push_free_dataset_for_the_identification() {
     let mut args = base.to_vec();
     args.extend(["--push-free", "--drive-description", d, "--json"]);
     let r = report(bridge(&args));
-    // Tick 0 and 175..=199 are stale: runs 1..=150 and 200..=299; 151..=174 dropped.
-    assert_eq!(r["runs"], 5, "{r}");
+    // Tick 0 and 175..=199 are stale: kept, flagged, in runs 0..=5 of 50 ticks each.
+    assert_eq!(r["runs"], 6, "{r}");
     assert_eq!(r["samples_flagged"], 26, "{r}");
-    assert_eq!(r["samples_in_partial_runs"], 24, "{r}");
+    assert_eq!(r["samples_in_partial_runs"], 0, "{r}");
     let ds = pushsense_shared::dataset::Dataset::open(&out).unwrap();
     assert_eq!(ds.manifest.scenario_toml, "# my drive\nduration_s = 1.0\n");
     assert!(ds.manifest.generator.contains("push-free"));
     assert!(ds.truth.data.chunks(4).all(|t| t[0] == 0.0));
+    let stale = |run: usize, k: usize| {
+        ds.motor_channel(run, k).flags & pushsense_shared::motor_flags::STALE != 0
+    };
+    let flagged: Vec<usize> = (0..300).filter(|&t| stale(t / 50, t % 50)).collect();
+    let expected: Vec<usize> = std::iter::once(0).chain(175..=199).collect();
+    assert_eq!(flagged, expected);
     let speed = ds.input_channel("speed_rpm").unwrap();
-    assert!((0..5).all(|run| ds.inputs.get(run, 0, speed).is_finite()));
+    assert!(
+        (1..300).all(|t| stale(t / 50, t % 50) || ds.inputs.get(t / 50, t % 50, speed).is_finite())
+    );
     std::fs::remove_dir_all(&out).unwrap();
 }

@@ -3,9 +3,9 @@
 //! `manifest.json`), so the trainer and the observer identification can learn from it.
 //!
 //! Samples are paired with their truth by sequence number and cut into runs of a fixed length
-//! by [`RunCutter`] (clean consecutive samples only: a gap, a restart, a flag, an infinite
-//! value or a missing truth drops the run in progress, counted; NaN, a signal the drive does
-//! not report, is kept). Recording stops on
+//! by [`RunCutter`] (consecutive samples: a gap, a restart or a missing truth drops the run in
+//! progress, counted; a `STALE`/`DRIVE_FAULT` sample or an infinite value is kept, flagged in
+//! `flags.npy`, for the trainer to mask; NaN, a signal the drive does not report, is kept). Recording stops on
 //! SIGINT/SIGTERM, after `duration`, or when no sample came for `idle` once some had; the
 //! complete runs are then written ([`DatasetWriter`]: a temporary directory taken at the
 //! start and renamed, never half-written, never overwriting).
@@ -162,7 +162,7 @@ pub fn record(options: &RecordOptions) -> Result<RecordReport> {
         pairing.truths.insert(t.seq, t);
     }
     pairing.advance(0, true);
-    let (inputs, truth, cut) = pairing.cutter.finish();
+    let (inputs, truth, flags, cut) = pairing.cutter.finish();
     let mut report = RecordReport {
         cut,
         stopped_by_signal,
@@ -184,7 +184,7 @@ pub fn record(options: &RecordOptions) -> Result<RecordReport> {
             drive,
         );
         writer
-            .finish(&inputs, &truth, &manifest)
+            .finish(&inputs, &truth, Some(&flags), &manifest)
             .with_context(|| format!("writing {}", options.out.display()))?;
         report.out = Some(options.out.clone());
     }
@@ -256,7 +256,7 @@ mod tests {
                 .insert(k, GroundTruth::new(k, k, Truth::force(2.0)));
         }
         p.advance(0, true);
-        let (_, truth, r) = p.cutter.finish();
+        let (_, truth, _, r) = p.cutter.finish();
         assert_eq!((r.runs, r.publisher_restarts), (2, 1), "{r:?}");
         assert_eq!(r.samples_in_partial_runs, 1, "{r:?}");
         assert_eq!(truth.data[truth.data.len() - 4], 2.0);

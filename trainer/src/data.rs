@@ -5,10 +5,10 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use pushsense_eval::robot_sample_of_row;
-use pushsense_shared::MotorSample;
 use pushsense_shared::dataset::{Dataset, DatasetError, DatasetManifest, RECORDED, RobotDataset};
 use pushsense_shared::rng::SplitMix64;
 use pushsense_shared::weight_table::{InputSignal, OutputKind};
+use pushsense_shared::{MotorSample, motor_flags};
 use serde::{Deserialize, Serialize};
 
 /// Why the training data could not be prepared.
@@ -151,7 +151,8 @@ pub struct Source {
     pub dir: PathBuf,
     /// Identifies the contents: directory name, seed, runs and an FNV-1a hash of the manifest.
     pub id: String,
-    /// Selected inputs, raw units: `[runs][samples][signals]`.
+    /// Selected inputs, raw units: `[runs][samples][signals]`; every signal NaN in a masked
+    /// sample ([`masked`]).
     pub inputs: Vec<f32>,
     /// Labels, `[runs][samples][outputs]` (N, N·m).
     pub label: Vec<f32>,
@@ -160,6 +161,8 @@ pub struct Source {
     pub force: Vec<f32>,
     /// Runs.
     pub runs: usize,
+    /// Samples masked ([`masked`]).
+    pub masked: usize,
     /// How many times each of its training runs counts per epoch ([`Corpus::set_weights`];
     /// 1 unless given).
     pub weight: usize,
@@ -193,6 +196,22 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
         (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
     })
+}
+
+/// Whether a sample (`values`: what the model reads of it) is *masked*: one the runtime
+/// answers `INVALID_INPUT` to, its state untouched — its drive reports a fault, or a signal
+/// the model reads is flagged stale and not finite, or is infinite. Training holds the
+/// network's state across it and scores nothing there (see [`crate::lstm`]); a NaN the sample
+/// is not flagged for is a signal the data lack, refused by [`Corpus::load`].
+pub fn masked(motor: &MotorSample, values: &[f32]) -> bool {
+    let stale = motor
+        .valid_channels()
+        .iter()
+        .any(|c| c.flags & motor_flags::STALE != 0);
+    motor.drive_fault()
+        || values
+            .iter()
+            .any(|v| v.is_infinite() || (stale && v.is_nan()))
 }
 
 impl Corpus {
@@ -273,6 +292,8 @@ impl Corpus {
         let mut inputs = Vec::with_capacity(runs * samples * signals.len());
         let mut label = Vec::with_capacity(runs * samples * outputs.len());
         let mut force = Vec::with_capacity(runs * samples * outputs.len());
+        let mut masked_samples = 0;
+        let mut values = Vec::with_capacity(signals.len());
         for run in 0..runs {
             for sample in 0..samples {
                 let bad = |channel| DataError::NonFinite {
@@ -282,15 +303,18 @@ impl Corpus {
                     channel,
                 };
                 let motor = ds.sample(run, sample);
-                for &signal in signals {
-                    let v = match signal {
-                        InputSignal::RobotMass => ds.robot_mass_kg(run),
-                        _ => signal.value(&motor),
-                    };
-                    if !v.is_finite() {
-                        return Err(bad(signal.name()));
-                    }
-                    inputs.push(v);
+                values.clear();
+                values.extend(signals.iter().map(|&signal| match signal {
+                    InputSignal::RobotMass => ds.robot_mass_kg(run),
+                    _ => signal.value(&motor),
+                }));
+                if masked(&motor, &values) {
+                    masked_samples += 1;
+                    inputs.extend(values.iter().map(|_| f32::NAN));
+                } else if let Some(j) = values.iter().position(|v| !v.is_finite()) {
+                    return Err(bad(signals[j].name()));
+                } else {
+                    inputs.extend_from_slice(&values);
                 }
                 for &output in outputs {
                     let (y, f) = ds
@@ -327,6 +351,7 @@ impl Corpus {
             label,
             force,
             runs,
+            masked: masked_samples,
             weight: 1,
         })
     }
@@ -409,6 +434,7 @@ impl Corpus {
                     label: self.magnitudes(&s.label),
                     force: self.magnitudes(&s.force),
                     runs: s.runs,
+                    masked: s.masked,
                     weight: s.weight,
                 })
                 .collect(),
@@ -576,19 +602,22 @@ pub struct Normalisation {
 
 impl Normalisation {
     /// Mean and standard deviation of every input and output, and the inputs' ranges, over
-    /// `runs`.
+    /// the samples of `runs` that are not masked.
     pub fn of(corpus: &Corpus, runs: &[RunRef]) -> Result<Self, DataError> {
         let (n_sig, n_out) = (corpus.signals.len(), corpus.outputs.len());
         let mut sum = vec![0f64; n_sig + n_out];
         let mut sq = vec![0f64; n_sig + n_out];
         let mut lo = vec![f32::INFINITY; n_sig];
         let mut hi = vec![f32::NEG_INFINITY; n_sig];
+        let mut count = 0usize;
         for &r in runs {
             let rows = corpus
                 .inputs(r)
                 .chunks_exact(n_sig)
-                .zip(corpus.label(r).chunks_exact(n_out));
+                .zip(corpus.label(r).chunks_exact(n_out))
+                .filter(|(x, _)| !x[0].is_nan());
             for (x, y) in rows {
+                count += 1;
                 for (j, &v) in x.iter().chain(y).enumerate() {
                     sum[j] += v as f64;
                     sq[j] += v as f64 * v as f64;
@@ -599,7 +628,7 @@ impl Normalisation {
                 }
             }
         }
-        let n = (runs.len() * corpus.samples) as f64;
+        let n = count as f64;
         let mut mean = Vec::with_capacity(n_sig + n_out);
         let mut std = Vec::with_capacity(n_sig + n_out);
         for j in 0..n_sig + n_out {
@@ -686,7 +715,8 @@ pub fn windows(runs: usize, samples: usize, len: usize, stride: usize) -> Vec<(u
         .collect()
 }
 
-/// Z-scored inputs and labels of the runs, kept in memory for fast batching.
+/// Z-scored inputs and labels of the runs, kept in memory for fast batching; a masked
+/// sample's inputs and labels are NaN.
 #[derive(Debug, Clone)]
 pub struct Prepared {
     /// `[run][samples][signals]` z-scored, indexed like the `runs` given to [`Prepared::new`].
@@ -707,7 +737,20 @@ impl Prepared {
                 .iter()
                 .map(|&r| norm.inputs(corpus.inputs(r)))
                 .collect(),
-            labels: runs.iter().map(|&r| norm.labels(corpus.label(r))).collect(),
+            labels: runs
+                .iter()
+                .map(|&r| {
+                    let mut y = norm.labels(corpus.label(r));
+                    // A masked sample has no target.
+                    let (n, o) = (corpus.signals.len(), corpus.outputs.len());
+                    for (x, y) in corpus.inputs(r).chunks_exact(n).zip(y.chunks_exact_mut(o)) {
+                        if x[0].is_nan() {
+                            y.fill(f32::NAN);
+                        }
+                    }
+                    y
+                })
+                .collect(),
             signals: corpus.signals.len(),
             outputs: corpus.outputs.len(),
         }
@@ -728,6 +771,7 @@ mod tests {
                 label: (0..n).map(|k| (k % 5) as f32).collect(),
                 force: vec![0.0; n],
                 runs,
+                masked: 0,
                 weight: 1,
             }],
             signals: InputSignal::DEFAULT_INPUTS.to_vec(),

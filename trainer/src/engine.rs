@@ -7,7 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::lstm::{Readout, Shape, State, backward, forward, squared_error};
+use crate::lstm::{Readout, Shape, State, backward, counted, forward, squared_error};
 
 /// One worker's part of a batch.
 #[derive(Debug, Clone)]
@@ -22,8 +22,9 @@ pub struct Shard {
     pub state: State<f32>,
 }
 
-/// Loss and gradient of a batch: returns the sum of squared errors and writes
-/// `d(Σ(y − target)² / count)/dθ` into `grad`; each shard's state moves on to its final state.
+/// Loss and gradient of a batch: returns the sum of squared errors and `count`, the targets
+/// that count (not NaN, i.e. not masked), and writes `d(Σ(y − target)² / count)/dθ` into
+/// `grad`; each shard's state moves on to its final state.
 pub fn loss_and_gradient(
     shape: &Shape,
     params: &[f32],
@@ -31,8 +32,8 @@ pub fn loss_and_gradient(
     steps: usize,
     readout: Readout,
     grad: &mut [f32],
-) -> f64 {
-    let count: usize = shards.iter().map(|s| s.target.len()).sum();
+) -> (f64, usize) {
+    let count: usize = shards.iter().map(|s| counted(&s.target)).sum();
     let results: Vec<(f64, Vec<f32>)> = std::thread::scope(|scope| {
         let handles: Vec<_> = shards
             .iter_mut()
@@ -48,7 +49,7 @@ pub fn loss_and_gradient(
                         readout,
                     );
                     let mut dy = Vec::new();
-                    let sse = squared_error(&tape.y, &shard.target, count, &mut dy);
+                    let sse = squared_error(&tape.y, &shard.target, count.max(1), &mut dy);
                     let mut g = vec![0.0; params.len()];
                     backward(shape, params, &shard.x, &tape, &dy, &mut g);
                     shard.state = tape.final_state(shape);
@@ -69,7 +70,7 @@ pub fn loss_and_gradient(
             *a += b;
         }
     }
-    sse
+    (sse, count)
 }
 
 /// Scales `grad` so that its L2 norm is at most `max_norm` (no-op for 0); returns the norm
@@ -292,7 +293,7 @@ mod tests {
         };
         let mut whole = [shard(0..batch)];
         let mut g1 = vec![0.0; params.len()];
-        let l1 = loss_and_gradient(
+        let (l1, n1) = loss_and_gradient(
             &shape,
             &params,
             &mut whole,
@@ -302,7 +303,7 @@ mod tests {
         );
         let mut split = [shard(0..2), shard(2..batch)];
         let mut g2 = vec![0.0; params.len()];
-        let l2 = loss_and_gradient(
+        let (l2, n2) = loss_and_gradient(
             &shape,
             &params,
             &mut split,
@@ -311,6 +312,7 @@ mod tests {
             &mut g2,
         );
         assert!((l1 - l2).abs() < 1e-5 * l1);
+        assert_eq!((n1, n2), (batch, batch));
         for (a, b) in g1.iter().zip(&g2) {
             assert!((a - b).abs() <= 1e-5 * a.abs().max(1e-3), "{a} vs {b}");
         }

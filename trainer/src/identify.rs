@@ -24,11 +24,11 @@ use std::sync::atomic::AtomicBool;
 
 use drive_sim::dataset::simulate_family;
 use drive_sim::{DriveParams, GenerateError, Scenario};
-use pushsense_shared::MotorChannel;
 use pushsense_shared::dataset::channel_of_row;
 use pushsense_shared::observer_table::{
     self, CurrentSign, Filter, Friction, Identification, Mechanics, ObserverBody,
 };
+use pushsense_shared::{MotorChannel, motor_flags};
 use serde::{Deserialize, Serialize};
 
 /// The default identification experiment (`models/dob/identify.toml`).
@@ -575,7 +575,7 @@ pub fn identify_scenario(
     let (inputs, _truth) =
         simulate_family(scenario, runs, jobs, &never, &|| {}).map_err(IdentifyError::Simulation)?;
     let series = (0..runs)
-        .map(|r| run_series(&inputs, r, scenario.samples_per_run()))
+        .map(|r| run_series(&inputs, r, 0..scenario.samples_per_run()))
         .collect::<Vec<_>>();
     from_runs(
         &series,
@@ -600,6 +600,9 @@ pub fn identify_datasets(
 ) -> Result<Identified, IdentifyError> {
     check_terms(terms)?;
     let mut series = Vec::new();
+    // Of each series: the run (counted over every dataset) and its first sample.
+    let mut origins = Vec::new();
+    let mut runs = 0;
     let mut common: Option<(DriveParams, f64)> = None;
     for dir in dirs {
         let ds = pushsense_shared::dataset::Dataset::open(dir).map_err(|error| {
@@ -645,25 +648,48 @@ pub fn identify_datasets(
                     force_n,
                 });
             }
-            series.push(run_series(&ds.inputs, run, m.samples_per_run));
+            // A flagged sample (stale, a drive fault) is no measurement of the motor: the
+            // fit takes the stretches between them.
+            let flagged = |k: usize| {
+                ds.motor_channel(run, k).flags & (motor_flags::STALE | motor_flags::DRIVE_FAULT)
+                    != 0
+            };
+            let mut start = 0;
+            for k in 0..=m.samples_per_run {
+                if k == m.samples_per_run || flagged(k) {
+                    if k > start {
+                        series.push(run_series(&ds.inputs, run, start..k));
+                        origins.push((runs, start));
+                    }
+                    start = k + 1;
+                }
+            }
+            runs += 1;
         }
     }
     let Some((drive, rate)) = common else {
         return Err(IdentifyError::Terms("no dataset given".into()));
     };
     let names: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
-    let source = format!("{} ({} runs)", names.join(", "), series.len());
-    from_runs(&series, &drive, rate, terms, source)
+    let source = format!("{} ({runs} runs)", names.join(", "));
+    let identified = from_runs(&series, &drive, rate, terms, source).map_err(|e| match e {
+        IdentifyError::InvalidSample { run, sample } => IdentifyError::InvalidSample {
+            run: origins[run].0,
+            sample: origins[run].1 + sample,
+        },
+        e => e,
+    })?;
+    Ok(Identified { runs, ..identified })
 }
 
-/// One run's speed, motor current and DC-link current.
+/// The speed, motor current and DC-link current of samples `span` of a run.
 fn run_series(
     inputs: &pushsense_shared::dataset::Array3,
     run: usize,
-    samples: usize,
+    span: std::ops::Range<usize>,
 ) -> [Vec<f32>; 3] {
     let column = |field: fn(&MotorChannel) -> f32| -> Vec<f32> {
-        (0..samples)
+        span.clone()
             .map(|k| field(&channel_of_row(inputs.row(run, k))))
             .collect()
     };

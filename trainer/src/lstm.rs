@@ -13,6 +13,13 @@
 //! GEMM (`[T·B × in] · [in × 4H]`), then each step adds `h_{t−1} · W_h` (`[B × H] · [H × 4H]`).
 //! The backward pass mirrors it: per step one GEMM for the recurrent gradient, and the weight
 //! gradients of all steps as two large GEMMs.
+//!
+//! # Masked samples
+//! A sample whose input row starts with NaN (the trainer's mark for one the runtime answers
+//! `INVALID_INPUT` to — a drive fault, a stale signal) is *held*: every layer's `h` and `c`
+//! stay as they were, its output is NaN, and the gradient passes through it unchanged — the
+//! runtime's "state untouched" exactly, so holding a sample equals leaving it out of the
+//! sequence. A NaN target adds no error.
 
 use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub};
 
@@ -35,10 +42,14 @@ pub trait Scalar:
     const ZERO: Self;
     /// 1.
     const ONE: Self;
+    /// NaN.
+    const NAN: Self;
     /// Conversion from f64 (rounding for f32).
     fn from_f64(x: f64) -> Self;
     /// Conversion to f64.
     fn to_f64(self) -> f64;
+    /// Whether it is NaN.
+    fn is_nan(self) -> bool;
     /// eˣ (f32: [`exp_f32`]).
     fn exp(self) -> Self;
     /// tanh x (f32: from [`exp_f32`]).
@@ -91,6 +102,10 @@ macro_rules! scalar {
         impl Scalar for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
+            const NAN: Self = <$t>::NAN;
+            fn is_nan(self) -> bool {
+                <$t>::is_nan(self)
+            }
             fn from_f64(x: f64) -> Self {
                 x as $t
             }
@@ -306,6 +321,10 @@ pub struct Tape<T> {
     /// Head outputs: `[T][B][O]` or `[B][O]`.
     pub y: Vec<T>,
     readout: Readout,
+    /// Held (masked) samples, `[T][B]`; empty when there are none.
+    held: Vec<bool>,
+    /// The input with held rows zeroed (for the weight gradient), when there are any.
+    x_clean: Option<Vec<T>>,
 }
 
 impl<T: Scalar> Tape<T> {
@@ -338,6 +357,21 @@ pub fn forward<T: Scalar>(
     assert_eq!(x.len(), steps * batch * shape.inputs, "forward: x shape");
     assert_eq!(params.len(), shape.num_params(), "forward: params length");
     let bh = batch * hd;
+    let n0 = shape.inputs;
+    let mut held: Vec<bool> = x.chunks_exact(n0).map(|r| r[0].is_nan()).collect();
+    let x_clean = held.contains(&true).then(|| {
+        let mut x = x.to_vec();
+        for (r, &h) in x.chunks_exact_mut(n0).zip(&held) {
+            if h {
+                r.fill(T::ZERO);
+            }
+        }
+        x
+    });
+    if x_clean.is_none() {
+        held.clear();
+    }
+    let x = x_clean.as_deref().unwrap_or(x);
     let mut tape = Tape {
         steps,
         batch,
@@ -347,6 +381,8 @@ pub fn forward<T: Scalar>(
         tc: Vec::with_capacity(shape.layers),
         y: Vec::new(),
         readout,
+        held: Vec::new(),
+        x_clean: None,
     };
     for l in 0..shape.layers {
         let n_in = shape.layer_inputs(l);
@@ -403,6 +439,13 @@ pub fn forward<T: Scalar>(
             let c_prev = &c_prev[t * bh..];
             let tc_t = &mut tc[t * bh..(t + 1) * bh];
             for b in 0..batch {
+                if held.get(t * batch + b) == Some(&true) {
+                    let k = b * hd..(b + 1) * hd;
+                    c_next[k.clone()].copy_from_slice(&c_prev[k.clone()]);
+                    h_next[k.clone()].copy_from_slice(&h_prev[k.clone()]);
+                    tc_t[k].fill(T::ZERO);
+                    continue;
+                }
                 let gr = &mut g[b * h4..(b + 1) * h4];
                 for u in 0..hd {
                     let i = sigmoid(gr[u]);
@@ -458,23 +501,37 @@ pub fn forward<T: Scalar>(
         shape.outputs,
         1,
     );
+    if readout == Readout::AllSteps {
+        for (row, &h) in y.chunks_exact_mut(shape.outputs).zip(&held) {
+            if h {
+                row.fill(T::NAN);
+            }
+        }
+    }
     tape.y = y;
+    tape.held = held;
+    tape.x_clean = x_clean;
     tape
 }
 
 /// Sum of squared errors of `y` against `target`, and `dL/dy` for the loss
-/// `Σ (y − target)² / count` written into `dy`.
+/// `Σ (y − target)² / count` written into `dy`; a NaN target (a masked sample) adds nothing.
 pub fn squared_error<T: Scalar>(y: &[T], target: &[T], count: usize, dy: &mut Vec<T>) -> f64 {
     assert_eq!(y.len(), target.len(), "squared_error: lengths");
     let scale = T::from_f64(2.0 / count as f64);
     dy.clear();
     let mut sum = 0.0;
     for (&a, &b) in y.iter().zip(target) {
-        let d = a - b;
+        let d = if b.is_nan() { T::ZERO } else { a - b };
         sum += (d * d).to_f64();
         dy.push(scale * d);
     }
     sum
+}
+
+/// Targets that count in [`squared_error`] (not NaN).
+pub fn counted<T: Scalar>(target: &[T]) -> usize {
+    target.iter().filter(|v| !v.is_nan()).count()
 }
 
 /// Adds the gradient of the loss to `grad` (same layout as the parameters), given `dy`
@@ -491,6 +548,8 @@ pub fn backward<T: Scalar>(
     let (hd, h4) = (shape.hidden, 4 * shape.hidden);
     let (steps, batch) = (tape.steps, tape.batch);
     let bh = batch * hd;
+    let x = tape.x_clean.as_deref().unwrap_or(x);
+    let held = |t: usize, b: usize| tape.held.get(t * batch + b) == Some(&true);
     assert_eq!(dy.len(), tape.y.len(), "backward: dy shape");
     assert_eq!(grad.len(), params.len(), "backward: grad length");
     let top = &tape.h[shape.layers - 1];
@@ -551,6 +610,7 @@ pub fn backward<T: Scalar>(
     );
     let mut da = vec![T::ZERO; steps * batch * h4];
     let mut dh_rec = vec![T::ZERO; bh];
+    let mut dh_held = vec![T::ZERO; bh];
     let mut dc = vec![T::ZERO; bh];
     for l in (0..shape.layers).rev() {
         let n_in = shape.layer_inputs(l);
@@ -571,8 +631,16 @@ pub fn backward<T: Scalar>(
             let tc_t = &tc[t * bh..(t + 1) * bh];
             let dh_t = &dh_seq[t * bh..(t + 1) * bh];
             for b in 0..batch {
-                let gr = &g[b * h4..(b + 1) * h4];
                 let dr = &mut da_t[b * h4..(b + 1) * h4];
+                if held(t, b) {
+                    // h and c pass through unchanged: so do their gradients (dc as it is).
+                    dr.fill(T::ZERO);
+                    for k in b * hd..(b + 1) * hd {
+                        dh_held[k] = dh_t[k] + dh_rec[k];
+                    }
+                    continue;
+                }
+                let gr = &g[b * h4..(b + 1) * h4];
                 for u in 0..hd {
                     let k = b * hd + u;
                     let (i, f, gg, o) = (gr[u], gr[hd + u], gr[2 * hd + u], gr[3 * hd + u]);
@@ -604,6 +672,10 @@ pub fn backward<T: Scalar>(
                     hd,
                     1,
                 );
+                for b in (0..batch).filter(|&b| held(t, b)) {
+                    let k = b * hd..(b + 1) * hd;
+                    dh_rec[k.clone()].copy_from_slice(&dh_held[k]);
+                }
             }
         }
         let input: &[T] = if l == 0 { x } else { &tape.h[l - 1][bh..] };
@@ -696,7 +768,7 @@ mod tests {
     ) -> f64 {
         let tape = forward(shape, p, x, steps, batch, s0, readout);
         let mut dy = Vec::new();
-        squared_error(&tape.y, target, target.len(), &mut dy) / target.len() as f64
+        squared_error(&tape.y, target, counted(target), &mut dy) / counted(target) as f64
     }
 
     /// Central differences against the analytic gradient, every parameter, both readouts,
@@ -704,10 +776,12 @@ mod tests {
     /// pass must use it).
     #[test]
     fn gradient_matches_finite_differences() {
-        for (layers, readout) in [
-            (1, Readout::LastStep),
-            (2, Readout::AllSteps),
-            (3, Readout::LastStep),
+        for (layers, readout, held) in [
+            (1, Readout::LastStep, false),
+            (2, Readout::AllSteps, false),
+            (3, Readout::LastStep, false),
+            (2, Readout::AllSteps, true),
+            (2, Readout::LastStep, true),
         ] {
             let shape = Shape {
                 inputs: 3,
@@ -718,20 +792,29 @@ mod tests {
             let (steps, batch) = (5, 3);
             let mut seed = 7 + layers as u64;
             let p: Vec<f64> = shape.init(11);
-            let x: Vec<f64> = (0..steps * batch * 3).map(|_| lcg(&mut seed)).collect();
+            let mut x: Vec<f64> = (0..steps * batch * 3).map(|_| lcg(&mut seed)).collect();
             let rows = if readout == Readout::AllSteps {
                 steps * batch
             } else {
                 batch
             };
-            let target: Vec<f64> = (0..rows * 2).map(|_| lcg(&mut seed)).collect();
+            let mut target: Vec<f64> = (0..rows * 2).map(|_| lcg(&mut seed)).collect();
+            if held {
+                // Masked samples: (t 1, b 0), (t 2, b 0), (t 3, b 2), the last step of b 1.
+                for (t, b) in [(1, 0), (2, 0), (3, 2), (4, 1)] {
+                    x[(t * batch + b) * 3..][..3].fill(f64::NAN);
+                    if readout == Readout::AllSteps {
+                        target[(t * batch + b) * 2..][..2].fill(f64::NAN);
+                    }
+                }
+            }
             let mut s0 = State::zeros(&shape, batch);
             for v in s0.h.iter_mut().chain(s0.c.iter_mut()).flatten() {
                 *v = 0.5 * lcg(&mut seed);
             }
             let tape = forward(&shape, &p, &x, steps, batch, &s0, readout);
             let mut dy = Vec::new();
-            squared_error(&tape.y, &target, target.len(), &mut dy);
+            squared_error(&tape.y, &target, counted(&target), &mut dy);
             let mut grad = vec![0.0; p.len()];
             backward(&shape, &p, &x, &tape, &dy, &mut grad);
             let eps = 1e-6;
@@ -748,10 +831,10 @@ mod tests {
                 let err = (fd - grad[j]).abs() / (fd.abs() + grad[j].abs()).max(1e-4);
                 worst = worst.max(err);
             }
-            eprintln!("layers {layers} {readout:?}: worst relative error {worst:.2e}");
+            eprintln!("layers {layers} {readout:?} held {held}: worst relative error {worst:.2e}");
             assert!(
                 worst < 1e-5,
-                "layers {layers} {readout:?}: worst relative error {worst}"
+                "layers {layers} {readout:?} held {held}: worst relative error {worst}"
             );
         }
     }
@@ -813,5 +896,35 @@ mod tests {
             assert!((u - v).abs() < 1e-12);
         }
         assert_eq!(whole.final_state(&shape), b.final_state(&shape));
+    }
+
+    #[test]
+    fn a_masked_sample_holds_the_state_as_if_it_were_not_there() {
+        let shape = Shape {
+            inputs: 2,
+            hidden: 5,
+            layers: 2,
+            outputs: 1,
+        };
+        let steps = 9;
+        let mut seed = 5;
+        let p: Vec<f64> = shape.init(2);
+        let x: Vec<f64> = (0..steps * 2).map(|_| lcg(&mut seed)).collect();
+        let masked = [3, 4, 7];
+        let mut with_nan = x.clone();
+        for &t in &masked {
+            with_nan[t * 2..][..2].fill(f64::NAN);
+        }
+        let kept: Vec<f64> = (0..steps)
+            .filter(|t| !masked.contains(t))
+            .flat_map(|t| x[t * 2..][..2].to_vec())
+            .collect();
+        let s0 = State::zeros(&shape, 1);
+        let held = forward(&shape, &p, &with_nan, steps, 1, &s0, Readout::AllSteps);
+        let short = forward(&shape, &p, &kept, steps - 3, 1, &s0, Readout::AllSteps);
+        let answered: Vec<f64> = held.y.iter().copied().filter(|y| !y.is_nan()).collect();
+        assert_eq!(answered, short.y);
+        assert!(masked.iter().all(|&t| held.y[t].is_nan()));
+        assert_eq!(held.final_state(&shape), short.final_state(&shape));
     }
 }

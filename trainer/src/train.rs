@@ -224,16 +224,22 @@ impl<'a> Problem<'a> {
     }
 
     /// A training at epoch 0 that starts from `init`'s parameters (`trainer train --init`,
-    /// fine-tuning a shipped model on new data) instead of random ones: the same
-    /// architecture, inputs, outputs and mode are required. This problem's normalisation
-    /// comes from the new data; the parameters are re-expressed for it exactly (layer 0's
-    /// input weights and biases absorb the new input statistics, the head the new output
-    /// ones), so training starts from the very function `init` computes.
+    /// fine-tuning a shipped model on new data) instead of random ones: the same layers,
+    /// hidden size, outputs and mode are required, and every input of `init` must be one of
+    /// this training's. Inputs `init` does not read (a drive's signed `motor_current`, say)
+    /// join with zero weights. This problem's normalisation comes from the new data; the
+    /// parameters are re-expressed for it exactly (layer 0's input weights and biases absorb
+    /// the new input statistics, the head the new output ones), so training starts from the
+    /// very function `init` computes.
     pub fn start_from(&self, init: &TrainedModel) -> Result<Checkpoint, TrainError> {
         let differs = |what: &str, a: String, b: String| {
             TrainError::Init(format!("its {what} is {a}, this training's {b}"))
         };
-        if init.shape != self.shape {
+        let same_inputs = Shape {
+            inputs: self.shape.inputs,
+            ..init.shape
+        };
+        if same_inputs != self.shape {
             return Err(differs(
                 "shape",
                 format!("{:?}", init.shape),
@@ -241,8 +247,12 @@ impl<'a> Problem<'a> {
             ));
         }
         let (a, b) = (init.config.signals(), self.config.signals());
-        if a != b {
-            return Err(differs("inputs", format!("{a:?}"), format!("{b:?}")));
+        // For each of this training's inputs, the same input's index in `init`.
+        let sources: Vec<Option<usize>> = b.iter().map(|s| a.iter().position(|x| x == s)).collect();
+        if let Some(missing) = a.iter().find(|s| !b.contains(s)) {
+            return Err(TrainError::Init(format!(
+                "it reads {missing:?}, which this training's inputs {b:?} lack"
+            )));
         }
         let (a, b) = (init.config.output_kinds(), self.config.output_kinds());
         if a != b {
@@ -255,7 +265,14 @@ impl<'a> Problem<'a> {
                 format!("{:?}", self.config.mode),
             ));
         }
-        let params = renormalised(&self.shape, &init.params, &init.normalisation, &self.norm);
+        let (params, norm) = widened(
+            &init.shape,
+            &init.params,
+            &init.normalisation,
+            &self.norm,
+            &sources,
+        );
+        let params = renormalised(&self.shape, &params, &norm, &self.norm);
         Ok(self.fresh_checkpoint(params))
     }
 
@@ -300,15 +317,21 @@ impl<'a> Problem<'a> {
         self.shape
     }
 
-    /// The mean of each of the `outputs` labels over samples `start..start + len`.
+    /// The mean of each of the `outputs` labels over samples `start..start + len`, masked
+    /// (NaN) samples left out; NaN when all are masked.
     fn window_target(labels: &[f32], outputs: usize, start: usize, len: usize) -> Vec<f32> {
         let mut sum = vec![0f32; outputs];
+        let mut count = 0;
         for row in labels[start * outputs..(start + len) * outputs].chunks_exact(outputs) {
+            if row[0].is_nan() {
+                continue;
+            }
+            count += 1;
             for (s, &y) in sum.iter_mut().zip(row) {
                 *s += y;
             }
         }
-        sum.iter().map(|s| s / len as f32).collect()
+        sum.iter().map(|s| s / count as f32).collect()
     }
 
     /// The normalised validation MSE of `params`.
@@ -326,31 +349,31 @@ impl<'a> Problem<'a> {
                     .collect();
                 let o = v.outputs;
                 let y = predict_windows(&self.shape, params, &slices, len, threads);
-                let sse: f64 = ws
+                let errors: Vec<f64> = ws
                     .iter()
                     .zip(y.chunks_exact(o))
                     .flat_map(|(&(r, s), e)| {
                         let target = Self::window_target(&v.labels[r], o, s, len);
                         e.iter()
                             .zip(target)
+                            .filter(|(_, t)| !t.is_nan())
                             .map(|(&e, t)| ((e - t) as f64).powi(2))
                             .collect::<Vec<_>>()
                     })
-                    .sum();
-                sse / (ws.len() * o) as f64
+                    .collect();
+                errors.iter().sum::<f64>() / errors.len().max(1) as f64
             }
             TargetMode::Streaming => {
                 let seqs: Vec<&[f32]> = v.inputs.iter().map(|x| x.as_slice()).collect();
                 let y = predict_streaming(&self.shape, params, &seqs, self.corpus.samples, threads);
-                let mut sse = 0.0;
+                let (mut sse, mut count) = (0.0, 0);
                 for (est, lab) in y.iter().zip(&v.labels) {
-                    sse += est
-                        .iter()
-                        .zip(lab)
-                        .map(|(&e, &l)| ((e - l) as f64).powi(2))
-                        .sum::<f64>();
+                    for (&e, &l) in est.iter().zip(lab).filter(|(_, l)| !l.is_nan()) {
+                        sse += ((e - l) as f64).powi(2);
+                        count += 1;
+                    }
                 }
-                sse / (y.len() * self.corpus.samples * v.outputs) as f64
+                sse / count.max(1) as f64
             }
         }
     }
@@ -431,7 +454,7 @@ impl<'a> Problem<'a> {
                                 state: State::zeros(&shape, p.len()),
                             })
                             .collect();
-                        let sse = loss_and_gradient(
+                        let (sse, count) = loss_and_gradient(
                             &shape,
                             &ck.params,
                             &mut shards,
@@ -442,7 +465,7 @@ impl<'a> Problem<'a> {
                         clip_gradient(&mut grad, cfg.grad_clip);
                         ck.adam.step(&mut ck.params, &grad);
                         ck.epoch_sse += sse;
-                        ck.epoch_count += batch.len() * t.outputs;
+                        ck.epoch_count += count;
                     }
                     TargetMode::Streaming => {
                         let mut states: Vec<State<f32>> = parts
@@ -466,7 +489,7 @@ impl<'a> Problem<'a> {
                                     state,
                                 })
                                 .collect();
-                            let sse = loss_and_gradient(
+                            let (sse, count) = loss_and_gradient(
                                 &shape,
                                 &ck.params,
                                 &mut shards,
@@ -477,7 +500,7 @@ impl<'a> Problem<'a> {
                             clip_gradient(&mut grad, cfg.grad_clip);
                             ck.adam.step(&mut ck.params, &grad);
                             ck.epoch_sse += sse;
-                            ck.epoch_count += steps * batch.len() * t.outputs;
+                            ck.epoch_count += count;
                             states = shards.into_iter().map(|s| s.state).collect();
                             start += steps;
                         }
@@ -526,6 +549,45 @@ impl<'a> Problem<'a> {
 /// same function of the raw inputs: with z = (x − μ)/σ, layer 0's input weight w of input j
 /// becomes w·σₙ/σₒ and its gate bias gains w·(μₙ − μₒ)/σₒ; with y = ŷ·σ + μ, the head's weights
 /// scale by σₒ/σₙ and its bias becomes (b·σₒ + μₒ − μₙ)/σₙ. In f64, rounded once.
+/// `params` of a model of `shape` and its normalisation `old`, for a model whose layer 0 reads
+/// input `j` from the old model's input `sources[j]`, or is new to it (`None`: zero weights,
+/// and `new`'s statistics, so that renormalising leaves them zero). The function computed is
+/// unchanged.
+fn widened(
+    shape: &Shape,
+    params: &[f32],
+    old: &Normalisation,
+    new: &Normalisation,
+    sources: &[Option<usize>],
+) -> (Vec<f32>, Normalisation) {
+    let gates = 4 * shape.hidden;
+    let rows = shape.layer_offset(0) + shape.inputs * gates;
+    let (head, tail) = params.split_at(rows);
+    let mut p = Vec::with_capacity(tail.len() + sources.len() * gates);
+    for &source in sources {
+        match source {
+            Some(j) => p.extend_from_slice(&head[j * gates..(j + 1) * gates]),
+            None => p.extend(std::iter::repeat_n(0.0, gates)),
+        }
+    }
+    p.extend_from_slice(tail);
+    let pick = |old: &[f32], new: &[f32]| -> Vec<f32> {
+        sources
+            .iter()
+            .enumerate()
+            .map(|(j, s)| s.map_or(new[j], |i| old[i]))
+            .collect()
+    };
+    let norm = Normalisation {
+        input_mean: pick(&old.input_mean, &new.input_mean),
+        input_std: pick(&old.input_std, &new.input_std),
+        input_min: pick(&old.input_min, &new.input_min),
+        input_max: pick(&old.input_max, &new.input_max),
+        ..old.clone()
+    };
+    (p, norm)
+}
+
 fn renormalised(
     shape: &Shape,
     params: &[f32],

@@ -15,6 +15,9 @@ use trainer::export::{compare, table};
 use trainer::model::EpochRecord;
 use trainer::train::{Problem, Progress, Quiet, TrainError};
 
+mod common;
+use common::with_flags;
+
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("trainer-e2e-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -465,5 +468,199 @@ fn fine_tuning_starts_from_the_init_models_function_under_the_new_datas_normalis
     let other = Problem::new(&wider, &c2).unwrap();
     let err = other.start_from(&first).unwrap_err().to_string();
     assert!(err.contains("--init model: its shape"), "{err}");
+    // An input the init model does not read joins with zero weights (in any position): the
+    // widened model still computes the init model's function.
+    let more = TrainConfig {
+        inputs: vec![
+            "motor_current".into(),
+            "dc_current".into(),
+            "dc_voltage".into(),
+        ],
+        ..cfg.clone()
+    };
+    let c2_more = Corpus::load(
+        std::slice::from_ref(&d2),
+        &more.signals(),
+        &more.output_kinds(),
+    )
+    .unwrap();
+    let widened = Problem::new(&more, &c2_more).unwrap();
+    let start = widened.start_from(&first).unwrap();
+    let warm = trainer::model::TrainedModel {
+        params: start.params.clone(),
+        normalisation: widened.norm.clone(),
+        shape: widened.shape(),
+        config: more.clone(),
+        ..first.clone()
+    };
+    let raw_more: Vec<Vec<f32>> = c2_more
+        .inputs(run)
+        .chunks_exact(3)
+        .map(|x| x.to_vec())
+        .collect();
+    assert_eq!((raw_more[7][1], raw_more[7][2]), (raw[7][0], raw[7][1]));
+    let widened_worst = reference
+        .iter()
+        .zip(&warm.float_model().run(&raw_more))
+        .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
+        .fold(0.0f32, f32::max);
+    assert!(
+        widened_worst < 1e-2,
+        "outputs differ by up to {widened_worst} N"
+    );
+    // It has learnt from the new input after a fine-tuning epoch.
+    let tuned = widened
+        .train(
+            Some(start),
+            &dir.join("ck3.json"),
+            &AtomicBool::new(false),
+            &mut Quiet,
+        )
+        .unwrap();
+    assert!(tuned.params[..4 * 8].iter().any(|&w| w != 0.0));
+    // A training that lacks one of the init model's inputs is refused, naming it.
+    let fewer = TrainConfig {
+        inputs: vec!["dc_current".into()],
+        ..cfg.clone()
+    };
+    let c2_fewer = Corpus::load(
+        std::slice::from_ref(&d2),
+        &fewer.signals(),
+        &fewer.output_kinds(),
+    )
+    .unwrap();
+    let err = Problem::new(&fewer, &c2_fewer)
+        .unwrap()
+        .start_from(&first)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("DcVoltage"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn masked_samples_are_held_and_scored_nowhere_whatever_they_hold() {
+    use pushsense_shared::motor_flags::{DRIVE_FAULT, STALE};
+    let dir = scratch("masks");
+    let src = dataset(&dir, 2, 8);
+    // Whatever a faulted drive reports; a stale stretch (its signals NaN, the bridge's
+    // convention); an unflagged infinity (the recorder flags it STALE, a hand-made file may
+    // not) — in two versions that differ only in what the masked samples hold.
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    for (out, fault, inf) in [(&a, 1.0e6, f32::INFINITY), (&b, -3.0e5, f32::NEG_INFINITY)] {
+        let flagged = [
+            (0, 100..150, DRIVE_FAULT, fault),
+            (3, 2000..2010, STALE, f32::NAN),
+            (5, 77..78, 0, inf),
+        ];
+        with_flags(&src, out, &flagged);
+    }
+    let cfg = tiny(TargetMode::Streaming);
+    let load = |d: &PathBuf| {
+        Corpus::load(std::slice::from_ref(d), &cfg.signals(), &cfg.output_kinds()).unwrap()
+    };
+    let (ca, cb) = (load(&a), load(&b));
+    assert_eq!((ca.sources[0].masked, cb.sources[0].masked), (61, 61));
+    let train = |c: &Corpus, name: &str| {
+        Problem::new(&cfg, c)
+            .unwrap()
+            .train(None, &dir.join(name), &AtomicBool::new(false), &mut Quiet)
+            .unwrap()
+    };
+    let (ma, mb) = (train(&ca, "ck-a.json"), train(&cb, "ck-b.json"));
+    // What the masked samples held changes nothing: statistics, training, scores.
+    assert_eq!(ma.normalisation, mb.normalisation);
+    assert_eq!(ma.params, mb.params);
+    assert!(
+        ma.history
+            .iter()
+            .all(|e| e.train_loss.is_finite() && e.val_loss.is_finite())
+    );
+    let all = ca.all_runs();
+    let (est, _) = trainer::evaluate::float_estimates(&ma, &ca, &all, 2).unwrap();
+    let masked_run = all.iter().position(|r| r.run == 0).unwrap();
+    assert!(est[masked_run][100..150].iter().all(|e| e.is_nan()));
+    assert!(est[masked_run][..100].iter().all(|e| e.is_finite()));
+    let table = table(&ma).unwrap();
+    let c = compare(&ma, &table, &ca, &all, "masked".into(), 2).unwrap();
+    let cb_scores = compare(&mb, &table, &cb, &all, "masked".into(), 2).unwrap();
+    assert!(c.fixed.window_rmse_n.is_finite() && c.float.window_rmse_n.is_finite());
+    assert_eq!(
+        c.fixed.windows,
+        8 * (ca.samples / 100),
+        "every window has an answer"
+    );
+    assert_eq!(
+        (c.float.window_rmse_n, c.fixed.window_rmse_n),
+        (cb_scores.float.window_rmse_n, cb_scores.fixed.window_rmse_n)
+    );
+    // An unflagged NaN is a signal the data lack: refused, naming run and sample.
+    let missing = dir.join("missing");
+    with_flags(&src, &missing, &[(2, 5..6, 0, f32::NAN)]);
+    let err = Corpus::load(&[missing], &cfg.signals(), &cfg.output_kinds()).unwrap_err();
+    assert!(
+        err.to_string().contains("run 2") && err.to_string().contains("sample 5"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `trainer train --init models/default --config trainer/configs/finetune.toml`: the shipped
+/// model, widened by the drive's signed Iq (zero weights), computes its own function on new
+/// data under the new normalisation, and trains on.
+#[test]
+fn fine_tuning_starts_from_the_shipped_default_with_the_drives_iq_added() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let shipped = trainer::model::TrainedModel::load(&root.join("models/default")).unwrap();
+    let cfg = TrainConfig {
+        max_epochs: 1,
+        ..TrainConfig::load(&root.join("trainer/configs/finetune.toml")).unwrap()
+    };
+    assert_eq!(cfg.inputs.last().map(String::as_str), Some("motor_current"));
+    let dir = scratch("shipped-init");
+    let data = dataset(&dir, 4, 10);
+    let corpus = Corpus::load(
+        std::slice::from_ref(&data),
+        &cfg.signals(),
+        &cfg.output_kinds(),
+    )
+    .unwrap();
+    let problem = Problem::new(&cfg, &corpus).unwrap();
+    let start = problem.start_from(&shipped).unwrap();
+    let warm = trainer::model::TrainedModel {
+        params: start.params.clone(),
+        normalisation: problem.norm.clone(),
+        shape: problem.shape(),
+        config: cfg.clone(),
+        ..shipped.clone()
+    };
+    let run = trainer::data::RunRef { source: 0, run: 0 };
+    let raw: Vec<Vec<f32>> = corpus
+        .inputs(run)
+        .chunks_exact(4)
+        .map(|x| x.to_vec())
+        .collect();
+    let without_iq: Vec<Vec<f32>> = raw.iter().map(|x| x[..3].to_vec()).collect();
+    let worst = shipped
+        .float_model()
+        .run(&without_iq)
+        .iter()
+        .zip(&warm.float_model().run(&raw))
+        .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
+        .fold(0.0f32, f32::max);
+    assert!(
+        worst < 1e-2,
+        "the widened default differs by up to {worst} N"
+    );
+    let tuned = problem
+        .train(
+            Some(start),
+            &dir.join("ck.json"),
+            &AtomicBool::new(false),
+            &mut Quiet,
+        )
+        .unwrap();
+    assert!(tuned.history[0].val_loss.is_finite());
+    assert!(table(&tuned).is_ok(), "it exports");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -8,6 +8,8 @@ use drive_sim::Scenario;
 use pushsense_shared::observer_table;
 use trainer::identify::{DEFAULT_SCENARIO, DEFAULT_TERMS, Term, identify_scenario};
 
+mod common;
+
 fn relative_error(got: f64, want: f64) -> f64 {
     (got - want).abs() / want
 }
@@ -194,6 +196,27 @@ fn a_push_free_dataset_identifies_as_its_simulation_does_and_a_pushed_one_is_nam
     );
     assert_eq!((from_data.samples, from_data.runs), (simulated.samples, 4));
     assert!(from_data.source.contains("quiet"), "{}", from_data.source);
+    // A faulted stretch is left out, whatever it holds: the fit takes the stretches around it
+    // (22 rows fewer: 20 samples and the difference quotient's neighbour on each side).
+    use pushsense_shared::motor_flags::DRIVE_FAULT;
+    let faulted: Vec<_> = [1.0e6, -4.0]
+        .into_iter()
+        .enumerate()
+        .map(|(k, value)| {
+            let out = dir.join(format!("faulted-{k}"));
+            common::with_flags(&data, &out, &[(1, 300..320, DRIVE_FAULT, value)]);
+            identify_datasets(&[out], &DEFAULT_TERMS).unwrap()
+        })
+        .collect();
+    assert_eq!(
+        faulted[0].linear_nm_per_rad_s,
+        faulted[1].linear_nm_per_rad_s
+    );
+    assert_eq!(faulted[0].inertia_kg_m2, faulted[1].inertia_kg_m2);
+    assert_eq!(
+        (faulted[0].samples, faulted[0].runs),
+        (from_data.samples - 22, 4)
+    );
     // Two datasets of one drive: every run of both.
     let more = generate(&experiment(1e-3, 2e-5, 18), "more");
     let both = identify_datasets(&[data.clone(), more], &DEFAULT_TERMS).unwrap();

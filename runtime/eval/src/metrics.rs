@@ -29,6 +29,11 @@
 //!   which |force| ≥ peak/2 to the first sample, from the push's start up to [`GUARD_S`] after
 //!   its end, at which |estimate| ≥ peak/2 (negative if the estimate leads). A push whose
 //!   estimate never crosses is *missed*. The median (p50) is reported.
+//! * **unanswered samples** (streaming mode): a NaN estimate is the estimator's "no answer"
+//!   (`INVALID_INPUT`: a drive fault, a stale signal — a masked sample of a recorded dataset).
+//!   It is scored nowhere: the sample RMSE, a window's means (its estimate and its truth both
+//!   over its answered samples; a window with none is not a window), quiet samples and
+//!   detection skip it. Window mode's estimates must all be finite.
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -298,6 +303,7 @@ pub struct MetricsAccumulator {
     runs: usize,
     samples: usize,
     sample_sq: f64,
+    answered: usize,
     windows: usize,
     window_sq: f64,
     window_max: f64,
@@ -340,6 +346,7 @@ impl MetricsAccumulator {
             runs: 0,
             samples: 0,
             sample_sq: 0.0,
+            answered: 0,
             windows: 0,
             window_sq: 0.0,
             window_max: 0.0,
@@ -368,7 +375,8 @@ impl MetricsAccumulator {
         self.runs += 1;
         self.samples += series.force.len();
         self.sample_sq += scored.sample_sq;
-        for &err in &scored.window_errors {
+        self.answered += scored.answered;
+        for &err in scored.window_errors.iter().filter(|e| !e.is_nan()) {
             self.windows += 1;
             self.window_sq += err * err;
             self.window_max = self.window_max.max(err);
@@ -401,7 +409,7 @@ impl MetricsAccumulator {
             runs: self.runs,
             samples: self.samples,
             sample_rmse_n: (self.streaming == Some(true))
-                .then(|| per(self.sample_sq, self.samples).sqrt()),
+                .then(|| per(self.sample_sq, self.answered).sqrt()),
             windows: self.windows,
             window_rmse_n: window_mse.sqrt(),
             window_max_abs_error_n: self.window_max,
@@ -488,6 +496,9 @@ struct Push {
 struct RunScore {
     streaming: bool,
     sample_sq: f64,
+    /// Samples with an estimate (streaming; not NaN).
+    answered: usize,
+    /// Per window; NaN for one without an answered sample.
     window_errors: Vec<f64>,
     quiet: usize,
     alarms: usize,
@@ -531,12 +542,23 @@ impl RunScore {
         }
         finite("force", run, series.force)?;
         finite("label", run, series.label)?;
-        finite("estimates", run, est)?;
+        // Streaming, NaN is an unanswered sample; an infinity is an error.
+        if let Some(index) = est
+            .iter()
+            .position(|e| e.is_infinite() || (!streaming && e.is_nan()))
+        {
+            return Err(MetricsError::NonFinite {
+                series: "estimates",
+                run,
+                index,
+            });
+        }
 
-        // Per-sample estimate as a consumer sees it (None before the first window end).
+        // Per-sample estimate as a consumer sees it (None before the first window end, or
+        // unanswered).
         let held = |k: usize| -> Option<f64> {
             if streaming {
-                Some(est[k] as f64)
+                Some(est[k] as f64).filter(|e| !e.is_nan())
             } else {
                 ((k + 1) / WINDOW_LEN)
                     .checked_sub(1)
@@ -544,26 +566,35 @@ impl RunScore {
             }
         };
 
-        let sample_sq = if streaming {
-            series
-                .label
-                .iter()
-                .zip(est)
-                .map(|(&y, &e)| (e as f64 - y as f64).powi(2))
-                .sum::<f64>()
+        let (sample_sq, answered) = if streaming {
+            let answered = series.label.iter().zip(est).filter(|(_, e)| !e.is_nan());
+            (
+                answered
+                    .clone()
+                    .map(|(&y, &e)| (e as f64 - y as f64).powi(2))
+                    .sum::<f64>(),
+                answered.count(),
+            )
         } else {
-            0.0
+            (0.0, 0)
         };
         let window_errors = (0..windows)
             .map(|w| {
                 let span = w * WINDOW_LEN..(w + 1) * WINDOW_LEN;
-                let truth = mean(&series.label[span.clone()]);
-                let estimate = if streaming {
-                    mean(&est[span])
+                if !streaming {
+                    return (est[w] as f64 - mean(&series.label[span])).abs();
+                }
+                let (mut e, mut y, mut k) = (0.0, 0.0, 0);
+                for (&ek, &yk) in est[span.clone()].iter().zip(&series.label[span]) {
+                    if !ek.is_nan() {
+                        (e, y, k) = (e + ek as f64, y + yk as f64, k + 1);
+                    }
+                }
+                if k == 0 {
+                    f64::NAN
                 } else {
-                    est[w] as f64
-                };
-                (estimate - truth).abs()
+                    ((e - y) / k as f64).abs()
+                }
             })
             .collect();
 
@@ -635,6 +666,7 @@ impl RunScore {
         Ok(Self {
             streaming,
             sample_sq,
+            answered,
             window_errors,
             quiet,
             alarms,
@@ -662,6 +694,45 @@ mod tests {
         (0..n)
             .map(|k| if (a..b).contains(&k) { peak } else { 0.0 })
             .collect()
+    }
+
+    #[test]
+    fn unanswered_samples_are_scored_nowhere() {
+        // 3 N off everywhere it answers; no answer on 150..300 (window 2 whole, 1 in part)
+        // and at the push's first samples, where a 300 N error would be.
+        let force = rect(1000, 300, 425, 80.0);
+        let mut est: Vec<f32> = force.iter().map(|f| f + 3.0).collect();
+        est[150..300].fill(f32::NAN);
+        est[300..305].iter_mut().for_each(|e| *e = f32::NAN);
+        let label: Vec<f32> = force
+            .iter()
+            .enumerate()
+            .map(|(k, &f)| if (300..305).contains(&k) { 300.0 } else { f })
+            .collect();
+        let m = score(
+            &[RunSeries {
+                force: &force,
+                label: &label,
+                estimates: Estimates::PerSample(&est),
+            }],
+            10.0,
+        );
+        assert_eq!((m.samples, m.windows), (1000, 9));
+        assert!((m.sample_rmse_n.unwrap() - 3.0).abs() < 1e-4, "{m:?}");
+        assert!((m.window_max_abs_error_n - 3.0).abs() < 1e-4, "{m:?}");
+        assert_eq!((m.pushes, m.missed_pushes, m.false_alarms), (1, 0, 0));
+        // Window mode takes no NaN.
+        let windows = [f32::NAN; 10];
+        let mut acc = MetricsAccumulator::new(FS, None).unwrap();
+        let err = acc.add_run(&RunSeries {
+            force: &force,
+            label: &force,
+            estimates: Estimates::PerWindow(&windows),
+        });
+        assert_eq!(
+            err.unwrap_err().to_string(),
+            "run 0: estimates[0] is not finite"
+        );
     }
 
     #[test]
@@ -871,13 +942,13 @@ mod tests {
                 found: 199
             }
         );
-        let mut nan = force.clone();
-        nan[17] = f32::NAN;
+        let mut inf = force.clone();
+        inf[17] = f32::INFINITY;
         let err = acc
             .add_run(&RunSeries {
                 force: &force,
                 label: &force,
-                estimates: Estimates::PerSample(&nan),
+                estimates: Estimates::PerSample(&inf),
             })
             .unwrap_err();
         assert_eq!(err.to_string(), "run 0: estimates[17] is not finite");

@@ -78,10 +78,6 @@ pub fn percentile(sorted: &[f64], p: f64) -> Option<f64> {
     Some(sorted[rank.clamp(1, sorted.len()) - 1])
 }
 
-fn mean(v: &[f32]) -> f64 {
-    v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64
-}
-
 impl VectorAccumulator {
     /// An empty accumulator (arguments as [`MetricsAccumulator::new`]; `label_std` is the
     /// magnitude's).
@@ -136,15 +132,18 @@ impl VectorAccumulator {
         })?;
         self.runs += 1;
         for w in 0..n / WINDOW_LEN {
-            let span = w * WINDOW_LEN..(w + 1) * WINDOW_LEN;
-            let (tx, ty) = (
-                mean(&series.force_x[span.clone()]),
-                mean(&series.force_y[span.clone()]),
-            );
-            let (ex, ey) = (
-                mean(&series.estimate_x[span.clone()]),
-                mean(&series.estimate_y[span]),
-            );
+            // Over the window's answered samples (a NaN estimate is no answer).
+            let answered: Vec<usize> = (w * WINDOW_LEN..(w + 1) * WINDOW_LEN)
+                .filter(|&k| !(series.estimate_x[k].is_nan() || series.estimate_y[k].is_nan()))
+                .collect();
+            if answered.is_empty() {
+                continue;
+            }
+            let mean = |v: &[f32]| {
+                answered.iter().map(|&k| f64::from(v[k])).sum::<f64>() / answered.len() as f64
+            };
+            let (tx, ty) = (mean(series.force_x), mean(series.force_y));
+            let (ex, ey) = (mean(series.estimate_x), mean(series.estimate_y));
             let err = (ex - tx).hypot(ey - ty);
             self.windows += 1;
             self.window_sq += err * err;
@@ -313,17 +312,31 @@ mod tests {
                 found: 99
             }
         );
-        let mut nan = r[2].clone();
-        nan[7] = f32::NAN;
+        let mut inf = r[2].clone();
+        inf[7] = f32::INFINITY;
         assert!(
             acc.add_run(&VectorSeries {
                 force_x: &r[0],
                 force_y: &r[1],
-                estimate_x: &nan,
+                estimate_x: &inf,
                 estimate_y: &r[3],
             })
             .is_err()
         );
         assert_eq!(acc.finish().runs, 0);
+    }
+
+    #[test]
+    fn unanswered_samples_are_left_out_of_the_windows() {
+        // Exact where it answers (100 N at 53°), no answer (NaN) on 120..150.
+        let r = run((60.0, 80.0), (60.0, 80.0), 200);
+        let (mut ex, mut ey) = (r[2].clone(), r[3].clone());
+        for k in 120..150 {
+            (ex[k], ey[k]) = (f32::NAN, f32::NAN);
+        }
+        let m = score(&[[r[0].clone(), r[1].clone(), ex, ey]]);
+        assert_eq!(m.windows, 2);
+        assert_eq!(m.extra.direction_windows, Some(2));
+        assert!(m.extra.vector_window_max_err_n.unwrap() < 1e-4, "{m:?}");
     }
 }

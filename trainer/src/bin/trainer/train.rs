@@ -77,6 +77,13 @@ fn train(
     if let Some(weights) = &weights {
         corpus.set_weights(weights)?;
     }
+    let masked: usize = corpus.sources.iter().map(|s| s.masked).sum();
+    if masked > 0 {
+        info!(
+            masked,
+            "samples masked (a drive fault, a stale signal): the state is held across them, nothing scored there"
+        );
+    }
     let problem = Problem::new(&cfg, &corpus)?;
     info!(
         train = problem.split.train.len(),
