@@ -1,14 +1,18 @@
 #!/bin/sh
-# The sim-to-real curve (BENCHMARKS.md "Sim to real"): "the user's robot" is a hub-motor wheel
-# under a VESC (trainer/scenarios/finetune-foc-user.toml: drive-sim's FOC drive, a drive the
-# shipped six-step model never saw). Its runs go through the path a real robot's data takes:
-# written as a CSV log with a load cell (2 N noise, 5 ms delay; `pushsense log-csv`), imported
-# by the bridge (`pushsense-bridge replay --to-dataset`); then the shipped default is
-# fine-tuned (`trainer train --init models/default`) on the first 1, 2, 5, 10 and 20 minutes
-# — alone ("init"), and mixed with 6 minutes of the default's own training families
-# ("mix": 20 fresh runs of each, the user's log cut into 3 s runs to match) — a model trained
-# from scratch on each for comparison, and every model scored in fixed point on 30 held-out
-# runs of the same robot (the simulator's truth) and on case 1-6 sets.
+# The sim-to-real curve (BENCHMARKS.md "Sim to real"). "The user's robot" is a hub-motor wheel
+# under a VESC (drive-sim's FOC drive, a drive the shipped six-step model never saw), twice:
+# with the motor's Halls as its speed sensor (trainer/scenarios/finetune-foc-user.toml) and
+# with an encoder (finetune-foc-encoder-user.toml). Its runs go through the path a real
+# robot's data takes: written as a CSV log with a load cell (2 N noise, 5 ms delay; `pushsense
+# log-csv`), imported by the bridge (`pushsense-bridge replay --to-dataset`); then the shipped
+# default is fine-tuned (`trainer train --init models/default --config
+# trainer/configs/finetune.toml`: its inputs plus the drive's signed Iq) on the first 1, 2, 5,
+# 10 and 20 minutes — alone ("init"), and mixed with 6 minutes of the default's own training
+# families ("mix": 20 fresh runs of each, the user's log cut into 3 s runs to match) — a model
+# trained from scratch on each for comparison, and every model scored in fixed point on 30
+# held-out runs of the same robot (the simulator's truth) and on case 1-6 sets. Each robot's
+# held-out set also gets physics_bound.py's figure: what its signals allow a linear
+# rigid-body estimator fitted to the very windows it is scored on (needs numpy).
 # Usage: sh trainer/scripts/sim_to_real_curve.sh   (logs, models and scores go to $OUT,
 # default $PUSHSENSE_DATA/sim-to-real)
 set -eu
@@ -16,8 +20,6 @@ set -eu
 cargo build --release -p pushsense-tools -p pushsense-bridge
 OUT=${OUT:-$DATA/sim-to-real}
 mkdir -p "$OUT"
-gen foc-user --scenario trainer/scenarios/finetune-foc-user.toml
-gen foc-user-heldout --scenario trainer/scenarios/finetune-foc-user.toml --seed 7802 --runs 30
 for n in 1 2 3 4 5 6; do
     gen "s2r-case$n" --case "$n" --seed "9100$n" --runs 50
 done
@@ -26,41 +28,54 @@ for f in shoves leans moderate standstill quiet steps; do
     gen "s2r-rehearse-$f" --scenario "trainer/scenarios/default-$f.toml" --seed 7901 --runs 20
     REHEARSE="$REHEARSE $DATA/s2r-rehearse-$f"
 done
-import() { # LOG RUN_S DIR: the bridge's import of a log
+
+import() { # LOG RUN_S DIR SCENARIO: the bridge's import of a log
     [ -d "$3" ] || "$BIN/pushsense-bridge" replay "$1" --time-col t_s \
         --current-col dc_current_a --voltage-col dc_voltage_v --speed-col speed_rpm \
         --motor-current-col motor_current_a --force-col load_cell_n \
-        --to-dataset "$3" --run-s "$2" --drive-description trainer/scenarios/finetune-foc-user.toml
+        --to-dataset "$3" --run-s "$2" --drive-description "$4"
 }
 
-score() { # MODEL_DIR LABEL: one JSON line per held-out set
-    for set in foc-user-heldout s2r-case1 s2r-case2 s2r-case3 s2r-case4 s2r-case5 s2r-case6; do
-        printf '{"model":"%s","data":"%s","eval":' "$2" "$set"
+score() { # MODEL_DIR ROBOT LABEL HELDOUT: one JSON line per held-out set
+    for set in "$4" s2r-case1 s2r-case2 s2r-case3 s2r-case4 s2r-case5 s2r-case6; do
+        printf '{"robot":"%s","model":"%s","data":"%s","eval":' "$2" "$3" \
+            "$(echo "$set" | sed 's/.*-heldout$/user/')"
         "$BIN/trainer" eval "$1" --data "$DATA/$set" --json 2>/dev/null | tr -d '\n'
         printf '}\n'
     done
 }
 
-score models/default shipped > "$OUT/scores.jsonl"
-for minutes in 1 2 5 10 20; do
-    log="$OUT/user-${minutes}min.csv"
-    data="$DATA/foc-user-${minutes}min"
-    [ -f "$log" ] || "$BIN/pushsense" log-csv --data "$DATA/foc-user" --runs $((6 * minutes)) \
-        --out "$log" --load-cell-noise-n 2 --load-cell-delay 5 --seed "$minutes"
-    import "$log" 10 "$data"
-    import "$log" 3 "$data-3s"
-    for how in init mix scratch; do
-        model="$OUT/$how-${minutes}min"
-        rm -rf "$model"
-        case $how in
-        init) set -- --data "$data" --init models/default ;;
-        # shellcheck disable=SC2086 # REHEARSE is a list of directories without spaces
-        mix) set -- --data "$data-3s" $REHEARSE --init models/default ;;
-        scratch) set -- --data "$data" ;;
-        esac
-        "$BIN/trainer" train "$@" --config trainer/configs/default.toml --out "$model"
-        "$BIN/trainer" export "$model"
-        score "$model" "$how-${minutes}min" >> "$OUT/scores.jsonl"
+: > "$OUT/scores.jsonl"
+: > "$OUT/bounds.jsonl"
+for robot in halls encoder; do
+    case $robot in
+    halls) scenario=trainer/scenarios/finetune-foc-user.toml user=foc-user ;;
+    encoder) scenario=trainer/scenarios/finetune-foc-encoder-user.toml user=foc-encoder-user ;;
+    esac
+    gen "$user" --scenario "$scenario"
+    gen "$user-heldout" --scenario "$scenario" --seed 7802 --runs 30
+    python3 trainer/scripts/physics_bound.py "$DATA/$user-heldout" | sed "s/^{/{\"robot\":\"$robot\",/" >> "$OUT/bounds.jsonl"
+    score models/default "$robot" shipped "$user-heldout" >> "$OUT/scores.jsonl"
+    for minutes in 1 2 5 10 20; do
+        log="$OUT/$user-${minutes}min.csv"
+        data="$DATA/$user-${minutes}min"
+        [ -f "$log" ] || "$BIN/pushsense" log-csv --data "$DATA/$user" --runs $((6 * minutes)) \
+            --out "$log" --load-cell-noise-n 2 --load-cell-delay 5 --seed "$minutes"
+        import "$log" 10 "$data" "$scenario"
+        import "$log" 3 "$data-3s" "$scenario"
+        for how in init mix scratch; do
+            model="$OUT/$robot-$how-${minutes}min"
+            rm -rf "$model"
+            case $how in
+            init) set -- --data "$data" --init models/default ;;
+            # shellcheck disable=SC2086 # REHEARSE is a list of directories without spaces
+            mix) set -- --data "$data-3s" $REHEARSE --init models/default ;;
+            scratch) set -- --data "$data" ;;
+            esac
+            "$BIN/trainer" train "$@" --config trainer/configs/finetune.toml --out "$model"
+            "$BIN/trainer" export "$model"
+            score "$model" "$robot" "$how-${minutes}min" "$user-heldout" >> "$OUT/scores.jsonl"
+        done
     done
 done
-python3 trainer/scripts/sim_to_real_table.py "$OUT/scores.jsonl"
+python3 trainer/scripts/sim_to_real_table.py "$OUT/scores.jsonl" "$OUT/bounds.jsonl"

@@ -461,25 +461,34 @@ pub fn summary(model: &TrainedModel, test: &Comparison, extra: &[Comparison]) ->
 }
 
 /// Signed window errors (estimate − mean label, N) of per-run estimates, windows as in
-/// [`pushsense_eval::metrics`].
+/// [`pushsense_eval::metrics`] (streaming: over a window's answered samples, a window without
+/// one left out).
 pub fn window_errors(
     corpus: &Corpus,
     runs: &[RunRef],
     estimates: &[Vec<f32>],
     streaming: bool,
 ) -> Vec<f64> {
-    let mean = |v: &[f32]| v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64;
     let mut out = Vec::new();
     for (&r, est) in runs.iter().zip(estimates) {
         let label = corpus.label(r);
         for w in 0..label.len() / WINDOW_LEN {
             let span = w * WINDOW_LEN..(w + 1) * WINDOW_LEN;
-            let e = if streaming {
-                mean(&est[span.clone()])
+            let pairs: Vec<(f64, f64)> = if streaming {
+                est[span.clone()]
+                    .iter()
+                    .zip(&label[span])
+                    .filter(|(e, _)| !e.is_nan())
+                    .map(|(&e, &y)| (e as f64, y as f64))
+                    .collect()
             } else {
-                est[w] as f64
+                let mean = label[span].iter().map(|&y| y as f64).sum::<f64>() / WINDOW_LEN as f64;
+                vec![(est[w] as f64, mean)]
             };
-            out.push(e - mean(&label[span]));
+            if !pairs.is_empty() {
+                let n = pairs.len() as f64;
+                out.push(pairs.iter().map(|(e, y)| e - y).sum::<f64>() / n);
+            }
         }
     }
     out

@@ -42,6 +42,14 @@ fn dataset(dir: &Path, case: u32, runs: usize) -> PathBuf {
     out
 }
 
+/// The largest |a − b| over two models' per-sample outputs.
+fn largest_difference(a: &[Vec<f32>], b: &[Vec<f32>]) -> f32 {
+    a.iter()
+        .zip(b)
+        .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
+        .fold(0.0f32, f32::max)
+}
+
 fn tiny(mode: TargetMode) -> TrainConfig {
     TrainConfig {
         mode,
@@ -433,11 +441,7 @@ fn fine_tuning_starts_from_the_init_models_function_under_the_new_datas_normalis
     let raw: Vec<Vec<f32>> = c2.inputs(run).chunks_exact(n).map(|x| x.to_vec()).collect();
     let reference = first.float_model().run(&raw);
     let worst = |m: &trainer::model::TrainedModel| {
-        reference
-            .iter()
-            .zip(&m.float_model().run(&raw))
-            .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
-            .fold(0.0f32, f32::max)
+        largest_difference(&reference, &m.float_model().run(&raw))
     };
     assert!(
         worst(&warm) < 1e-2,
@@ -499,11 +503,7 @@ fn fine_tuning_starts_from_the_init_models_function_under_the_new_datas_normalis
         .map(|x| x.to_vec())
         .collect();
     assert_eq!((raw_more[7][1], raw_more[7][2]), (raw[7][0], raw[7][1]));
-    let widened_worst = reference
-        .iter()
-        .zip(&warm.float_model().run(&raw_more))
-        .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
-        .fold(0.0f32, f32::max);
+    let widened_worst = largest_difference(&reference, &warm.float_model().run(&raw_more));
     assert!(
         widened_worst < 1e-2,
         "outputs differ by up to {widened_worst} N"
@@ -641,13 +641,10 @@ fn fine_tuning_starts_from_the_shipped_default_with_the_drives_iq_added() {
         .map(|x| x.to_vec())
         .collect();
     let without_iq: Vec<Vec<f32>> = raw.iter().map(|x| x[..3].to_vec()).collect();
-    let worst = shipped
-        .float_model()
-        .run(&without_iq)
-        .iter()
-        .zip(&warm.float_model().run(&raw))
-        .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
-        .fold(0.0f32, f32::max);
+    let worst = largest_difference(
+        &shipped.float_model().run(&without_iq),
+        &warm.float_model().run(&raw),
+    );
     assert!(
         worst < 1e-2,
         "the widened default differs by up to {worst} N"
