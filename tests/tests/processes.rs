@@ -430,7 +430,7 @@ fn runtime_with_the_disturbance_observer_answers_every_sample_live() {
 /// The metrics' JSON keys, the same for `pushsense-runtime eval --json` and `pushsense score
 /// --json` (serde_json sorts object keys); the vector and out-of-range keys are null where they
 /// do not apply.
-const EVAL_KEYS: [&str; 23] = [
+const EVAL_KEYS: [&str; 24] = [
     "detect_latency_ms_p50",
     "direction_by_angle",
     "direction_err_deg_p50",
@@ -448,6 +448,7 @@ const EVAL_KEYS: [&str; 23] = [
     "rmse_n",
     "runs",
     "samples",
+    "unanswered_samples",
     "vector_r1_pass_rate",
     "vector_window_max_err_n",
     "vector_window_rmse_n",

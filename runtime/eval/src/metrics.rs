@@ -183,7 +183,7 @@ pub struct Metrics {
 
 /// The [`Metrics`] beyond one force (see [`crate::vector`] for the vector definitions).
 ///
-/// Keys: `out_of_range_rate`, `vector_window_rmse_n`, `vector_window_max_err_n`,
+/// Keys: `out_of_range_rate`, `unanswered_samples`, `vector_window_rmse_n`, `vector_window_max_err_n`,
 /// `vector_r1_pass_rate`, `direction_windows`, `direction_err_deg_p50`,
 /// `direction_err_deg_p95`, `direction_err_deg_p99`, `direction_by_angle` (a list of
 /// [`crate::vector::AngleSector`]).
@@ -192,6 +192,9 @@ pub struct ExtraFigures {
     /// Fraction of the scored samples flagged `OUT_OF_RANGE` (`None`: no flags, e.g. the
     /// trainer's float model).
     pub out_of_range_rate: Option<f64>,
+    /// Samples without an estimate (NaN: `INVALID_INPUT`, e.g. a recorded dataset's masked
+    /// samples), scored nowhere (streaming mode; `None` in window mode).
+    pub unanswered_samples: Option<usize>,
     /// RMSE of the window-mean push vector's error, N.
     pub vector_window_rmse_n: Option<f64>,
     /// Largest window vector error |F̂ − F|, N.
@@ -423,6 +426,8 @@ impl MetricsAccumulator {
             latency_p50_ms,
             extra: ExtraFigures {
                 out_of_range_rate: self.flagged.map(|(f, n)| per(f as f64, n)),
+                unanswered_samples: (self.streaming == Some(true))
+                    .then(|| self.samples - self.answered),
                 ..ExtraFigures::default()
             },
         }
@@ -718,6 +723,7 @@ mod tests {
             10.0,
         );
         assert_eq!((m.samples, m.windows), (1000, 9));
+        assert_eq!(m.extra.unanswered_samples, Some(155));
         assert!((m.sample_rmse_n.unwrap() - 3.0).abs() < 1e-4, "{m:?}");
         assert!((m.window_max_abs_error_n - 3.0).abs() < 1e-4, "{m:?}");
         assert_eq!((m.pushes, m.missed_pushes, m.false_alarms), (1, 0, 0));
