@@ -42,6 +42,37 @@ fn dataset(dir: &Path, case: u32, runs: usize) -> PathBuf {
     out
 }
 
+/// The corpus of one dataset for `cfg`.
+fn corpus_of(dir: &Path, cfg: &TrainConfig) -> Corpus {
+    Corpus::load(&[dir.to_owned()], &cfg.signals(), &cfg.output_kinds()).unwrap()
+}
+
+/// `problem` trained from the warm start `start` (checkpoints at `checkpoint`).
+fn fine_tune(
+    problem: &Problem,
+    start: trainer::train::Checkpoint,
+    checkpoint: &Path,
+) -> trainer::model::TrainedModel {
+    problem
+        .train(Some(start), checkpoint, &AtomicBool::new(false), &mut Quiet)
+        .unwrap()
+}
+
+/// The model a warm start `start` of `problem` from `init` is, before any training.
+fn warm_model(
+    problem: &Problem,
+    start: &trainer::train::Checkpoint,
+    init: &trainer::model::TrainedModel,
+) -> trainer::model::TrainedModel {
+    trainer::model::TrainedModel {
+        params: start.params.clone(),
+        normalisation: problem.norm.clone(),
+        shape: problem.shape(),
+        config: problem.config.clone(),
+        ..init.clone()
+    }
+}
+
 /// The largest |a − b| over two models' per-sample outputs.
 fn largest_difference(a: &[Vec<f32>], b: &[Vec<f32>]) -> f32 {
     a.iter()
@@ -68,12 +99,7 @@ fn train_export_evaluate_both_modes() {
     let data = dataset(&dir, 6, 12);
     for mode in [TargetMode::Streaming, TargetMode::Window] {
         let cfg = tiny(mode);
-        let corpus = Corpus::load(
-            std::slice::from_ref(&data),
-            &cfg.signals(),
-            &cfg.output_kinds(),
-        )
-        .unwrap();
+        let corpus = corpus_of(&data, &cfg);
         let problem = Problem::new(&cfg, &corpus).unwrap();
         let initial = problem.validation_loss(&problem.shape().init(cfg.seed));
         let model = problem
@@ -410,10 +436,7 @@ fn fine_tuning_starts_from_the_init_models_function_under_the_new_datas_normalis
     let dir = scratch("init");
     let (d1, d2) = (dataset(&dir, 1, 8), dataset(&dir, 5, 8));
     let cfg = tiny(TargetMode::Streaming);
-    let load = |d: &PathBuf| {
-        Corpus::load(std::slice::from_ref(d), &cfg.signals(), &cfg.output_kinds()).unwrap()
-    };
-    let (c1, c2) = (load(&d1), load(&d2));
+    let (c1, c2) = (corpus_of(&d1, &cfg), corpus_of(&d2, &cfg));
     let first = Problem::new(&cfg, &c1)
         .unwrap()
         .train(
@@ -431,11 +454,7 @@ fn fine_tuning_starts_from_the_init_models_function_under_the_new_datas_normalis
     let start = second.start_from(&first).unwrap();
     assert_eq!(start.epoch, 0);
     // The warm start under the new normalisation computes what the init model computes.
-    let warm = trainer::model::TrainedModel {
-        params: start.params.clone(),
-        normalisation: second.norm.clone(),
-        ..first.clone()
-    };
+    let warm = warm_model(&second, &start, &first);
     let run = trainer::data::RunRef { source: 0, run: 0 };
     let n = cfg.signals().len();
     let raw: Vec<Vec<f32>> = c2.inputs(run).chunks_exact(n).map(|x| x.to_vec()).collect();
@@ -455,14 +474,7 @@ fn fine_tuning_starts_from_the_init_models_function_under_the_new_datas_normalis
     };
     assert!(worst(&naive) > 1.0, "{} N", worst(&naive));
     // Fine-tuning from it trains on (one epoch).
-    let tuned = second
-        .train(
-            Some(start),
-            &dir.join("ck2.json"),
-            &AtomicBool::new(false),
-            &mut Quiet,
-        )
-        .unwrap();
+    let tuned = fine_tune(&second, start, &dir.join("ck2.json"));
     assert!(tuned.history[0].val_loss.is_finite());
     // Another architecture is refused, naming what differs.
     let wider = TrainConfig {
@@ -482,21 +494,10 @@ fn fine_tuning_starts_from_the_init_models_function_under_the_new_datas_normalis
         ],
         ..cfg.clone()
     };
-    let c2_more = Corpus::load(
-        std::slice::from_ref(&d2),
-        &more.signals(),
-        &more.output_kinds(),
-    )
-    .unwrap();
+    let c2_more = corpus_of(&d2, &more);
     let widened = Problem::new(&more, &c2_more).unwrap();
     let start = widened.start_from(&first).unwrap();
-    let warm = trainer::model::TrainedModel {
-        params: start.params.clone(),
-        normalisation: widened.norm.clone(),
-        shape: widened.shape(),
-        config: more.clone(),
-        ..first.clone()
-    };
+    let warm = warm_model(&widened, &start, &first);
     let raw_more: Vec<Vec<f32>> = c2_more
         .inputs(run)
         .chunks_exact(3)
@@ -509,26 +510,14 @@ fn fine_tuning_starts_from_the_init_models_function_under_the_new_datas_normalis
         "outputs differ by up to {widened_worst} N"
     );
     // It has learnt from the new input after a fine-tuning epoch.
-    let tuned = widened
-        .train(
-            Some(start),
-            &dir.join("ck3.json"),
-            &AtomicBool::new(false),
-            &mut Quiet,
-        )
-        .unwrap();
+    let tuned = fine_tune(&widened, start, &dir.join("ck3.json"));
     assert!(tuned.params[..4 * 8].iter().any(|&w| w != 0.0));
     // A training that lacks one of the init model's inputs is refused, naming it.
     let fewer = TrainConfig {
         inputs: vec!["dc_current".into()],
         ..cfg.clone()
     };
-    let c2_fewer = Corpus::load(
-        std::slice::from_ref(&d2),
-        &fewer.signals(),
-        &fewer.output_kinds(),
-    )
-    .unwrap();
+    let c2_fewer = corpus_of(&d2, &fewer);
     let err = Problem::new(&fewer, &c2_fewer)
         .unwrap()
         .start_from(&first)
@@ -556,10 +545,7 @@ fn masked_samples_are_held_and_scored_nowhere_whatever_they_hold() {
         with_flags(&src, out, &flagged);
     }
     let cfg = tiny(TargetMode::Streaming);
-    let load = |d: &PathBuf| {
-        Corpus::load(std::slice::from_ref(d), &cfg.signals(), &cfg.output_kinds()).unwrap()
-    };
-    let (ca, cb) = (load(&a), load(&b));
+    let (ca, cb) = (corpus_of(&a, &cfg), corpus_of(&b, &cfg));
     assert_eq!((ca.sources[0].masked, cb.sources[0].masked), (61, 61));
     let train = |c: &Corpus, name: &str| {
         Problem::new(&cfg, c)
@@ -619,21 +605,10 @@ fn fine_tuning_starts_from_the_shipped_default_with_the_drives_iq_added() {
     assert_eq!(cfg.inputs.last().map(String::as_str), Some("motor_current"));
     let dir = scratch("shipped-init");
     let data = dataset(&dir, 4, 10);
-    let corpus = Corpus::load(
-        std::slice::from_ref(&data),
-        &cfg.signals(),
-        &cfg.output_kinds(),
-    )
-    .unwrap();
+    let corpus = corpus_of(&data, &cfg);
     let problem = Problem::new(&cfg, &corpus).unwrap();
     let start = problem.start_from(&shipped).unwrap();
-    let warm = trainer::model::TrainedModel {
-        params: start.params.clone(),
-        normalisation: problem.norm.clone(),
-        shape: problem.shape(),
-        config: cfg.clone(),
-        ..shipped.clone()
-    };
+    let warm = warm_model(&problem, &start, &shipped);
     let run = trainer::data::RunRef { source: 0, run: 0 };
     let raw: Vec<Vec<f32>> = corpus
         .inputs(run)
@@ -649,14 +624,7 @@ fn fine_tuning_starts_from_the_shipped_default_with_the_drives_iq_added() {
         worst < 1e-2,
         "the widened default differs by up to {worst} N"
     );
-    let tuned = problem
-        .train(
-            Some(start),
-            &dir.join("ck.json"),
-            &AtomicBool::new(false),
-            &mut Quiet,
-        )
-        .unwrap();
+    let tuned = fine_tune(&problem, start, &dir.join("ck.json"));
     assert!(tuned.history[0].val_loss.is_finite());
     assert!(table(&tuned).is_ok(), "it exports");
     std::fs::remove_dir_all(&dir).unwrap();
