@@ -88,7 +88,7 @@ pub const INPUT_CHANNELS: [ChannelSpec; 4] = [
 pub const FLAGS_CHANNELS: [ChannelSpec; 1] = [ChannelSpec {
     name: "motor_flags",
     unit: "",
-    description: "the drive's motor_flags bits of the sample (STALE 1, DRIVE_FAULT 2)",
+    description: "the drive's motor_flags bits of the sample (DRIVE_FAULT 1, STALE 2, REPLAYED 4, SIMULATED 8)",
 }];
 
 /// The ground-truth channels (`truth.npy`), in order: the fields of a [`Truth`].
