@@ -47,6 +47,9 @@ pub mod motor_flags {
     pub const REPLAYED: u32 = 1 << 2;
     /// The sample comes from the drive simulator.
     pub const SIMULATED: u32 = 1 << 3;
+    /// The bits that make a sample's values untrustworthy ([`DRIVE_FAULT`], [`STALE`]): a
+    /// recorded dataset keeps such a sample, flagged, for the trainer to mask.
+    pub const UNTRUSTED: u32 = DRIVE_FAULT | STALE;
 }
 
 /// What one motor's drive measured at one instant (or over one sample period).

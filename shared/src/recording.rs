@@ -1,6 +1,6 @@
 //! Turning a stream of a drive's samples (live, `pushsense record`, or a log,
 //! `pushsense-bridge import`) into a dataset's runs: [`RunCutter`] cuts them into runs of a
-//! fixed length of clean consecutive samples, [`recorded_manifest`] describes the result.
+//! fixed length of consecutive samples, [`recorded_manifest`] describes the result.
 //!
 //! The format's arrays are `[runs, samples, channels]`, so every run has the same length. A
 //! run holds consecutive samples: a sequence gap (a lost sample, or a silent tick of a log),
@@ -113,8 +113,7 @@ impl RunCutter {
             } else {
                 0
             };
-        self.report.samples_flagged +=
-            u64::from(flags & (motor_flags::STALE | motor_flags::DRIVE_FAULT) != 0);
+        self.report.samples_flagged += u64::from(flags & motor_flags::UNTRUSTED != 0);
         self.current_inputs.extend(row);
         self.current_truth.extend(truth_row(truth));
         self.current_flags.push(flags as f32);
@@ -157,8 +156,8 @@ impl RunCutter {
 }
 
 /// The manifest of `runs` recorded runs of `per_run` samples at `sample_rate_hz` (inputs,
-/// truth and flags), written by `generator`: `fidelity` and `sampling` [`RECORDED`], no run parameters, the scenario text
-/// and drive parameters as provenance (empty when unknown).
+/// truth and flags), written by `generator`: `fidelity` and `sampling` [`RECORDED`], no run
+/// parameters, the scenario text and drive parameters as provenance (empty when unknown).
 pub fn recorded_manifest(
     generator: String,
     sample_rate_hz: f64,

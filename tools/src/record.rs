@@ -5,10 +5,10 @@
 //! Samples are paired with their truth by sequence number and cut into runs of a fixed length
 //! by [`RunCutter`] (consecutive samples: a gap, a restart or a missing truth drops the run in
 //! progress, counted; a `STALE`/`DRIVE_FAULT` sample or an infinite value is kept, flagged in
-//! `flags.npy`, for the trainer to mask; NaN, a signal the drive does not report, is kept). Recording stops on
-//! SIGINT/SIGTERM, after `duration`, or when no sample came for `idle` once some had; the
-//! complete runs are then written ([`DatasetWriter`]: a temporary directory taken at the
-//! start and renamed, never half-written, never overwriting).
+//! `flags.npy`, for the trainer to mask; NaN, a signal the drive does not report, is kept).
+//! Recording stops on SIGINT/SIGTERM, after `duration`, or when no sample came for `idle`
+//! once some had; the complete runs are then written ([`DatasetWriter`]: a temporary
+//! directory taken at the start and renamed, never half-written, never overwriting).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;

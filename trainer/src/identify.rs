@@ -650,10 +650,7 @@ pub fn identify_datasets(
             }
             // A flagged sample (stale, a drive fault) is no measurement of the motor: the
             // fit takes the stretches between them.
-            let flagged = |k: usize| {
-                ds.motor_channel(run, k).flags & (motor_flags::STALE | motor_flags::DRIVE_FAULT)
-                    != 0
-            };
+            let flagged = |k: usize| ds.motor_channel(run, k).flags & motor_flags::UNTRUSTED != 0;
             let mut start = 0;
             for k in 0..=m.samples_per_run {
                 if k == m.samples_per_run || flagged(k) {

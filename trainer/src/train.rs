@@ -545,10 +545,6 @@ impl<'a> Problem<'a> {
     }
 }
 
-/// `params` (computing with normalisation `old`) re-expressed for normalisation `new`, the
-/// same function of the raw inputs: with z = (x − μ)/σ, layer 0's input weight w of input j
-/// becomes w·σₙ/σₒ and its gate bias gains w·(μₙ − μₒ)/σₒ; with y = ŷ·σ + μ, the head's weights
-/// scale by σₒ/σₙ and its bias becomes (b·σₒ + μₒ − μₙ)/σₙ. In f64, rounded once.
 /// `params` of a model of `shape` and its normalisation `old`, for a model whose layer 0 reads
 /// input `j` from the old model's input `sources[j]`, or is new to it (`None`: zero weights,
 /// and `new`'s statistics, so that renormalising leaves them zero). The function computed is
@@ -560,13 +556,15 @@ fn widened(
     new: &Normalisation,
     sources: &[Option<usize>],
 ) -> (Vec<f32>, Normalisation) {
-    let gates = 4 * shape.hidden;
-    let rows = shape.layer_offset(0) + shape.inputs * gates;
-    let (head, tail) = params.split_at(rows);
-    let mut p = Vec::with_capacity(tail.len() + sources.len() * gates);
+    let (gates, w0) = (4 * shape.hidden, shape.layer_offset(0));
+    // Everything before layer 0's input rows, the rows, everything after them.
+    let (lead, rest) = params.split_at(w0);
+    let (rows, tail) = rest.split_at(shape.inputs * gates);
+    let mut p = Vec::with_capacity(params.len() + sources.len() * gates - rows.len());
+    p.extend_from_slice(lead);
     for &source in sources {
         match source {
-            Some(j) => p.extend_from_slice(&head[j * gates..(j + 1) * gates]),
+            Some(j) => p.extend_from_slice(&rows[j * gates..(j + 1) * gates]),
             None => p.extend(std::iter::repeat_n(0.0, gates)),
         }
     }
@@ -588,6 +586,10 @@ fn widened(
     (p, norm)
 }
 
+/// `params` (computing with normalisation `old`) re-expressed for normalisation `new`, the
+/// same function of the raw inputs: with z = (x − μ)/σ, layer 0's input weight w of input j
+/// becomes w·σₙ/σₒ and its gate bias gains w·(μₙ − μₒ)/σₒ; with y = ŷ·σ + μ, the head's weights
+/// scale by σₒ/σₙ and its bias becomes (b·σₒ + μₒ − μₙ)/σₙ. In f64, rounded once.
 fn renormalised(
     shape: &Shape,
     params: &[f32],

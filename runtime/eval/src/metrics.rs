@@ -183,8 +183,8 @@ pub struct Metrics {
 
 /// The [`Metrics`] beyond one force (see [`crate::vector`] for the vector definitions).
 ///
-/// Keys: `out_of_range_rate`, `unanswered_samples`, `vector_window_rmse_n`, `vector_window_max_err_n`,
-/// `vector_r1_pass_rate`, `direction_windows`, `direction_err_deg_p50`,
+/// Keys: `out_of_range_rate`, `unanswered_samples`, `vector_window_rmse_n`,
+/// `vector_window_max_err_n`, `vector_r1_pass_rate`, `direction_windows`, `direction_err_deg_p50`,
 /// `direction_err_deg_p95`, `direction_err_deg_p99`, `direction_by_angle` (a list of
 /// [`crate::vector::AngleSector`]).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
