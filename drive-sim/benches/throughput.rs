@@ -17,36 +17,57 @@ use drive_sim::{Fidelity, Scenario, Simulation};
 mod support;
 use support::thread_cpu_s;
 
-/// Simulated seconds per CPU second on one thread for `runs` runs of `s` at `fidelity`, best
-/// of five repetitions; runs are simulated in interleaved pairs as `generate` does, or one
-/// by one (`pairs = false`, as the live publisher does).
-fn sim_rate(s: &Scenario, fidelity: Fidelity, runs: usize, pairs: bool) -> (f64, f64) {
-    let mut s = s.clone();
-    s.set_fidelity(fidelity);
-    let sim_s = runs as f64 * (s.file.duration_s + s.settle_s());
-    let mut best = f64::INFINITY;
+/// Rounds of [`rates`]: each measures both drives once, so that both see the same machine.
+const ROUNDS: usize = 7;
+
+/// CPU seconds on one thread for `runs` runs of `s` (at its fidelity), and a checksum; runs
+/// are simulated in interleaved pairs as `generate` does, or one by one (`pairs = false`,
+/// as the live publisher does).
+fn pass(s: &Scenario, runs: usize, pairs: bool) -> (f64, f64) {
     let mut checksum = 0.0;
-    for _ in 0..5 {
-        let t0 = thread_cpu_s();
-        if pairs {
-            for k in (0..runs).step_by(2) {
-                let mut a = s.simulation(k).unwrap();
-                let mut b = s.simulation(k + 1).unwrap();
-                while let (Some(x), Some(y)) = Simulation::next_sample_pair(&mut a, &mut b) {
-                    checksum += x.dc_current_a + y.dc_current_a;
-                }
-            }
-        } else {
-            for k in 0..runs {
-                let mut sim = s.simulation(k).unwrap();
-                while let Some(x) = sim.next_sample() {
-                    checksum += x.dc_current_a;
-                }
+    let t0 = thread_cpu_s();
+    if pairs {
+        for k in (0..runs).step_by(2) {
+            let mut a = s.simulation(k).unwrap();
+            let mut b = s.simulation(k + 1).unwrap();
+            while let (Some(x), Some(y)) = Simulation::next_sample_pair(&mut a, &mut b) {
+                checksum += x.dc_current_a + y.dc_current_a;
             }
         }
-        best = best.min(thread_cpu_s() - t0);
+    } else {
+        for k in 0..runs {
+            let mut sim = s.simulation(k).unwrap();
+            while let Some(x) = sim.next_sample() {
+                checksum += x.dc_current_a;
+            }
+        }
     }
-    (sim_s / best, checksum)
+    (thread_cpu_s() - t0, checksum)
+}
+
+/// Simulated seconds per CPU second (settling included) and checksums of `runs.0` runs of
+/// `a` and `runs.1` of `b` at `fidelity`, each the best of [`ROUNDS`] passes taken in turn.
+fn rates(
+    (a, b): (&Scenario, &Scenario),
+    fidelity: Fidelity,
+    runs: (usize, usize),
+    pairs: bool,
+) -> [(f64, f64); 2] {
+    let mut out = [(0.0, 0.0); 2];
+    let mut best = [f64::INFINITY; 2];
+    for _ in 0..ROUNDS {
+        for (k, (s, n)) in [(a, runs.0), (b, runs.1)].into_iter().enumerate() {
+            let mut s = s.clone();
+            s.set_fidelity(fidelity);
+            let (cpu_s, checksum) = pass(&s, n, pairs);
+            best[k] = best[k].min(cpu_s);
+            out[k] = (
+                n as f64 * (s.file.duration_s + s.settle_s()) / best[k],
+                checksum,
+            );
+        }
+    }
+    out
 }
 
 fn main() {
@@ -72,15 +93,15 @@ fn main() {
             } else {
                 "one run at a time"
             };
-            let (rate, checksum) = sim_rate(&six_step, fidelity, runs, pairs);
+            let [(rate, checksum), (foc_rate, foc_checksum)] =
+                rates((&six_step, &foc), fidelity, (runs, runs / 2), pairs);
             println!(
                 "{:<10} step {:>4.0} µs, {how}: {rate:>8.1} simulated s per CPU s (settling included; checksum {checksum:.3})",
                 fidelity.as_str(),
                 fidelity.default_step_s() * 1e6,
             );
-            let (foc_rate, checksum) = sim_rate(&foc, fidelity, runs / 2, pairs);
             println!(
-                "{:<10} step {:>4.0} µs, FOC (foc-vesc-hub), {how}: {foc_rate:>8.1} simulated s per CPU s ({:.2}× the six-step drive; checksum {checksum:.3})",
+                "{:<10} step {:>4.0} µs, FOC (foc-vesc-hub), {how}: {foc_rate:>8.1} simulated s per CPU s ({:.2}× the six-step drive; checksum {foc_checksum:.3})",
                 fidelity.as_str(),
                 foc_at.step_s() * 1e6,
                 foc_rate / rate

@@ -135,12 +135,15 @@ impl Controller {
 /// How a drive starts: its timing, friction and the steady state it is preset to.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct DriveStart {
-    /// Plant step, s.
+    /// Plant step, s (a FOC drive's: the unit its whole steps and cuts are counted in).
     pub step_s: f64,
-    /// Plant steps per control period.
+    /// Plant steps (units) per control period.
     pub steps_per_tick: usize,
-    /// Plant steps per PWM period.
+    /// Plant steps (units) per PWM period.
     pub steps_per_pwm: usize,
+    /// Units per whole step of a FOC drive, which cuts a step short where a control period
+    /// ends within it (six-step: 1).
+    pub units_per_step: usize,
     /// Shaft friction `(linear N·m per rad/s, quadratic N·m per (rad/s)²)`.
     pub friction: (f64, f64),
     /// Shaft speed to hold, rad/s.
@@ -223,6 +226,7 @@ impl SixStepDrive {
             step_s,
             steps_per_tick,
             steps_per_pwm,
+            units_per_step: _,
             friction,
             speed_rad_s,
             angle_turns,
@@ -350,7 +354,7 @@ impl Drive {
         }
     }
 
-    /// Plant steps per control period.
+    /// Plant steps per control period (a FOC drive's: units).
     pub fn steps_per_tick(&self) -> usize {
         match self {
             Drive::SixStep(d) => d.steps_per_tick,
@@ -390,12 +394,15 @@ impl Drive {
         }
     }
 
-    /// One plant step of the current control period.
+    /// One plant step of the current control period (of a drive whose steps are all whole:
+    /// [`Self::steps_per_tick`] of them make the period).
     #[inline(always)]
     pub fn step<const SWITCHING: bool>(&mut self, tick: &DriveTick, sums: &mut StepSums) {
         match self {
             Drive::SixStep(d) => d.step::<SWITCHING>(tick, sums),
-            Drive::Foc(d) => d.step::<SWITCHING>(tick.external_nm, sums),
+            Drive::Foc(d) => {
+                d.step::<SWITCHING>(tick.external_nm, sums);
+            }
         }
     }
 
@@ -404,14 +411,8 @@ impl Drive {
     pub fn run_steps(&mut self, switching: bool, tick: &DriveTick, sums: &mut StepSums) {
         match self {
             Drive::SixStep(d) => d.run_steps(switching, tick, sums),
-            Drive::Foc(d) => {
-                let n = d.steps_per_tick;
-                if switching {
-                    (0..n).for_each(|_| d.step::<true>(tick.external_nm, sums));
-                } else {
-                    (0..n).for_each(|_| d.step::<false>(tick.external_nm, sums));
-                }
-            }
+            Drive::Foc(d) if switching => d.run_steps::<true>(tick.external_nm, sums),
+            Drive::Foc(d) => d.run_steps::<false>(tick.external_nm, sums),
         }
     }
 

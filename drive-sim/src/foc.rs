@@ -33,7 +33,11 @@
 //! * the electrical speed over the step, and the turn of the mid-step angle to the next
 //!   step's middle, are extrapolated from the speeds at the starts of the two steps before:
 //!   second order, and the currents' update does not wait for the last step's new speed, so
-//!   the loop-carried chain from speed to currents to torque to speed spans two steps.
+//!   the loop-carried chain from speed to currents to torque to speed spans two steps;
+//! * steps are equal parts of a PWM period, but a control period that ends within one cuts
+//!   it there (a VESC's 80 µs period against its 1 ms speed loop: every other millisecond
+//!   one 80 µs step becomes two of 40 µs); the extrapolations use the actual lengths of the
+//!   steps around each (`StepPlan`: the cycle of steps and their constants, built once).
 //!
 //! The angle is carried as `(cos, sin)` at the middle of the next step and turned by a
 //! truncated series each step (renormalised once a PWM period).
@@ -66,6 +70,8 @@
 //! * `averaged`: each leg at `d · V_bus` throughout the period (the mean-value inverter).
 
 use serde::{Deserialize, Serialize};
+
+use std::sync::Arc;
 
 use crate::drive::{DriveStart, StepSums};
 use crate::params::DriveParams;
@@ -277,10 +283,10 @@ fn centred_on_fraction(d: f64, j: f64, n: f64) -> f64 {
     limit(off.min(j + 1.0) - on.max(j), 0.0, 1.0)
 }
 
-/// The PMSM's constants, derived once from the parameters and the step.
-#[derive(Debug, Clone, Copy)]
-struct MotorCoeffs {
-    h: f64,
+/// The PMSM's constants for one step: its length `h`, and for the angle's and the speed's
+/// extrapolation the lengths of the two steps before it and of the one after.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct MotorCoeffs {
     p: f64,
     r: f64,
     l_d: f64,
@@ -307,6 +313,59 @@ struct MotorCoeffs {
     torque_gain: f64,
     h_over_j: f64,
     h_over_2pi: f64,
+    /// The electrical speed at the step's middle from the speeds at the starts of the two
+    /// steps before (`ω₁`, `ω₂`): `mid.0 ω₁ + mid.1 ω₂` (the line through them, times `p`).
+    mid: (f64, f64),
+    /// The turn from the step's middle to the next one's, rad: `turn.0 ω₁ + turn.1 ω₂` (the
+    /// same line at the midpoint of the two middles, times `p` and their distance).
+    turn: (f64, f64),
+    /// `p` times half the next step: the turn from the present to the next step's middle
+    /// per rad/s.
+    next_half_turn: f64,
+    /// `(h − h_ref) / 4π`, `h_ref` the drive's whole step: what this step adds to the
+    /// trapezoid's angle beyond [`Pmsm::turns`]' closed form, per rad/s of speed gained.
+    turns_fix: f64,
+}
+
+impl MotorCoeffs {
+    /// A step of `h` after steps of `before = (h₂, h₁)` (h₁ the last), followed by one of
+    /// `next`, on a drive whose whole step is `h_ref`.
+    fn new(p: &DriveParams, before: (f64, f64), h: f64, next: f64, h_ref: f64) -> Self {
+        let pp = f64::from(p.pole_pairs);
+        let f = &p.foc;
+        let (r, l_d, l_q) = (p.phase_resistance_ohm, f.d_inductance_h, f.q_inductance_h);
+        let (a_d, a_q) = (0.5 * h * r / l_d, 0.5 * h * r / l_q);
+        let (h2, h1) = before;
+        // ω(t) = ω₁ + (ω₁ − ω₂)(t − t₁)/h₂, t₁ the last step's start, this step at t₁ + h₁.
+        let line = |from_t1: f64| (pp * (1.0 + from_t1 / h2), -pp * from_t1 / h2);
+        let (mid_1, mid_2) = line(h1 + 0.5 * h);
+        let (to_1, to_2) = line(h1 + 0.75 * h + 0.25 * next);
+        let distance = 0.5 * (h + next);
+        Self {
+            p: pp,
+            r,
+            l_d,
+            l_q,
+            psi: p.flux_linkage_wb,
+            keep_d: (1.0 + a_q) * (1.0 - a_d),
+            keep_q: (1.0 + a_d) * (1.0 - a_q),
+            gain_d: (1.0 + a_q) * h / l_d,
+            gain_q: (1.0 + a_d) * h / l_q,
+            couple_d: h * l_q / l_d,
+            couple_q: h * l_d / l_q,
+            half_h_over_l_q: 0.5 * h / l_q,
+            half_h_over_l_d: 0.5 * h / l_d,
+            quarter_h2: 0.25 * h * h,
+            inv_det0: 1.0 / ((1.0 + a_d) * (1.0 + a_q)),
+            torque_gain: 1.5 * pp,
+            h_over_j: h / p.total_inertia_kg_m2(),
+            h_over_2pi: h / TAU,
+            mid: (mid_1, mid_2),
+            turn: (to_1 * distance, to_2 * distance),
+            next_half_turn: 0.5 * pp * next,
+            turns_fix: 0.5 * (h - h_ref) / TAU,
+        }
+    }
 }
 
 /// Power flows of one [`Pmsm::step`], W (step means).
@@ -323,6 +382,7 @@ pub struct PmsmPower {
 /// The PMSM plant in the rotor frame (see the module docs), driven by stator-frame voltages.
 #[derive(Debug, Clone)]
 pub struct Pmsm {
+    /// The constants of a whole step between whole steps.
     c: MotorCoeffs,
     linear_friction: f64,
     quadratic_friction: f64,
@@ -340,6 +400,8 @@ pub struct Pmsm {
     /// `p·h·(ω − ω₀)/2`, see [`Self::step`]) as `(cos, sin)`: the angle the step's voltages
     /// are turned into the rotor frame at.
     mid_angle: (f64, f64),
+    /// `p` times half the next step's length, s (see [`MotorCoeffs`]).
+    next_half_turn: f64,
     /// The mechanical angle by the steps' start speeds, turns (unwrapped: the encoder counts
     /// it; [`Self::turns`] makes it the trapezoid's).
     left_turns: f64,
@@ -351,38 +413,10 @@ impl Pmsm {
     /// A motor of `p` (its `foc` inductances) at rest at angle 0, integrated with step
     /// `step_s`, with friction `linear · ω + quadratic · ω|ω|`.
     pub fn new(p: &DriveParams, step_s: f64, linear: f64, quadratic: f64) -> Self {
-        let pp = f64::from(p.pole_pairs);
-        let f = &p.foc;
-        let (h, r, l_d, l_q) = (
-            step_s,
-            p.phase_resistance_ohm,
-            f.d_inductance_h,
-            f.q_inductance_h,
-        );
-        let (a_d, a_q) = (0.5 * h * r / l_d, 0.5 * h * r / l_q);
-        let inv_det0 = 1.0 / ((1.0 + a_d) * (1.0 + a_q));
+        let h = step_s;
+        let c = MotorCoeffs::new(p, (h, h), h, h, h);
         Self {
-            c: MotorCoeffs {
-                h,
-                p: pp,
-                r,
-                l_d,
-                l_q,
-                psi: p.flux_linkage_wb,
-                keep_d: (1.0 + a_q) * (1.0 - a_d),
-                keep_q: (1.0 + a_d) * (1.0 - a_q),
-                gain_d: (1.0 + a_q) * h / l_d,
-                gain_q: (1.0 + a_d) * h / l_q,
-                couple_d: h * l_q / l_d,
-                couple_q: h * l_d / l_q,
-                half_h_over_l_q: 0.5 * h / l_q,
-                half_h_over_l_d: 0.5 * h / l_d,
-                quarter_h2: 0.25 * h * h,
-                inv_det0,
-                torque_gain: 1.5 * pp,
-                h_over_j: step_s / p.total_inertia_kg_m2(),
-                h_over_2pi: step_s / TAU,
-            },
+            c,
             linear_friction: linear,
             quadratic_friction: quadratic,
             i_d_a: 0.0,
@@ -390,18 +424,20 @@ impl Pmsm {
             speed_rad_s: 0.0,
             previous_speeds: (0.0, 0.0),
             mid_angle: (1.0, 0.0),
+            next_half_turn: c.next_half_turn,
             left_turns: 0.0,
             start_speed_rad_s: 0.0,
         }
     }
 
     /// Sets the mechanical angle (and with it the electrical one), turns, and the speed,
-    /// rad/s.
-    pub fn set_state(&mut self, turns: f64, speed_rad_s: f64) {
+    /// rad/s, before a first step of `first_step_s`.
+    fn set_state(&mut self, turns: f64, speed_rad_s: f64, first_step_s: f64) {
         self.left_turns = turns;
         self.start_speed_rad_s = speed_rad_s;
         self.speed_rad_s = speed_rad_s;
         self.previous_speeds = (speed_rad_s, speed_rad_s);
+        self.next_half_turn = 0.5 * self.c.p * first_step_s;
         let theta = TAU * self.c.p * turns + self.half_turn();
         self.mid_angle = (theta.cos(), theta.sin());
     }
@@ -412,10 +448,10 @@ impl Pmsm {
         self.mid_angle = renormalised(self.mid_angle);
     }
 
-    /// Half a step's electrical turn at the present speed, rad.
+    /// Half the next step's electrical turn at the present speed, rad.
     #[inline(always)]
     fn half_turn(&self) -> f64 {
-        0.5 * self.c.p * self.speed_rad_s * self.c.h
+        self.next_half_turn * self.speed_rad_s
     }
 
     /// The electrical angle now as `(cos, sin)`.
@@ -427,8 +463,8 @@ impl Pmsm {
     }
 
     /// The mechanical angle, turns (unwrapped): the step-mean speeds' sum, which is the start
-    /// speeds' plus half a step of the speed gained since [`Self::set_state`] (kept so that
-    /// no step waits for its new speed).
+    /// speeds' plus half a whole step of the speed gained since the start (kept so that no
+    /// step waits for its new speed; a step of another length adds its difference).
     pub fn turns(&self) -> f64 {
         self.left_turns + 0.5 * self.c.h_over_2pi * (self.speed_rad_s - self.start_speed_rad_s)
     }
@@ -468,19 +504,25 @@ impl Pmsm {
             + 0.5 * p.total_inertia_kg_m2() * self.speed_rad_s * self.speed_rad_s
     }
 
-    /// Advances one step with the stator-frame voltages `(u_α, u_β)` (amplitude-invariant:
-    /// `u_α = u_a`, `u_β = (u_b − u_c)/√3`) held over it and the external load `load_nm`
-    /// (friction is added here). The angle is not renormalised: call [`Self::renormalise`]
-    /// every few thousand steps or more often.
+    /// Advances one whole step with the stator-frame voltages `(u_α, u_β)` (amplitude-
+    /// invariant: `u_α = u_a`, `u_β = (u_b − u_c)/√3`) held over it and the external load
+    /// `load_nm` (friction is added here). The angle is not renormalised: call
+    /// [`Self::renormalise`] every few thousand steps or more often.
     #[inline(always)]
     pub fn step(&mut self, u_alpha: f64, u_beta: f64, load_nm: f64) -> PmsmPower {
         let c = self.c;
+        self.step_by(&c, u_alpha, u_beta, load_nm)
+    }
+
+    /// [`Self::step`] by a step of `c` (a drive's plan cuts some steps short).
+    #[inline(always)]
+    fn step_by(&mut self, c: &MotorCoeffs, u_alpha: f64, u_beta: f64, load_nm: f64) -> PmsmPower {
         let w = self.speed_rad_s;
         let (w1, w2) = self.previous_speeds;
-        // The electrical speed at the middle of this step and at its end (the mid-angle's
-        // turn to the next step's middle), extrapolated from the two earlier steps' starts.
-        let w_e = c.p * (2.5 * w1 - 1.5 * w2);
-        let w_e_next = c.p * (3.0 * w1 - 2.0 * w2);
+        // The electrical speed at the middle of this step and the turn of the mid-angle to
+        // the next step's middle, extrapolated from the two earlier steps' starts.
+        let w_e = c.mid.0 * w1 + c.mid.1 * w2;
+        let turn = c.turn.0 * w1 + c.turn.1 * w2;
         let (cm, sm) = self.mid_angle;
         let u_d = cm * u_alpha + sm * u_beta;
         let u_q = -sm * u_alpha + cm * u_beta - w_e * c.psi;
@@ -510,8 +552,9 @@ impl Pmsm {
         let total_load = load_nm + self.friction_nm(w);
         self.speed_rad_s = w_new;
         self.previous_speeds = (w, w1);
-        self.mid_angle = rotate_unnormalised(self.mid_angle, w_e_next * c.h);
-        self.left_turns += c.h_over_2pi * w;
+        self.mid_angle = rotate_unnormalised(self.mid_angle, turn);
+        self.next_half_turn = c.next_half_turn;
+        self.left_turns += c.h_over_2pi * w + c.turns_fix * (w_new - w);
         PmsmPower {
             electrical_w: 1.5 * (u_d * m_d + (u_q + w_e * c.psi) * m_q),
             copper_w: 1.5 * c.r * (m_d * m_d + m_q * m_q),
@@ -529,6 +572,8 @@ struct ControlCoeffs {
     psi: f64,
     h_per_charge: f64,
     pwm_period: f64,
+    /// `1 / units per PWM period`: a period's mean from its sum.
+    per_unit_of_period: f64,
     kp_d: f64,
     kp_q: f64,
     /// The current PIs' integral gain × the period (`R ω_c T`: the same on both axes).
@@ -542,20 +587,129 @@ struct ControlCoeffs {
     inv_lsb: f64,
 }
 
+/// One step of a FOC drive's [`StepPlan`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct PlannedStep {
+    /// Its constants: an index into [`StepPlan::coeffs`].
+    coeffs: usize,
+    /// Its length in units of the plan (its weight in the control period's sums).
+    units: f64,
+    /// Where it starts in its PWM period, and the period's length, in lengths of the step
+    /// (the centred PWM's `j` and `n`).
+    pwm_at: f64,
+    pwm_steps: f64,
+    /// A PWM period starts with it (the current loop runs first).
+    starts_period: bool,
+    /// A control period ends with it.
+    ends_tick: bool,
+}
+
+/// The steps of a FOC drive over one cycle of its PWM and control periods: whole steps
+/// from each PWM period's start, cut short where a control period ends within one (the
+/// samples and the speed loop are at the control periods' edges), with the constants of
+/// each length and neighbourhood.
+#[derive(Debug)]
+pub(crate) struct StepPlan {
+    coeffs: Vec<MotorCoeffs>,
+    steps: Vec<PlannedStep>,
+    /// Units per whole step, per PWM period and per control period: what sets the steps'
+    /// edges.
+    layout: (usize, usize, usize),
+    /// Whether any step is cut (else every step is whole, one unit, of one set of
+    /// constants).
+    cuts: bool,
+}
+
+/// The most steps a drive's plan may hold in its cycle (the timing check refuses longer ones).
+pub const MAX_PLANNED_STEPS: usize = 1 << 16;
+
+/// The steps in a cycle of whole steps of `per_step` units in PWM periods of `per_pwm`, cut
+/// at control periods of `per_tick` (`per_step` divides `per_pwm`), and the cycle's units
+/// (saturating: a cycle too long to count is too long to plan).
+pub fn planned_steps(per_step: usize, per_pwm: usize, per_tick: usize) -> (usize, usize) {
+    let gcd = |mut a: usize, mut b: usize| {
+        while b != 0 {
+            (a, b) = (b, a % b);
+        }
+        a
+    };
+    let lcm = |a: usize, b: usize| (a / gcd(a, b)).saturating_mul(b);
+    let cycle = lcm(per_pwm, per_tick);
+    // The edges of whole steps, plus those of control periods, less those that are both.
+    let both = cycle / lcm(per_step, per_tick);
+    let steps = (cycle / per_step - both).saturating_add(cycle / per_tick);
+    (steps, cycle)
+}
+
+impl StepPlan {
+    /// The plan of drive `p` for `start`'s timing.
+    fn new(p: &DriveParams, start: &DriveStart) -> Self {
+        let (unit, per_step) = (start.step_s, start.units_per_step);
+        let (per_pwm, per_tick) = (start.steps_per_pwm, start.steps_per_tick);
+        let (count, cycle) = planned_steps(per_step, per_pwm, per_tick);
+        // The steps' edges in units: every whole step's and every control period's.
+        let mut edges = Vec::with_capacity(count + 1);
+        let mut t = 0;
+        while t < cycle {
+            edges.push(t);
+            t = (t / per_step + 1) * per_step;
+            t = t.min((edges[edges.len() - 1] / per_tick + 1) * per_tick);
+        }
+        edges.push(cycle);
+        let n = edges.len() - 1;
+        debug_assert_eq!(n, count);
+        let length = |k: usize| (edges[k % n + 1] - edges[k % n]) as f64 * unit;
+        let h_ref = per_step as f64 * unit;
+        let mut coeffs: Vec<MotorCoeffs> = Vec::new();
+        let steps = (0..n)
+            .map(|k| {
+                let c = MotorCoeffs::new(
+                    p,
+                    (length(k + 2 * n - 2), length(k + n - 1)),
+                    length(k),
+                    length(k + 1),
+                    h_ref,
+                );
+                let index = coeffs.iter().position(|x| *x == c).unwrap_or_else(|| {
+                    coeffs.push(c);
+                    coeffs.len() - 1
+                });
+                let units = (edges[k + 1] - edges[k]) as f64;
+                PlannedStep {
+                    coeffs: index,
+                    units,
+                    pwm_at: (edges[k] % per_pwm) as f64 / units,
+                    pwm_steps: per_pwm as f64 / units,
+                    starts_period: edges[k] % per_pwm == 0,
+                    ends_tick: edges[k + 1] % per_tick == 0,
+                }
+            })
+            .collect();
+        Self {
+            cuts: coeffs.len() > 1 || per_step > 1,
+            coeffs,
+            steps,
+            layout: (per_step, per_pwm, per_tick),
+        }
+    }
+}
+
 /// The FOC drive: PMSM, inverter, battery and controller (see the module docs).
 #[derive(Debug, Clone)]
 pub(crate) struct FocDrive {
     c: ControlCoeffs,
     foc: FocParams,
     pub motor: Pmsm,
+    /// Units of the plan per control period.
     pub steps_per_tick: usize,
-    steps_per_pwm: usize,
-    pwm_step: usize,
+    plan: Arc<StepPlan>,
+    /// The plan's next step.
+    at: usize,
     soc: f64,
     /// Bus voltage over this PWM period, V, and its reciprocal.
     pub bus_v: f64,
     inv_bus_v: f64,
-    /// Sum of the bus current over this PWM period's steps, A.
+    /// Sum of the bus current over this PWM period's units, A.
     period_bus_a: f64,
     /// The legs' duties over this period (`switching` only), and those computed at its start
     /// for the next.
@@ -588,11 +742,13 @@ impl FocDrive {
             step_s,
             steps_per_tick,
             steps_per_pwm,
+            units_per_step,
             friction,
             speed_rad_s,
             angle_turns,
             load_nm,
         } = start;
+        let plan = StepPlan::new(p, start);
         let f = p.foc;
         let pp = f64::from(p.pole_pairs);
         let pwm_period = steps_per_pwm as f64 * step_s;
@@ -606,6 +762,7 @@ impl FocDrive {
             psi: p.flux_linkage_wb,
             h_per_charge: step_s / (3600.0 * f.battery_capacity_ah),
             pwm_period,
+            per_unit_of_period: 1.0 / steps_per_pwm as f64,
             kp_d: f.d_inductance_h * w_c,
             kp_q: f.q_inductance_h * w_c,
             ki_t: p.phase_resistance_ohm * w_c * pwm_period,
@@ -621,8 +778,8 @@ impl FocDrive {
                 0.0
             },
         };
-        let mut motor = Pmsm::new(p, step_s, friction.0, friction.1);
-        motor.set_state(angle_turns, speed_rad_s);
+        let mut motor = Pmsm::new(p, units_per_step as f64 * step_s, friction.0, friction.1);
+        motor.set_state(angle_turns, speed_rad_s, plan.steps[0].units * step_s);
         // The steady state: i_q carries the load, i_d = 0, the integrators hold them.
         let iq = (motor.friction_nm(speed_rad_s) + load_nm) / (1.5 * pp * c.psi);
         motor.i_q_a = iq;
@@ -641,8 +798,8 @@ impl FocDrive {
             pll_angle: angle,
             motor,
             steps_per_tick,
-            steps_per_pwm,
-            pwm_step: 0,
+            plan: Arc::new(plan),
+            at: 0,
             soc: f.state_of_charge,
             bus_v,
             inv_bus_v: 1.0 / bus_v,
@@ -692,9 +849,8 @@ impl FocDrive {
     /// current loop and the PLL (and with `SWITCHING` the legs' duties).
     #[inline(always)]
     fn period_start<const SWITCHING: bool>(&mut self) {
-        let n = self.steps_per_pwm as f64;
         self.soc -= self.c.h_per_charge * self.period_bus_a;
-        let mean_a = self.period_bus_a / n;
+        let mean_a = self.period_bus_a * self.c.per_unit_of_period;
         self.period_bus_a = 0.0;
         self.bus_v = self.foc.open_circuit_v(self.soc) - self.foc.battery_resistance_ohm * mean_a;
         self.inv_bus_v = 1.0 / self.bus_v;
@@ -781,33 +937,98 @@ impl FocDrive {
         )
     }
 
-    /// One plant step with the external load `load_nm` (friction is added here).
+    /// The next plant step of the plan with the external load `load_nm` (friction is added
+    /// here), its sums weighted by its length in units; true when it ends a control period.
     #[inline(always)]
-    pub fn step<const SWITCHING: bool>(&mut self, load_nm: f64, sums: &mut StepSums) {
-        if self.pwm_step == 0 {
+    pub fn step<const SWITCHING: bool>(&mut self, load_nm: f64, sums: &mut StepSums) -> bool {
+        if self.plan.cuts {
+            self.planned_step::<SWITCHING, true>(load_nm, sums)
+        } else {
+            self.planned_step::<SWITCHING, false>(load_nm, sums)
+        }
+    }
+
+    /// [`Self::step`] of a plan with (`CUTS`) or without cut steps: without, every step is
+    /// a whole one of one unit, by the motor's own constants.
+    #[inline(always)]
+    fn planned_step<const SWITCHING: bool, const CUTS: bool>(
+        &mut self,
+        load_nm: f64,
+        sums: &mut StepSums,
+    ) -> bool {
+        let s = self.plan.steps[self.at];
+        if s.starts_period {
             self.period_start::<SWITCHING>();
         }
         let (u_alpha, u_beta) = if SWITCHING {
-            let (j, n) = (self.pwm_step as f64, self.steps_per_pwm as f64);
+            let (j, n) = (s.pwm_at, s.pwm_steps);
             self.stator_voltage(self.duty.map(|d| centred_on_fraction(d, j, n)))
         } else {
             self.mean_voltage
         };
-        self.pwm_step += 1;
-        if self.pwm_step == self.steps_per_pwm {
-            self.pwm_step = 0;
+        self.at += 1;
+        if self.at == self.plan.steps.len() {
+            self.at = 0;
         }
-        let power = self.motor.step(u_alpha, u_beta, load_nm);
+        let (power, units) = if CUTS {
+            let c = &self.plan.coeffs[s.coeffs];
+            (self.motor.step_by(c, u_alpha, u_beta, load_nm), s.units)
+        } else {
+            (self.motor.step(u_alpha, u_beta, load_nm), 1.0)
+        };
         // The bus carries the motor's power (the legs' duty-weighted phase currents).
         let bus_a = power.electrical_w * self.inv_bus_v;
-        self.period_bus_a += bus_a;
-        sums.dc_current += bus_a;
+        self.period_bus_a += units * bus_a;
+        sums.dc_current += units * bus_a;
         sums.last_dc_current = bus_a;
-        sums.dc_voltage += self.bus_v;
-        sums.speed += self.motor.speed_rad_s;
-        sums.reported_speed += self.measured_speed_rad_s();
-        sums.motor_current += self.iq_measured;
-        sums.pair_current += self.iq_measured;
+        sums.dc_voltage += units * self.bus_v;
+        sums.speed += units * self.motor.speed_rad_s;
+        sums.reported_speed += units * self.measured_speed_rad_s();
+        sums.motor_current += units * self.iq_measured;
+        sums.pair_current += units * self.iq_measured;
+        s.ends_tick
+    }
+
+    /// The plant steps of one control period.
+    #[inline(always)]
+    pub fn run_steps<const SWITCHING: bool>(&mut self, load_nm: f64, sums: &mut StepSums) {
+        if self.plan.cuts {
+            while !self.planned_step::<SWITCHING, true>(load_nm, sums) {}
+        } else {
+            while !self.planned_step::<SWITCHING, false>(load_nm, sums) {}
+        }
+    }
+
+    /// The plant steps of one control period of two drives of the same plan at the same
+    /// step, alternated so that the CPU overlaps their (latency-bound) integrations.
+    #[inline(always)]
+    pub fn run_steps_pair<const SWITCHING: bool>(
+        a: (&mut Self, f64, &mut StepSums),
+        b: (&mut Self, f64, &mut StepSums),
+    ) {
+        #[inline(always)]
+        fn pair<const S: bool, const C: bool>(
+            (a, load_a, sums_a): (&mut FocDrive, f64, &mut StepSums),
+            (b, load_b, sums_b): (&mut FocDrive, f64, &mut StepSums),
+        ) {
+            loop {
+                let end = a.planned_step::<S, C>(load_a, sums_a);
+                b.planned_step::<S, C>(load_b, sums_b);
+                if end {
+                    break;
+                }
+            }
+        }
+        if a.0.plan.cuts {
+            pair::<SWITCHING, true>(a, b);
+        } else {
+            pair::<SWITCHING, false>(a, b);
+        }
+    }
+
+    /// Whether `other`'s steps have the same edges as this drive's from here on.
+    pub fn steps_like(&self, other: &Self) -> bool {
+        self.at == other.at && self.plan.layout == other.plan.layout
     }
 
     /// The battery's open-circuit voltage now, V.
@@ -895,6 +1116,7 @@ mod tests {
             step_s,
             steps_per_tick,
             steps_per_pwm,
+            units_per_step: 1,
             friction: (0.0, 0.0),
             speed_rad_s,
             angle_turns,
@@ -916,6 +1138,47 @@ mod tests {
         };
         let per_pwm = (1.0 / (p.pwm_hz * step_s)).round() as usize;
         FocDrive::new(&p, &start(step_s, per_pwm, per_pwm, 0.0, 0.1, 0.0))
+    }
+
+    #[test]
+    fn a_plan_cuts_the_steps_a_control_period_ends_within() {
+        // A VESC's timing: 80 µs steps (two 40 µs units), 80 µs PWM, 1 ms control.
+        let p = DriveParams {
+            pwm_hz: 12_500.0,
+            control_hz: 1000.0,
+            ..hub()
+        };
+        let vesc = DriveStart {
+            units_per_step: 2,
+            ..start(40e-6, 25, 2, 1.0, 0.0, 0.0)
+        };
+        assert_eq!(planned_steps(2, 2, 25), (26, 50));
+        let plan = FocDrive::new(&p, &vesc).plan;
+        let steps = &plan.steps;
+        assert_eq!(steps.len(), 26);
+        // Two control periods of 13 steps and 25 units each; 25 PWM periods.
+        let ends: Vec<usize> = (0..26).filter(|&k| steps[k].ends_tick).collect();
+        assert_eq!(ends, [12, 25]);
+        for range in [0..13, 13..26] {
+            assert_eq!(steps[range].iter().map(|s| s.units).sum::<f64>(), 25.0);
+        }
+        assert_eq!(steps.iter().filter(|s| s.starts_period).count(), 25);
+        // The cut period: its halves end the first control period and start the second.
+        let cut: Vec<usize> = (0..26).filter(|&k| steps[k].units == 1.0).collect();
+        assert_eq!(cut, [12, 13]);
+        assert!(steps[12].starts_period && !steps[13].starts_period);
+        assert_eq!((steps[12].pwm_at, steps[13].pwm_at), (0.0, 1.0));
+        // Whole steps between whole steps share one set of constants; the cut and the two
+        // steps on either side of it have their own.
+        assert_eq!(plan.coeffs.len(), 6);
+        let whole: Vec<usize> = (0..26)
+            .filter(|&k| steps[k].coeffs == steps[0].coeffs)
+            .collect();
+        assert_eq!(whole.len(), 26 - 5);
+        // Whole steps throughout: one set, the cycle of the two periods.
+        let plan = FocDrive::new(&hub(), &start(20e-6, 5, 2, 1.0, 0.0, 0.0)).plan;
+        assert_eq!((plan.steps.len(), plan.coeffs.len()), (10, 1));
+        assert_eq!(plan.coeffs[0], Pmsm::new(&hub(), 20e-6, 0.0, 0.0).c);
     }
 
     #[test]
@@ -945,8 +1208,8 @@ mod tests {
                 } else {
                     d.step::<false>(0.0, &mut sums);
                 }
-                period_d += d.motor.i_d_a / d.steps_per_pwm as f64;
-                if d.pwm_step == 0 {
+                period_d += d.motor.i_d_a * h * p.pwm_hz;
+                if d.at == 0 {
                     worst_d = worst_d.max(period_d.abs());
                     period_d = 0.0;
                 }

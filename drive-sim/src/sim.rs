@@ -38,7 +38,7 @@ use pushsense_shared::{MotorChannel, Truth};
 use serde::{Deserialize, Serialize};
 
 use crate::drive::{Drive, DriveStart, DriveTick, RAD_S_TO_RPM, StepSums};
-use crate::foc::DriveKind;
+use crate::foc::{DriveKind, FocDrive, MAX_PLANNED_STEPS, planned_steps};
 use crate::params::DriveParams;
 use crate::rng::DatasetRng;
 
@@ -88,34 +88,20 @@ pub const MAX_FOC_STEP_S: f64 = 100e-6;
 /// (the trapezoid's frequency error for the rotating current mode is `(hω_e)²/12`: 0.19 %).
 const FOC_MAX_TURN_PER_STEP_RAD: f64 = 0.15;
 
-/// The default `averaged` step of FOC drive `p`, s: the longest that divides its PWM and
-/// control periods (the mean-value inverter's voltage is constant over a PWM period), at
-/// most [`MAX_FOC_STEP_S`] and 0.15 electrical rad at the no-load speed of a full
-/// battery (`ω_e = V_full / (√3 ψ)`). Periods that are not whole nanoseconds, a common
-/// divisor below 1 µs, or none among the 1000 candidates past the longest step, give the
-/// six-step default (20 µs), which the timing check then judges.
+/// The default `averaged` step of FOC drive `p`, s: its PWM period (the mean-value
+/// inverter's voltage is constant over one) in the fewest equal parts that make a step of at
+/// most [`MAX_FOC_STEP_S`] and 0.15 electrical rad at the no-load speed of a full battery
+/// (`ω_e = V_full / (√3 ψ)`). A control period that ends within a step cuts it short there
+/// ([`check_timing`]).
 pub fn foc_averaged_step_s(p: &DriveParams) -> f64 {
-    let ns = |period_s: f64| (period_s * 1e9).round() as u64;
-    let whole = |period_s: f64| ((period_s * 1e9).round() - period_s * 1e9).abs() < 1e-3;
-    let (pwm_s, control_s) = (1.0 / p.pwm_hz, 1.0 / p.control_hz);
+    let pwm_s = 1.0 / p.pwm_hz;
     let no_load_w_e = p.foc.battery_full_v / (3f64.sqrt() * p.flux_linkage_wb);
     let longest = MAX_FOC_STEP_S.min(FOC_MAX_TURN_PER_STEP_RAD / no_load_w_e);
-    let (mut a, mut b) = (ns(pwm_s), ns(control_s));
-    while b != 0 {
-        (a, b) = (b, a % b);
-    }
-    let common = a;
-    // The fewest parts of the common period that make a short enough step: one to four for
-    // any real drive; the search is bounded (pathological periods fall back).
-    let first = common.div_ceil(ns(longest).max(1)).max(1);
-    let parts = (first..first.saturating_add(1000)).find(|k| common % k == 0);
-    match parts {
-        Some(k) if whole(pwm_s) && whole(control_s) && common / k >= 1000 => {
-            (common / k) as f64 / 1e9
-        }
-        _ => Fidelity::Averaged.default_step_s(),
-    }
+    pwm_s / (pwm_s / longest * (1.0 - 1e-9)).ceil().max(1.0)
 }
+
+/// The most parts of a FOC drive's step a control period may end at (see [`Timing`]).
+const MAX_FOC_CUT_PARTS: usize = 1000;
 
 /// How a sample represents its period.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -231,19 +217,79 @@ pub struct RunConfig {
 
 /// `x / unit` if it is a whole number (within 1e-6 relative), else `None`.
 fn whole_ratio(x: f64, unit: f64) -> Option<usize> {
+    whole_ratio_within(x, unit, 1e-6)
+}
+
+/// `x / unit` if it is a whole number within `relative`, else `None`.
+fn whole_ratio_within(x: f64, unit: f64, relative: f64) -> Option<usize> {
     let r = x / unit;
     let n = r.round();
-    ((r - n).abs() <= 1e-6 * n.max(1.0) && n >= 1.0).then_some(n as usize)
+    ((r - n).abs() <= relative * n.max(1.0) && n >= 1.0).then_some(n as usize)
 }
 
-/// Checks that the control and PWM periods are whole multiples of the step and the sample
-/// period a whole multiple of the control period; returns (steps per control period, steps
-/// per PWM period, control periods per sample).
-pub fn check_timing(config: &RunConfig) -> Result<(usize, usize, usize), SimError> {
-    check_periods(&config.drive, config.step_s, 1.0 / config.sample_rate_hz)
+/// A run's timing, in plant steps — a FOC drive's in units of a part of its step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Timing {
+    /// Steps (units) per control period.
+    pub steps_per_tick: usize,
+    /// Steps (units) per PWM period.
+    pub steps_per_pwm: usize,
+    /// Control periods per sample.
+    pub ticks_per_sample: usize,
+    /// Units per whole step: 1, or for a FOC drive whose control period is no whole number
+    /// of steps the parts of a step the control periods' edges fall on (its steps start at
+    /// each PWM period's start and are cut short at those edges).
+    pub units_per_step: usize,
 }
 
-/// [`check_timing`] for drive `p`, step `h` and sample period `sample_s`.
+/// Checks the run's periods: the sample period a whole multiple of the control period; the
+/// control and PWM periods whole multiples of the step — but a FOC drive's control period
+/// may end within a step (at a thousandth part of it or coarser, to 1e-9) and then cuts it
+/// short.
+pub fn check_timing(config: &RunConfig) -> Result<Timing, SimError> {
+    let (p, h) = (&config.drive, config.step_s);
+    let units_per_step = match p.kind {
+        DriveKind::SixStep => 1,
+        DriveKind::Foc => {
+            let (pwm_s, control_s) = (1.0 / p.pwm_hz, 1.0 / p.control_hz);
+            whole_ratio(pwm_s, h).ok_or_else(|| {
+                SimError::Timing(format!(
+                    "the PWM period ({pwm_s} s) is not a whole multiple of the step ({h} s)"
+                ))
+            })?;
+            (1..=MAX_FOC_CUT_PARTS)
+                .find(|&m| whole_ratio_within(control_s * m as f64, h, 1e-9).is_some())
+                .ok_or_else(|| {
+                    SimError::Timing(format!(
+                        "the control period ({control_s} s) is not a whole multiple of the \
+                         step ({h} s) nor of a part of it down to 1/{MAX_FOC_CUT_PARTS}"
+                    ))
+                })?
+        }
+    };
+    let unit = h / units_per_step as f64;
+    let (steps_per_tick, steps_per_pwm, ticks_per_sample) =
+        check_periods(p, unit, 1.0 / config.sample_rate_hz)?;
+    if p.kind == DriveKind::Foc {
+        let (steps, _) = planned_steps(units_per_step, steps_per_pwm, steps_per_tick);
+        if steps > MAX_PLANNED_STEPS {
+            return Err(SimError::Timing(format!(
+                "the PWM and control periods repeat only after {steps} steps (at most \
+                 {MAX_PLANNED_STEPS}): choose a step that divides the control period"
+            )));
+        }
+    }
+    Ok(Timing {
+        steps_per_tick,
+        steps_per_pwm,
+        ticks_per_sample,
+        units_per_step,
+    })
+}
+
+/// Checks that the control and PWM periods are whole multiples of step `h` and the sample
+/// period `sample_s` a whole multiple of the control period, for drive `p`; returns (steps
+/// per control period, steps per PWM period, control periods per sample).
 pub fn check_periods(
     p: &DriveParams,
     h: f64,
@@ -338,12 +384,13 @@ impl Simulation {
         p.validate().map_err(|(n, why)| SimError::Param(n, why))?;
         let h = config.step_s;
         let control_s = 1.0 / p.control_hz;
-        let (steps_per_tick, steps_per_pwm, ticks_per_sample) = check_timing(config)?;
+        let timing = check_timing(config)?;
         let run = config.run.clone();
         let start = DriveStart {
-            step_s: h,
-            steps_per_tick,
-            steps_per_pwm,
+            step_s: h / timing.units_per_step as f64,
+            steps_per_tick: timing.steps_per_tick,
+            steps_per_pwm: timing.steps_per_pwm,
+            units_per_step: timing.units_per_step,
             friction: (run.linear_nm_per_rad_s, run.quadratic_nm_per_rad_s2),
             speed_rad_s: run.initial_rpm / RAD_S_TO_RPM,
             angle_turns: run.initial_angle_turns,
@@ -365,7 +412,7 @@ impl Simulation {
             run,
             switching: config.fidelity == Fidelity::Switching,
             sampling: config.sampling,
-            ticks_per_sample,
+            ticks_per_sample: timing.ticks_per_sample,
             samples: config.samples,
             produced: 0,
             tick: -settle_ticks,
@@ -428,19 +475,15 @@ impl Simulation {
                         || db.step::<false>(tb, &mut sb),
                     );
                 }
-                (Drive::Foc(da), Drive::Foc(db)) if switching_a && switching_b => {
-                    interleaved(
-                        n,
-                        || da.step::<true>(la, &mut sa),
-                        || db.step::<true>(lb, &mut sb),
-                    );
-                }
-                (Drive::Foc(da), Drive::Foc(db)) if !switching_a && !switching_b => {
-                    interleaved(
-                        n,
-                        || da.step::<false>(la, &mut sa),
-                        || db.step::<false>(lb, &mut sb),
-                    );
+                (Drive::Foc(da), Drive::Foc(db))
+                    if switching_a == switching_b && da.steps_like(db) =>
+                {
+                    let (a, b) = ((&mut *da, la, &mut sa), (&mut *db, lb, &mut sb));
+                    if switching_a {
+                        FocDrive::run_steps_pair::<true>(a, b);
+                    } else {
+                        FocDrive::run_steps_pair::<false>(a, b);
+                    }
                 }
                 (da, db) => {
                     da.run_steps(switching_a, ta, &mut sa);

@@ -286,14 +286,14 @@ fn the_shipped_foc_scenarios_run_on_their_batteries() {
     assert_eq!(n, 2000);
 }
 
-/// `averaged` takes whole PWM periods (or the longest step dividing them and the control
-/// period) by default; its samples match the same runs at a 5 µs step — with the current and
+/// `averaged` takes whole PWM periods (cut at the control periods' edges) by default; its
+/// samples match the same runs at a 5 µs step — with the current and
 /// encoder quantisation off, which otherwise lets the two closed loops part by an LSB now
 /// and then (at 10 µs as much as at 40 µs: a flip, not the integrator's error).
 #[test]
 fn the_default_averaged_step_matches_a_fine_step() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
-    for (name, step) in [("foc-odrive-hub", 100e-6), ("foc-vesc-hub", 40e-6)] {
+    for (name, step) in [("foc-odrive-hub", 100e-6), ("foc-vesc-hub", 80e-6)] {
         let mut coarse = Scenario::load(&dir.join(format!("{name}.toml"))).expect(name);
         assert_eq!(coarse.step_s(), step, "{name}");
         coarse.file.drive.foc.current_lsb_a = 0.0;
@@ -328,7 +328,7 @@ fn the_default_averaged_step_matches_a_fine_step() {
 }
 
 #[test]
-fn the_default_averaged_step_divides_the_periods_and_bounds_the_turn() {
+fn the_default_averaged_step_is_the_pwm_period_in_the_fewest_parts_that_bound_the_turn() {
     use drive_sim::sim::foc_averaged_step_s;
     let mut p = DriveParams {
         kind: DriveKind::Foc,
@@ -338,22 +338,90 @@ fn the_default_averaged_step_divides_the_periods_and_bounds_the_turn() {
         ..DriveParams::default()
     };
     p.foc.battery_full_v = 42.0;
-    // VESC: 80 µs PWM, 1 ms control: 40 µs divides both.
-    assert_eq!(foc_averaged_step_s(&p), 40e-6);
+    // VESC: the 80 µs PWM period (the 1 ms control period ends mid-period every other time,
+    // and cuts that step in two).
+    assert_eq!(foc_averaged_step_s(&p), 80e-6);
     (p.pwm_hz, p.control_hz) = (10_000.0, 10_000.0);
     assert_eq!(foc_averaged_step_s(&p), 100e-6);
     p.pwm_hz = 25_000.0;
-    assert_eq!(foc_averaged_step_s(&p), 20e-6);
+    assert_eq!(foc_averaged_step_s(&p), 40e-6);
+    // Longer than the longest step: 8 kHz (125 µs) in two.
+    p.pwm_hz = 8_000.0;
+    assert_eq!(foc_averaged_step_s(&p), 62.5e-6);
     // A fast motor (no-load ω_e = 48 V / (√3 · 5 mWb) = 5543 rad/s): 0.15 rad is 27 µs, so
-    // the 100 µs period is cut in four.
+    // the 100 µs period is cut in four, and 24 kHz (41.7 µs) in two.
     (p.pwm_hz, p.flux_linkage_wb, p.foc.battery_full_v) = (10_000.0, 0.005, 48.0);
     assert_eq!(foc_averaged_step_s(&p), 25e-6);
-    // 24 kHz is no whole number of nanoseconds: the six-step default, for the timing check
-    // to judge.
     p.pwm_hz = 24_000.0;
-    assert_eq!(foc_averaged_step_s(&p), 20e-6);
-    // Periods of hours whose common divisor is a large prime number of nanoseconds: the
-    // search is bounded (found by reading the code: an unbounded one would not return).
-    (p.pwm_hz, p.control_hz) = (1e9 / 999_999_999_989.0, 1e9 / (2.0 * 999_999_999_989.0));
-    assert_eq!(foc_averaged_step_s(&p), 20e-6);
+    assert!((foc_averaged_step_s(&p) - 1.0 / 48_000.0).abs() < 1e-15);
+}
+
+/// A FOC drive's control period may end within a step: the step is cut there, the run's
+/// samples match the same run at a step that divides every period, and periods that never
+/// meet (or meet only after too many steps) are refused by name.
+#[test]
+fn a_control_period_that_ends_within_a_step_cuts_it() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut cut = Scenario::load(&dir.join("foc-vesc-hub.toml")).expect("vesc");
+    cut.file.drive.foc.current_lsb_a = 0.0;
+    cut.file.drive.foc.encoder_cpr = 1 << 20;
+    let mut whole = cut.clone();
+    whole.file.step_s = Some(40e-6);
+    let timing = |s: &Scenario| drive_sim::sim::check_timing(&s.run_config(0)).unwrap();
+    let t = timing(&cut);
+    assert_eq!(
+        (t.units_per_step, t.steps_per_pwm, t.steps_per_tick),
+        (2, 2, 25),
+        "80 µs steps counted in 40 µs units"
+    );
+    assert_eq!(timing(&whole).units_per_step, 1);
+    for run in 0..3 {
+        let samples = |s: &Scenario| {
+            let mut sim = s.simulation(run).unwrap();
+            std::iter::from_fn(move || sim.next_sample()).collect::<Vec<Sample>>()
+        };
+        let (a, b) = (samples(&cut), samples(&whole));
+        let channels: [(&str, Channel); 4] = [
+            ("motor_current_a", |x| x.motor_current_a),
+            ("dc_current_a", |x| x.dc_current_a),
+            ("dc_voltage_v", |x| x.dc_voltage_v),
+            ("speed_rpm", |x| x.speed_rpm),
+        ];
+        for (channel, f) in channels {
+            let err = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| (f(x) - f(y)).powi(2))
+                .sum::<f64>();
+            let rms = b.iter().map(|y| f(y).powi(2)).sum::<f64>();
+            let relative = (err / rms).sqrt();
+            println!("run {run} {channel}: 80 µs cut vs 40 µs whole: {relative:.2e}");
+            assert!(relative < 1e-3, "run {run} {channel}: {relative}");
+        }
+        // Interleaved pairs (as `generate` runs them) give the same samples.
+        let (mut x, mut y) = (
+            cut.simulation(run).unwrap(),
+            cut.simulation(run + 1).unwrap(),
+        );
+        let mut k = 0;
+        while let (Some(s), Some(_)) = drive_sim::Simulation::next_sample_pair(&mut x, &mut y) {
+            assert_eq!(s, a[k], "run {run} sample {k}");
+            k += 1;
+        }
+        assert_eq!(k, a.len());
+    }
+    // 1.00003 ms against 40 µs steps: 25.00075 steps, no part down to 1/1000 of a step.
+    let mut odd = cut.clone();
+    odd.file.step_s = Some(40e-6);
+    odd.file.drive.control_hz = 1e3 / 1.00003;
+    odd.file.sample_rate_hz = odd.file.drive.control_hz;
+    let err = drive_sim::sim::check_timing(&odd.run_config(0)).unwrap_err();
+    assert!(err.to_string().contains("nor of a part of it"), "{err}");
+    // 10 µs steps and 1.00001 ms: in 10 ns units 8000 a PWM period and 100001 a control
+    // period, which repeat after 800008000 units, some 808000 steps.
+    odd.file.step_s = Some(10e-6);
+    odd.file.drive.control_hz = 1e3 / 1.00001;
+    odd.file.sample_rate_hz = odd.file.drive.control_hz;
+    let err = drive_sim::sim::check_timing(&odd.run_config(0)).unwrap_err();
+    assert!(err.to_string().contains("repeat only after"), "{err}");
 }

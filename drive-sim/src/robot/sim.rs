@@ -448,6 +448,7 @@ impl RobotSimulation {
                     step_s: h,
                     steps_per_tick: per_tick,
                     steps_per_pwm: per_pwm,
+                    units_per_step: 1,
                     friction: (0.0, 0.0),
                     speed_rad_s: w0,
                     angle_turns: run.motors[2 * k + role].initial_angle_turns,
