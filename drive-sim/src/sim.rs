@@ -275,7 +275,7 @@ pub fn check_timing(config: &RunConfig) -> Result<Timing, SimError> {
         if steps > MAX_PLANNED_STEPS {
             return Err(SimError::Timing(format!(
                 "the PWM and control periods repeat only after {steps} steps (at most \
-                 {MAX_PLANNED_STEPS}): choose a step that divides the control period"
+                 {MAX_PLANNED_STEPS}): choose periods with a shorter common multiple"
             )));
         }
     }

@@ -286,6 +286,34 @@ fn the_shipped_foc_scenarios_run_on_their_batteries() {
     assert_eq!(n, 2000);
 }
 
+/// Run `run` of `s`, every sample.
+fn samples_of(s: &Scenario, run: usize) -> Vec<Sample> {
+    let mut sim = s.simulation(run).unwrap();
+    std::iter::from_fn(move || sim.next_sample()).collect()
+}
+
+/// Asserts that runs `a` and `b` (`what` they are) differ by at most 0.1 % RMS / RMS in each
+/// channel a FOC drive reports, and prints each difference.
+fn assert_runs_agree(a: &[Sample], b: &[Sample], what: &str) {
+    let channels: [(&str, Channel); 4] = [
+        ("motor_current_a", |x| x.motor_current_a),
+        ("dc_current_a", |x| x.dc_current_a),
+        ("dc_voltage_v", |x| x.dc_voltage_v),
+        ("speed_rpm", |x| x.speed_rpm),
+    ];
+    for (channel, f) in channels {
+        let err = a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| (f(x) - f(y)).powi(2))
+            .sum::<f64>();
+        let rms = b.iter().map(|y| f(y).powi(2)).sum::<f64>();
+        let relative = (err / rms).sqrt();
+        println!("{what} {channel}: RMS difference / RMS {relative:.2e}");
+        assert!(relative < 1e-3, "{what} {channel}: {relative}");
+    }
+}
+
 /// `averaged` takes whole PWM periods (cut at the control periods' edges) by default; its
 /// samples match the same runs at a 5 µs step — with the current and
 /// encoder quantisation off, which otherwise lets the two closed loops part by an LSB now
@@ -300,29 +328,9 @@ fn the_default_averaged_step_matches_a_fine_step() {
         coarse.file.drive.foc.encoder_cpr = 1 << 20;
         let mut fine = coarse.clone();
         fine.file.step_s = Some(5e-6);
-        let channels: [(&str, Channel); 4] = [
-            ("motor_current_a", |x| x.motor_current_a),
-            ("dc_current_a", |x| x.dc_current_a),
-            ("dc_voltage_v", |x| x.dc_voltage_v),
-            ("speed_rpm", |x| x.speed_rpm),
-        ];
         for run in 0..4 {
-            let samples = |s: &Scenario| {
-                let mut sim = s.simulation(run).unwrap();
-                std::iter::from_fn(move || sim.next_sample()).collect::<Vec<Sample>>()
-            };
-            let (a, b) = (samples(&coarse), samples(&fine));
-            for (channel, f) in channels {
-                let err = a
-                    .iter()
-                    .zip(&b)
-                    .map(|(x, y)| (f(x) - f(y)).powi(2))
-                    .sum::<f64>();
-                let rms = b.iter().map(|y| f(y).powi(2)).sum::<f64>();
-                let relative = (err / rms).sqrt();
-                println!("{name} run {run} {channel}: RMS difference / RMS {relative:.2e}");
-                assert!(relative < 1e-3, "{name} run {run} {channel}: {relative}");
-            }
+            let (a, b) = (samples_of(&coarse, run), samples_of(&fine, run));
+            assert_runs_agree(&a, &b, &format!("{name} run {run}"));
         }
     }
 }
@@ -376,28 +384,8 @@ fn a_control_period_that_ends_within_a_step_cuts_it() {
     );
     assert_eq!(timing(&whole).units_per_step, 1);
     for run in 0..3 {
-        let samples = |s: &Scenario| {
-            let mut sim = s.simulation(run).unwrap();
-            std::iter::from_fn(move || sim.next_sample()).collect::<Vec<Sample>>()
-        };
-        let (a, b) = (samples(&cut), samples(&whole));
-        let channels: [(&str, Channel); 4] = [
-            ("motor_current_a", |x| x.motor_current_a),
-            ("dc_current_a", |x| x.dc_current_a),
-            ("dc_voltage_v", |x| x.dc_voltage_v),
-            ("speed_rpm", |x| x.speed_rpm),
-        ];
-        for (channel, f) in channels {
-            let err = a
-                .iter()
-                .zip(&b)
-                .map(|(x, y)| (f(x) - f(y)).powi(2))
-                .sum::<f64>();
-            let rms = b.iter().map(|y| f(y).powi(2)).sum::<f64>();
-            let relative = (err / rms).sqrt();
-            println!("run {run} {channel}: 80 µs cut vs 40 µs whole: {relative:.2e}");
-            assert!(relative < 1e-3, "run {run} {channel}: {relative}");
-        }
+        let (a, b) = (samples_of(&cut, run), samples_of(&whole, run));
+        assert_runs_agree(&a, &b, &format!("run {run}, 80 µs cut vs 40 µs whole,"));
         // Interleaved pairs (as `generate` runs them) give the same samples.
         let (mut x, mut y) = (
             cut.simulation(run).unwrap(),
