@@ -7,6 +7,9 @@
 //!
 //! * `max_accel_mps2`: the largest |Δv| / 20 ms of the true platform velocity (world frame),
 //!   over every sample (20 ms: what a person feels, above the tyres' millisecond ringing).
+//! * `max_accel_unpushed_mps2`: the same over the spans in which nobody pushed (the true push
+//!   below [`NO_PUSH_N`] throughout): what the controller and the base do on their own, with
+//!   no hand adding its force to the wheels'.
 //! * `max_speed_mps`: the largest true platform speed.
 //! * direction error (P2): at every engagement whose true push is at least 80 N, the angle
 //!   between the true velocity 0.5 s later and the true push then (robot frame); p50 and p95.
@@ -56,6 +59,8 @@ pub struct ClosedLoopFigures {
     pub runs: usize,
     /// Largest true acceleration, m/s² (P3: ≤ 1).
     pub max_accel_mps2: f64,
+    /// The largest over spans in which nobody pushed, m/s².
+    pub max_accel_unpushed_mps2: f64,
     /// Largest true speed, m/s (P3: ≤ 3).
     pub max_speed_mps: f64,
     /// Engagements with a true push ≥ 80 N whose direction was scored.
@@ -114,6 +119,7 @@ impl std::error::Error for ClosedLoopError {}
 #[derive(Debug, Default)]
 pub struct RunFigures {
     max_accel: f64,
+    max_accel_unpushed: f64,
     max_speed: f64,
     directions: Vec<f64>,
     drift_m: f64,
@@ -236,6 +242,7 @@ impl ClosedLoopFigures {
         ClosedLoopFigures {
             runs: runs.len(),
             max_accel_mps2: max(|r| r.max_accel),
+            max_accel_unpushed_mps2: max(|r| r.max_accel_unpushed),
             max_speed_mps: max(|r| r.max_speed),
             direction_samples: directions.len(),
             direction_err_deg_p50: pushsense_eval::vector::percentile(&directions, 50.0),
@@ -315,6 +322,8 @@ pub struct RunScorer {
     /// The last [`ACCEL_SPAN_S`] of world-frame velocities, oldest first.
     recent_velocity: std::collections::VecDeque<[f64; 2]>,
     span: usize,
+    /// Samples since the true push was last at least [`NO_PUSH_N`].
+    unpushed_for: usize,
     after: u64,
     /// Sample indices of engagements whose direction is still to be scored.
     pending: std::collections::VecDeque<u64>,
@@ -354,6 +363,7 @@ impl RunScorer {
             steady_walks,
             recent_velocity: std::collections::VecDeque::with_capacity(span + 1),
             span,
+            unpushed_for: 0,
             after: (DIRECTION_AFTER_S * rate_hz).round() as u64,
             pending: std::collections::VecDeque::new(),
             out: RunFigures {
@@ -397,10 +407,19 @@ impl RunScorer {
         let v = [vx * cos - vy * sin, vx * sin + vy * cos];
         let speed = vx.hypot(vy);
         out.max_speed = out.max_speed.max(speed);
+        self.unpushed_for = if push < NO_PUSH_N {
+            self.unpushed_for + 1
+        } else {
+            0
+        };
         if self.recent_velocity.len() == self.span {
             let old = self.recent_velocity.pop_front().unwrap_or(v);
             let a = (v[0] - old[0]).hypot(v[1] - old[1]) / (self.span as f64 / rate);
             out.max_accel = out.max_accel.max(a);
+            // This sample and the span's `span` before it.
+            if self.unpushed_for > self.span {
+                out.max_accel_unpushed = out.max_accel_unpushed.max(a);
+            }
         }
         self.recent_velocity.push_back(v);
         let t = k as f64 / rate;

@@ -3,12 +3,13 @@
 //! platform observer moves it about the way it is pushed, within the speed limit, and with a
 //! perfect estimate comes to rest without running on past its speed when the push ended; a
 //! person walking the robot (drive-sim's person model) with a perfect estimate walks it at
-//! their pace.
+//! their pace; the scorer keeps the accelerations nobody pushed apart.
 
 use drive_sim::robot::RobotScenario;
 use pushsense_controller::Params;
 use pushsense_core::{DEFAULT_PLATFORM, DEFAULT_ROBOT_MODEL, Kernel, Model, PlatformObserver};
-use pushsense_tools::closed_loop::{RobotEstimator, evaluate};
+use pushsense_shared::PlatformTruth;
+use pushsense_tools::closed_loop::{ClosedLoopFigures, RobotEstimator, RunScorer, evaluate};
 
 const QUIET: &str = r#"
 duration_s = 5.0
@@ -143,4 +144,42 @@ fn a_person_walking_the_robot_with_a_perfect_estimate_walks_it_at_their_pace() {
     // The walk ends: the robot comes to rest within v / a_max + 1 s (no runaway).
     assert!(f.stops >= 2, "{f:?}");
     assert_eq!(f.stops_late, 0, "{f:?}");
+}
+
+/// A hand pushes the platform up at 3 m/s² for 0.5 s, lets go, and the wheels brake it at
+/// 2 m/s²: the largest acceleration is the push's, the largest unpushed one the braking's —
+/// no 20 ms span that held the hand counts as unpushed.
+#[test]
+fn the_scorer_keeps_the_accelerations_nobody_pushed_apart() {
+    let mut scorer = RunScorer::new(1000.0, 1.0, &[], false);
+    let (mut v, mut k) = (0.0f64, 0);
+    let mut sample = |v: f64, push_n: f32| {
+        let truth = PlatformTruth {
+            force_x_n: push_n,
+            force_y_n: 0.0,
+            torque_z_nm: 0.0,
+            vel_x_m_s: v as f32,
+            vel_y_m_s: 0.0,
+            yaw_rate_rad_s: 0.0,
+            pose_x_m: 0.0,
+            pose_y_m: 0.0,
+            yaw_rad: 0.0,
+            traction_used: 0.0,
+        };
+        scorer.sample(&truth, None);
+    };
+    for _ in 0..500 {
+        v += 3e-3;
+        sample(v, 150.0);
+        k += 1;
+    }
+    while v > 0.0 {
+        v = (v - 2e-3).max(0.0);
+        sample(v, 0.0);
+        k += 1;
+    }
+    assert!(k > 1000);
+    let f = ClosedLoopFigures::of(&[scorer.finish()]);
+    assert!((f.max_accel_mps2 - 3.0).abs() < 1e-3, "{f:?}");
+    assert!((f.max_accel_unpushed_mps2 - 2.0).abs() < 1e-3, "{f:?}");
 }
