@@ -2,7 +2,8 @@
 # P3 on two bases (BENCHMARKS.md "Where P3's accelerations come from"): the closed-loop
 # families of tools/scenarios on the reference six-step base and on the same robots with
 # FOC hub drive motors (the [robot.drive] tables of drive-sim/scenarios/robot-foc-mixed.toml
-# appended to each family), with a perfect estimate (`truth`) and the robot LSTM.
+# appended to each family), with a perfect estimate (`truth`) and the robot LSTM: the
+# embedded (six-step) robot model on the six-step base, models/robot-foc on the FOC base.
 #
 #   scripts/closed-loop-bases.sh [ESTIMATORS, default "truth lstm"]
 #
@@ -26,7 +27,11 @@ for family in walk walk-turning person-shove lean shove; do
         file=$six
         [ "$base" = foc ] && file=$foc
         for estimator in $ESTIMATORS; do
-            "$BIN" closed-loop --scenario "$file" --estimator "$estimator" --json |
+            model=()
+            if [ "$base" = foc ] && [ "$estimator" = lstm ]; then
+                model=(--model models/robot-foc/model.pstable)
+            fi
+            "$BIN" closed-loop --scenario "$file" --estimator "$estimator" "${model[@]}" --json |
                 python3 -c '
 import json, sys
 d = json.load(sys.stdin)
