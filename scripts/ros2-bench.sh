@@ -5,9 +5,12 @@
 #      the node's diagnostics next to it; pushsense-ros2's CPU and resident memory over the run;
 #   2. the runtime's latency (pushsense-latency, 1 kHz) side by side: without pushsense-ros2,
 #      with it and no ROS subscriber, and with a subscriber that stopped reading (SIGSTOP);
-#      the node's CPU with no subscriber and with the stopped one.
+#      the node's CPU with no subscriber and with the stopped one;
+#   3. the node's CPU with no subscriber, woken by each estimate and with --batch-ms 2 and 5,
+#      interleaved (two rounds of SECS each).
 #
 #   scripts/ros2-bench.sh [SECS [PARTS]]   # SECS per measurement (default 30), PARTS "1 2" (default)
+#   scripts/ros2-bench.sh 20 3             # part 3 only: the batches' CPU
 #   scripts/ros2-bench.sh 600 1            # part 1 only, 10 minutes: is the node's memory flat?
 #
 # Root (a network namespace). CPU is the threads' scheduler run time (/proc/PID/task/*/schedstat,
@@ -26,7 +29,7 @@ ip route add 224.0.0.0/4 dev lo
 secs="${1:-30}"
 parts="${2:-1 2}"
 for part in $parts; do
-    [[ $part == [12] ]] || { echo "ros2-bench: no part $part (1, 2)" >&2; exit 2; }
+    [[ $part == [123] ]] || { echo "ros2-bench: no part $part (1, 2, 3)" >&2; exit 2; }
 done
 bin="$root/target/release"
 for b in drive-sim pushsense-runtime pushsense-ros2 pushsense-latency; do
@@ -121,6 +124,36 @@ for config in none node stalled; do
     kill "${pids[@]}" 2>/dev/null || true
     wait 2>/dev/null || true
     pids=()
+done
+}
+
+part3() { # the node's CPU, woken per estimate or in batches
+echo "== 3. pushsense-ros2 CPU, no subscriber, ${secs} s per run"
+for round in 1 2; do
+    for mode in event 2 5; do
+        d="rosbench3$mode$round"
+        extra=()
+        [[ $mode == event ]] || extra=(--batch-ms "$mode")
+        "$bin/pushsense-runtime" run --domain "$d" --drive robot0 --robot-mass-kg 80 \
+            --stats-s 0 2>/dev/null &
+        pids+=($!)
+        "$bin/pushsense-ros2" run --domain "$d" --drive robot0 "${extra[@]}" 2>/dev/null &
+        ros2=$!
+        pids+=($ros2)
+        "$bin/drive-sim" run --scenario "$root/drive-sim/scenarios/robot-mixed.toml" \
+            --domain "$d" --drive robot0 --repeat 2>/dev/null &
+        pids+=($!)
+        sleep 3
+        t0=$(run_ns $ros2) s0=$(date +%s.%N)
+        sleep "$secs"
+        t1=$(run_ns $ros2) s1=$(date +%s.%N)
+        awk -v a="$t0" -v b="$t1" -v x="$s0" -v y="$s1" -v r="$round" -v m="$mode" \
+            'BEGIN { printf "round %s, %-9s pushsense-ros2 CPU %.2f %% of a core\n", r,
+                     (m == "event" ? "event" : "batch " m), (b - a) / ((y - x) * 1e9) * 100 }'
+        kill "${pids[@]}" 2>/dev/null || true
+        wait 2>/dev/null || true
+        pids=()
+    done
 done
 }
 

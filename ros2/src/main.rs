@@ -19,6 +19,7 @@ use pushsense_ros2::resolve_topic;
 use pushsense_shared::cli::Endpoint;
 use pushsense_shared::clock::monotonic_ns;
 use pushsense_shared::ipc::{self, StreamListener, StreamPublisher, StreamSubscriber};
+use pushsense_shared::pace::Pacer;
 use pushsense_shared::service::Stream;
 use pushsense_shared::{ForceEstimate, VelocityCommand};
 
@@ -80,6 +81,11 @@ struct RunArgs {
     /// Topic of the velocity commands.
     #[arg(long, default_value = "/cmd_vel")]
     cmd_vel_topic: String,
+    /// Forward on a clock of this period, ms, every estimate that came meanwhile, instead of
+    /// waking on each (fewer wake-ups of this node and of RustDDS's event loop — less CPU —
+    /// for up to this much more latency; every estimate is still published, in order).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=100))]
+    batch_ms: Option<u32>,
     /// Twist messages per second with --cmd-vel-out (a stop is always sent at once).
     #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u32).range(1..=10_000))]
     cmd_vel_rate: u32,
@@ -111,6 +117,32 @@ const CMD_VEL_IN_QOS: QosProfile = QosProfile::subscription_default()
 /// How long the loop sleeps at most without an estimate (bounds the latency of the other
 /// streams it forwards).
 const IDLE_WAIT: Duration = Duration::from_millis(1);
+
+/// What wakes the loop: each estimate's notification (at most [`IDLE_WAIT`] apart), or a
+/// clock (`--batch-ms`; the subscriber's 256-sample buffer holds what comes meanwhile).
+enum Wake {
+    Estimate(Box<StreamListener>),
+    Clock { pacer: Pacer, tick: u64 },
+}
+
+impl Wake {
+    /// Waits for the next wake-up; `false` when the node is to stop.
+    fn next(&mut self, node: &ipc::DomainNode) -> Result<bool> {
+        match self {
+            Wake::Estimate(listener) => {
+                listener.wait(IDLE_WAIT)?;
+            }
+            Wake::Clock { pacer, tick } => {
+                if !pacer.sleep_until_due(*tick, || ipc::running(node)) {
+                    return Ok(false);
+                }
+                pacer.account(*tick, monotonic_ns());
+                *tick += 1;
+            }
+        }
+        Ok(ipc::running(node))
+    }
+}
 
 /// The DDS domain: `--ros-domain-id`, else `ROS_DOMAIN_ID`, else 0.
 fn ros_domain_id(arg: Option<u16>) -> Result<u16> {
@@ -305,7 +337,20 @@ fn run(args: RunArgs) -> Result<()> {
     let robot = &args.endpoint.drive;
     let node = ipc::node(&args.endpoint.domain, "pushsense-ros2")?;
     let force = StreamSubscriber::<ForceEstimate>::create(&node, robot, Stream::Force)?;
-    let force_events = StreamListener::create(&node, robot, Stream::Force)?;
+    let mut wake = match args.batch_ms {
+        None => Wake::Estimate(Box::new(StreamListener::create(
+            &node,
+            robot,
+            Stream::Force,
+        )?)),
+        Some(ms) => {
+            let period_ns = u64::from(ms) * 1_000_000;
+            Wake::Clock {
+                pacer: Pacer::start(period_ns, period_ns, 0),
+                tick: 0,
+            }
+        }
+    };
     let mut commands_out = match ros.cmd_vel_out {
         Some(_) => Some(CommandsOut {
             subscriber: StreamSubscriber::create(&node, robot, Stream::CmdVel)?,
@@ -332,10 +377,10 @@ fn run(args: RunArgs) -> Result<()> {
         rate = ?args.rate,
         cmd_vel_out = args.cmd_vel_out,
         cmd_vel_in = args.cmd_vel_in,
+        batch_ms = ?args.batch_ms,
         "forwarding"
     );
-    while ipc::running(&node) {
-        force_events.wait(IDLE_WAIT)?;
+    while wake.next(&node)? {
         while let Some(e) = force.receive()? {
             health.estimate(&e, monotonic_ns());
             if !(convert::publishable(&e) && decimator.keep(e.sample_timestamp_ns)) {

@@ -5,7 +5,8 @@
 //!
 //! - live drive-sim → runtime → pushsense-ros2 at 100 Hz: both peers receive exactly the
 //!   estimates the documented rule selects from the iceoryx2 stream, in order, none dropped,
-//!   framed `base_link`, stamped with the samples' times; `/diagnostics` parses in rclpy;
+//!   framed `base_link`, stamped with the samples' times; `/diagnostics` parses in rclpy —
+//!   with the node woken by each estimate, and forwarding in batches (`--batch-ms`);
 //! - rclpy publishes `/cmd_vel`: pushsense-ros2 hands it to iceoryx2 and drive-sim's robot
 //!   moves.
 
@@ -177,10 +178,24 @@ fn check_wrenches(peer: &str, got: &[Value], expected: &[ForceEstimate]) -> Vec<
 
 #[test]
 fn rclpy_and_cyclone_dds_receive_the_live_estimates_and_diagnostics() {
-    let _watchdog = watchdog("ros2_wrench", LIMIT);
+    live_estimates_reach_the_peers("ros2w", &[]);
+}
+
+/// The same with `--batch-ms 20`: the node forwards on a clock some 20 estimates at a time,
+/// of which the 100 Hz rule selects two — every selected one still arrives, in order.
+#[test]
+fn forwarded_in_batches_every_selected_estimate_still_arrives_in_order() {
+    live_estimates_reach_the_peers("ros2b", &["--batch-ms", "20"]);
+}
+
+/// drive-sim → runtime → `pushsense-ros2 --rate 100` (with `node_extra`) → rclpy, Cyclone DDS
+/// and an rclpy diagnostics reader, checked against the iceoryx2 stream (`tag`: the test's
+/// domain and watchdog).
+fn live_estimates_reach_the_peers(tag: &str, node_extra: &[&str]) {
+    let _watchdog = watchdog(tag, LIMIT);
     let python = peer_python();
     let ns = NetNs::new(ROS_DOMAIN_ID);
-    let domain = private_domain("ros2w");
+    let domain = private_domain(tag);
     let robot = DriveId::new("robot0").unwrap();
     let node = ipc::node(&domain, "ros2-test").unwrap();
     let force = StreamSubscriber::<ForceEstimate>::create(&node, &robot, Stream::Force).unwrap();
@@ -205,8 +220,12 @@ fn rclpy_and_cyclone_dds_receive_the_live_estimates_and_diagnostics() {
         "pushsense-ros2",
         "pushsense-ros2",
         &[
-            "run", "--domain", &domain, "--drive", "robot0", "--rate", "100",
-        ],
+            &[
+                "run", "--domain", &domain, "--drive", "robot0", "--rate", "100",
+            ][..],
+            node_extra,
+        ]
+        .concat(),
         &ros2_log,
     );
     let wait = ["--idle", "3", "--count", "1000000", "--timeout", "120"];
