@@ -26,6 +26,7 @@ ros2:
   wrench-topic: ~/wrench # /pushsense/wrench
   frame-id: base_link
   rate: 100 # wrench messages per second (null: every estimate, 1 kHz)
+  batch-ms: null # forward on a clock of this period, ms (null: woken by each estimate; 2 halves the CPU at 1 kHz)
   diagnostics-topic: /diagnostics
   estimator: lstm # reported in the diagnostics: keep it equal to runtime.estimator
   cmd-vel-out: true # the controller's commands on /cmd_vel for the base driver
