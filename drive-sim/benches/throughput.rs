@@ -46,20 +46,13 @@ fn pass(s: &Scenario, runs: usize, pairs: bool) -> (f64, f64) {
 }
 
 /// Simulated seconds per CPU second (settling included) and checksums of `runs.0` runs of
-/// `a` and `runs.1` of `b` at `fidelity`, each the best of [`ROUNDS`] passes taken in turn.
-fn rates(
-    (a, b): (&Scenario, &Scenario),
-    fidelity: Fidelity,
-    runs: (usize, usize),
-    pairs: bool,
-) -> [(f64, f64); 2] {
+/// `a` and `runs.1` of `b`, each the best of [`ROUNDS`] passes taken in turn.
+fn rates((a, b): (&Scenario, &Scenario), runs: (usize, usize), pairs: bool) -> [(f64, f64); 2] {
     let mut out = [(0.0, 0.0); 2];
     let mut best = [f64::INFINITY; 2];
     for _ in 0..ROUNDS {
         for (k, (s, n)) in [(a, runs.0), (b, runs.1)].into_iter().enumerate() {
-            let mut s = s.clone();
-            s.set_fidelity(fidelity);
-            let (cpu_s, checksum) = pass(&s, n, pairs);
+            let (cpu_s, checksum) = pass(s, n, pairs);
             best[k] = best[k].min(cpu_s);
             out[k] = (
                 n as f64 * (s.file.duration_s + s.settle_s()) / best[k],
@@ -85,7 +78,8 @@ fn main() {
         if only.is_some_and(|f| f != fidelity) {
             continue;
         }
-        let mut foc_at = foc.clone();
+        let (mut six_step_at, mut foc_at) = (six_step.clone(), foc.clone());
+        six_step_at.set_fidelity(fidelity);
         foc_at.set_fidelity(fidelity);
         for pairs in [true, false] {
             let how = if pairs {
@@ -94,7 +88,7 @@ fn main() {
                 "one run at a time"
             };
             let [(rate, checksum), (foc_rate, foc_checksum)] =
-                rates((&six_step, &foc), fidelity, (runs, runs / 2), pairs);
+                rates((&six_step_at, &foc_at), (runs, runs / 2), pairs);
             println!(
                 "{:<10} step {:>4.0} µs, {how}: {rate:>8.1} simulated s per CPU s (settling included; checksum {checksum:.3})",
                 fidelity.as_str(),

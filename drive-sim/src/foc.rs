@@ -652,8 +652,9 @@ impl StepPlan {
         let mut t = 0;
         while t < cycle {
             edges.push(t);
-            t = (t / per_step + 1) * per_step;
-            t = t.min((edges[edges.len() - 1] / per_tick + 1) * per_tick);
+            let (next_step, next_tick) =
+                ((t / per_step + 1) * per_step, (t / per_tick + 1) * per_tick);
+            t = next_step.min(next_tick);
         }
         edges.push(cycle);
         let n = edges.len() - 1;
