@@ -186,6 +186,11 @@ struct ReplayArgs {
     /// CSV: field separator.
     #[arg(long, default_value_t = ',')]
     delimiter: char,
+    /// CSV: the log is of a field-oriented drive (ODrive, VESC: Iq, a battery bus), not a
+    /// six-step one: its samples are flagged FIELD_ORIENTED, so a model trained on the
+    /// other kind flags its estimates OUT_OF_RANGE.
+    #[arg(long)]
+    field_oriented: bool,
     /// Dataset: replay only this run (default: every run in order).
     #[arg(long)]
     run: Option<usize>,
@@ -452,10 +457,15 @@ fn replay(args: ReplayArgs, matches: &ArgMatches) -> Result<()> {
             }
             let with_truth = provided.contains(&Signal::Force);
             let period = p.period_ns()?;
+            let kind = if args.field_oriented {
+                motor_flags::FIELD_ORIENTED
+            } else {
+                0
+            };
             let resampler = Resampler::new(
                 SignalSet::of(&provided),
                 p.stale_ns(),
-                motor_flags::REPLAYED,
+                motor_flags::REPLAYED | kind,
             );
             (
                 Box::new(Grid::new(csv, resampler, period)),
@@ -575,7 +585,9 @@ fn can_command(args: CanArgs) -> Result<()> {
     match &args.candump {
         Some(path) => {
             let source = CandumpSource::open(path, protocol, p.negate(), args.iface.clone())?;
-            let resampler = Resampler::new(provided, p.stale_ns(), motor_flags::REPLAYED)
+            // ODrive and VESC are field-oriented drives.
+            let flags = motor_flags::REPLAYED | motor_flags::FIELD_ORIENTED;
+            let resampler = Resampler::new(provided, p.stale_ns(), flags)
                 .with_fault_stale_after(fault_stale_ns);
             let mut grid = Grid::new(source, resampler, period_ns);
             if args.dataset.to_dataset.is_some() {
@@ -605,8 +617,8 @@ fn can_command(args: CanArgs) -> Result<()> {
                 bail!("--pace and --loop are for --candump replays; a live bus is real time");
             }
             let mut socket = can::open(&iface)?;
-            let mut resampler =
-                Resampler::new(provided, p.stale_ns(), 0).with_fault_stale_after(fault_stale_ns);
+            let mut resampler = Resampler::new(provided, p.stale_ns(), motor_flags::FIELD_ORIENTED)
+                .with_fault_stale_after(fault_stale_ns);
             let mut out = p.open(false)?;
             if !out
                 .publisher

@@ -59,7 +59,8 @@ impl TickSource for Grid<CandumpSource> {
 }
 
 /// A drive-sim dataset: its runs one after the other (or one run), sample by sample at the
-/// dataset's rate, with their truth. Samples are flagged `REPLAYED | SIMULATED`.
+/// dataset's rate, with their truth. Samples are flagged `REPLAYED | SIMULATED`, and
+/// `FIELD_ORIENTED` when the dataset's drive is.
 #[derive(Debug)]
 pub struct DatasetSource {
     dataset: Dataset,
@@ -104,11 +105,14 @@ impl TickSource for DatasetSource {
             return Ok(None);
         }
         let (r, k) = (self.run, self.sample);
+        let channel = self.dataset.motor_channel(r, k);
         let tick = Tick {
             index: self.index,
             channel: Some(pushsense_shared::MotorChannel {
-                flags: motor_flags::REPLAYED | motor_flags::SIMULATED,
-                ..self.dataset.motor_channel(r, k)
+                flags: motor_flags::REPLAYED
+                    | motor_flags::SIMULATED
+                    | channel.flags & motor_flags::FIELD_ORIENTED,
+                ..channel
             }),
             truth: Some(self.dataset.truth(r, k)),
         };

@@ -17,6 +17,8 @@
 //! frozen; once the measured link voltage (mean of the last period) is below
 //! [`REVERSAL_LINK_V`], the commutation flips ([`Plant::set_reverse`]).
 
+use pushsense_shared::motor_flags;
+
 use crate::foc::{DriveKind, FocDrive};
 use crate::params::DriveParams;
 use crate::plant::{Plant, limit};
@@ -351,6 +353,14 @@ impl Drive {
         match p.kind {
             DriveKind::SixStep => Drive::SixStep(SixStepDrive::new(p, start, reversible)),
             DriveKind::Foc => Drive::Foc(FocDrive::new(p, start)),
+        }
+    }
+
+    /// Its kind as [`motor_flags`] bits: `FIELD_ORIENTED` for a FOC drive, none for six-step.
+    pub fn kind_flags(&self) -> u32 {
+        match self {
+            Drive::SixStep(_) => 0,
+            Drive::Foc(_) => motor_flags::FIELD_ORIENTED,
         }
     }
 

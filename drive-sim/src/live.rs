@@ -18,7 +18,7 @@ use std::time::Duration;
 use pushsense_shared::clock::monotonic_ns;
 use pushsense_shared::ipc::{self, SamplePublisher, StreamSubscriber};
 use pushsense_shared::pace::{Pace, PaceStats, Pacer};
-use pushsense_shared::{DriveId, Stream, VelocityCommand, motor_flags};
+use pushsense_shared::{DriveId, Stream, VelocityCommand};
 
 use drive_sim::robot::AnyScenario;
 use drive_sim::robot::command::CommandHold;
@@ -128,9 +128,11 @@ pub fn run(scenario: &AnyScenario, options: &LiveOptions) -> anyhow::Result<Live
                 sim.set_external_command(Some(hold.at(monotonic_ns())));
             }
             let sample = match &mut producer {
-                Producer::Motor(sim) => sim
-                    .next_sample()
-                    .map(|x| (vec![x.channel(motor_flags::SIMULATED)], x.truth(), None)),
+                Producer::Motor(sim) => {
+                    let flags = sim.channel_flags();
+                    sim.next_sample()
+                        .map(|x| (vec![x.channel(flags)], x.truth(), None))
+                }
                 Producer::Robot(sim) => sim
                     .next_sample()
                     .map(|x| (x.channels.clone(), x.truth(), Some(x.platform))),

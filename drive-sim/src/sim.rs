@@ -428,6 +428,12 @@ impl Simulation {
         Ok(sim)
     }
 
+    /// The [`motor_flags`](pushsense_shared::motor_flags) of this simulation's samples:
+    /// `SIMULATED`, and `FIELD_ORIENTED` for a FOC drive.
+    pub fn channel_flags(&self) -> u32 {
+        pushsense_shared::motor_flags::SIMULATED | self.drive.kind_flags()
+    }
+
     /// Simulates one sample period and returns its sample, or `None` after the last.
     pub fn next_sample(&mut self) -> Option<Sample> {
         if self.produced == self.samples {

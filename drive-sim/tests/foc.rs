@@ -6,6 +6,7 @@ use std::path::Path;
 
 use drive_sim::foc::{DriveKind, FocParams, Pmsm};
 use drive_sim::{DriveParams, Sample, Scenario};
+use pushsense_shared::motor_flags;
 
 mod support;
 use support::{Channel, assert_fidelities_agree, window};
@@ -234,7 +235,8 @@ fn the_pmsm_conserves_energy() {
 }
 
 /// The shipped FOC parameter sets (drive-sim/scenarios/foc-*.toml, robot-foc-mixed.toml)
-/// load and run: every channel finite, the bus at the battery's voltage, a push in the run.
+/// load and run: every channel finite, the bus at the battery's voltage, a push in the run;
+/// the FOC drives' samples flagged `FIELD_ORIENTED`, the six-step steer motors' not.
 #[test]
 fn the_shipped_foc_scenarios_run_on_their_batteries() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
@@ -242,6 +244,8 @@ fn the_shipped_foc_scenarios_run_on_their_batteries() {
         let s = Scenario::load(&dir.join(format!("{name}.toml"))).expect(name);
         for run in 0..3 {
             let mut sim = s.simulation(run).unwrap();
+            let flags = motor_flags::SIMULATED | motor_flags::FIELD_ORIENTED;
+            assert_eq!(sim.channel_flags(), flags, "{name}");
             let samples: Vec<Sample> = std::iter::from_fn(|| sim.next_sample()).collect();
             assert_eq!(samples.len(), 2000);
             for (k, x) in samples.iter().enumerate() {
@@ -269,8 +273,14 @@ fn the_shipped_foc_scenarios_run_on_their_batteries() {
     let mut sim = robot.simulation(0).unwrap();
     let mut n = 0;
     while let Some(x) = sim.next_sample() {
-        for c in &x.channels {
+        for (k, c) in x.channels.iter().enumerate() {
             assert!(c.dc_voltage_v.is_finite() && c.motor_current_a.is_finite());
+            let foc = c.flags & motor_flags::FIELD_ORIENTED != 0;
+            assert_eq!(
+                foc,
+                k % 2 == 0,
+                "channel {k}: only the drive motors are FOC"
+            );
         }
         // Drive motors (even channels) on the 31-42 V battery; the six-step steer motors'
         // buck links below their 48 V supply.

@@ -15,9 +15,11 @@ use std::fmt;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use crate::messages::{MotorChannel, Truth};
+use crate::messages::{MAX_MOTOR_CHANNELS, MotorChannel, MotorSample, Truth, motor_flags};
 use crate::npy;
-use crate::robot::{ROBOT_TRUTH_CHANNELS, RobotManifest, robot_input_channels};
+use crate::robot::{
+    ROBOT_TRUTH_CHANNELS, RobotManifest, module_channels_of_row, robot_input_channels,
+};
 
 use serde::{Deserialize, Serialize};
 
@@ -88,7 +90,7 @@ pub const INPUT_CHANNELS: [ChannelSpec; 4] = [
 pub const FLAGS_CHANNELS: [ChannelSpec; 1] = [ChannelSpec {
     name: "motor_flags",
     unit: "",
-    description: "the drive's motor_flags bits of the sample (DRIVE_FAULT 1, STALE 2, REPLAYED 4, SIMULATED 8)",
+    description: "the drive's motor_flags bits of the sample (DRIVE_FAULT 1, STALE 2, REPLAYED 4, SIMULATED 8, FIELD_ORIENTED 16)",
 }];
 
 /// The ground-truth channels (`truth.npy`), in order: the fields of a [`Truth`].
@@ -446,6 +448,22 @@ pub struct Dataset {
     pub truth: Array3,
     /// [`FLAGS_FILE`], when the dataset has one: [`FLAGS_CHANNELS`].
     pub flags: Option<Array3>,
+    /// The drive's kind as [`motor_flags`] bits, given to every sample: `FIELD_ORIENTED`
+    /// when the manifest describes a field-oriented drive ([`drive_kind_flags`]).
+    pub drive_flags: u32,
+}
+
+/// The [`motor_flags::FIELD_ORIENTED`] bit when the manifest parameters `parameters` describe
+/// a field-oriented drive — drive-sim lists a `foc` drive's own parameters as `foc.…`
+/// (`{prefix}foc.…` in a robot's, `prefix` being `drive.` or `steer.`) — and 0 otherwise (a
+/// six-step drive, or a recording, whose samples carry their own flags).
+pub fn drive_kind_flags(parameters: &[NamedValue], prefix: &str) -> u32 {
+    let foc = parameters.iter().any(|p| {
+        p.name
+            .strip_prefix(prefix)
+            .is_some_and(|name| name.starts_with("foc."))
+    });
+    if foc { motor_flags::FIELD_ORIENTED } else { 0 }
 }
 
 impl Dataset {
@@ -497,6 +515,7 @@ impl Dataset {
         }
         Ok(Self {
             dir: dir.to_owned(),
+            drive_flags: drive_kind_flags(&manifest.drive, ""),
             manifest,
             inputs,
             truth,
@@ -530,13 +549,14 @@ impl Dataset {
     }
 
     /// Row `sample` of run `run` as the drive's [`MotorChannel`], with its flags from
-    /// [`FLAGS_FILE`] (0 without one).
+    /// [`FLAGS_FILE`] (0 without one) and the drive's kind ([`Self::drive_flags`]).
     pub fn motor_channel(&self, run: usize, sample: usize) -> MotorChannel {
         MotorChannel {
-            flags: self
-                .flags
-                .as_ref()
-                .map_or(0, |f| f.get(run, sample, 0) as u32),
+            flags: self.drive_flags
+                | self
+                    .flags
+                    .as_ref()
+                    .map_or(0, |f| f.get(run, sample, 0) as u32),
             ..channel_of_row(self.inputs.row(run, sample))
         }
     }
@@ -648,6 +668,10 @@ pub struct RobotDataset {
     pub inputs: Array3,
     /// `truth.npy`: [`ROBOT_TRUTH_CHANNELS`].
     pub truth: Array3,
+    /// The kind of the drive and of the steer motors' drives as [`motor_flags`] bits
+    /// ([`drive_kind_flags`] of the robot's `drive.` and `steer.` parameters), in
+    /// [`crate::MotorRole`] order.
+    pub role_flags: [u32; 2],
 }
 
 impl RobotDataset {
@@ -679,12 +703,32 @@ impl RobotDataset {
             .collect();
         let inputs = load_array(dir, &path, &manifest, "inputs", &inputs)?;
         let truth = load_array(dir, &path, &manifest, "truth", &truth)?;
+        let role_flags = ["drive.", "steer."].map(|p| drive_kind_flags(&robot.parameters, p));
         Ok(Self {
             dir: dir.to_owned(),
             manifest,
             inputs,
             truth,
+            role_flags,
         })
+    }
+
+    /// Row `sample` of run `run` as the [`MotorSample`] the runtime would receive (sequence
+    /// and time 0), each channel flagged with its drive's kind ([`Self::role_flags`]).
+    pub fn sample(&self, run: usize, sample: usize) -> MotorSample {
+        let row = self.inputs.row(run, sample);
+        let modules = self.robot().modules.min(MAX_MOTOR_CHANNELS / 2);
+        let mut channels = [MotorChannel::default(); MAX_MOTOR_CHANNELS];
+        for module in 0..modules {
+            // module_channels_of_row gives the drive, then the steer: MotorRole order.
+            for (role, channel) in module_channels_of_row(row, module).into_iter().enumerate() {
+                channels[2 * module + role] = MotorChannel {
+                    flags: self.role_flags[role],
+                    ..channel
+                };
+            }
+        }
+        MotorSample::robot(0, 0, &channels[..2 * modules])
     }
 
     /// The robot section.

@@ -47,9 +47,91 @@ pub mod motor_flags {
     pub const REPLAYED: u32 = 1 << 2;
     /// The sample comes from the drive simulator.
     pub const SIMULATED: u32 = 1 << 3;
+    /// The motor's drive runs field-oriented control (a PMSM from a battery, reporting Iq,
+    /// bus current and bus voltage: ODrive, VESC, drive-sim's `foc` kind); clear for
+    /// six-step commutation (drive-sim's reference drive). A model trained on one kind
+    /// flags the other `OUT_OF_RANGE` ([`super::DriveKinds`]).
+    pub const FIELD_ORIENTED: u32 = 1 << 4;
     /// The bits that make a sample's values untrustworthy ([`DRIVE_FAULT`], [`STALE`]): a
     /// recorded dataset keeps such a sample, flagged, for the trainer to mask.
     pub const UNTRUSTED: u32 = DRIVE_FAULT | STALE;
+}
+
+/// The kinds of drive seen on, or accepted for, each [`MotorRole`]: per role a set of
+/// [`Self::SIX_STEP`] and [`Self::FIELD_ORIENTED`] bits (a channel's kind is its
+/// [`motor_flags::FIELD_ORIENTED`] bit). A weight table records the kinds its training data
+/// had; the estimator flags a sample `OUT_OF_RANGE` whose channels bring a kind the model
+/// was not trained on for their role ([`Self::accepts`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct DriveKinds {
+    /// The kinds of the drive motors.
+    pub drive: u8,
+    /// The kinds of the steer motors (0 for a single-motor drive).
+    pub steer: u8,
+}
+
+impl DriveKinds {
+    /// A six-step (trapezoidal, commutated) drive.
+    pub const SIX_STEP: u8 = 1 << 0;
+    /// A field-oriented drive ([`motor_flags::FIELD_ORIENTED`]).
+    pub const FIELD_ORIENTED: u8 = 1 << 1;
+    /// No kind for any role: nothing seen, or nothing to check.
+    pub const NONE: Self = Self { drive: 0, steer: 0 };
+
+    /// The kind bit of `channel`.
+    pub const fn kind_of(channel: &MotorChannel) -> u8 {
+        if channel.flags & motor_flags::FIELD_ORIENTED != 0 {
+            Self::FIELD_ORIENTED
+        } else {
+            Self::SIX_STEP
+        }
+    }
+
+    /// The kinds of the valid channels of `sample` (a channel whose role byte names no role
+    /// adds nothing).
+    pub fn of_sample(sample: &MotorSample) -> Self {
+        let mut kinds = Self::NONE;
+        for c in sample.valid_channels() {
+            kinds.add(c);
+        }
+        kinds
+    }
+
+    /// Adds `channel`'s kind to its role's set.
+    pub fn add(&mut self, channel: &MotorChannel) {
+        match channel.role() {
+            Some(MotorRole::Drive) => self.drive |= Self::kind_of(channel),
+            Some(MotorRole::Steer) => self.steer |= Self::kind_of(channel),
+            None => {}
+        }
+    }
+
+    /// Both sets of `self` and `other`.
+    pub const fn union(self, other: Self) -> Self {
+        Self {
+            drive: self.drive | other.drive,
+            steer: self.steer | other.steer,
+        }
+    }
+
+    /// Whether a model trained on `self` accepts drives of the kinds `seen`: for each role
+    /// it was trained on, every kind seen is one it was trained on (a role it was not
+    /// trained on is not checked).
+    pub fn accepts(self, seen: Self) -> bool {
+        let role = |trained: u8, seen: u8| trained == 0 || seen & !trained == 0;
+        role(self.drive, seen.drive) && role(self.steer, seen.steer)
+    }
+
+    /// The kinds of one role as words (`six-step`, `field-oriented`, `six-step+field-oriented`,
+    /// `none`).
+    pub const fn names(set: u8) -> &'static str {
+        match set & (Self::SIX_STEP | Self::FIELD_ORIENTED) {
+            0 => "none",
+            Self::SIX_STEP => "six-step",
+            Self::FIELD_ORIENTED => "field-oriented",
+            _ => "six-step+field-oriented",
+        }
+    }
 }
 
 /// What one motor's drive measured at one instant (or over one sample period).

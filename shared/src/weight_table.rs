@@ -1,10 +1,11 @@
 //! The weight-table file: a self-describing, checksummed fixed-point LSTM model.
 //!
-//! # File layout (format version 2)
+//! # File layout (format version 3)
 //!
 //! Version 2 added what each output is ([`TableBody::output_kinds`]), the accepted range of
 //! each input ([`Normalisation::input_min`], [`Normalisation::input_max`]) and the robot's
-//! module signals ([`InputSignal::Module`]); a version-1 table is refused by name.
+//! module signals ([`InputSignal::Module`]); version 3 the kinds of drive the model was
+//! trained on ([`Normalisation::drives`]). An older table is refused by name.
 //!
 //! The [`crate::table_frame`] framing with magic [`MAGIC`] (`b"PSWTBL\r\n"`): a 14-byte header
 //! (magic, version, body length), the body — the postcard encoding of [`TableBody`] — and a
@@ -28,7 +29,7 @@ use crate::table_frame::{Frame, FrameError};
 /// First eight bytes of every weight table.
 pub const MAGIC: [u8; 8] = *b"PSWTBL\r\n";
 /// The table format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 2;
+pub const FORMAT_VERSION: u16 = 3;
 
 const FRAME: Frame = Frame {
     magic: MAGIC,
@@ -386,6 +387,9 @@ pub struct Normalisation<'a> {
     /// Highest accepted value of each input signal, `inputs` f32 (the maximum plus the margin).
     #[serde(serialize_with = "as_bytes")]
     pub input_max: &'a [u8],
+    /// The kinds of drive per motor role in the training data: a sample with a channel of
+    /// another kind is flagged `OUT_OF_RANGE` ([`crate::DriveKinds::accepts`]).
+    pub drives: crate::DriveKinds,
 }
 
 /// Where the model came from.
@@ -609,6 +613,10 @@ mod tests {
                 output_std: &[0, 0, 128, 63],
                 input_min: &[0, 0, 128, 191],
                 input_max: &[0, 0, 128, 63],
+                drives: crate::DriveKinds {
+                    drive: crate::DriveKinds::SIX_STEP,
+                    steer: 0,
+                },
             },
             provenance: Provenance {
                 dataset_id: "ds",

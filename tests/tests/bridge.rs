@@ -564,7 +564,23 @@ fn a_csv_log_with_a_force_column_becomes_a_dataset_of_its_clean_runs() {
     // Never overwritten.
     let mut again = bridge(&args);
     assert_eq!(again.wait_exit(WAIT).unwrap(), 1);
+    // A six-step drive unless the log is said to be of a FOC drive.
+    let kind = |d: &pushsense_shared::dataset::Dataset, run: usize, k: usize| {
+        d.motor_channel(run, k).flags & pushsense_shared::motor_flags::FIELD_ORIENTED
+    };
+    assert!((0..100).all(|k| kind(&d, 0, k) == 0));
+    let foc_out = scratch("to-dataset-foc");
+    let _ = std::fs::remove_dir_all(&foc_out);
+    let mut foc_args = args.to_vec();
+    let at = foc_args.len() - 4; // the --to-dataset directory
+    foc_args[at] = foc_out.to_str().unwrap();
+    foc_args.push("--field-oriented");
+    report(bridge(&foc_args));
+    let foc = pushsense_shared::dataset::Dataset::open(&foc_out).unwrap();
+    let all = (0..5).flat_map(|run| (0..100).map(move |k| (run, k)));
+    assert!(all.into_iter().all(|(run, k)| kind(&foc, run, k) != 0));
     std::fs::remove_dir_all(&out).unwrap();
+    std::fs::remove_dir_all(&foc_out).unwrap();
 }
 
 /// `can --candump … --to-dataset --push-free`: a CAN log (no force sensor) written as a
@@ -616,5 +632,8 @@ fn a_candump_log_becomes_a_push_free_dataset_for_the_identification() {
     assert!(
         (1..300).all(|t| stale(t / 50, t % 50) || ds.inputs.get(t / 50, t % 50, speed).is_finite())
     );
+    // An ODrive is a field-oriented drive: every sample says so.
+    let foc = pushsense_shared::motor_flags::FIELD_ORIENTED;
+    assert!((0..300).all(|t| ds.motor_channel(t / 50, t % 50).flags & foc != 0));
     std::fs::remove_dir_all(&out).unwrap();
 }

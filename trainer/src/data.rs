@@ -4,11 +4,10 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use pushsense_eval::robot_sample_of_row;
 use pushsense_shared::dataset::{Dataset, DatasetError, DatasetManifest, RECORDED, RobotDataset};
 use pushsense_shared::rng::SplitMix64;
 use pushsense_shared::weight_table::{InputSignal, OutputKind};
-use pushsense_shared::{MotorSample, motor_flags};
+use pushsense_shared::{DriveKinds, MotorSample, motor_flags};
 use serde::{Deserialize, Serialize};
 
 /// Why the training data could not be prepared.
@@ -163,6 +162,8 @@ pub struct Source {
     pub runs: usize,
     /// Samples masked ([`masked`]).
     pub masked: usize,
+    /// The kinds of drive per motor role of its samples.
+    pub drives: DriveKinds,
     /// How many times each of its training runs counts per epoch ([`Corpus::set_weights`];
     /// 1 unless given).
     pub weight: usize,
@@ -293,6 +294,7 @@ impl Corpus {
         let mut label = Vec::with_capacity(runs * samples * outputs.len());
         let mut force = Vec::with_capacity(runs * samples * outputs.len());
         let mut masked_samples = 0;
+        let mut drives = DriveKinds::NONE;
         let mut values = Vec::with_capacity(signals.len());
         for run in 0..runs {
             for sample in 0..samples {
@@ -303,6 +305,7 @@ impl Corpus {
                     channel,
                 };
                 let motor = ds.sample(run, sample);
+                drives = drives.union(DriveKinds::of_sample(&motor));
                 values.clear();
                 values.extend(signals.iter().map(|&signal| match signal {
                     InputSignal::RobotMass => ds.robot_mass_kg(run),
@@ -352,6 +355,7 @@ impl Corpus {
             force,
             runs,
             masked: masked_samples,
+            drives,
             weight: 1,
         })
     }
@@ -435,6 +439,7 @@ impl Corpus {
                     force: self.magnitudes(&s.force),
                     runs: s.runs,
                     masked: s.masked,
+                    drives: s.drives,
                     weight: s.weight,
                 })
                 .collect(),
@@ -500,7 +505,7 @@ impl Opened {
     fn sample(&self, run: usize, k: usize) -> MotorSample {
         match self {
             Opened::Single(d) => MotorSample::single(0, 0, d.motor_channel(run, k)),
-            Opened::Robot(d) => robot_sample_of_row(d.inputs.row(run, k), d.robot().modules),
+            Opened::Robot(d) => d.sample(run, k),
         }
     }
 
@@ -598,6 +603,9 @@ pub struct Normalisation {
     pub output_mean: Vec<f32>,
     /// Per output.
     pub output_std: Vec<f32>,
+    /// The kinds of drive per motor role of the training data: the model flags samples of
+    /// other kinds `OUT_OF_RANGE`.
+    pub drives: DriveKinds,
 }
 
 impl Normalisation {
@@ -647,7 +655,11 @@ impl Normalisation {
             std.push(s as f32);
         }
         let margin = |j: usize| INPUT_RANGE_MARGIN * (hi[j] - lo[j]);
+        let drives = runs.iter().fold(DriveKinds::NONE, |d, r| {
+            d.union(corpus.sources[r.source].drives)
+        });
         Ok(Normalisation {
+            drives,
             input_min: (0..n_sig).map(|j| lo[j] - margin(j)).collect(),
             input_max: (0..n_sig).map(|j| hi[j] + margin(j)).collect(),
             output_mean: mean[n_sig..].to_vec(),
@@ -772,6 +784,7 @@ mod tests {
                 force: vec![0.0; n],
                 runs,
                 masked: 0,
+                drives: DriveKinds::NONE,
                 weight: 1,
             }],
             signals: InputSignal::DEFAULT_INPUTS.to_vec(),

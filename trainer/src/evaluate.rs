@@ -191,8 +191,9 @@ pub fn fixed_estimates(
         for &r in part {
             let mut y = Vec::with_capacity(corpus.samples * o);
             let mut estimator = Estimator::new(model, kernel);
+            let drives = corpus.sources[r.source].drives;
             for x in corpus.inputs(r).chunks_exact(n) {
-                let e = estimator.push(x);
+                let e = estimator.push_from(x, drives);
                 if scoring == Scoring::PerSample || e.flags & estimate_flags::WINDOW_END != 0 {
                     y.extend_from_slice(&e.outputs[..o]);
                     flagged += usize::from(e.flags & estimate_flags::OUT_OF_RANGE != 0);

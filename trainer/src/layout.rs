@@ -131,6 +131,7 @@ pub fn float_model(
         output_kinds: pushsense_core::float::default_output_kinds(shape.outputs),
         input_min: vec![f32::NEG_INFINITY; shape.inputs],
         input_max: vec![f32::INFINITY; shape.inputs],
+        drives: pushsense_shared::DriveKinds::NONE,
     }
 }
 

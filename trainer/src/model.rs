@@ -14,8 +14,9 @@ use crate::lstm::Shape;
 
 /// `format` of `model.json`.
 pub const MODEL_FORMAT: &str = "pushsense-trainer-model";
-/// `version` of `model.json` (2: per-output normalisation, input ranges, output kinds).
-pub const MODEL_VERSION: u32 = 2;
+/// `version` of `model.json` (2: per-output normalisation, input ranges, output kinds; 3: the
+/// training data's kinds of drive, `normalisation.drives`).
+pub const MODEL_VERSION: u32 = 3;
 /// File name of the model in a model directory.
 pub const MODEL_FILE: &str = "model.json";
 /// The trainer's name and version (provenance).
@@ -146,6 +147,7 @@ impl TrainedModel {
         m.output_mean = self.normalisation.output_mean.clone();
         m.output_std = self.normalisation.output_std.clone();
         m.output_kinds = self.config.output_kinds();
+        m.drives = self.normalisation.drives;
         m
     }
 

@@ -15,7 +15,6 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use pushsense_core::PlatformObserver;
-use pushsense_eval::robot_sample_of_row;
 use pushsense_shared::dataset::{DatasetError, RobotDataset};
 use pushsense_shared::platform_table::PlatformParams;
 use serde::Serialize;
@@ -147,10 +146,9 @@ fn geometry(ds: &RobotDataset, dir: &Path) -> Result<PlatformParams, PlatformIde
 /// The observer's output `(fx, fy, τ)` over a run with `params` and mass `mass_kg`.
 fn outputs(params: PlatformParams, mass_kg: f32, ds: &RobotDataset, run: usize) -> Vec<[f32; 3]> {
     let mut o = PlatformObserver::new(params, 0).with_robot_mass(mass_kg);
-    let modules = ds.robot().modules;
     (0..ds.manifest.samples_per_run)
         .map(|k| {
-            let p = o.push(&robot_sample_of_row(ds.inputs.row(run, k), modules));
+            let p = o.push(&ds.sample(run, k));
             [p.force_x_n, p.force_y_n, p.torque_z_nm]
         })
         .collect()

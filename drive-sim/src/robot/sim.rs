@@ -655,7 +655,7 @@ impl RobotSimulation {
                     } else {
                         f32::NAN
                     },
-                    flags: motor_flags::SIMULATED,
+                    flags: motor_flags::SIMULATED | d.kind_flags(),
                     role: if steer {
                         MotorRole::Steer
                     } else {

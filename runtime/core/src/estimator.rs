@@ -3,7 +3,7 @@
 use pushsense_shared::estimate_flags::{self, OUT_OF_RANGE_HOLD_SAMPLES};
 use pushsense_shared::weight_table::InputSignal;
 use pushsense_shared::weight_table::Mode;
-use pushsense_shared::{MotorSample, Push};
+use pushsense_shared::{DriveKinds, MotorSample, Push};
 
 use crate::fixed::{output_to_f32, quantise_z, requantise, saturate_i32};
 use crate::kernel::{Kernel, RowScales};
@@ -84,8 +84,9 @@ impl Estimate {
 /// the next valid sample gives the result it would have given had the bad one never come.
 ///
 /// Out-of-range policy: a valid sample with an input outside the model's accepted range
-/// ([`Model::input_range`]: the training data's range with the trainer's margin) is estimated
-/// as usual and flagged `OUT_OF_RANGE`, and so are the
+/// ([`Model::input_range`]: the training data's range with the trainer's margin), or from a
+/// kind of drive the model was not trained on ([`Model::trained_drives`]), is estimated as
+/// usual and flagged `OUT_OF_RANGE`, and so are the
 /// [`OUT_OF_RANGE_HOLD_SAMPLES`] samples after the last such input (the state still remembers
 /// it); [`Self::reset`] ends the hold.
 #[derive(Debug, Clone)]
@@ -142,8 +143,9 @@ impl<'a> Estimator<'a> {
     }
 
     /// One step on `sample`: the model's inputs computed from it ([`inputs_from_sample`]),
-    /// the robot's mass from the configuration, then [`Self::push`]. A sample with a channel
-    /// flagged `DRIVE_FAULT` ([`MotorSample::drive_fault`]) is `INVALID_INPUT`.
+    /// the robot's mass from the configuration, then [`Self::push_from`] with the kinds of
+    /// its channels' drives ([`DriveKinds::of_sample`]). A sample with a channel flagged
+    /// `DRIVE_FAULT` ([`MotorSample::drive_fault`]) is `INVALID_INPUT`.
     pub fn push_sample(&mut self, sample: &MotorSample) -> Estimate {
         let mut x = [0.0; MAX_INPUTS];
         inputs_from_sample(sample, self.model.input_signals(), &mut x);
@@ -157,7 +159,7 @@ impl<'a> Estimator<'a> {
             x.fill(f32::NAN);
         }
         let n = self.model.architecture.inputs as usize;
-        self.push(&x[..n])
+        self.push_from(&x[..n], DriveKinds::of_sample(sample))
     }
 
     /// The model.
@@ -197,13 +199,21 @@ impl<'a> Estimator<'a> {
     }
 
     /// One step on the model's input vector (raw physical units, model order; values beyond
-    /// the model's inputs are ignored). See the type's invalid-input policy.
+    /// the model's inputs are ignored), the kinds of drive not checked. See the type's
+    /// invalid-input and out-of-range policies.
     pub fn push(&mut self, inputs: &[f32]) -> Estimate {
+        self.push_from(inputs, DriveKinds::NONE)
+    }
+
+    /// [`Self::push`] on inputs measured by drives of the kinds `drives`: a kind the model was
+    /// not trained on for its role makes the estimate `OUT_OF_RANGE` like an input outside
+    /// its range.
+    pub fn push_from(&mut self, inputs: &[f32], drives: DriveKinds) -> Estimate {
         let n_in = self.model.architecture.inputs as usize;
         let n_out = self.model.architecture.outputs as usize;
         let mut xq = [0i16; MAX_INPUTS];
         let mut valid = inputs.len() >= n_in;
-        let mut in_range = true;
+        let mut in_range = self.model.drives.accepts(drives);
         for (i, (q, &x)) in xq.iter_mut().zip(inputs).enumerate().take(n_in) {
             in_range &= x >= self.model.input_min[i] && x <= self.model.input_max[i];
             let z = (x - self.model.input_mean[i]) * self.model.input_inv_std[i];

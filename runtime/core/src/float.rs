@@ -10,6 +10,7 @@
 //! This is also the exchange format for the trainer: it fills a [`FloatModel`] and hands it to
 //! [`crate::quantise::quantise`].
 
+use pushsense_shared::DriveKinds;
 use pushsense_shared::rng::SplitMix64;
 use pushsense_shared::weight_table::{InputSignal, Mode, OutputKind};
 
@@ -57,6 +58,8 @@ pub struct FloatModel {
     pub input_min: Vec<f32>,
     /// Highest accepted value per input signal.
     pub input_max: Vec<f32>,
+    /// The kinds of drive per motor role the model was trained on (none: not checked).
+    pub drives: DriveKinds,
 }
 
 impl FloatModel {
@@ -100,6 +103,7 @@ impl FloatModel {
             output_kinds: default_output_kinds(outputs),
             input_min: vec![f32::NEG_INFINITY; inputs.len()],
             input_max: vec![f32::INFINITY; inputs.len()],
+            drives: DriveKinds::NONE,
         }
     }
 

@@ -2,6 +2,8 @@
 
 use core::fmt;
 
+use pushsense_shared::DriveKinds;
+
 use pushsense_shared::weight_table::{
     self, Architecture, DecodeError, Formats, InputSignal, Mode, OutputKind, Provenance, TableBody,
 };
@@ -254,6 +256,7 @@ pub struct Model<'a> {
     pub(crate) output_std: [f32; MAX_OUTPUTS],
     pub(crate) input_min: [f32; MAX_INPUTS],
     pub(crate) input_max: [f32; MAX_INPUTS],
+    pub(crate) drives: DriveKinds,
     pub(crate) outputs: OutputLayout,
     pub(crate) output_kinds: [OutputKind; MAX_OUTPUTS],
     provenance: Provenance<'a>,
@@ -570,6 +573,7 @@ impl<'a> Model<'a> {
             output_std,
             input_min,
             input_max,
+            drives: norm.drives,
             outputs,
             output_kinds: kinds,
             provenance: body.provenance,
@@ -603,6 +607,12 @@ impl<'a> Model<'a> {
     pub fn input_range(&self, index: usize) -> Option<(f32, f32)> {
         (index < self.architecture.inputs as usize)
             .then(|| (self.input_min[index], self.input_max[index]))
+    }
+
+    /// The kinds of drive per motor role the model was trained on: a sample bringing
+    /// another kind is flagged `OUT_OF_RANGE` ([`crate::Estimator::push_sample`]).
+    pub fn trained_drives(&self) -> DriveKinds {
+        self.drives
     }
 
     /// Where the model came from.

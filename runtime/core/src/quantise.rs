@@ -348,6 +348,7 @@ pub fn quantise(model: &FloatModel, provenance: Provenance<'_>) -> Result<Vec<u8
             output_std: &blobs[12],
             input_min: &blobs[14],
             input_max: &blobs[15],
+            drives: model.drives,
         },
         provenance,
         weights: Weights {

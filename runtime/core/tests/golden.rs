@@ -81,8 +81,9 @@ fn outputs_match_the_golden_checksum() {
     }
 }
 
-/// Recorded on x86-64 (portable kernel) when the formats were fixed.
-const GOLDEN_TABLE_CRC: u32 = 2451185013;
+/// Recorded on x86-64 (portable kernel) when the formats were fixed; the table's CRC again
+/// for table format 3 (the trace did not change).
+const GOLDEN_TABLE_CRC: u32 = 280512087;
 const GOLDEN_TRACE_CRC: u32 = 2986210064;
 
 const INPUTS_HEADER: &str = "seq,dc_current_a,dc_voltage_v,speed_rpm,motor_current_a";

@@ -125,13 +125,16 @@ fn newer_and_older_versions() {
             supported: FORMAT_VERSION
         }))
     );
-    assert_message(&e, &["version 3", "newer", "supported version 2"]);
-    // A version-1 table (before output kinds and input ranges) is named as older.
-    bytes[8..10].copy_from_slice(&1u16.to_le_bytes());
-    assert_message(
-        &Model::from_bytes(&bytes).unwrap_err(),
-        &["version 1", "older"],
-    );
+    assert_message(&e, &["version 4", "newer", "supported version 3"]);
+    // A version-2 table (before the trained kinds of drive) and a version-1 one (before output
+    // kinds and input ranges) are named as older.
+    for old in [1u16, 2] {
+        bytes[8..10].copy_from_slice(&old.to_le_bytes());
+        assert_message(
+            &Model::from_bytes(&bytes).unwrap_err(),
+            &[&format!("version {old}"), "older"],
+        );
+    }
 }
 
 #[test]

@@ -1,13 +1,13 @@
 //! What an estimate says about its own trust: `OUT_OF_RANGE` outside the table's trained input
-//! range (and for a hold after it), the robot's configured mass, and a robot model's push
-//! vector in the published message.
+//! range or kinds of drive (and for a hold after it), the robot's configured mass, and a robot
+//! model's push vector in the published message.
 
 use pushsense_core::float::FloatModel;
 use pushsense_core::quantise::quantise;
 use pushsense_core::{Estimator, Kernel, Model, ModelError, OutputLayout, Session};
 use pushsense_shared::estimate_flags::{self as f, OUT_OF_RANGE_HOLD_SAMPLES};
 use pushsense_shared::weight_table::{InputSignal, Mode, ModuleFeature, OutputKind, Provenance};
-use pushsense_shared::{MotorChannel, MotorSample};
+use pushsense_shared::{DriveKinds, MotorChannel, MotorRole, MotorSample, motor_flags};
 
 const PROVENANCE: Provenance<'static> = Provenance {
     dataset_id: "trust-test",
@@ -49,6 +49,81 @@ fn out_of_range_inputs_are_estimated_but_flagged_with_a_hold() {
     e.push(&[-11.0, 0.0]);
     e.reset();
     assert_eq!(e.push(&[1.0, 9.5]).flags & f::OUT_OF_RANGE, 0);
+}
+
+#[test]
+fn a_drive_of_a_kind_the_model_was_not_trained_on_is_out_of_range() {
+    let mut m =
+        FloatModel::pytorch_init(&InputSignal::DEFAULT_INPUTS, 1, 8, 1, Mode::Streaming, 11);
+    m.drives = DriveKinds {
+        drive: DriveKinds::SIX_STEP,
+        steer: 0,
+    };
+    let bytes = quantise(&m, PROVENANCE).unwrap();
+    let model = Model::from_bytes(&bytes).unwrap();
+    assert_eq!(model.trained_drives(), m.drives);
+    let channel = |flags: u32| MotorChannel {
+        dc_current_a: 1.0,
+        dc_voltage_v: 9.0,
+        flags,
+        ..MotorChannel::default()
+    };
+    let sample = |flags: u32| MotorSample::single(0, 0, channel(flags));
+    let (mut a, mut b) = (
+        Estimator::new(model, Kernel::detect()),
+        Estimator::new(model, Kernel::detect()),
+    );
+    let six_step = a.push_sample(&sample(motor_flags::SIMULATED));
+    assert_eq!(six_step.flags & f::OUT_OF_RANGE, 0);
+    // The same values from a field-oriented drive: the same number, flagged, with the hold.
+    let foc = b.push_sample(&sample(
+        motor_flags::SIMULATED | motor_flags::FIELD_ORIENTED,
+    ));
+    assert_eq!(foc.raw, six_step.raw);
+    assert_ne!(foc.flags & f::OUT_OF_RANGE, 0);
+    assert_ne!(b.push_sample(&sample(0)).flags & f::OUT_OF_RANGE, 0, "held");
+    // A raw input vector carries no kind of drive: not checked; an explicit kind is.
+    let mut raw = Estimator::new(model, Kernel::detect());
+    assert_eq!(raw.push(&[1.0, 9.0]).flags & f::OUT_OF_RANGE, 0);
+    let foc_kind = DriveKinds::of_sample(&sample(motor_flags::FIELD_ORIENTED));
+    assert_ne!(
+        raw.push_from(&[1.0, 9.0], foc_kind).flags & f::OUT_OF_RANGE,
+        0
+    );
+    // A steer motor's kind is not checked by a model trained on no steer motor.
+    let steer = MotorChannel {
+        role: MotorRole::Steer as u8,
+        flags: motor_flags::FIELD_ORIENTED,
+        ..channel(0)
+    };
+    let mut c = Estimator::new(model, Kernel::detect());
+    let with_steer = MotorSample::robot(0, 0, &[channel(0), steer]);
+    assert_eq!(c.push_sample(&with_steer).flags & f::OUT_OF_RANGE, 0);
+}
+
+#[test]
+fn drive_kinds_accept_only_the_kinds_trained_for_each_role() {
+    let k = |drive: u8, steer: u8| DriveKinds { drive, steer };
+    let (six, foc) = (DriveKinds::SIX_STEP, DriveKinds::FIELD_ORIENTED);
+    assert!(k(six, six).accepts(k(six, six)));
+    assert!(!k(six, six).accepts(k(foc, six)));
+    assert!(!k(foc, six).accepts(k(six, six)));
+    assert!(k(six | foc, six).accepts(k(foc, six)));
+    assert!(!k(six | foc, six).accepts(k(foc | six, foc)));
+    assert!(
+        k(six, 0).accepts(k(six, foc)),
+        "an untrained role is not checked"
+    );
+    assert!(
+        DriveKinds::NONE.accepts(k(foc, foc)),
+        "nothing trained: nothing checked"
+    );
+    assert!(
+        k(foc, six).accepts(DriveKinds::NONE),
+        "nothing seen: nothing to refuse"
+    );
+    assert_eq!(k(six, 0).union(k(foc, six)), k(six | foc, six));
+    assert_eq!(DriveKinds::names(six | foc), "six-step+field-oriented");
 }
 
 #[test]

@@ -27,9 +27,9 @@ use pushsense_core::{
     SampleEstimator,
 };
 use pushsense_shared::dataset::{Dataset, RobotDataset};
-use pushsense_shared::robot::{RobotRunParameters, module_channels_of_row};
+use pushsense_shared::robot::RobotRunParameters;
 use pushsense_shared::weight_table::Mode;
-use pushsense_shared::{ForceEstimate, MotorChannel, MotorSample, Truth, estimate_flags};
+use pushsense_shared::{ForceEstimate, MotorSample, Truth, estimate_flags};
 
 use crate::metrics::{Estimates, Metrics, MetricsAccumulator, MetricsError, RunSeries};
 use crate::vector::{VectorAccumulator, VectorSeries};
@@ -197,7 +197,6 @@ pub fn evaluate_robot_dataset<E: SampleEstimator>(
     let m = &dataset.manifest;
     let mut acc = VectorAccumulator::new(m.sample_rate_hz, label_std)?;
     let (runs, samples) = (m.runs, m.samples_per_run);
-    let modules = dataset.robot().modules;
     let period_ns = (1e9 / m.sample_rate_hz).round() as u64;
     let mut all = Vec::with_capacity(runs);
     let mut answers = Vec::with_capacity(samples);
@@ -205,7 +204,7 @@ pub fn evaluate_robot_dataset<E: SampleEstimator>(
         answers.clear();
         run_estimates(
             make(&dataset.robot().runs[run]),
-            (0..samples).map(|k| robot_sample_of_row(dataset.inputs.row(run, k), modules)),
+            (0..samples).map(|k| dataset.sample(run, k)),
             period_ns,
             Scoring::PerSample,
             &mut answers,
@@ -295,18 +294,6 @@ pub fn robot_magnitude_std(dataset: &RobotDataset) -> Result<f64, EvalError> {
                 pushsense_shared::hypot(dataset.truth.get(run, k, 0), dataset.truth.get(run, k, 1))
             }),
     )
-}
-
-/// A robot dataset's inputs row as the [`MotorSample`] the runtime would receive (sequence
-/// and time 0: [`run_estimates`] sets them).
-pub fn robot_sample_of_row(row: &[f32], modules: usize) -> MotorSample {
-    let mut channels = [MotorChannel::default(); pushsense_shared::MAX_MOTOR_CHANNELS];
-    for module in 0..modules.min(channels.len() / 2) {
-        let [drive, steer] = module_channels_of_row(row, module);
-        channels[2 * module] = drive;
-        channels[2 * module + 1] = steer;
-    }
-    MotorSample::robot(0, 0, &channels[..2 * modules.min(channels.len() / 2)])
 }
 
 /// The observer `dob` (a fresh copy per run) on every run of `dataset`; the MSE is

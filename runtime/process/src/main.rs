@@ -14,6 +14,7 @@ use pushsense_core::{
 };
 use pushsense_eval::{evaluate_dob, evaluate_model, evaluate_platform, evaluate_robot_model};
 use pushsense_runtime::live::{Live, LiveOptions, WaitMode};
+use pushsense_shared::DriveKinds;
 use pushsense_shared::cli::Endpoint;
 use pushsense_shared::dataset::{Dataset, RobotDataset};
 use pushsense_shared::observer_table::Friction;
@@ -320,6 +321,8 @@ fn load<'b>(args: &ModelArgs, robot: bool, bytes: &'b mut Vec<u8>) -> Result<Mod
         checksum = format_args!("{:08x}", model.checksum()),
         mode = ?model.architecture().mode,
         dataset = model.provenance().dataset_id,
+        drive_motors = DriveKinds::names(model.trained_drives().drive),
+        steer_motors = DriveKinds::names(model.trained_drives().steer),
         "model loaded"
     );
     Ok(model)

@@ -73,9 +73,12 @@ fn inputs(args: &Args) -> Result<Vec<MotorChannel>> {
         let d = Dataset::open(dir)?;
         let rows = (0..d.runs()).flat_map(|r| (0..d.samples_per_run()).map(move |k| (r, k)));
         let out: Vec<MotorChannel> = rows
-            .map(|(r, k)| MotorChannel {
-                flags,
-                ..d.motor_channel(r, k)
+            .map(|(r, k)| {
+                let c = d.motor_channel(r, k);
+                MotorChannel {
+                    flags: flags | c.flags & motor_flags::FIELD_ORIENTED,
+                    ..c
+                }
             })
             .collect();
         if out.is_empty() {

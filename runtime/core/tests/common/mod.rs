@@ -228,6 +228,7 @@ pub fn crafted_table(
             output_std: &ones_out,
             input_min: &no_min,
             input_max: &no_max,
+            drives: pushsense_shared::DriveKinds::NONE,
         },
         provenance: PROVENANCE,
         weights: Weights {
