@@ -66,6 +66,12 @@ pub enum InputSignal {
     /// Torque-producing motor current in amperes ([`crate::MotorChannel::motor_current_a`]),
     /// code 3.
     MotorCurrent,
+    /// The rotor speed's change since the previous sample in rpm, code 4: the shaft's
+    /// acceleration, which the motor's torque also drives (J·dω/dt) — on a wheel carrying the
+    /// robot's mass the term a push hides in. Not a field of one sample: the estimator keeps
+    /// the previous answered sample's speed (`Estimator::push_sample` in `pushsense-core`; 0
+    /// at the first sample after a reset), [`Self::value`] is NaN.
+    SpeedChange,
     /// The robot's mass in kg (platform and payload), code 8: a parameter of the robot, not
     /// a measurement — the estimator takes it from its configuration
     /// (`Estimator::with_robot_mass` in `pushsense-core`), [`Self::value`] is NaN. A robot
@@ -165,6 +171,7 @@ impl InputSignal {
             InputSignal::DcVoltage => 1,
             InputSignal::Speed => 2,
             InputSignal::MotorCurrent => 3,
+            InputSignal::SpeedChange => 4,
             InputSignal::RobotMass => 8,
             InputSignal::Module { module, feature } => {
                 MODULE_CODE_BASE + 8 * module + feature.code()
@@ -179,6 +186,7 @@ impl InputSignal {
             1 => Some(InputSignal::DcVoltage),
             2 => Some(InputSignal::Speed),
             3 => Some(InputSignal::MotorCurrent),
+            4 => Some(InputSignal::SpeedChange),
             8 => Some(InputSignal::RobotMass),
             c if c >= MODULE_CODE_BASE && c < MODULE_CODE_BASE + 8 * MAX_MODULES => {
                 let rel = c - MODULE_CODE_BASE;
@@ -203,6 +211,7 @@ impl InputSignal {
             InputSignal::DcVoltage,
             InputSignal::Speed,
             InputSignal::MotorCurrent,
+            InputSignal::SpeedChange,
             InputSignal::RobotMass,
         ]
         .into_iter()
@@ -213,13 +222,26 @@ impl InputSignal {
         }))
     }
 
+    /// [`Self::SpeedChange`]'s value: `speed_rpm − previous_rpm`, 0 when there is no previous
+    /// speed (NaN: the first sample after a reset), NaN when the speed is not finite.
+    pub fn speed_change(speed_rpm: f32, previous_rpm: f32) -> f32 {
+        if !speed_rpm.is_finite() {
+            f32::NAN
+        } else if previous_rpm.is_nan() {
+            0.0
+        } else {
+            speed_rpm - previous_rpm
+        }
+    }
+
     /// The signal of this name ([`Self::name`]), `None` if there is none.
     pub fn by_name(name: &str) -> Option<Self> {
         Self::all().find(|s| s.name() == name)
     }
 
-    /// This signal's value in `sample` (NaN when the sample lacks the channels it needs, and
-    /// for [`Self::RobotMass`], which no sample carries).
+    /// This signal's value in `sample` (NaN when the sample lacks the channels it needs, for
+    /// [`Self::RobotMass`], which no sample carries, and for [`Self::SpeedChange`], which
+    /// needs the sample before).
     pub fn value(self, sample: &crate::MotorSample) -> f32 {
         use crate::MotorRole;
         match self {
@@ -257,7 +279,7 @@ impl InputSignal {
             InputSignal::DcVoltage => Some(&mut channel.dc_voltage_v),
             InputSignal::Speed => Some(&mut channel.speed_rpm),
             InputSignal::MotorCurrent => Some(&mut channel.motor_current_a),
-            InputSignal::RobotMass | InputSignal::Module { .. } => None,
+            InputSignal::RobotMass | InputSignal::SpeedChange | InputSignal::Module { .. } => None,
         }
     }
 
@@ -269,6 +291,7 @@ impl InputSignal {
             InputSignal::DcVoltage => "dc_voltage_v",
             InputSignal::Speed => "speed_rpm",
             InputSignal::MotorCurrent => "motor_current_a",
+            InputSignal::SpeedChange => "speed_change_rpm",
             InputSignal::RobotMass => "robot_mass_kg",
             InputSignal::Module { module, feature } => {
                 MODULE_FEATURE_NAMES[module as usize][feature.code() as usize]
@@ -684,7 +707,7 @@ mod tests {
     #[test]
     fn signal_and_output_codes_round_trip_and_names_are_unique() {
         let all: std::vec::Vec<InputSignal> = InputSignal::all().collect();
-        assert_eq!(all.len(), 5 + 2 * 7);
+        assert_eq!(all.len(), 6 + 2 * 7);
         for (k, s) in all.iter().enumerate() {
             assert_eq!(InputSignal::from_code(s.code()), Some(*s));
             assert_eq!(InputSignal::by_name(s.name()), Some(*s));
@@ -694,7 +717,7 @@ mod tests {
                     .all(|o| o.name() != s.name() && o.code() != s.code())
             );
         }
-        for code in [4, 15, 23, 31, 32, 255] {
+        for code in [5, 15, 23, 31, 32, 255] {
             assert_eq!(InputSignal::from_code(code), None, "code {code}");
         }
         for k in OutputKind::ALL {

@@ -6,7 +6,8 @@
 # robot's data takes: written as a CSV log with a load cell (2 N noise, 5 ms delay; `pushsense
 # log-csv`), imported by the bridge (`pushsense-bridge replay --to-dataset`); then the shipped
 # default is fine-tuned (`trainer train --init models/default --config
-# trainer/configs/finetune.toml`: its inputs plus the drive's signed Iq) on the first 1, 2, 5,
+# trainer/configs/finetune.toml`: its inputs plus the drive's signed Iq and the speed's change
+# per sample; the log imported as a FOC drive's, `--field-oriented`) on the first 1, 2, 5,
 # 10 and 20 minutes — alone ("init"), and mixed with 6 minutes of the default's own training
 # families ("mix": 20 fresh runs of each, the user's log cut into 3 s runs to match) — a model
 # trained from scratch on each for comparison, and every model scored in fixed point on 30
@@ -32,7 +33,7 @@ done
 import() { # LOG RUN_S DIR SCENARIO: the bridge's import of a log
     [ -d "$3" ] || "$BIN/pushsense-bridge" replay "$1" --time-col t_s \
         --current-col dc_current_a --voltage-col dc_voltage_v --speed-col speed_rpm \
-        --motor-current-col motor_current_a --force-col load_cell_n \
+        --motor-current-col motor_current_a --force-col load_cell_n --field-oriented \
         --to-dataset "$3" --run-s "$2" --drive-description "$4"
 }
 

@@ -123,6 +123,7 @@ pub fn parse_signal(name: &str) -> Option<InputSignal> {
         "dc_voltage" => InputSignal::DcVoltage,
         "speed" => InputSignal::Speed,
         "motor_current" => InputSignal::MotorCurrent,
+        "speed_change" => InputSignal::SpeedChange,
         // Module signals and the mass by their own names (the single-channel ones only by the
         // short names).
         other => {

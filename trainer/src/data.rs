@@ -297,6 +297,8 @@ impl Corpus {
         let mut drives = DriveKinds::NONE;
         let mut values = Vec::with_capacity(signals.len());
         for run in 0..runs {
+            // The speed of the last unmasked sample, as the estimator keeps it.
+            let mut previous_speed = f32::NAN;
             for sample in 0..samples {
                 let bad = |channel| DataError::NonFinite {
                     dir: dir.to_owned(),
@@ -307,8 +309,10 @@ impl Corpus {
                 let motor = ds.sample(run, sample);
                 drives = drives.union(DriveKinds::of_sample(&motor));
                 values.clear();
+                let speed = motor.drive().speed_rpm;
                 values.extend(signals.iter().map(|&signal| match signal {
                     InputSignal::RobotMass => ds.robot_mass_kg(run),
+                    InputSignal::SpeedChange => InputSignal::speed_change(speed, previous_speed),
                     _ => signal.value(&motor),
                 }));
                 if masked(&motor, &values) {
@@ -318,6 +322,7 @@ impl Corpus {
                     return Err(bad(signals[j].name()));
                 } else {
                     inputs.extend_from_slice(&values);
+                    previous_speed = speed;
                 }
                 for &output in outputs {
                     let (y, f) = ds

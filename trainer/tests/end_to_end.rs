@@ -47,6 +47,14 @@ fn corpus_of(dir: &Path, cfg: &TrainConfig) -> Corpus {
     Corpus::load(&[dir.to_owned()], &cfg.signals(), &cfg.output_kinds()).unwrap()
 }
 
+/// `cfg` trained on `corpus` from scratch, quietly (checkpoints at `checkpoint`).
+fn trained(cfg: &TrainConfig, corpus: &Corpus, checkpoint: &Path) -> trainer::model::TrainedModel {
+    Problem::new(cfg, corpus)
+        .unwrap()
+        .train(None, checkpoint, &AtomicBool::new(false), &mut Quiet)
+        .unwrap()
+}
+
 /// `problem` trained from the warm start `start` (checkpoints at `checkpoint`).
 fn fine_tune(
     problem: &Problem,
@@ -437,15 +445,7 @@ fn fine_tuning_starts_from_the_init_models_function_under_the_new_datas_normalis
     let (d1, d2) = (dataset(&dir, 1, 8), dataset(&dir, 5, 8));
     let cfg = tiny(TargetMode::Streaming);
     let (c1, c2) = (corpus_of(&d1, &cfg), corpus_of(&d2, &cfg));
-    let first = Problem::new(&cfg, &c1)
-        .unwrap()
-        .train(
-            None,
-            &dir.join("ck1.json"),
-            &AtomicBool::new(false),
-            &mut Quiet,
-        )
-        .unwrap();
+    let first = trained(&cfg, &c1, &dir.join("ck1.json"));
     let second = Problem::new(&cfg, &c2).unwrap();
     assert_ne!(
         second.norm, first.normalisation,
@@ -547,13 +547,10 @@ fn masked_samples_are_held_and_scored_nowhere_whatever_they_hold() {
     let cfg = tiny(TargetMode::Streaming);
     let (ca, cb) = (corpus_of(&a, &cfg), corpus_of(&b, &cfg));
     assert_eq!((ca.sources[0].masked, cb.sources[0].masked), (61, 61));
-    let train = |c: &Corpus, name: &str| {
-        Problem::new(&cfg, c)
-            .unwrap()
-            .train(None, &dir.join(name), &AtomicBool::new(false), &mut Quiet)
-            .unwrap()
-    };
-    let (ma, mb) = (train(&ca, "ck-a.json"), train(&cb, "ck-b.json"));
+    let (ma, mb) = (
+        trained(&cfg, &ca, &dir.join("ck-a.json")),
+        trained(&cfg, &cb, &dir.join("ck-b.json")),
+    );
     // What the masked samples held changes nothing: statistics, training, scores.
     assert_eq!(ma.normalisation, mb.normalisation);
     assert_eq!(ma.params, mb.params);
@@ -591,18 +588,80 @@ fn masked_samples_are_held_and_scored_nowhere_whatever_they_hold() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// `trainer train --init models/default --config trainer/configs/finetune.toml`: the shipped
-/// model, widened by the drive's signed Iq (zero weights), computes its own function on new
-/// data under the new normalisation, and trains on.
+/// The speed-change input (the shaft's acceleration, rpm per sample) is computed alike where
+/// the trainer reads a dataset and where the runtime reads samples: a model reading it, on a
+/// dataset with masked stretches, gives bit-identical estimates through the trainer's
+/// fixed-point scoring (the corpus's inputs) and through `pushsense-eval`'s session path (the
+/// estimator's own previous speed), NaN at the same samples; and the input is what it says.
 #[test]
-fn fine_tuning_starts_from_the_shipped_default_with_the_drives_iq_added() {
+fn the_speed_change_input_is_the_same_on_the_trainers_and_the_runtimes_path() {
+    use pushsense_shared::motor_flags::{DRIVE_FAULT, STALE};
+    let dir = scratch("speed-change");
+    let src = dataset(&dir, 3, 10);
+    let data = dir.join("flagged");
+    with_flags(
+        &src,
+        &data,
+        &[
+            (1, 300..340, DRIVE_FAULT, 5.0e4),
+            (2, 900..905, STALE, f32::NAN),
+        ],
+    );
+    let cfg = TrainConfig {
+        inputs: vec!["dc_current".into(), "speed".into(), "speed_change".into()],
+        max_epochs: 1,
+        ..tiny(TargetMode::Streaming)
+    };
+    let corpus = corpus_of(&data, &cfg);
+    let run = trainer::data::RunRef { source: 0, run: 2 };
+    let x: Vec<&[f32]> = corpus.inputs(run).chunks_exact(3).collect();
+    assert_eq!(x[0][2], 0.0, "no previous sample");
+    assert_eq!(x[10][2], x[10][1] - x[9][1]);
+    assert!(x[902][2].is_nan(), "masked");
+    assert_eq!(
+        x[905][2],
+        x[905][1] - x[899][1],
+        "from the last unmasked sample"
+    );
+    let model = trained(&cfg, &corpus, &dir.join("ck.json"));
+    let bytes = table(&model).unwrap();
+    let (trainer_path, _, _) = trainer::evaluate::fixed_estimates(
+        &bytes,
+        model.normalisation.scoring_std(),
+        &corpus,
+        &corpus.all_runs(),
+        2,
+    )
+    .unwrap();
+    let dataset = pushsense_shared::dataset::Dataset::open(&data).unwrap();
+    let session = pushsense_eval::evaluate_model(
+        pushsense_core::Model::from_bytes(&bytes).unwrap(),
+        &dataset,
+    )
+    .unwrap();
+    let bits = |runs: &[Vec<f32>]| -> Vec<Vec<u32>> {
+        runs.iter()
+            .map(|r| r.iter().map(|v| v.to_bits()).collect())
+            .collect()
+    };
+    assert_eq!(bits(&trainer_path), bits(&session.estimates));
+    assert!(trainer_path[1][300..340].iter().all(|e| e.is_nan()));
+    assert!(trainer_path[1][340..].iter().all(|e| e.is_finite()));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `trainer train --init models/default --config trainer/configs/finetune.toml`: the shipped
+/// model, widened by the drive's signed Iq and the speed's change (zero weights), computes its
+/// own function on new data under the new normalisation, and trains on.
+#[test]
+fn fine_tuning_starts_from_the_shipped_default_with_the_drives_iq_and_acceleration_added() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let shipped = trainer::model::TrainedModel::load(&root.join("models/default")).unwrap();
     let cfg = TrainConfig {
         max_epochs: 1,
         ..TrainConfig::load(&root.join("trainer/configs/finetune.toml")).unwrap()
     };
-    assert_eq!(cfg.inputs.last().map(String::as_str), Some("motor_current"));
+    assert_eq!(cfg.inputs[3..], ["motor_current", "speed_change"]);
     let dir = scratch("shipped-init");
     let data = dataset(&dir, 4, 10);
     let corpus = corpus_of(&data, &cfg);
@@ -612,12 +671,12 @@ fn fine_tuning_starts_from_the_shipped_default_with_the_drives_iq_added() {
     let run = trainer::data::RunRef { source: 0, run: 0 };
     let raw: Vec<Vec<f32>> = corpus
         .inputs(run)
-        .chunks_exact(4)
+        .chunks_exact(5)
         .map(|x| x.to_vec())
         .collect();
-    let without_iq: Vec<Vec<f32>> = raw.iter().map(|x| x[..3].to_vec()).collect();
+    let without_new: Vec<Vec<f32>> = raw.iter().map(|x| x[..3].to_vec()).collect();
     let worst = largest_difference(
-        &shipped.float_model().run(&without_iq),
+        &shipped.float_model().run(&without_new),
         &warm.float_model().run(&raw),
     );
     assert!(

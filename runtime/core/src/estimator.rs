@@ -109,6 +109,9 @@ pub struct Estimator<'a> {
     out_of_range_hold: u16,
     /// The configured robot mass for a model with the `RobotMass` input (NaN: not set).
     robot_mass_kg: f32,
+    /// The drive motor's speed at the last answered sample, for the `SpeedChange` input (NaN:
+    /// none since the last reset).
+    previous_speed_rpm: f32,
 }
 
 impl<'a> Estimator<'a> {
@@ -125,6 +128,7 @@ impl<'a> Estimator<'a> {
             position: 0,
             out_of_range_hold: 0,
             robot_mass_kg: f32::NAN,
+            previous_speed_rpm: f32::NAN,
         }
     }
 
@@ -143,15 +147,21 @@ impl<'a> Estimator<'a> {
     }
 
     /// One step on `sample`: the model's inputs computed from it ([`inputs_from_sample`]),
-    /// the robot's mass from the configuration, then [`Self::push_from`] with the kinds of
-    /// its channels' drives ([`DriveKinds::of_sample`]). A sample with a channel flagged
+    /// the robot's mass from the configuration, the speed's change since the last answered
+    /// sample ([`InputSignal::speed_change`]), then [`Self::push_from`] with the kinds of its
+    /// channels' drives ([`DriveKinds::of_sample`]). A sample with a channel flagged
     /// `DRIVE_FAULT` ([`MotorSample::drive_fault`]) is `INVALID_INPUT`.
     pub fn push_sample(&mut self, sample: &MotorSample) -> Estimate {
         let mut x = [0.0; MAX_INPUTS];
         inputs_from_sample(sample, self.model.input_signals(), &mut x);
+        let speed = sample.drive().speed_rpm;
         for (slot, signal) in x.iter_mut().zip(self.model.input_signals()) {
-            if *signal == InputSignal::RobotMass {
-                *slot = self.robot_mass_kg;
+            match signal {
+                InputSignal::RobotMass => *slot = self.robot_mass_kg,
+                InputSignal::SpeedChange => {
+                    *slot = InputSignal::speed_change(speed, self.previous_speed_rpm);
+                }
+                _ => {}
             }
         }
         if sample.drive_fault() {
@@ -159,7 +169,11 @@ impl<'a> Estimator<'a> {
             x.fill(f32::NAN);
         }
         let n = self.model.architecture.inputs as usize;
-        self.push_from(&x[..n], DriveKinds::of_sample(sample))
+        let estimate = self.push_from(&x[..n], DriveKinds::of_sample(sample));
+        if estimate.is_valid() {
+            self.previous_speed_rpm = speed;
+        }
+        estimate
     }
 
     /// The model.
@@ -172,8 +186,15 @@ impl<'a> Estimator<'a> {
         self.kernel
     }
 
-    /// Zeroes h and c and starts a new window: O(layers · hidden).
+    /// Zeroes h and c, starts a new window and forgets the previous sample's speed (a
+    /// publisher restart): O(layers · hidden).
     pub fn reset(&mut self) {
+        self.reset_state();
+        self.previous_speed_rpm = f32::NAN;
+    }
+
+    /// Zeroes h and c and starts a new window (a window's start: the inputs go on).
+    fn reset_state(&mut self) {
         let (layers, hidden) = self.sizes();
         for l in 0..layers {
             self.h[l][..hidden].fill(0);
@@ -237,7 +258,7 @@ impl<'a> Estimator<'a> {
         if let Mode::Window { .. } = self.model.architecture.mode
             && self.position == 0
         {
-            self.reset();
+            self.reset_state();
         }
         let raw = self.step_quantised(&xq[..n_in]);
         let mut flags = 0;

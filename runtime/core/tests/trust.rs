@@ -101,6 +101,50 @@ fn a_drive_of_a_kind_the_model_was_not_trained_on_is_out_of_range() {
     assert_eq!(c.push_sample(&with_steer).flags & f::OUT_OF_RANGE, 0);
 }
 
+/// The speed-change input: the drive's speed minus the last answered sample's, 0 after a
+/// reset (a publisher restart), carried over a window's start; an invalid sample leaves it.
+#[test]
+fn the_speed_change_input_is_taken_from_the_last_answered_sample() {
+    let inputs = [InputSignal::Speed, InputSignal::SpeedChange];
+    for mode in [Mode::Streaming, Mode::Window { len: 2 }] {
+        let m = FloatModel::pytorch_init(&inputs, 1, 8, 1, mode, 5);
+        let bytes = quantise(&m, PROVENANCE).unwrap();
+        let model = Model::from_bytes(&bytes).unwrap();
+        let (mut by_sample, mut by_vector) = (
+            Estimator::new(model, Kernel::detect()),
+            Estimator::new(model, Kernel::detect()),
+        );
+        let speed = |rpm: f32| {
+            MotorSample::single(
+                0,
+                0,
+                MotorChannel {
+                    speed_rpm: rpm,
+                    ..MotorChannel::default()
+                },
+            )
+        };
+        let steps: [(f32, f32); 6] = [
+            (100.0, 0.0),
+            (103.0, 3.0),
+            (f32::NAN, f32::NAN), // stale: invalid, the previous speed kept
+            (110.0, 7.0),         // a window's start (len 2): still from 103 rpm
+            (108.5, -1.5),
+            (120.0, 11.5),
+        ];
+        for (k, (rpm, change)) in steps.into_iter().enumerate() {
+            let a = by_sample.push_sample(&speed(rpm));
+            let b = by_vector.push(&[rpm, change]);
+            assert_eq!(a.raw, b.raw, "{mode:?} sample {k}");
+            assert_eq!(a.is_valid(), rpm.is_finite());
+        }
+        by_sample.reset();
+        by_vector.reset();
+        let a = by_sample.push_sample(&speed(50.0));
+        assert_eq!(a.raw, by_vector.push(&[50.0, 0.0]).raw, "after a reset");
+    }
+}
+
 #[test]
 fn drive_kinds_accept_only_the_kinds_trained_for_each_role() {
     let k = |drive: u8, steer: u8| DriveKinds { drive, steer };
