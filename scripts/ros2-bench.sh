@@ -9,9 +9,11 @@
 #   3. the node's CPU with no subscriber, woken by each estimate and with --batch-ms 2 and 5,
 #      interleaved (two rounds of SECS each).
 #
-#   scripts/ros2-bench.sh [SECS [PARTS]]   # SECS per measurement (default 30), PARTS "1 2" (default)
+#   scripts/ros2-bench.sh [SECS [PARTS [NODE_ARGS]]]   # SECS per measurement (default 30),
+#                                          # PARTS "1 2" (default); NODE_ARGS: part 1's node options
 #   scripts/ros2-bench.sh 20 3             # part 3 only: the batches' CPU
 #   scripts/ros2-bench.sh 600 1            # part 1 only, 10 minutes: is the node's memory flat?
+#   scripts/ros2-bench.sh 20 1 "--batch-ms 2"   # part 1 with the node forwarding in batches
 #
 # Root (a network namespace). CPU is the threads' scheduler run time (/proc/PID/task/*/schedstat,
 # in ns), not the 100 Hz tick sampling of /proc/PID/stat, which misattributes threads that wake
@@ -28,6 +30,7 @@ ip link set lo up multicast on
 ip route add 224.0.0.0/4 dev lo
 secs="${1:-30}"
 parts="${2:-1 2}"
+read -r -a node_args <<<"${3:-}"
 for part in $parts; do
     [[ $part == [123] ]] || { echo "ros2-bench: no part $part (1, 2, 3)" >&2; exit 2; }
 done
@@ -45,11 +48,11 @@ run_ns() { cat /proc/"$1"/task/*/schedstat | awk '{ns += $1} END {print ns}'; }
 rss_kib() { awk '/^VmRSS/ {print $2}' "/proc/$1/status"; }
 
 part1() { # the chain into rclpy: latency, CPU, memory
-echo "== 1. 1 kHz into rclpy for ${secs} s"
+echo "== 1. 1 kHz into rclpy for ${secs} s (pushsense-ros2 ${node_args[*]:-woken per estimate})"
 d=rosbench1
 "$bin/pushsense-runtime" run --domain $d --drive robot0 --robot-mass-kg 80 --stats-s 0 2>/dev/null &
 pids+=($!)
-"$bin/pushsense-ros2" run --domain $d --drive robot0 2>"$tmp/ros2.log" &
+"$bin/pushsense-ros2" run --domain $d --drive robot0 ${node_args[@]+"${node_args[@]}"} 2>"$tmp/ros2.log" &
 ros2=$!
 pids+=($ros2)
 "$bin/drive-sim" run --scenario "$root/drive-sim/scenarios/robot-mixed.toml" --domain $d \
