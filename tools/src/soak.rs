@@ -9,7 +9,11 @@
 //!   harness itself lost some and the check is void: `soak_lost`);
 //! * **estimates**: every sample is answered, except those inside a *runtime kill window* (from
 //!   the oldest sample the killed runtime had not answered — its queue dies with it — to the new
-//!   runtime's first answer) — an unanswered sample outside one is `lost_unexplained`;
+//!   runtime's first answer) or a *drive-sim kill window* (the last samples of a killed
+//!   drive-sim the runtime never answered: a publisher SIGKILLed in the middle of a send
+//!   reaches some subscribers and not others; the runtime's next answer, to the restarted
+//!   drive-sim's first sample, is flagged `PUBLISHER_RESTART`) — an unanswered sample outside
+//!   both is `lost_unexplained`;
 //! * **identity**: every estimate is bit-identical (forces, torque, flags) to the one a fresh
 //!   session on this machine computes from the same samples, starting where that runtime
 //!   started (`identity_mismatches`); against an uninterrupted session over every sample, the
@@ -99,7 +103,7 @@ pub struct SoakReport {
     pub soak_lost: u64,
     /// Estimates (not heartbeats) received.
     pub estimates: u64,
-    /// Unanswered samples inside a runtime kill window.
+    /// Unanswered samples inside a runtime or a drive-sim kill window.
     pub lost_in_kill_windows: u64,
     /// Unanswered samples outside one that the runtime never received: its next estimate is
     /// flagged `SEQUENCE_GAP` (its subscriber queue overflowed: it fell behind the stream).
@@ -258,8 +262,10 @@ impl Checker {
             return;
         };
         let runtime_saw_gap = e.flags & estimate_flags::SEQUENCE_GAP != 0;
+        // Skipped on the way to a restarted drive-sim's first sample: the killed one's last.
+        let drive_sim_killed = e.flags & estimate_flags::PUBLISHER_RESTART != 0;
         for s in self.pending.drain(..at) {
-            let in_window = window.is_some_and(|k| s.timestamp_ns >= k);
+            let in_window = drive_sim_killed || window.is_some_and(|k| s.timestamp_ns >= k);
             if in_window {
                 report.lost_in_kill_windows += 1;
             } else if runtime_saw_gap {
@@ -821,7 +827,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn losses_the_runtime_flagged_as_a_gap_are_told_from_unexplained_ones() {
+    fn unanswered_samples_are_told_apart_by_what_explains_them() {
         let mut checker = Checker::new(80.0).unwrap();
         let mut report = SoakReport::default();
         let sample = |seq: u64| MotorSample {
@@ -855,6 +861,24 @@ mod tests {
             (report.lost_runtime_fell_behind, report.lost_unexplained),
             (2, 1)
         );
+        // drive-sim killed and restarted (seq back to 0): its last sample, 8, unanswered, the
+        // answer to the new drive-sim's first flagged PUBLISHER_RESTART — its kill window.
+        checker.sample(sample(8), &mut report);
+        let first = MotorSample {
+            seq: 0,
+            timestamp_ns: sample(9).timestamp_ns,
+            ..MotorSample::default()
+        };
+        checker.sample(first, &mut report);
+        let restart = ForceEstimate {
+            sample_seq: 0,
+            sample_timestamp_ns: first.timestamp_ns,
+            flags: estimate_flags::PUBLISHER_RESTART,
+            ..ForceEstimate::default()
+        };
+        checker.estimate(&restart, None, &mut report);
+        assert_eq!(report.lost_in_kill_windows, 3);
+        assert_eq!(report.lost_unexplained, 1);
     }
 
     #[test]
