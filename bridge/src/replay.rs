@@ -12,12 +12,12 @@
 
 use std::time::Duration;
 
+use pushsense_shared::Truth;
 use pushsense_shared::clock::monotonic_ns;
 use pushsense_shared::dataset::{Array3, Dataset};
 use pushsense_shared::ipc::{self, DomainNode, SamplePublisher};
 use pushsense_shared::pace::{Pace, Pacer};
 use pushsense_shared::recording::{CutReport, RunCutter};
-use pushsense_shared::{Truth, motor_flags};
 
 use crate::candump::{CandumpCounters, CandumpSource};
 use crate::csv::CsvSource;
@@ -105,15 +105,9 @@ impl TickSource for DatasetSource {
             return Ok(None);
         }
         let (r, k) = (self.run, self.sample);
-        let channel = self.dataset.motor_channel(r, k);
         let tick = Tick {
             index: self.index,
-            channel: Some(pushsense_shared::MotorChannel {
-                flags: motor_flags::REPLAYED
-                    | motor_flags::SIMULATED
-                    | channel.flags & motor_flags::FIELD_ORIENTED,
-                ..channel
-            }),
+            channel: Some(self.dataset.replayed_channel(r, k)),
             truth: Some(self.dataset.truth(r, k)),
         };
         self.sample += 1;

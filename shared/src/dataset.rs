@@ -561,6 +561,19 @@ impl Dataset {
         }
     }
 
+    /// Row `sample` of run `run` as a replay publishes it: flagged `REPLAYED | SIMULATED` and
+    /// with its drive's kind (`FIELD_ORIENTED`), the recorded `STALE`/`DRIVE_FAULT` bits not
+    /// carried over.
+    pub fn replayed_channel(&self, run: usize, sample: usize) -> MotorChannel {
+        let c = self.motor_channel(run, sample);
+        MotorChannel {
+            flags: motor_flags::REPLAYED
+                | motor_flags::SIMULATED
+                | c.flags & motor_flags::FIELD_ORIENTED,
+            ..c
+        }
+    }
+
     /// Row `sample` of run `run` of the truth array.
     pub fn truth(&self, run: usize, sample: usize) -> Truth {
         truth_of_row(self.truth.row(run, sample))

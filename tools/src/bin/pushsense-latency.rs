@@ -68,19 +68,10 @@ struct Args {
 
 /// The samples to play (drive channel only).
 fn inputs(args: &Args) -> Result<Vec<MotorChannel>> {
-    let flags = motor_flags::SIMULATED | motor_flags::REPLAYED;
     if let Some(dir) = &args.data {
         let d = Dataset::open(dir)?;
         let rows = (0..d.runs()).flat_map(|r| (0..d.samples_per_run()).map(move |k| (r, k)));
-        let out: Vec<MotorChannel> = rows
-            .map(|(r, k)| {
-                let c = d.motor_channel(r, k);
-                MotorChannel {
-                    flags: flags | c.flags & motor_flags::FIELD_ORIENTED,
-                    ..c
-                }
-            })
-            .collect();
+        let out: Vec<MotorChannel> = rows.map(|(r, k)| d.replayed_channel(r, k)).collect();
         if out.is_empty() {
             bail!("{}: the dataset has no samples", dir.display());
         }
@@ -88,6 +79,7 @@ fn inputs(args: &Args) -> Result<Vec<MotorChannel>> {
     }
     let scenario = drive_sim::Scenario::case(5)?;
     let mut sim = scenario.simulation(0)?;
+    let flags = sim.channel_flags() | motor_flags::REPLAYED;
     Ok(std::iter::from_fn(|| sim.next_sample())
         .map(|x| x.channel(flags))
         .collect())
