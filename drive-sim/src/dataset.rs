@@ -237,7 +237,7 @@ pub fn simulate_robot_family(
                     .unwrap_or_else(|| unreachable!("runs have {samples} samples, {k}"));
                 let c = x.command;
                 let command = [c.vel_x_m_s, c.vel_y_m_s, c.yaw_rate_rad_s].map(|v| v as f32);
-                robot_input_row(&x.channels, command, &mut row);
+                robot_input_row(&x.channels, command, &x.imu, &mut row);
                 row_in[k * n_in..][..n_in].copy_from_slice(&row);
                 row_tr[k * n_tr..][..n_tr].copy_from_slice(&robot_truth_row(&x.platform));
             }

@@ -135,9 +135,9 @@ pub fn run(scenario: &AnyScenario, options: &LiveOptions) -> anyhow::Result<Live
                 }
                 Producer::Robot(sim) => sim
                     .next_sample()
-                    .map(|x| (x.channels.clone(), x.truth(), Some(x.platform))),
+                    .map(|x| (x.channels.clone(), x.truth(), Some((x.platform, x.imu)))),
             };
-            let Some((channels, truth, platform)) = sample else {
+            let Some((channels, truth, robot)) = sample else {
                 break;
             };
             // iceoryx2 records SIGINT/SIGTERM; it reports them here.
@@ -148,9 +148,9 @@ pub fn run(scenario: &AnyScenario, options: &LiveOptions) -> anyhow::Result<Live
                 report.stopped_by_signal = true;
                 break 'runs;
             }
-            let now = match platform {
+            let now = match robot {
                 None => publisher.publish(seq, channels[0], Some(truth))?,
-                Some(p) => publisher.publish_robot(seq, &channels, Some((truth, p)))?,
+                Some((p, imu)) => publisher.publish_robot(seq, &channels, imu, Some((truth, p)))?,
             };
             if options.pace == Pace::Realtime {
                 pacer.account(seq, now);

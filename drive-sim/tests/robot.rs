@@ -53,38 +53,7 @@ fn current(xs: &[RobotSample], range: std::ops::Range<usize>, motor: usize) -> f
 
 #[test]
 fn momentum_changes_by_the_applied_impulse() {
-    // Driving, turning, two pushes at angles off the centre of mass and a person walking.
-    let s = scenario(
-        2.0,
-        "mass_kg = 90\ncom_x_m = 0.04",
-        r#"
-[motion]
-speed_m_s = 1.0
-heading_deg = 30
-yaw_rate_rad_s = 0.3
-[[push]]
-start_s = 0.2
-duration_s = 1.0
-peak_n = 150
-rise_s = 0.05
-angle_deg = 120
-point_y_m = 0.2
-[[push]]
-start_s = 0.5
-duration_s = 1.0
-peak_n = 90
-rise_s = 0.05
-angle_deg = -45
-[[person]]
-start_s = 0.3
-duration_s = 1.2
-speed_m_s = 1.5
-ramp_s = 0.3
-angle_deg = 60
-turn_rate_rad_s = 0.5
-point_y_m = -0.2
-"#,
-    );
+    let s = pushed_and_turning("");
     let mut sim = s.simulation(0).unwrap();
     let (v0, w0) = sim.com_velocity();
     let (mut impulse, mut angular) = ([0.0; 2], 0.0);
@@ -375,4 +344,127 @@ fn the_truth_says_when_a_tyre_slides() {
     assert_eq!(most, 1.0, "220 N on 40 kg at μ 0.3 slides");
     assert!(slid.last().unwrap().platform.pose_y_m > 0.1);
     eprintln!("traction used: 80 N on 80 kg {held_most:.3}; 220 N on 40 kg at μ 0.3 {most:.3}");
+}
+
+/// Driving, turning, two pushes at angles off the centre of mass and a person walking; the
+/// robot's IMU keys `imu`.
+fn pushed_and_turning(imu: &str) -> RobotScenario {
+    scenario(
+        2.0,
+        &format!("mass_kg = 90\ncom_x_m = 0.04\n{imu}"),
+        r#"
+[motion]
+speed_m_s = 1.0
+heading_deg = 30
+yaw_rate_rad_s = 0.3
+[[push]]
+start_s = 0.2
+duration_s = 1.0
+peak_n = 150
+rise_s = 0.05
+angle_deg = 120
+point_y_m = 0.2
+[[push]]
+start_s = 0.5
+duration_s = 1.0
+peak_n = 90
+rise_s = 0.05
+angle_deg = -45
+[[person]]
+start_s = 0.3
+duration_s = 1.2
+speed_m_s = 1.5
+ramp_s = 0.3
+angle_deg = 60
+turn_rate_rad_s = 0.5
+point_y_m = -0.2
+"#,
+    )
+}
+
+#[test]
+fn the_imu_reads_the_platforms_acceleration_and_yaw_rate() {
+    // A noise-free IMU: its acceleration, turned into the world frame by the heading and
+    // integrated, is the centre of mass's change of velocity; its yaw rate the heading's.
+    let s = pushed_and_turning("imu_noise_m_s2 = 0\nimu_gyro_noise_rad_s = 0\nimu_bias_m_s2 = 0");
+    let mut sim = s.simulation(0).unwrap();
+    let (v0, _) = sim.com_velocity();
+    let dt = 1e-3;
+    let (mut dv, mut yaw, mut heading) = ([0.0; 2], 0.0, 0.0);
+    while let Some(x) = sim.next_sample() {
+        // The sample's mean heading: the end of the previous sample and of this one.
+        let end = f64::from(x.platform.yaw_rad);
+        let (sin, cos) = (0.5 * (heading + end)).sin_cos();
+        heading = end;
+        let a = [f64::from(x.imu.accel_x_m_s2), f64::from(x.imu.accel_y_m_s2)];
+        dv[0] += dt * (cos * a[0] - sin * a[1]);
+        dv[1] += dt * (sin * a[0] + cos * a[1]);
+        yaw += dt * f64::from(x.imu.yaw_rate_rad_s);
+    }
+    let (v1, _) = sim.com_velocity();
+    for k in 0..2 {
+        let want = v1[k] - v0[k];
+        eprintln!("axis {k}: Δv {want:.5} m/s, ∫a dt {:.5} m/s", dv[k]);
+        assert!(
+            (dv[k] - want).abs() <= 0.01 * want.abs().max(0.1),
+            "axis {k}: Δv {want}, ∫a dt {}",
+            dv[k]
+        );
+    }
+    assert!(
+        (yaw - heading).abs() <= 1e-3 * heading.abs().max(0.1),
+        "∫ω dt {yaw}, yaw {heading}"
+    );
+}
+
+#[test]
+fn the_imus_noise_and_bias_are_as_drawn_and_change_nothing_else() {
+    let clean = run(&pushed_and_turning(
+        "imu_noise_m_s2 = 0\nimu_gyro_noise_rad_s = 0\nimu_bias_m_s2 = 0",
+    ))
+    .1;
+    let (sim, noisy) = run(&pushed_and_turning(
+        "imu_noise_m_s2 = 0.5\nimu_gyro_noise_rad_s = 0.02\nimu_bias_m_s2 = 0.2",
+    ));
+    let drawn = sim.run_parameters().imu;
+    assert!(drawn.accel_bias_x_m_s2.abs() <= 0.2 && drawn.accel_bias_y_m_s2.abs() <= 0.2);
+    assert_ne!(drawn.accel_bias_x_m_s2, drawn.accel_bias_y_m_s2);
+    let error = |f: fn(&RobotSample) -> f32| -> (f64, f64) {
+        let e: Vec<f64> = noisy
+            .iter()
+            .zip(&clean)
+            .map(|(n, c)| f64::from(f(n)) - f64::from(f(c)))
+            .collect();
+        let m = mean(e.iter().copied());
+        (m, mean(e.iter().map(|x| (x - m) * (x - m))).sqrt())
+    };
+    let (bias_x, noise_x) = error(|x| x.imu.accel_x_m_s2);
+    let (bias_y, noise_y) = error(|x| x.imu.accel_y_m_s2);
+    let (bias_w, noise_w) = error(|x| x.imu.yaw_rate_rad_s);
+    eprintln!(
+        "bias {bias_x:.4} {bias_y:.4} m/s², noise {noise_x:.4} {noise_y:.4} m/s², gyro {bias_w:.5} / {noise_w:.5} rad/s"
+    );
+    // 2000 samples: the noise's σ within 5 %, the bias within 4 σ/√n.
+    for (bias, want, noise, sigma) in [
+        (bias_x, drawn.accel_bias_x_m_s2, noise_x, 0.5),
+        (bias_y, drawn.accel_bias_y_m_s2, noise_y, 0.5),
+        (bias_w, 0.0, noise_w, 0.02),
+    ] {
+        assert!(
+            (noise - sigma).abs() <= 0.05 * sigma,
+            "noise {noise}, σ {sigma}"
+        );
+        assert!((bias - want).abs() <= 4.0 * sigma / (noisy.len() as f64).sqrt());
+    }
+    // The IMU has random streams of its own: the motors and the truth are the same bits.
+    for (k, (n, c)) in noisy.iter().zip(&clean).enumerate() {
+        assert!(
+            n.channels
+                .iter()
+                .zip(&c.channels)
+                .all(|(a, b)| a.same_bits(b)),
+            "sample {k}"
+        );
+        assert_eq!(n.platform, c.platform, "sample {k}");
+    }
 }

@@ -8,9 +8,10 @@ use std::sync::atomic::AtomicBool;
 
 use drive_sim::dataset;
 use drive_sim::robot::{AnyScenario, RobotScenario};
+use pushsense_shared::MotorRole;
 use pushsense_shared::dataset::{Dataset, RobotDataset};
 use pushsense_shared::robot::{ROBOT_TRUTH_CHANNELS, module_channels_of_row};
-use pushsense_shared::{MotorRole, robot::robot_input_channels};
+use pushsense_shared::robot::{robot_input_channels, robot_input_channels_without_imu};
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("drive-sim-robot-{}-{name}", std::process::id()));
@@ -54,6 +55,27 @@ fn shipped_robot_scenarios_parse_as_robots() {
     ));
 }
 
+/// Copies the robot dataset `from` to `to` as written before the IMU: without its channels.
+fn without_imu(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    std::fs::copy(from.join("truth.npy"), to.join("truth.npy")).unwrap();
+    let (shape, data) =
+        pushsense_shared::npy::read_f32(&std::fs::read(from.join("inputs.npy")).unwrap()).unwrap();
+    let keep = robot_input_channels_without_imu(2).len();
+    let rows: Vec<f32> = data
+        .chunks(shape[2])
+        .flat_map(|row| row[..keep].iter().copied())
+        .collect();
+    let file = std::fs::File::create(to.join("inputs.npy")).unwrap();
+    pushsense_shared::npy::write_f32(file, &[shape[0], shape[1], keep], &rows).unwrap();
+    let mut manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(from.join("manifest.json")).unwrap()).unwrap();
+    let inputs = &mut manifest["arrays"][0];
+    inputs["shape"][2] = keep.into();
+    inputs["channels"].as_array_mut().unwrap().truncate(keep);
+    std::fs::write(to.join("manifest.json"), manifest.to_string()).unwrap();
+}
+
 #[test]
 fn robot_datasets_are_the_same_whatever_the_jobs_and_carry_the_schema() {
     let s = small_mixed();
@@ -95,6 +117,22 @@ fn robot_datasets_are_the_same_whatever_the_jobs_and_carry_the_schema() {
             }
             assert!(d.truth.row(run, k).iter().all(|x| x.is_finite()));
         }
+    }
+    // The IMU's channels read back as the sample's IMU, and a dataset written before the IMU
+    // was modelled (its channels up to the command) as samples without one.
+    let imu = d.sample(2, 100).imu;
+    assert!(imu.accel_x_m_s2.is_finite() && imu.yaw_rate_rad_s.is_finite());
+    let older = dir.join("older");
+    without_imu(&one, &older);
+    let o = RobotDataset::open(&older).unwrap();
+    assert!(o.sample(2, 100).imu.same_bits(&pushsense_shared::Imu::NONE));
+    for (a, b) in o
+        .sample(2, 100)
+        .channels
+        .iter()
+        .zip(&d.sample(2, 100).channels)
+    {
+        assert!(a.same_bits(b));
     }
     // Each reader refuses the other kind and says why.
     let e = Dataset::open(&one).unwrap_err().to_string();

@@ -18,7 +18,8 @@ use std::path::{Path, PathBuf};
 use crate::messages::{MAX_MOTOR_CHANNELS, MotorChannel, MotorSample, Truth, motor_flags};
 use crate::npy;
 use crate::robot::{
-    ROBOT_TRUTH_CHANNELS, RobotManifest, module_channels_of_row, robot_input_channels,
+    ROBOT_TRUTH_CHANNELS, RobotManifest, imu_of_row, module_channels_of_row, robot_input_channels,
+    robot_input_channels_without_imu,
 };
 
 use serde::{Deserialize, Serialize};
@@ -677,7 +678,8 @@ pub struct RobotDataset {
     pub dir: PathBuf,
     /// The manifest.
     pub manifest: DatasetManifest,
-    /// `inputs.npy`: [`robot_input_channels`] of the manifest's module count.
+    /// `inputs.npy`: [`robot_input_channels`] of the manifest's module count (without the IMU's
+    /// for a dataset written before it was modelled).
     pub inputs: Array3,
     /// `truth.npy`: [`ROBOT_TRUTH_CHANNELS`].
     pub truth: Array3,
@@ -706,10 +708,14 @@ impl RobotDataset {
                 manifest.runs
             )));
         }
-        let inputs: Vec<String> = robot_input_channels(robot.modules)
-            .into_iter()
-            .map(|c| c.name)
-            .collect();
+        // A dataset written before the IMU was modelled has its channels up to the command.
+        let written = manifest.arrays.iter().find(|a| a.name == "inputs");
+        let without_imu = robot_input_channels_without_imu(robot.modules);
+        let layout = match written {
+            Some(a) if a.channels.len() == without_imu.len() => without_imu,
+            _ => robot_input_channels(robot.modules),
+        };
+        let inputs: Vec<String> = layout.into_iter().map(|c| c.name).collect();
         let truth: Vec<String> = ROBOT_TRUTH_CHANNELS
             .iter()
             .map(|c| c.name.to_owned())
@@ -741,7 +747,7 @@ impl RobotDataset {
                 };
             }
         }
-        MotorSample::robot(0, 0, &channels[..2 * modules])
+        MotorSample::robot(0, 0, &channels[..2 * modules]).with_imu(imu_of_row(row, modules))
     }
 
     /// The robot section.

@@ -33,7 +33,7 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use iceoryx2::service::service_name::{ServiceName, ServiceNameError};
 
 use crate::clock::monotonic_ns;
-use crate::messages::{GroundTruth, MotorChannel, MotorSample, PlatformTruth, Truth};
+use crate::messages::{GroundTruth, Imu, MotorChannel, MotorSample, PlatformTruth, Truth};
 use crate::service::{
     DriveId, ServiceError, ServiceNameBuf, ServiceSettings, Stream, service_name, validate_segment,
 };
@@ -862,9 +862,14 @@ impl SamplePublisher {
         &mut self,
         seq: u64,
         channels: &[MotorChannel],
+        imu: Imu,
         truth: Option<(Truth, PlatformTruth)>,
     ) -> Result<u64, IpcError> {
-        self.publish_sample(seq, |now| MotorSample::robot(seq, now, channels), truth)
+        self.publish_sample(
+            seq,
+            |now| MotorSample::robot(seq, now, channels).with_imu(imu),
+            truth,
+        )
     }
 
     fn publish_sample(

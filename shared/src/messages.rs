@@ -210,11 +210,64 @@ impl MotorChannel {
     }
 }
 
+/// The robot's inertial measurement at a sample: the platform's acceleration and yaw rate
+/// from an IMU fixed to it, in the robot frame (x forward, y left, z up; yaw
+/// counter-clockwise). Every value NaN when the robot has none ([`Self::NONE`], the
+/// default): a model that reads it then answers `INVALID_INPUT`.
+///
+/// The wheels cannot give the platform's acceleration while a module is still steering or
+/// a tyre slides; an accelerometer can, and a robot model needs it to tell the robot's own
+/// mass × acceleration from a push.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
+#[cfg_attr(feature = "iceoryx2", type_name("pushsense.Imu.v1"))]
+#[repr(C)]
+pub struct Imu {
+    /// Horizontal acceleration along the robot's x axis (specific force, gravity removed),
+    /// m/s².
+    pub accel_x_m_s2: f32,
+    /// Horizontal acceleration along the robot's y axis, m/s².
+    pub accel_y_m_s2: f32,
+    /// Yaw rate from the gyroscope, rad/s.
+    pub yaw_rate_rad_s: f32,
+    /// Reserved, zero; keeps the layout explicit.
+    pub reserved: u32,
+}
+
+impl Imu {
+    /// No IMU: every value NaN.
+    pub const NONE: Self = Self {
+        accel_x_m_s2: f32::NAN,
+        accel_y_m_s2: f32::NAN,
+        yaw_rate_rad_s: f32::NAN,
+        reserved: 0,
+    };
+
+    /// Whether two readings hold the same bits (unlike `==`, a NaN equals itself).
+    pub fn same_bits(&self, other: &Self) -> bool {
+        let f = |i: &Self| {
+            [
+                i.accel_x_m_s2.to_bits(),
+                i.accel_y_m_s2.to_bits(),
+                i.yaw_rate_rad_s.to_bits(),
+                i.reserved,
+            ]
+        };
+        f(self) == f(other)
+    }
+}
+
+impl Default for Imu {
+    fn default() -> Self {
+        Self::NONE
+    }
+}
+
 /// One sample of the drive, published at the sample rate (1 kHz by default) on
 /// `pushsense/<drive>/samples`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
-#[cfg_attr(feature = "iceoryx2", type_name("pushsense.MotorSample.v2"))]
+#[cfg_attr(feature = "iceoryx2", type_name("pushsense.MotorSample.v3"))]
 #[repr(C)]
 pub struct MotorSample {
     /// Sequence number, +1 per sample; starts over at 0 when the publisher restarts.
@@ -228,6 +281,8 @@ pub struct MotorSample {
     /// Per-motor measurements; entry 0 is the (first) drive motor. A robot's channels are in
     /// module order, drive before steer ([`Self::robot_channel`]).
     pub channels: [MotorChannel; MAX_MOTOR_CHANNELS],
+    /// The robot's IMU at the same time ([`Imu::NONE`] without one, and for a single motor).
+    pub imu: Imu,
 }
 
 /// Where the channel of `module`'s motor of `role` sits in [`MotorSample::channels`].
@@ -246,6 +301,7 @@ impl MotorSample {
             channel_count: 1,
             reserved: 0,
             channels,
+            imu: Imu::NONE,
         }
     }
 
@@ -261,7 +317,13 @@ impl MotorSample {
             channel_count: n as u32,
             reserved: 0,
             channels: all,
+            imu: Imu::NONE,
         }
+    }
+
+    /// This sample with the robot's IMU reading.
+    pub fn with_imu(self, imu: Imu) -> Self {
+        Self { imu, ..self }
     }
 
     /// A sample of a two-module robot whose channels `channel(module, role)` makes, in
@@ -677,7 +739,8 @@ mod tests {
     #[test]
     fn messages_have_fixed_padding_free_sizes() {
         assert_eq!(core::mem::size_of::<MotorChannel>(), 28);
-        assert_eq!(core::mem::size_of::<MotorSample>(), 24 + 4 * 28);
+        assert_eq!(core::mem::size_of::<Imu>(), 16);
+        assert_eq!(core::mem::size_of::<MotorSample>(), 24 + 4 * 28 + 16);
         assert_eq!(core::mem::size_of::<PlatformTruth>(), 40);
         assert_eq!(core::mem::size_of::<GroundTruth>(), 32 + 40);
         assert_eq!(core::mem::size_of::<ForceEstimate>(), 56);

@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::{ChannelSpec, INPUT_CHANNELS, NamedValue};
-use crate::messages::{MotorChannel, MotorRole, PlatformTruth};
+use crate::messages::{Imu, MotorChannel, MotorRole, PlatformTruth};
 
 /// The per-motor input channels of a robot, in order, after the `drive<m>_` or `steer<m>_`
 /// prefix: the fields of a [`MotorChannel`]. Steer motors add [`STEER_ANGLE_CHANNEL`].
@@ -51,6 +51,27 @@ pub const ROBOT_COMMAND_CHANNELS: [ChannelSpec; 3] = [
         name: "cmd_yaw_rate_rad_s",
         unit: "rad/s",
         description: "commanded yaw rate",
+    },
+];
+
+/// The robot's IMU, the input channels after the command: the fields of an [`Imu`]. A
+/// dataset written before the IMU was modelled ends with the command; it reads as a robot
+/// without an IMU ([`Imu::NONE`]).
+pub const ROBOT_IMU_CHANNELS: [ChannelSpec; 3] = [
+    ChannelSpec {
+        name: "imu_accel_x_m_s2",
+        unit: "m/s^2",
+        description: "IMU acceleration, robot x (forward), gravity removed",
+    },
+    ChannelSpec {
+        name: "imu_accel_y_m_s2",
+        unit: "m/s^2",
+        description: "IMU acceleration, robot y (left), gravity removed",
+    },
+    ChannelSpec {
+        name: "imu_yaw_rate_rad_s",
+        unit: "rad/s",
+        description: "IMU gyroscope yaw rate",
     },
 ];
 
@@ -123,8 +144,20 @@ pub struct RobotChannel {
 
 /// The input channels of a robot with `modules` swerve modules, in order: per module, the
 /// drive motor's [`ROBOT_MOTOR_CHANNELS`], then the steer motor's and its
-/// [`STEER_ANGLE_CHANNEL`]; then the [`ROBOT_COMMAND_CHANNELS`].
+/// [`STEER_ANGLE_CHANNEL`]; then the [`ROBOT_COMMAND_CHANNELS`] and the
+/// [`ROBOT_IMU_CHANNELS`].
 pub fn robot_input_channels(modules: usize) -> Vec<RobotChannel> {
+    let mut out = robot_input_channels_without_imu(modules);
+    out.extend(ROBOT_IMU_CHANNELS.iter().map(|c| RobotChannel {
+        name: c.name.to_owned(),
+        unit: c.unit,
+        description: c.description,
+    }));
+    out
+}
+
+/// [`robot_input_channels`] as datasets had them before the IMU: up to the command.
+pub fn robot_input_channels_without_imu(modules: usize) -> Vec<RobotChannel> {
     let mut out = Vec::new();
     let channel = |prefix: &str, c: &ChannelSpec| RobotChannel {
         name: format!("{prefix}{}", c.name),
@@ -147,8 +180,14 @@ pub fn robot_input_channels(modules: usize) -> Vec<RobotChannel> {
 pub const INPUTS_PER_MODULE: usize = 2 * ROBOT_MOTOR_CHANNELS.len() + 1;
 
 /// The inputs row of a robot sample: `channels` in
-/// [`crate::messages::robot_channel_index`] order (drive, steer per module), then the command.
-pub fn robot_input_row(channels: &[MotorChannel], command: [f32; 3], row: &mut Vec<f32>) {
+/// [`crate::messages::robot_channel_index`] order (drive, steer per module), then the command
+/// and the IMU.
+pub fn robot_input_row(
+    channels: &[MotorChannel],
+    command: [f32; 3],
+    imu: &Imu,
+    row: &mut Vec<f32>,
+) {
     row.clear();
     for c in channels {
         row.extend([
@@ -162,6 +201,22 @@ pub fn robot_input_row(channels: &[MotorChannel], command: [f32; 3], row: &mut V
         }
     }
     row.extend(command);
+    row.extend([imu.accel_x_m_s2, imu.accel_y_m_s2, imu.yaw_rate_rad_s]);
+}
+
+/// The IMU of an inputs row of `modules` modules ([`robot_input_channels`] order); the
+/// inverse of [`robot_input_row`]'s last channels. [`Imu::NONE`] for a row without them.
+pub fn imu_of_row(row: &[f32], modules: usize) -> Imu {
+    let at = modules * INPUTS_PER_MODULE + ROBOT_COMMAND_CHANNELS.len();
+    match row.get(at..at + ROBOT_IMU_CHANNELS.len()) {
+        Some(&[accel_x_m_s2, accel_y_m_s2, yaw_rate_rad_s]) => Imu {
+            accel_x_m_s2,
+            accel_y_m_s2,
+            yaw_rate_rad_s,
+            reserved: 0,
+        },
+        _ => Imu::NONE,
+    }
 }
 
 /// The channels of module `module` in an inputs row ([`robot_input_channels`] order), as the
@@ -302,6 +357,21 @@ pub struct Person {
     pub release_s: f64,
 }
 
+/// The robot's IMU as drawn for one run: white noise on each sample and a constant bias
+/// (a mounting tilt's share of gravity, a calibration's residue) per axis.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImuDraw {
+    /// Standard deviation of the accelerometer's noise per sample and axis, m/s².
+    pub accel_noise_m_s2: f64,
+    /// Accelerometer bias along robot x, m/s².
+    pub accel_bias_x_m_s2: f64,
+    /// Accelerometer bias along robot y, m/s².
+    pub accel_bias_y_m_s2: f64,
+    /// Standard deviation of the gyroscope's noise per sample, rad/s.
+    pub gyro_noise_rad_s: f64,
+}
+
 /// What was drawn for one motor of a robot run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -356,6 +426,9 @@ pub struct RobotRunParameters {
     /// The FOC drives' battery state of charge, if drawn (absent from manifests without).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub state_of_charge: Option<f64>,
+    /// The IMU's noise and bias (zero in manifests written before the IMU was modelled).
+    #[serde(default)]
+    pub imu: ImuDraw,
 }
 
 /// The `robot` section of a robot dataset's manifest.
@@ -381,12 +454,13 @@ mod tests {
             .into_iter()
             .map(|c| c.name)
             .collect();
-        assert_eq!(names.len(), 2 * INPUTS_PER_MODULE + 3);
+        assert_eq!(names.len(), 2 * INPUTS_PER_MODULE + 3 + 3);
         assert_eq!(names[0], "drive0_dc_current_a");
         assert_eq!(names[4], "steer0_dc_current_a");
         assert_eq!(names[8], "steer0_angle_rad");
         assert_eq!(names[9], "drive1_dc_current_a");
         assert_eq!(names[18], "cmd_vel_x_m_s");
+        assert_eq!(names[21], "imu_accel_x_m_s2");
     }
 
     #[test]
@@ -411,14 +485,24 @@ mod tests {
             mk(1, MotorRole::Drive, 20.0),
             mk(1, MotorRole::Steer, 30.0),
         ];
+        let imu = Imu {
+            accel_x_m_s2: 0.5,
+            accel_y_m_s2: -0.25,
+            yaw_rate_rad_s: 0.125,
+            reserved: 0,
+        };
         let mut row = Vec::new();
-        robot_input_row(&chans, [1.0, 2.0, 3.0], &mut row);
-        assert_eq!(row.len(), 2 * INPUTS_PER_MODULE + 3);
+        robot_input_row(&chans, [1.0, 2.0, 3.0], &imu, &mut row);
+        assert_eq!(row.len(), robot_input_channels(2).len());
         for m in 0..2 {
             let [d, s] = module_channels_of_row(&row, m);
             assert!(d.same_bits(&chans[2 * m]));
             assert!(s.same_bits(&chans[2 * m + 1]));
         }
-        assert_eq!(&row[18..], &[1.0, 2.0, 3.0]);
+        assert_eq!(&row[18..21], &[1.0, 2.0, 3.0]);
+        assert!(imu_of_row(&row, 2).same_bits(&imu));
+        // A row written before the IMU was modelled: no IMU.
+        let older = &row[..robot_input_channels_without_imu(2).len()];
+        assert!(imu_of_row(older, 2).same_bits(&Imu::NONE));
     }
 }

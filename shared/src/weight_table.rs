@@ -52,7 +52,8 @@ pub enum Mode {
 /// A model input signal, stored in the table as a one-byte code (see [`InputSignal::code`]).
 ///
 /// The first four are fields of the sample's first channel (the drive motor of a single-motor
-/// drive, module 0's drive motor on a robot). [`InputSignal::Module`] signals are computed
+/// drive, module 0's drive motor on a robot); the `Imu…` signals are the sample's
+/// [`crate::Imu`] (NaN without one). [`InputSignal::Module`] signals are computed
 /// from one swerve module's two channels (see [`ModuleFeature`]); a sample without that
 /// module's channels gives NaN, which the estimator refuses as invalid input.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -72,6 +73,13 @@ pub enum InputSignal {
     /// the previous answered sample's speed (`Estimator::push_sample` in `pushsense-core`; 0
     /// at the first sample after a reset), [`Self::value`] is NaN.
     SpeedChange,
+    /// The robot's acceleration along its x axis from its IMU in m/s²
+    /// ([`crate::Imu::accel_x_m_s2`]), code 5.
+    ImuAccelX,
+    /// The robot's acceleration along its y axis from its IMU in m/s², code 6.
+    ImuAccelY,
+    /// The robot's yaw rate from its IMU's gyroscope in rad/s, code 7.
+    ImuYawRate,
     /// The robot's mass in kg (platform and payload), code 8: a parameter of the robot, not
     /// a measurement — the estimator takes it from its configuration
     /// (`Estimator::with_robot_mass` in `pushsense-core`), [`Self::value`] is NaN. A robot
@@ -172,6 +180,9 @@ impl InputSignal {
             InputSignal::Speed => 2,
             InputSignal::MotorCurrent => 3,
             InputSignal::SpeedChange => 4,
+            InputSignal::ImuAccelX => 5,
+            InputSignal::ImuAccelY => 6,
+            InputSignal::ImuYawRate => 7,
             InputSignal::RobotMass => 8,
             InputSignal::Module { module, feature } => {
                 MODULE_CODE_BASE + 8 * module + feature.code()
@@ -187,6 +198,9 @@ impl InputSignal {
             2 => Some(InputSignal::Speed),
             3 => Some(InputSignal::MotorCurrent),
             4 => Some(InputSignal::SpeedChange),
+            5 => Some(InputSignal::ImuAccelX),
+            6 => Some(InputSignal::ImuAccelY),
+            7 => Some(InputSignal::ImuYawRate),
             8 => Some(InputSignal::RobotMass),
             c if c >= MODULE_CODE_BASE && c < MODULE_CODE_BASE + 8 * MAX_MODULES => {
                 let rel = c - MODULE_CODE_BASE;
@@ -212,6 +226,9 @@ impl InputSignal {
             InputSignal::Speed,
             InputSignal::MotorCurrent,
             InputSignal::SpeedChange,
+            InputSignal::ImuAccelX,
+            InputSignal::ImuAccelY,
+            InputSignal::ImuYawRate,
             InputSignal::RobotMass,
         ]
         .into_iter()
@@ -265,6 +282,9 @@ impl InputSignal {
                     ModuleFeature::SteerSpeed => steer.speed_rpm,
                 }
             }
+            InputSignal::ImuAccelX => sample.imu.accel_x_m_s2,
+            InputSignal::ImuAccelY => sample.imu.accel_y_m_s2,
+            InputSignal::ImuYawRate => sample.imu.yaw_rate_rad_s,
             _ => self
                 .channel_field(&mut { *sample.drive() })
                 .map_or(f32::NAN, |v| *v),
@@ -272,14 +292,20 @@ impl InputSignal {
     }
 
     /// The [`crate::MotorChannel`] field a single-channel signal is, to read or fill it;
-    /// `None` for a module signal (computed from two channels) and the robot's mass.
+    /// `None` for a module signal (computed from two channels), the speed's change, the IMU's
+    /// signals and the robot's mass.
     pub fn channel_field(self, channel: &mut crate::MotorChannel) -> Option<&mut f32> {
         match self {
             InputSignal::DcCurrent => Some(&mut channel.dc_current_a),
             InputSignal::DcVoltage => Some(&mut channel.dc_voltage_v),
             InputSignal::Speed => Some(&mut channel.speed_rpm),
             InputSignal::MotorCurrent => Some(&mut channel.motor_current_a),
-            InputSignal::RobotMass | InputSignal::SpeedChange | InputSignal::Module { .. } => None,
+            InputSignal::RobotMass
+            | InputSignal::SpeedChange
+            | InputSignal::ImuAccelX
+            | InputSignal::ImuAccelY
+            | InputSignal::ImuYawRate
+            | InputSignal::Module { .. } => None,
         }
     }
 
@@ -292,6 +318,9 @@ impl InputSignal {
             InputSignal::Speed => "speed_rpm",
             InputSignal::MotorCurrent => "motor_current_a",
             InputSignal::SpeedChange => "speed_change_rpm",
+            InputSignal::ImuAccelX => "imu_accel_x_m_s2",
+            InputSignal::ImuAccelY => "imu_accel_y_m_s2",
+            InputSignal::ImuYawRate => "imu_yaw_rate_rad_s",
             InputSignal::RobotMass => "robot_mass_kg",
             InputSignal::Module { module, feature } => {
                 MODULE_FEATURE_NAMES[module as usize][feature.code() as usize]
@@ -707,7 +736,7 @@ mod tests {
     #[test]
     fn signal_and_output_codes_round_trip_and_names_are_unique() {
         let all: std::vec::Vec<InputSignal> = InputSignal::all().collect();
-        assert_eq!(all.len(), 6 + 2 * 7);
+        assert_eq!(all.len(), 9 + 2 * 7);
         for (k, s) in all.iter().enumerate() {
             assert_eq!(InputSignal::from_code(s.code()), Some(*s));
             assert_eq!(InputSignal::by_name(s.name()), Some(*s));
@@ -717,7 +746,7 @@ mod tests {
                     .all(|o| o.name() != s.name() && o.code() != s.code())
             );
         }
-        for code in [5, 15, 23, 31, 32, 255] {
+        for code in [9, 15, 23, 31, 32, 255] {
             assert_eq!(InputSignal::from_code(code), None, "code {code}");
         }
         for k in OutputKind::ALL {

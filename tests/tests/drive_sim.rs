@@ -181,6 +181,18 @@ fn a_live_robot_publishes_four_channels_and_follows_cmd_vel() {
     let tail = &truths[truths.len() - 200..];
     let v = tail.iter().map(|t| t.platform.vel_x_m_s).sum::<f32>() / tail.len() as f32;
     assert!((v - 0.5).abs() < 0.05, "platform at {v} m/s, commanded 0.5");
+    // The robot's IMU comes along: its yaw rate near the platform's (the gyro's noise is
+    // 0.005 rad/s per sample), its acceleration near 0 at the steady 0.5 m/s.
+    let tail = &samples[samples.len() - 200..];
+    for s in tail {
+        assert!(s.imu.accel_x_m_s2.is_finite() && s.imu.accel_y_m_s2.is_finite());
+    }
+    let mean = |f: fn(&MotorSample) -> f32| tail.iter().map(f).sum::<f32>() / tail.len() as f32;
+    assert!(mean(|s| s.imu.yaw_rate_rad_s).abs() < 0.01);
+    assert!(
+        mean(|s| s.imu.accel_x_m_s2).abs() < 0.3,
+        "steady: no acceleration"
+    );
     let _ = std::fs::remove_file(file);
 }
 

@@ -289,7 +289,7 @@ fn run<E: LoopEstimate>(
     let mut k = 0u64;
     while let Some(s) = sim.next_sample() {
         let t_ns = k * period_ns;
-        let sample = MotorSample::robot(k, t_ns, &s.channels_with(0));
+        let sample = MotorSample::robot(k, t_ns, &s.channels_with(0)).with_imu(s.imu);
         let estimate = estimator.estimate(&sample, &s.platform, t_ns);
         let command = controller.step(estimate.as_ref(), dt);
         sim.set_external_command(Some(PlatformVelocity {

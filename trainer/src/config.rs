@@ -124,11 +124,19 @@ pub fn parse_signal(name: &str) -> Option<InputSignal> {
         "speed" => InputSignal::Speed,
         "motor_current" => InputSignal::MotorCurrent,
         "speed_change" => InputSignal::SpeedChange,
-        // Module signals and the mass by their own names (the single-channel ones only by the
-        // short names).
+        // Module signals, the IMU's and the mass by their own names (the single-channel ones
+        // only by the short names).
         other => {
-            return InputSignal::by_name(other)
-                .filter(|s| matches!(s, InputSignal::Module { .. } | InputSignal::RobotMass));
+            return InputSignal::by_name(other).filter(|s| {
+                matches!(
+                    s,
+                    InputSignal::Module { .. }
+                        | InputSignal::RobotMass
+                        | InputSignal::ImuAccelX
+                        | InputSignal::ImuAccelY
+                        | InputSignal::ImuYawRate
+                )
+            });
         }
     })
 }

@@ -15,12 +15,16 @@
 //! `max_force_n`, `stiffness_n_per_m`, `damping_n_s_per_m`, `point_x_m`, `point_y_m`; then per motor
 //! (channel order) its resistance, flux and inertia scales (uniform in `1 ± motor_tolerance`)
 //! and its initial electrical angle; last, only if the file sets it, `robot.state_of_charge`
-//! (the FOC drives' battery). The simulation's noise continues on the same stream.
+//! (the FOC drives' battery). The simulation's noise continues on the same stream. The IMU
+//! has streams of its own (`run_seed` of the run's seed and an IMU constant), so adding it
+//! changed no other draw: its `robot.imu_noise_m_s2`, `imu_gyro_noise_rad_s`, `imu_bias_m_s2`
+//! (the bound), then the bias along x and y (each uniform in `±` the bound); the simulation's
+//! IMU noise on another.
 
 use std::path::{Path, PathBuf};
 
 use pushsense_shared::robot::{
-    MotorDraw, Person, PlatformVelocity, RobotRunParameters, VectorPush, VelocityStep,
+    ImuDraw, MotorDraw, Person, PlatformVelocity, RobotRunParameters, VectorPush, VelocityStep,
 };
 use serde::{Deserialize, Serialize};
 
@@ -39,6 +43,17 @@ pub const MAX_SPEED_M_S: f64 = 4.0;
 pub const MAX_YAW_RATE_RAD_S: f64 = 3.0;
 /// Default discarded settling time of a robot run, s (the tyres and the platform settle).
 pub const DEFAULT_ROBOT_SETTLE_S: f64 = 0.2;
+
+/// [`imu_stream`]'s stream for the run's IMU draws.
+const IMU_DRAW: u64 = 0x494d_5544;
+/// [`imu_stream`]'s stream for the simulated IMU's noise.
+pub(crate) const IMU_NOISE: u64 = 0x494d_554e;
+
+/// The random stream `stream` of the IMU of the run seeded `run_seed`, apart from the run's
+/// own stream (so the IMU changes no other draw).
+pub(crate) fn imu_stream(run_seed: u64, stream: u64) -> DatasetRng {
+    DatasetRng::new(rng::run_seed(run_seed, stream))
+}
 
 fn fixed(x: f64) -> Value {
     Value::Fixed(x)
@@ -71,6 +86,12 @@ pub struct RobotSection {
     /// The FOC drives' battery state of charge (`[0, 1]`; unset: each drive's
     /// `foc.state_of_charge`).
     pub state_of_charge: Option<Value>,
+    /// The IMU accelerometer's noise per sample and axis (standard deviation), m/s².
+    pub imu_noise_m_s2: Value,
+    /// The IMU gyroscope's noise per sample (standard deviation), rad/s.
+    pub imu_gyro_noise_rad_s: Value,
+    /// Bound of the accelerometer's bias per axis (each drawn uniformly in `±` it), m/s².
+    pub imu_bias_m_s2: Value,
     /// Yaw radius of gyration, m.
     pub yaw_radius_of_gyration_m: f64,
     /// Tyre stiffness, N/m.
@@ -119,6 +140,11 @@ impl Default for RobotSection {
             noise_bandwidth_hz: fixed(100.0),
             motor_tolerance: 0.0,
             state_of_charge: None,
+            // A MEMS IMU of the BMI088 class at 1 kHz (its noise densities over a 500 Hz
+            // band); a bias of up to 0.1 m/s² is a 0.6° tilt's share of gravity.
+            imu_noise_m_s2: fixed(0.04),
+            imu_gyro_noise_rad_s: fixed(0.005),
+            imu_bias_m_s2: fixed(0.1),
             yaw_radius_of_gyration_m: p.yaw_radius_of_gyration_m,
             tyre_stiffness_n_per_m: p.tyre_stiffness_n_per_m,
             tyre_damping_n_s_per_m: p.tyre_damping_n_s_per_m,
@@ -566,6 +592,16 @@ impl RobotScenario {
         if let Some(soc) = &r.state_of_charge {
             self.check().value("robot.state_of_charge", soc, 0.0, 1.0)?;
         }
+        self.check()
+            .value("robot.imu_noise_m_s2", &r.imu_noise_m_s2, 0.0, 10.0)?;
+        self.check().value(
+            "robot.imu_gyro_noise_rad_s",
+            &r.imu_gyro_noise_rad_s,
+            0.0,
+            1.0,
+        )?;
+        self.check()
+            .value("robot.imu_bias_m_s2", &r.imu_bias_m_s2, 0.0, 10.0)?;
         let m = &f.motion;
         self.check()
             .value("motion.speed_m_s", &m.speed_m_s, 0.0, MAX_SPEED_M_S)?;
@@ -789,6 +825,17 @@ impl RobotScenario {
             })
             .collect();
         let state_of_charge = rb.state_of_charge.as_ref().map(|v| v.draw(&mut r));
+        let mut ri = imu_stream(seed, IMU_DRAW);
+        let accel_noise_m_s2 = rb.imu_noise_m_s2.draw(&mut ri);
+        let gyro_noise_rad_s = rb.imu_gyro_noise_rad_s.draw(&mut ri);
+        let bias = rb.imu_bias_m_s2.draw(&mut ri);
+        let mut bias_axis = || bias * (2.0 * ri.uniform() - 1.0);
+        let imu = ImuDraw {
+            accel_noise_m_s2,
+            accel_bias_x_m_s2: bias_axis(),
+            accel_bias_y_m_s2: bias_axis(),
+            gyro_noise_rad_s,
+        };
         let k = self.robot.yaw_radius_of_gyration_m;
         let params = RobotRunParameters {
             index,
@@ -808,6 +855,7 @@ impl RobotScenario {
             people,
             motors,
             state_of_charge,
+            imu,
         };
         (params, r)
     }

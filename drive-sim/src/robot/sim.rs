@@ -3,13 +3,14 @@
 //! model.
 
 use pushsense_shared::robot::{MotorDraw, PlatformVelocity, RobotRunParameters, VectorPush};
-use pushsense_shared::{MotorChannel, MotorRole, PlatformTruth, motor_flags};
+use pushsense_shared::{Imu, MotorChannel, MotorRole, PlatformTruth, motor_flags};
 
 use crate::drive::{Drive, DriveStart, DriveTick, RAD_S_TO_RPM, StepSums};
 use crate::params::DriveParams;
 use crate::rng::DatasetRng;
 use crate::robot::params::{Point, RobotParams};
 use crate::robot::person::Hand;
+use crate::robot::scenario::{IMU_NOISE, imu_stream};
 use crate::sim::{Fidelity, Sampling, SimError, check_periods};
 
 /// Standard gravity, m/s².
@@ -62,6 +63,8 @@ pub struct RobotSample {
     pub impulse_n_s: [f64; 2],
     /// Sum of every external yaw torque about the centre of mass over the sample, N·m·s.
     pub angular_impulse_nm_s: f64,
+    /// The robot's IMU.
+    pub imu: Imu,
 }
 
 impl RobotSample {
@@ -329,6 +332,9 @@ struct SampleSums {
     force: [f64; 3],
     velocity: [f64; 3],
     impulse: [f64; 2],
+    /// Every external force on the platform over the sample in the (turning) robot frame,
+    /// N·s: the IMU's acceleration × mass × sample period.
+    body_impulse: [f64; 2],
     angular_impulse: f64,
     traction: f64,
 }
@@ -344,6 +350,8 @@ pub struct RobotSimulation {
     /// The run's people's hands.
     hands: Vec<Hand>,
     rng: DatasetRng,
+    /// The IMU's noise ([`crate::robot::scenario::imu_stream`]).
+    imu_rng: DatasetRng,
     switching: bool,
     sampling: Sampling,
     ticks_per_sample: usize,
@@ -498,6 +506,7 @@ impl RobotSimulation {
             drives,
             params: robot.clone(),
             rng,
+            imu_rng: imu_stream(run.seed, IMU_NOISE),
             switching: config.fidelity == Fidelity::Switching,
             sampling: config.sampling,
             ticks_per_sample,
@@ -604,6 +613,7 @@ impl RobotSimulation {
         s.force = [0.0; 3];
         s.velocity = [0.0; 3];
         s.impulse = [0.0; 2];
+        s.body_impulse = [0.0; 2];
         s.angular_impulse = 0.0;
         s.traction = 0.0;
     }
@@ -618,7 +628,32 @@ impl RobotSimulation {
             self.control_tick();
         }
         self.produced += 1;
-        Some(self.finish_sample())
+        let imu = self.imu_reading();
+        Some(RobotSample {
+            imu,
+            ..self.finish_sample()
+        })
+    }
+
+    /// The IMU's reading of the sample just simulated: the centre of mass's mean acceleration
+    /// in the robot frame (an accelerometer there; gravity removed, the floor level) and the
+    /// mean yaw rate, each with the run's noise and the accelerometer's bias.
+    fn imu_reading(&mut self) -> Imu {
+        let s = &self.sums;
+        let period = self.ticks_per_sample as f64 * self.period_s;
+        let a = s.body_impulse.map(|j| j * self.inv.mass / period);
+        let w = s.velocity[2] / self.ticks_per_sample as f64;
+        let d = self.run.imu;
+        let rng = &mut self.imu_rng;
+        let accel_x = a[0] + d.accel_bias_x_m_s2 + d.accel_noise_m_s2 * rng.gaussian();
+        let accel_y = a[1] + d.accel_bias_y_m_s2 + d.accel_noise_m_s2 * rng.gaussian();
+        let yaw_rate = w + d.gyro_noise_rad_s * rng.gaussian();
+        Imu {
+            accel_x_m_s2: accel_x as f32,
+            accel_y_m_s2: accel_y as f32,
+            yaw_rate_rad_s: yaw_rate as f32,
+            reserved: 0,
+        }
     }
 
     fn finish_sample(&self) -> RobotSample {
@@ -696,6 +731,7 @@ impl RobotSimulation {
                 .collect(),
             impulse_n_s: s.impulse,
             angular_impulse_nm_s: s.angular_impulse,
+            imu: Imu::NONE,
         }
     }
 
@@ -890,6 +926,8 @@ impl RobotSimulation {
         self.body.turn(dt * self.body.yaw_rate);
         self.sums.impulse[0] += dt * f_world[0];
         self.sums.impulse[1] += dt * f_world[1];
+        self.sums.body_impulse[0] += dt * force[0];
+        self.sums.body_impulse[1] += dt * force[1];
         self.sums.angular_impulse += dt * torque;
 
         // Module angles and tyre slip displacements with the tick's mean motor speeds.

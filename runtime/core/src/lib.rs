@@ -195,8 +195,9 @@ pub const DEFAULT_DOB: &[u8] = include_bytes!(concat!(
 pub const MAX_LAYERS: usize = 3;
 /// Most hidden units per layer.
 pub const MAX_HIDDEN: usize = 160;
-/// Most input signals (a robot model reads up to 6 per swerve module and the DC link).
-pub const MAX_INPUTS: usize = 16;
+/// Most input signals (a robot model reads up to 7 per swerve module, the DC link, its mass
+/// and its IMU).
+pub const MAX_INPUTS: usize = 20;
 /// Most outputs of the linear layer (a push vector: x, y and the yaw torque, or one force).
 pub const MAX_OUTPUTS: usize = 4;
 

@@ -8,12 +8,16 @@
 //! wheel velocity    u_i = s_i·(cos θ_i, sin θ_i),   s_i = ω_rotor·r_w / G     (drive speed)
 //! tyre force        F_i = k_d·I_drive·(cos θ_i, sin θ_i) + k_s·I_steer·(−sin θ_i, cos θ_i)
 //! platform motion   (v, ω) = least squares of u_i = v + ω × r_i over the two modules
-//! acceleration      a = v̇ + ω × v          (v̇, ω̇: derivatives filtered at velocity_filter_hz)
+//! acceleration      a = v̇ + ω × v          (v̇, ω̇: derivatives filtered at velocity_filter_hz),
+//!                   or the IMU's (MotorSample::imu) when the sample has one
 //! push              F̂ = m·a − Σ F_i + c_r·m·g·v/|v| + c_v·v
 //! yaw torque        τ̂ = m·ρ²·ω̇ − Σ (r_i × F_i)_z
 //! ```
 //!
-//! then a first-order low-pass at `output_filter_hz`. The mass m is the robot's configured
+//! then a first-order low-pass at `output_filter_hz`. The wheels give the platform's motion
+//! only while every module rolls along its heading; an IMU's accelerometer measures a
+//! directly, so a sample whose IMU acceleration is finite and within [`MAX_ABS_ACCEL_M_S2`]
+//! takes it instead of the wheels' (one that is not: the wheels', as without an IMU). The mass m is the robot's configured
 //! mass ([`PlatformObserver::with_robot_mass`], as for the robot LSTM); k_d, k_s, c_r, c_v and
 //! ρ² are identified by least squares from push-free runs (`trainer identify-platform`).
 //! f32, no allocation, `no_std`.
@@ -36,6 +40,8 @@ const ROLLING_FADE_M_S: f32 = 0.05;
 pub const MAX_ABS_RPM: f32 = 100_000.0;
 /// Largest motor current taken, A.
 pub const MAX_ABS_CURRENT_A: f32 = 10_000.0;
+/// Largest IMU acceleration taken, m/s² (beyond: the wheels' acceleration is used).
+pub const MAX_ABS_ACCEL_M_S2: f32 = 100.0;
 /// Largest steer angle taken, rad (an encoder reports (−π, π]; a few turns are tolerated).
 pub const MAX_ABS_ANGLE_RAD: f32 = 4.0 * core::f32::consts::PI;
 
@@ -175,7 +181,12 @@ impl PlatformObserver {
             *f += *r * dt;
         }
         let [vx, vy, omega] = velocity;
-        let accel = [rate[0] - omega * vy, rate[1] + omega * vx];
+        let imu = [sample.imu.accel_x_m_s2, sample.imu.accel_y_m_s2];
+        let accel = if imu.iter().all(|a| a.abs() <= MAX_ABS_ACCEL_M_S2) {
+            imu
+        } else {
+            [rate[0] - omega * vy, rate[1] + omega * vx]
+        };
         let speed = pushsense_shared::hypot(vx, vy);
         let rolling = p.rolling_coefficient * m * G * (speed / ROLLING_FADE_M_S).min(1.0);
         let dir = if speed > 0.0 {
@@ -253,6 +264,29 @@ mod tests {
         assert!((last.force_x_n + 40.0).abs() < 0.5, "{last:?}");
         assert!((last.force_y_n + 100.0).abs() < 0.5, "{last:?}");
         assert_eq!(last.flags, 0);
+    }
+
+    #[test]
+    fn an_imus_acceleration_replaces_the_wheels_where_it_is_sound() {
+        // The wheels stand still but the IMU reads 0.5 m/s² along x (the robot slides, say):
+        // the push along x is m·a − Σ F = 80 · 0.5 − 40 = 0. An IMU value that is not finite or
+        // beyond the bound leaves the wheels' acceleration (0 here).
+        let half_pi = core::f32::consts::FRAC_PI_2;
+        let imu = |ax: f32| pushsense_shared::Imu {
+            accel_x_m_s2: ax,
+            accel_y_m_s2: 0.0,
+            ..pushsense_shared::Imu::NONE
+        };
+        for (ax, want_x) in [(0.5, 0.0), (f32::NAN, -40.0), (1e3, -40.0)] {
+            let mut o = PlatformObserver::new(params(), 7).with_robot_mass(80.0);
+            let mut last = Push::none(0);
+            for _ in 0..500 {
+                last = o.push(&sample(half_pi, 0.0, 5.0, 0.5).with_imu(imu(ax)));
+            }
+            assert!((last.force_x_n - want_x).abs() < 0.5, "IMU {ax}: {last:?}");
+            assert!((last.force_y_n + 100.0).abs() < 0.5, "IMU {ax}: {last:?}");
+            assert_eq!(last.flags, 0);
+        }
     }
 
     #[test]

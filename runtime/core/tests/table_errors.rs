@@ -243,14 +243,14 @@ fn sizes_over_capacity() {
             found: 0
         }
     );
-    let e = load_edited(|b| b.architecture.inputs = 17);
+    let e = load_edited(|b| b.architecture.inputs = 21);
     assert_eq!(
         e,
         ModelError::SizeOutOfRange {
             field: "inputs",
             min: 1,
-            max: 16,
-            found: 17
+            max: 20,
+            found: 21
         }
     );
     let e = load_edited(|b| b.architecture.outputs = 5);

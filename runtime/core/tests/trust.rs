@@ -364,3 +364,32 @@ fn a_drive_fault_is_invalid_input_and_leaves_the_state_alone() {
     assert_eq!(s.stats().invalid, 3);
     assert_eq!(s.on_sample(&robot_sample(4, 0.3), 5).unwrap().flags, 0);
 }
+
+/// The IMU's inputs come from the sample's `imu`; a sample without an IMU is invalid input
+/// for a model that reads it (not a zero acceleration).
+#[test]
+fn imu_inputs_are_read_from_the_sample_and_refused_without_an_imu() {
+    let inputs = [
+        InputSignal::ImuAccelX,
+        InputSignal::ImuAccelY,
+        InputSignal::ImuYawRate,
+    ];
+    let bytes = table(&inputs, 2);
+    let model = Model::from_bytes(&bytes).unwrap();
+    let (mut by_sample, mut by_vector) = (
+        Estimator::new(model, Kernel::detect()),
+        Estimator::new(model, Kernel::detect()),
+    );
+    let imu = pushsense_shared::Imu {
+        accel_x_m_s2: 0.75,
+        accel_y_m_s2: -1.5,
+        yaw_rate_rad_s: 0.25,
+        reserved: 0,
+    };
+    let with = MotorSample::single(0, 0, MotorChannel::default()).with_imu(imu);
+    let a = by_sample.push_sample(&with);
+    assert!(a.is_valid());
+    assert_eq!(a.raw, by_vector.push(&[0.75, -1.5, 0.25]).raw);
+    let without = by_sample.push_sample(&MotorSample::single(1, 0, MotorChannel::default()));
+    assert_ne!(without.flags & f::INVALID_INPUT, 0);
+}
