@@ -1,20 +1,22 @@
 #!/bin/sh
-# Reproduces models/robot/ (the robot's push-vector model): generates the three robot
+# Reproduces models/robot/ (the robot's push-vector model), or models/NAME/ from
+# trainer/configs/NAME.toml (`robot-imu`: with the robot's IMU): generates the three robot
 # training families trainer/scenarios/robot-*.toml (3 s runs, seeds 14001-14003: driving and
-# turning with pushes, standing with pushes, hard manoeuvres without any push), trains
-# trainer/configs/robot.toml, exports the weight table, and writes the report with held-out
-# robot sets of fresh seeds (drive-sim's robot families, never used in training).
-# Usage: sh trainer/scripts/train_robot.sh
+# turning with pushes, standing with pushes, hard manoeuvres without any push), trains the
+# config, exports the weight table, and writes the report with held-out robot sets of fresh
+# seeds (drive-sim's robot families, never used in training).
+# Usage: sh trainer/scripts/train_robot.sh [NAME]   (default robot)
 # Data go to $PUSHSENSE_DATA (default target/pushsense-data); existing datasets are reused
 # (trainer/scripts/common.sh): remove them after changing a scenario file.
 set -eu
+NAME=${1:-robot}
 . "$(dirname "$0")/common.sh"
 robot_training_data
 robot_heldout_data
 
-rm -rf models/robot
+rm -rf "models/$NAME"
 # shellcheck disable=SC2086 # TRAIN is a list of directories without spaces
-"$BIN/trainer" train --data $TRAIN --config trainer/configs/robot.toml --out models/robot
-"$BIN/trainer" export models/robot
-"$BIN/trainer" report models/robot --out models/robot/report --extra \
+"$BIN/trainer" train --data $TRAIN --config "trainer/configs/$NAME.toml" --out "models/$NAME"
+"$BIN/trainer" export "models/$NAME"
+"$BIN/trainer" report "models/$NAME" --out "models/$NAME/report" --extra \
     "$DATA/robot-mixed-heldout" "$DATA/robot-lean-heldout"

@@ -79,7 +79,7 @@ fn each_shipped_model_flags_the_other_kind_of_drive_and_not_its_own() {
         "FOC hub drive motors, six-step steering"
     );
 
-    let (robot, robot_foc) = (table("robot"), table("robot-foc"));
+    let (robot, robot_foc, robot_imu) = (table("robot"), table("robot-foc"), table("robot-imu"));
     for (name, bytes, trained) in [
         (
             "robot",
@@ -89,6 +89,16 @@ fn each_shipped_model_flags_the_other_kind_of_drive_and_not_its_own() {
         (
             "robot-foc",
             &robot_foc,
+            kinds(DriveKinds::FIELD_ORIENTED, DriveKinds::SIX_STEP),
+        ),
+        (
+            "robot-imu",
+            &robot_imu,
+            kinds(DriveKinds::SIX_STEP, DriveKinds::SIX_STEP),
+        ),
+        (
+            "robot-foc-imu",
+            &table("robot-foc-imu"),
             kinds(DriveKinds::FIELD_ORIENTED, DriveKinds::SIX_STEP),
         ),
     ] {
@@ -108,6 +118,11 @@ fn each_shipped_model_flags_the_other_kind_of_drive_and_not_its_own() {
             "robot-foc on six-step",
             flagged_robot(&robot_foc, &six_step),
         ),
+        (
+            "robot-imu on six-step",
+            flagged_robot(&robot_imu, &six_step),
+        ),
+        ("robot-imu on FOC", flagged_robot(&robot_imu, &foc)),
     ];
 
     let motor_six = motor_set("tools/scenarios/demo.toml", &dir.join("motor-six-step"));
@@ -133,8 +148,8 @@ fn each_shipped_model_flags_the_other_kind_of_drive_and_not_its_own() {
     for (what, rate) in rates.iter().chain(&motor_rates) {
         eprintln!("{what}: {:.4} of the samples flagged OUT_OF_RANGE", rate);
     }
-    let own = [rates[0], rates[2], motor_rates[0]];
-    let other = [rates[1], rates[3], motor_rates[1]];
+    let own = [rates[0], rates[2], rates[4], motor_rates[0]];
+    let other = [rates[1], rates[3], rates[5], motor_rates[1]];
     for (what, rate) in own {
         assert!(rate < 0.001, "{what}: {rate} flagged");
     }
