@@ -19,7 +19,7 @@ use pushsense_core::{
     DEFAULT_DOB, DEFAULT_MODEL, DEFAULT_PLATFORM, DEFAULT_ROBOT_MODEL, Dob, Estimator,
     EstimatorSession, Kernel, Model, PlatformObserver, SampleEstimator,
 };
-use pushsense_shared::{MAX_MOTOR_CHANNELS, MotorChannel, MotorSample, estimate_flags};
+use pushsense_shared::{Imu, MAX_MOTOR_CHANNELS, MotorChannel, MotorSample, estimate_flags};
 
 /// One harness: its name (the cargo-fuzz target) and the function.
 pub type Harness = (&'static str, fn(&[u8]));
@@ -206,14 +206,16 @@ pub fn controller_params(data: &[u8]) {
 /// Bytes → a stream of samples (sequence numbers, timestamps, receive times, channel counts,
 /// flags, roles and values including NaN, ±∞ and huge numbers) through the session policy of
 /// one shipped estimator, chosen by the first byte (0: LSTM, 1: robot LSTM, 2: disturbance
-/// observer, 3: platform observer, modulo 4), with heartbeats polled in between; the counters
+/// observer, 3: platform observer, 4: the robot LSTM with the IMU's inputs, modulo 5), with
+/// heartbeats polled in between; samples carry an IMU reading or none; the counters
 /// must add up and an estimate not flagged invalid must carry finite numbers.
 pub fn session(data: &[u8]) {
+    const ROBOT_IMU_MODEL: &[u8] = include_bytes!("../../models/robot-imu/model.pstable");
     let Some((&which, stream)) = data.split_first() else {
         return;
     };
     const STALE_NS: u64 = 50_000_000;
-    match which % 4 {
+    match which % 5 {
         0 => {
             let lstm = Model::from_bytes(DEFAULT_MODEL).expect("the shipped model loads");
             let e = Estimator::new(lstm, Kernel::detect());
@@ -221,6 +223,11 @@ pub fn session(data: &[u8]) {
         }
         1 => {
             let robot = Model::from_bytes(DEFAULT_ROBOT_MODEL).expect("the robot model loads");
+            let e = Estimator::new(robot, Kernel::detect()).with_robot_mass(80.0);
+            run_session(stream, EstimatorSession::new(e, STALE_NS, 0));
+        }
+        4 => {
+            let robot = Model::from_bytes(ROBOT_IMU_MODEL).expect("the IMU robot model loads");
             let e = Estimator::new(robot, Kernel::detect()).with_robot_mass(80.0);
             run_session(stream, EstimatorSession::new(e, STALE_NS, 0));
         }
@@ -296,6 +303,14 @@ fn run_session<E: SampleEstimator>(data: &[u8], mut session: EstimatorSession<E>
                 role: bytes.u8() % 3,
                 module: bytes.u8() % 3,
                 reserved: [0; 2],
+            };
+        }
+        if op & 0x20 != 0 {
+            s.imu = Imu {
+                accel_x_m_s2: bytes.f32(),
+                accel_y_m_s2: bytes.f32(),
+                yaw_rate_rad_s: bytes.f32(),
+                reserved: 0,
             };
         }
         let before = session.stats();
@@ -439,9 +454,19 @@ fn session_seeds() -> Vec<Vec<u8>> {
     restart.extend([0x00, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1]);
     let mut nan = steady.clone();
     nan.extend([0x05, 1, 1, 0, 0, 0, 0xc0, 0x7f]);
-    // Each stream through each of the four estimators.
-    [steady, restart, nan]
+    // The steady stream with an IMU reading in every sample (op bit 0x20).
+    let with_imu: Vec<u8> = steady
+        .chunks(3 + 4 * 18)
+        .flat_map(|rec| {
+            let mut rec = rec.to_vec();
+            rec[0] |= 0x20;
+            rec.extend([1, 8, 0, 1, 0, 0, 1, 2, 0]);
+            rec
+        })
+        .collect();
+    // Each stream through each of the five estimators.
+    [steady, restart, nan, with_imu]
         .iter()
-        .flat_map(|stream| (0..4u8).map(move |which| [&[which][..], stream].concat()))
+        .flat_map(|stream| (0..5u8).map(move |which| [&[which][..], stream].concat()))
         .collect()
 }

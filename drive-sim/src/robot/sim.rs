@@ -629,10 +629,7 @@ impl RobotSimulation {
         }
         self.produced += 1;
         let imu = self.imu_reading();
-        Some(RobotSample {
-            imu,
-            ..self.finish_sample()
-        })
+        Some(self.finish_sample(imu))
     }
 
     /// The IMU's reading of the sample just simulated: the centre of mass's mean acceleration
@@ -656,7 +653,7 @@ impl RobotSimulation {
         }
     }
 
-    fn finish_sample(&self) -> RobotSample {
+    fn finish_sample(&self, imu: Imu) -> RobotSample {
         let s = &self.sums;
         let ticks = self.ticks_per_sample as f64;
         let steps = ticks * self.drives[0].steps_per_tick() as f64;
@@ -731,7 +728,7 @@ impl RobotSimulation {
                 .collect(),
             impulse_n_s: s.impulse,
             angular_impulse_nm_s: s.angular_impulse,
-            imu: Imu::NONE,
+            imu,
         }
     }
 
