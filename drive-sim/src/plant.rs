@@ -131,6 +131,10 @@ pub struct Plant {
     linear_friction: f64,
     quadratic_friction: f64,
     sectors: &'static SectorTable,
+    /// Whether `sectors` is [`REVERSE_SECTORS`] (kept apart: a `const` has no address of its
+    /// own, so comparing `sectors` with `&REVERSE_SECTORS` depended on how the code was split
+    /// into codegen units).
+    reverse: bool,
     sector: usize,
     sector_lo: f64,
     sector_hi: f64,
@@ -231,6 +235,7 @@ impl Plant {
             linear_friction: linear_nm_per_rad_s,
             quadratic_friction: quadratic_nm_per_rad_s2,
             sectors: &SECTORS,
+            reverse: false,
             sector: 0,
             sector_lo: sector_bounds(0).0,
             sector_hi: sector_bounds(0).1,
@@ -251,7 +256,7 @@ impl Plant {
 
     /// Whether the drive commutes in reverse.
     pub fn is_reverse(&self) -> bool {
-        core::ptr::eq(self.sectors, &REVERSE_SECTORS)
+        self.reverse
     }
 
     /// Switches the commutation direction (the phase currents carry over). The controller
@@ -260,6 +265,7 @@ impl Plant {
         if reverse != self.is_reverse() {
             let i = self.phase_current_a();
             self.sectors = if reverse { &REVERSE_SECTORS } else { &SECTORS };
+            self.reverse = reverse;
             self.assign_roles(i);
         }
     }
