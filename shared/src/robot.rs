@@ -148,31 +148,31 @@ pub struct RobotChannel {
 /// [`ROBOT_IMU_CHANNELS`].
 pub fn robot_input_channels(modules: usize) -> Vec<RobotChannel> {
     let mut out = robot_input_channels_without_imu(modules);
-    out.extend(ROBOT_IMU_CHANNELS.iter().map(|c| RobotChannel {
-        name: c.name.to_owned(),
+    out.extend(ROBOT_IMU_CHANNELS.iter().map(|c| robot_channel("", c)));
+    out
+}
+
+/// The robot channel `c` named with `prefix`.
+fn robot_channel(prefix: &str, c: &ChannelSpec) -> RobotChannel {
+    RobotChannel {
+        name: format!("{prefix}{}", c.name),
         unit: c.unit,
         description: c.description,
-    }));
-    out
+    }
 }
 
 /// [`robot_input_channels`] as datasets had them before the IMU: up to the command.
 pub fn robot_input_channels_without_imu(modules: usize) -> Vec<RobotChannel> {
     let mut out = Vec::new();
-    let channel = |prefix: &str, c: &ChannelSpec| RobotChannel {
-        name: format!("{prefix}{}", c.name),
-        unit: c.unit,
-        description: c.description,
-    };
     for m in 0..modules {
         for c in &ROBOT_MOTOR_CHANNELS {
-            out.push(channel(&format!("drive{m}_"), c));
+            out.push(robot_channel(&format!("drive{m}_"), c));
         }
         for c in ROBOT_MOTOR_CHANNELS.iter().chain([&STEER_ANGLE_CHANNEL]) {
-            out.push(channel(&format!("steer{m}_"), c));
+            out.push(robot_channel(&format!("steer{m}_"), c));
         }
     }
-    out.extend(ROBOT_COMMAND_CHANNELS.iter().map(|c| channel("", c)));
+    out.extend(ROBOT_COMMAND_CHANNELS.iter().map(|c| robot_channel("", c)));
     out
 }
 

@@ -17,9 +17,9 @@
 //! then a first-order low-pass at `output_filter_hz`. The wheels give the platform's motion
 //! only while every module rolls along its heading; an IMU's accelerometer measures a
 //! directly, so a sample whose IMU acceleration is finite and within [`MAX_ABS_ACCEL_M_S2`]
-//! takes it instead of the wheels' (one that is not: the wheels', as without an IMU). The mass m is the robot's configured
-//! mass ([`PlatformObserver::with_robot_mass`], as for the robot LSTM); k_d, k_s, c_r, c_v and
-//! ρ² are identified by least squares from push-free runs (`trainer identify-platform`).
+//! takes it instead of the wheels' (one that is not: the wheels', as without an IMU). The
+//! mass m is the robot's configured mass ([`PlatformObserver::with_robot_mass`], as for the
+//! robot LSTM); k_d, k_s, c_r, c_v and ρ² are identified by least squares from push-free runs (`trainer identify-platform`).
 //! f32, no allocation, `no_std`.
 //!
 //! Invalid input (a module channel missing, a value NaN or ±∞ or beyond [`MAX_ABS_RPM`],
