@@ -205,12 +205,13 @@ pub fn controller_params(data: &[u8]) {
 
 /// Bytes → a stream of samples (sequence numbers, timestamps, receive times, channel counts,
 /// flags, roles and values including NaN, ±∞ and huge numbers) through the session policy of
-/// one shipped estimator, chosen by the first byte (0: LSTM, 1: robot LSTM, 2: disturbance
-/// observer, 3: platform observer, 4: the robot LSTM with the IMU's inputs, modulo 5), with
+/// one shipped estimator, chosen by the first byte (0: LSTM, 1: the robot LSTM without the
+/// IMU's inputs, 2: disturbance observer, 3: platform observer, 4: the embedded robot LSTM,
+/// which reads the IMU, modulo 5), with
 /// heartbeats polled in between; samples carry an IMU reading or none; the counters
 /// must add up and an estimate not flagged invalid must carry finite numbers.
 pub fn session(data: &[u8]) {
-    const ROBOT_IMU_MODEL: &[u8] = include_bytes!("../../models/robot-imu/model.pstable");
+    const ROBOT_WITHOUT_IMU: &[u8] = include_bytes!("../../models/robot/model.pstable");
     let Some((&which, stream)) = data.split_first() else {
         return;
     };
@@ -222,12 +223,12 @@ pub fn session(data: &[u8]) {
             run_session(stream, EstimatorSession::new(e, STALE_NS, 0));
         }
         1 => {
-            let robot = Model::from_bytes(DEFAULT_ROBOT_MODEL).expect("the robot model loads");
+            let robot = Model::from_bytes(ROBOT_WITHOUT_IMU).expect("the robot model loads");
             let e = Estimator::new(robot, Kernel::detect()).with_robot_mass(80.0);
             run_session(stream, EstimatorSession::new(e, STALE_NS, 0));
         }
         4 => {
-            let robot = Model::from_bytes(ROBOT_IMU_MODEL).expect("the IMU robot model loads");
+            let robot = Model::from_bytes(DEFAULT_ROBOT_MODEL).expect("the IMU robot model loads");
             let e = Estimator::new(robot, Kernel::detect()).with_robot_mass(80.0);
             run_session(stream, EstimatorSession::new(e, STALE_NS, 0));
         }
@@ -362,6 +363,7 @@ pub fn seeds(name: &str, root: &Path) -> Vec<Vec<u8>> {
         "weight_table" => &[
             "models/default.pstable",
             "models/robot/model.pstable",
+            "models/robot-imu/model.pstable",
             "models/wide/model.pstable",
         ],
         "observer_table" => &["models/dob/default.psdob"],

@@ -118,7 +118,7 @@
 //!
 //! [`DEFAULT_MODEL`] (one motor), [`DEFAULT_ROBOT_MODEL`], [`DEFAULT_DOB`] and
 //! [`DEFAULT_PLATFORM`] are the repository's `models/default.pstable`,
-//! `models/robot/model.pstable`, `models/dob/default.psdob` and `models/platform/default.psplat`,
+//! `models/robot-imu/model.pstable`, `models/dob/default.psdob` and `models/platform/default.psplat`,
 //! embedded with `include_bytes!` (so a bare-metal build can use
 //! them too; they cost nothing when unused).
 //!
@@ -170,11 +170,12 @@ pub const DEFAULT_MODEL: &[u8] = include_bytes!(concat!(
     "/../../models/default.pstable"
 ));
 
-/// The shipped robot model (`models/robot/model.pstable`): the push vector from both swerve
-/// modules and the robot's configured mass.
+/// The shipped robot model (`models/robot-imu/model.pstable`): the push vector from both
+/// swerve modules, the robot's IMU and its configured mass (samples without an IMU reading are
+/// `INVALID_INPUT` to it; `models/robot/model.pstable` reads no IMU).
 pub const DEFAULT_ROBOT_MODEL: &[u8] = include_bytes!(concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../models/robot/model.pstable"
+    "/../../models/robot-imu/model.pstable"
 ));
 
 /// The shipped platform-observer table (`models/platform/default.psplat`, written by

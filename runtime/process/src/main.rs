@@ -307,9 +307,20 @@ fn load<'b>(args: &ModelArgs, robot: bool, bytes: &'b mut Vec<u8>) -> Result<Mod
     if model.architecture().outputs == 0 {
         bail!("the weight table {} has no output", source.display());
     }
-    let needs_mass = model
-        .input_signals()
-        .contains(&pushsense_shared::weight_table::InputSignal::RobotMass);
+    use pushsense_shared::weight_table::InputSignal;
+    let needs_mass = model.input_signals().contains(&InputSignal::RobotMass);
+    if model.input_signals().iter().any(|s| {
+        matches!(
+            s,
+            InputSignal::ImuAccelX | InputSignal::ImuAccelY | InputSignal::ImuYawRate
+        )
+    }) {
+        tracing::info!(
+            table = %source.display(),
+            "the model reads the robot's IMU: samples without an IMU reading are answered \
+             INVALID_INPUT (for a robot without one: --model models/robot/model.pstable)"
+        );
+    }
     if !needs_mass && args.robot_mass_kg.is_some() {
         bail!(
             "--robot-mass-kg is for a robot model; {} does not read the mass",

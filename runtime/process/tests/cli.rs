@@ -152,7 +152,7 @@ fn eval_of_a_robot_dataset_with_both_robot_estimators() {
     };
     let robot_model = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../models/robot/model.pstable"
+        "/../../models/robot-imu/model.pstable"
     );
     // Without --model a robot dataset is answered by the embedded robot model.
     let lstm = json(&[]);
