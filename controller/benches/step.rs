@@ -8,7 +8,7 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use pushsense_controller::{Controller, Params};
 use pushsense_core::{DEFAULT_ROBOT_MODEL, Estimator, Kernel, Model};
-use pushsense_shared::{ForceEstimate, MotorChannel, MotorRole, MotorSample};
+use pushsense_shared::{ForceEstimate, Imu, MotorChannel, MotorRole, MotorSample};
 
 /// 2 000 estimates: a 150 N push at 30° for 1 s, then 1 s of nothing, cycled, so the
 /// controller passes through engaged, stopping and idle.
@@ -28,7 +28,8 @@ fn estimates() -> Vec<ForceEstimate> {
         .collect()
 }
 
-/// A robot sample: both modules at 0.2 rad, wheels turning, some current.
+/// A robot sample: both modules at 0.2 rad, wheels turning, some current, an IMU reading
+/// (the embedded robot model reads it; without one it would refuse the sample at once).
 fn robot_sample(seq: u64) -> MotorSample {
     let t = seq as f32;
     MotorSample::two_modules(seq, seq * 1_000_000, |_, role| MotorChannel {
@@ -37,6 +38,12 @@ fn robot_sample(seq: u64) -> MotorSample {
         dc_voltage_v: 24.0,
         angle_rad: 0.2,
         ..MotorChannel::default()
+    })
+    .with_imu(Imu {
+        accel_x_m_s2: 0.1 * (0.01 * t).sin(),
+        accel_y_m_s2: 0.02,
+        yaw_rate_rad_s: 0.05,
+        reserved: 0,
     })
 }
 
@@ -55,6 +62,11 @@ fn bench(c: &mut Criterion) {
     let kernel = Kernel::detect();
     let mut est = Estimator::new(model, kernel).with_robot_mass(80.0);
     let samples: Vec<MotorSample> = (0..64).map(robot_sample).collect();
+    let answered = est.push_sample(&samples[0]);
+    assert!(
+        answered.is_valid(),
+        "the bench's sample must be answered: {answered:?}"
+    );
     let mut seq = 0usize;
     group.bench_function(format!("robot-lstm-step-{}", kernel.name()), |b| {
         b.iter(|| {

@@ -1,7 +1,8 @@
 //! The same LSTM + linear model, stateful, batch 1, one step per sample: this crate's
 //! fixed-point estimator (AVX2 and portable) next to candle (f32, CPU) on the same weights —
-//! 2-layer single-motor models of hidden 32, 80 and 152, and a model of the shipped robot
-//! model's shape (1 × 32 over 16 inputs, 2 outputs: `trainer/configs/robot.toml`).
+//! 2-layer single-motor models of hidden 32, 80 and 152, and models of the robot models'
+//! shapes: 1 × 32 over 16 inputs (`trainer/configs/robot.toml`) and over 19 (the embedded
+//! robot model, `trainer/configs/robot-imu.toml`), 2 outputs.
 //!
 //! `cargo bench -p pushsense-core --features peers --bench peers`
 //!
@@ -113,11 +114,13 @@ fn inputs(n: usize) -> Vec<Vec<f32>> {
 
 fn bench(c: &mut Criterion) {
     let robot_inputs = [InputSignal::Speed; 16];
-    let shapes: [(&str, &[InputSignal], usize, usize, usize); 4] = [
+    let robot_imu_inputs = [InputSignal::Speed; 19];
+    let shapes: [(&str, &[InputSignal], usize, usize, usize); 5] = [
         ("h32", &InputSignal::DEFAULT_INPUTS, 2, 32, 1),
         ("h80", &InputSignal::DEFAULT_INPUTS, 2, 80, 1),
         ("h152", &InputSignal::DEFAULT_INPUTS, 2, 152, 1),
         ("robot-1x32-16in-2out", &robot_inputs, 1, 32, 2),
+        ("robot-imu-1x32-19in-2out", &robot_imu_inputs, 1, 32, 2),
     ];
     for (name, signals, layers, hidden, outputs) in shapes {
         let xs = inputs(signals.len());
