@@ -16,6 +16,10 @@
 # rigid-body estimator fitted to the very windows it is scored on (needs numpy).
 # Usage: sh trainer/scripts/sim_to_real_curve.sh   (logs, models and scores go to $OUT,
 # default $PUSHSENSE_DATA/sim-to-real)
+#        sh trainer/scripts/sim_to_real_curve.sh seeds   the issue's 5-minute point alone —
+# the encoder robot's "mix" — trained with the configuration's seed 1-5 and the log weighted
+# 1 (as in the curve) and 4 (`--weights 4,1,…`): how much of the worst window is the seed's
+# (scores in $OUT/seeds.jsonl)
 set -eu
 . "$(dirname "$0")/common.sh"
 cargo build --release -p pushsense-tools -p pushsense-bridge
@@ -46,36 +50,69 @@ score() { # MODEL_DIR ROBOT LABEL HELDOUT: one JSON line per held-out set
     done
 }
 
-: > "$OUT/scores.jsonl"
-: > "$OUT/bounds.jsonl"
-for robot in halls encoder; do
-    case $robot in
+user_robot() { # ROBOT: sets scenario and user, generates its log and held-out sets
+    case $1 in
     halls) scenario=trainer/scenarios/finetune-foc-user.toml user=foc-user ;;
     encoder) scenario=trainer/scenarios/finetune-foc-encoder-user.toml user=foc-encoder-user ;;
     esac
     gen "$user" --scenario "$scenario"
     gen "$user-heldout" --scenario "$scenario" --seed 7802 --runs 30
-    python3 trainer/scripts/physics_bound.py "$DATA/$user-heldout" | sed "s/^{/{\"robot\":\"$robot\",/" >> "$OUT/bounds.jsonl"
+    python3 trainer/scripts/physics_bound.py "$DATA/$user-heldout" | sed "s/^{/{\"robot\":\"$1\",/" >> "$OUT/bounds.jsonl"
+}
+
+user_log() { # MINUTES: the first MINUTES of the user's robot as a CSV log, imported in 10 s
+    # and 3 s runs (sets data)
+    log="$OUT/$user-$1min.csv"
+    data="$DATA/$user-$1min"
+    [ -f "$log" ] || "$BIN/pushsense" log-csv --data "$DATA/$user" --runs $((6 * $1)) \
+        --out "$log" --load-cell-noise-n 2 --load-cell-delay 5 --seed "$1"
+    import "$log" 10 "$data" "$scenario"
+    import "$log" 3 "$data-3s" "$scenario"
+}
+
+fine_tune() { # HOW LABEL ROBOT SCORES CONFIG [trainer train args]: train, export and score
+    how=$1 label=$2 robot=$3 scores=$4 config=$5
+    shift 5
+    model="$OUT/$robot-$label"
+    rm -rf "$model"
+    case $how in
+    init) set -- --data "$data" --init models/default "$@" ;;
+    mix)
+        # shellcheck disable=SC2086 # REHEARSE is a list of directories without spaces
+        set -- --data "$data-3s" $REHEARSE --init models/default "$@"
+        ;;
+    scratch) set -- --data "$data" "$@" ;;
+    esac
+    "$BIN/trainer" train "$@" --config "$config" --out "$model"
+    "$BIN/trainer" export "$model"
+    score "$model" "$robot" "$label" "$user-heldout" >> "$scores"
+}
+
+: > "$OUT/bounds.jsonl"
+if [ "${1:-}" = seeds ]; then
+    : > "$OUT/seeds.jsonl"
+    user_robot encoder
+    user_log 5
+    for weight in 1 4; do
+        for seed in 1 2 3 4 5; do
+            config="$OUT/finetune-seed$seed.toml"
+            sed "s/^seed = .*/seed = $seed/" trainer/configs/finetune.toml > "$config"
+            fine_tune mix "mix-5min-w$weight-seed$seed" encoder "$OUT/seeds.jsonl" "$config" \
+                --weights "$weight,1,1,1,1,1,1"
+        done
+    done
+    python3 trainer/scripts/sim_to_real_table.py "$OUT/seeds.jsonl" "$OUT/bounds.jsonl"
+    exit 0
+fi
+: > "$OUT/scores.jsonl"
+for robot in halls encoder; do
+    user_robot "$robot"
     score models/default "$robot" shipped "$user-heldout" >> "$OUT/scores.jsonl"
     for minutes in 1 2 5 10 20; do
-        log="$OUT/$user-${minutes}min.csv"
-        data="$DATA/$user-${minutes}min"
-        [ -f "$log" ] || "$BIN/pushsense" log-csv --data "$DATA/$user" --runs $((6 * minutes)) \
-            --out "$log" --load-cell-noise-n 2 --load-cell-delay 5 --seed "$minutes"
-        import "$log" 10 "$data" "$scenario"
-        import "$log" 3 "$data-3s" "$scenario"
+        user_log "$minutes"
         for how in init mix scratch; do
-            model="$OUT/$robot-$how-${minutes}min"
-            rm -rf "$model"
-            case $how in
-            init) set -- --data "$data" --init models/default ;;
-            # shellcheck disable=SC2086 # REHEARSE is a list of directories without spaces
-            mix) set -- --data "$data-3s" $REHEARSE --init models/default ;;
-            scratch) set -- --data "$data" ;;
-            esac
-            "$BIN/trainer" train "$@" --config trainer/configs/finetune.toml --out "$model"
-            "$BIN/trainer" export "$model"
-            score "$model" "$robot" "$how-${minutes}min" "$user-heldout" >> "$OUT/scores.jsonl"
+            fine_tune "$how" "$how-${minutes}min" "$robot" "$OUT/scores.jsonl" \
+                trainer/configs/finetune.toml
         done
     done
 done
