@@ -1,14 +1,15 @@
 #!/bin/sh
-# Robot LSTMs (models/robot by default; any model directories given) against the platform
-# observer (models/platform, embedded in the runtime) on held-out robot sets: drive-sim's
-# robot families with fresh seeds and trainer/scenarios/robot-check-*.toml (standing, driving
-# straight, turning, no push, beyond the training ranges). All run through
+# Robot LSTMs (models/robot-imu, the runtime's embedded robot model, by default; any model
+# directories given) against the platform observer (models/platform, embedded in the
+# runtime) on held-out robot sets: drive-sim's robot families with fresh seeds and
+# trainer/scenarios/robot-check-*.toml (standing, driving straight, turning, no push, beyond
+# the training ranges). All run through
 # `pushsense-runtime eval` (the session path) with each run's mass; prints one Markdown row
 # per set and estimator (BENCHMARKS.md, "Robot"), an LSTM named by its directory.
 # Usage: sh trainer/scripts/compare_robot.sh [MODEL_DIR...]   (needs python3 for the JSON)
 # Data go to $PUSHSENSE_DATA (default target/pushsense-data); existing datasets are reused.
 set -eu
-MODELS=${*:-models/robot}
+MODELS=${*:-models/robot-imu}
 . "$(dirname "$0")/common.sh"
 cargo build --release -p pushsense-runtime
 robot_heldout_data
