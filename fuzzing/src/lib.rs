@@ -17,7 +17,8 @@ use pushsense_bridge::frame::{Frame, FrameKind, parse_candump_line};
 use pushsense_bridge::signal::{Negate, Signal, SignalSet};
 use pushsense_core::{
     DEFAULT_DOB, DEFAULT_MODEL, DEFAULT_PLATFORM, DEFAULT_ROBOT_MODEL, Dob, Estimator,
-    EstimatorSession, Kernel, Model, PlatformObserver, SampleEstimator,
+    EstimatorSession, ImuFallback, Kernel, Model, PlatformObserver, ROBOT_MODEL_WITHOUT_IMU,
+    SampleEstimator,
 };
 use pushsense_shared::{Imu, MAX_MOTOR_CHANNELS, MotorChannel, MotorSample, estimate_flags};
 
@@ -206,16 +207,19 @@ pub fn controller_params(data: &[u8]) {
 /// Bytes → a stream of samples (sequence numbers, timestamps, receive times, channel counts,
 /// flags, roles and values including NaN, ±∞ and huge numbers) through the session policy of
 /// one shipped estimator, chosen by the first byte (0: LSTM, 1: the robot LSTM without the
-/// IMU's inputs, 2: disturbance observer, 3: platform observer, 4: the embedded robot LSTM,
-/// which reads the IMU, modulo 5), with
+/// IMU's inputs, 2: disturbance observer, 3: platform observer, 4: the runtime's robot
+/// default, the IMU model or the one without by each session's first sample, modulo 5), with
 /// heartbeats polled in between; samples carry an IMU reading or none; the counters
 /// must add up and an estimate not flagged invalid must carry finite numbers.
 pub fn session(data: &[u8]) {
-    const ROBOT_WITHOUT_IMU: &[u8] = include_bytes!("../../models/robot/model.pstable");
     let Some((&which, stream)) = data.split_first() else {
         return;
     };
     const STALE_NS: u64 = 50_000_000;
+    let robot = |table| {
+        let model = Model::from_bytes(table).expect("the shipped robot models load");
+        Estimator::new(model, Kernel::detect()).with_robot_mass(80.0)
+    };
     match which % 5 {
         0 => {
             let lstm = Model::from_bytes(DEFAULT_MODEL).expect("the shipped model loads");
@@ -223,13 +227,13 @@ pub fn session(data: &[u8]) {
             run_session(stream, EstimatorSession::new(e, STALE_NS, 0));
         }
         1 => {
-            let robot = Model::from_bytes(ROBOT_WITHOUT_IMU).expect("the robot model loads");
-            let e = Estimator::new(robot, Kernel::detect()).with_robot_mass(80.0);
-            run_session(stream, EstimatorSession::new(e, STALE_NS, 0));
+            run_session(
+                stream,
+                EstimatorSession::new(robot(ROBOT_MODEL_WITHOUT_IMU), STALE_NS, 0),
+            );
         }
         4 => {
-            let robot = Model::from_bytes(DEFAULT_ROBOT_MODEL).expect("the IMU robot model loads");
-            let e = Estimator::new(robot, Kernel::detect()).with_robot_mass(80.0);
+            let e = ImuFallback::new(robot(DEFAULT_ROBOT_MODEL), robot(ROBOT_MODEL_WITHOUT_IMU));
             run_session(stream, EstimatorSession::new(e, STALE_NS, 0));
         }
         2 => {

@@ -243,6 +243,14 @@ impl Imu {
         reserved: 0,
     };
 
+    /// Whether this is a reading: its accelerations and yaw rate all finite (a model that reads
+    /// the IMU answers anything else `INVALID_INPUT`).
+    pub fn is_reading(&self) -> bool {
+        self.accel_x_m_s2.is_finite()
+            && self.accel_y_m_s2.is_finite()
+            && self.yaw_rate_rad_s.is_finite()
+    }
+
     /// Whether two readings hold the same bits (unlike `==`, a NaN equals itself).
     pub fn same_bits(&self, other: &Self) -> bool {
         let f = |i: &Self| {

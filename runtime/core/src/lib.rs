@@ -116,11 +116,12 @@
 //!
 //! # The shipped tables
 //!
-//! [`DEFAULT_MODEL`] (one motor), [`DEFAULT_ROBOT_MODEL`], [`DEFAULT_DOB`] and
-//! [`DEFAULT_PLATFORM`] are the repository's `models/default.pstable`,
-//! `models/robot-imu/model.pstable`, `models/dob/default.psdob` and `models/platform/default.psplat`,
-//! embedded with `include_bytes!` (so a bare-metal build can use
-//! them too; they cost nothing when unused).
+//! [`DEFAULT_MODEL`] (one motor), [`DEFAULT_ROBOT_MODEL`], [`ROBOT_MODEL_WITHOUT_IMU`],
+//! [`DEFAULT_DOB`] and [`DEFAULT_PLATFORM`] are the repository's `models/default.pstable`,
+//! `models/robot-imu/model.pstable`, `models/robot/model.pstable`, `models/dob/default.psdob`
+//! and `models/platform/default.psplat`, embedded with `include_bytes!` (so a bare-metal build
+//! can use them too; they cost nothing when unused). The runtime answers a robot with the
+//! first two behind an [`ImuFallback`]: the IMU model where the samples carry an IMU reading.
 //!
 //! # Features
 //!
@@ -161,7 +162,8 @@ pub use kernel::Kernel;
 pub use model::{Model, ModelError, OutputLayout};
 pub use platform::PlatformObserver;
 pub use session::{
-    DobSession, EstimatorSession, PlatformSession, SampleEstimator, Session, SessionStats,
+    DobSession, EstimatorSession, ImuFallback, PlatformSession, SampleEstimator, Session,
+    SessionStats,
 };
 
 /// The shipped default model (`models/default.pstable`).
@@ -172,10 +174,18 @@ pub const DEFAULT_MODEL: &[u8] = include_bytes!(concat!(
 
 /// The shipped robot model (`models/robot-imu/model.pstable`): the push vector from both
 /// swerve modules, the robot's IMU and its configured mass (samples without an IMU reading are
-/// `INVALID_INPUT` to it; `models/robot/model.pstable` reads no IMU).
+/// `INVALID_INPUT` to it; [`ROBOT_MODEL_WITHOUT_IMU`] reads no IMU).
 pub const DEFAULT_ROBOT_MODEL: &[u8] = include_bytes!(concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/../../models/robot-imu/model.pstable"
+));
+
+/// The shipped robot model for a robot without an IMU (`models/robot/model.pstable`): both
+/// swerve modules and the configured mass, less accurate than [`DEFAULT_ROBOT_MODEL`]
+/// (BENCHMARKS.md "Robot").
+pub const ROBOT_MODEL_WITHOUT_IMU: &[u8] = include_bytes!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../models/robot/model.pstable"
 ));
 
 /// The shipped platform-observer table (`models/platform/default.psplat`, written by

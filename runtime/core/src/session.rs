@@ -90,6 +90,63 @@ impl SampleEstimator for PlatformObserver {
     }
 }
 
+/// Two estimators of one push, `imu` reading the robot's IMU: each publisher session (from the
+/// start, and again after every restart) is answered by `imu` when its first sample carries
+/// an IMU reading ([`Imu::is_reading`](pushsense_shared::Imu::is_reading)) and by `fallback`
+/// when it does not. The choice holds for the session: an IMU that stops reading later makes
+/// `imu` answer `INVALID_INPUT`, as it would alone. Estimates carry the answering table's
+/// `model_id` (`imu`'s before the first sample).
+#[derive(Debug, Clone)]
+pub struct ImuFallback<A, B> {
+    imu: A,
+    fallback: B,
+    /// Whether this session reads the IMU; `None` until its first sample.
+    reads_imu: Option<bool>,
+}
+
+impl<A, B> ImuFallback<A, B> {
+    /// `imu` for samples with an IMU reading, `fallback` for the others.
+    pub fn new(imu: A, fallback: B) -> Self {
+        Self {
+            imu,
+            fallback,
+            reads_imu: None,
+        }
+    }
+
+    /// Whether the current session is answered by the IMU estimator (`None` before its first
+    /// sample).
+    pub fn reads_imu(&self) -> Option<bool> {
+        self.reads_imu
+    }
+}
+
+impl<A: SampleEstimator, B: SampleEstimator> SampleEstimator for ImuFallback<A, B> {
+    fn model_id(&self) -> u32 {
+        match self.reads_imu {
+            Some(false) => self.fallback.model_id(),
+            _ => self.imu.model_id(),
+        }
+    }
+
+    fn reset(&mut self) {
+        self.imu.reset();
+        self.fallback.reset();
+        self.reads_imu = None;
+    }
+
+    fn estimate(&mut self, sample: &MotorSample) -> Push {
+        if *self
+            .reads_imu
+            .get_or_insert_with(|| sample.imu.is_reading())
+        {
+            self.imu.estimate(sample)
+        } else {
+            self.fallback.estimate(sample)
+        }
+    }
+}
+
 /// The session of the fixed-point LSTM.
 pub type Session<'a> = EstimatorSession<Estimator<'a>>;
 /// The session of the disturbance observer.
@@ -124,7 +181,6 @@ pub struct SessionStats {
 #[derive(Debug, Clone)]
 pub struct EstimatorSession<E> {
     estimator: E,
-    model_id: u32,
     stale_after_ns: u64,
     last: Option<(u64, u64)>,
     /// Time of the last sample, or of the last heartbeat, or of the start.
@@ -136,10 +192,8 @@ impl<E: SampleEstimator> EstimatorSession<E> {
     /// A session over `estimator`, starting at `now_ns`; heartbeats after `stale_after_ns` of
     /// silence (at least 1 ns).
     pub fn new(estimator: E, stale_after_ns: u64, now_ns: u64) -> Self {
-        let model_id = estimator.model_id();
         Self {
             estimator,
-            model_id,
             stale_after_ns: stale_after_ns.max(1),
             last: None,
             quiet_since_ns: now_ns,
@@ -152,9 +206,9 @@ impl<E: SampleEstimator> EstimatorSession<E> {
         self.stats
     }
 
-    /// The `model_id` put on every estimate (the table's checksum).
+    /// The `model_id` put on the next estimate (the answering table's checksum).
     pub fn model_id(&self) -> u32 {
-        self.model_id
+        self.estimator.model_id()
     }
 
     /// Handles one sample received at `now_ns`; `None` if it is ignored as a replay.
@@ -189,7 +243,7 @@ impl<E: SampleEstimator> EstimatorSession<E> {
             self.stats.out_of_range += 1;
         }
         push.flags |= flags;
-        Some(push.message(sample.seq, sample.timestamp_ns, now_ns, self.model_id))
+        Some(push.message(sample.seq, sample.timestamp_ns, now_ns, self.model_id()))
     }
 
     /// When the next heartbeat is due if no sample arrives (CLOCK_MONOTONIC ns).
@@ -206,6 +260,6 @@ impl<E: SampleEstimator> EstimatorSession<E> {
         self.quiet_since_ns = now_ns;
         self.stats.stale_heartbeats += 1;
         let (seq, ts) = self.last.unwrap_or((0, 0));
-        Some(Push::none(estimate_flags::STALE).message(seq, ts, now_ns, self.model_id))
+        Some(Push::none(estimate_flags::STALE).message(seq, ts, now_ns, self.model_id()))
     }
 }

@@ -393,3 +393,83 @@ fn imu_inputs_are_read_from_the_sample_and_refused_without_an_imu() {
     let without = by_sample.push_sample(&MotorSample::single(1, 0, MotorChannel::default()));
     assert_ne!(without.flags & f::INVALID_INPUT, 0);
 }
+
+/// The runtime's robot default: each publisher session is answered by the IMU model when its
+/// first sample carries an IMU reading and by the model without one otherwise, bit for bit
+/// as each alone; the choice holds until a restart, which chooses afresh.
+#[test]
+fn the_embedded_robot_models_answer_by_whether_the_samples_carry_an_imu() {
+    use pushsense_core::{
+        DEFAULT_ROBOT_MODEL, EstimatorSession, ImuFallback, ROBOT_MODEL_WITHOUT_IMU,
+    };
+    let lstm = |table| {
+        Estimator::new(Model::from_bytes(table).unwrap(), Kernel::detect()).with_robot_mass(80.0)
+    };
+    let imu_id = Model::from_bytes(DEFAULT_ROBOT_MODEL).unwrap().checksum();
+    let without_id = Model::from_bytes(ROBOT_MODEL_WITHOUT_IMU)
+        .unwrap()
+        .checksum();
+    assert_ne!(imu_id, without_id);
+    let reading = pushsense_shared::Imu {
+        accel_x_m_s2: 0.2,
+        accel_y_m_s2: -0.1,
+        yaw_rate_rad_s: 0.05,
+        reserved: 0,
+    };
+    // Sample k of a publisher that started at time `t0`.
+    let sample = |k: u64, t0: u64, imu: bool| {
+        let mut s = robot_sample(k, 0.1 * k as f32);
+        s.timestamp_ns = t0 + k;
+        if imu { s.with_imu(reading) } else { s }
+    };
+    let same = |a: &pushsense_shared::ForceEstimate, b: &pushsense_shared::ForceEstimate| {
+        assert_eq!(a.flags, b.flags);
+        assert_eq!(a.model_id, b.model_id);
+        assert_eq!(a.force_x_n.to_bits(), b.force_x_n.to_bits());
+        assert_eq!(a.force_y_n.to_bits(), b.force_y_n.to_bits());
+    };
+
+    let mut both = EstimatorSession::new(
+        ImuFallback::new(lstm(DEFAULT_ROBOT_MODEL), lstm(ROBOT_MODEL_WITHOUT_IMU)),
+        1_000,
+        0,
+    );
+    assert_eq!(
+        both.model_id(),
+        imu_id,
+        "the IMU model's id before any sample"
+    );
+    // A publisher with an IMU: the IMU model, as alone.
+    let mut alone = Session::new(lstm(DEFAULT_ROBOT_MODEL), 1_000, 0);
+    for k in 0..20 {
+        let s = sample(k, 100, true);
+        let e = both.on_sample(&s, s.timestamp_ns).unwrap();
+        assert_eq!(e.flags & f::INVALID_INPUT, 0, "sample {k}");
+        same(&e, &alone.on_sample(&s, s.timestamp_ns).unwrap());
+    }
+    // Its IMU stops reading: the choice holds, so the IMU model refuses the sample.
+    let s = sample(20, 100, false);
+    let e = both.on_sample(&s, s.timestamp_ns).unwrap();
+    assert_ne!(e.flags & f::INVALID_INPUT, 0);
+    assert_eq!(e.model_id, imu_id);
+
+    // The publisher restarts without an IMU: the model without one, from a fresh state.
+    let mut alone = Session::new(lstm(ROBOT_MODEL_WITHOUT_IMU), 1_000, 0);
+    for k in 0..20 {
+        let s = sample(k, 10_000, false);
+        let e = both.on_sample(&s, s.timestamp_ns).unwrap();
+        let a = alone.on_sample(&s, s.timestamp_ns).unwrap();
+        if k == 0 {
+            assert_eq!(e.flags, a.flags | f::PUBLISHER_RESTART);
+            assert_eq!(e.force_x_n.to_bits(), a.force_x_n.to_bits());
+        } else {
+            same(&e, &a);
+        }
+        assert_eq!(e.flags & f::INVALID_INPUT, 0, "sample {k}");
+        assert_eq!(e.model_id, without_id);
+    }
+    // Heartbeats carry the answering table's id.
+    let heartbeat = both.poll_stale(20_000).unwrap();
+    assert_ne!(heartbeat.flags & f::STALE, 0);
+    assert_eq!(heartbeat.model_id, without_id);
+}

@@ -23,7 +23,7 @@ use std::collections::BTreeMap;
 use std::fmt;
 
 use pushsense_core::{
-    Dob, Estimator, EstimatorSession, Kernel, Model, OutputLayout, PlatformObserver,
+    Dob, Estimator, EstimatorSession, ImuFallback, Kernel, Model, OutputLayout, PlatformObserver,
     SampleEstimator,
 };
 use pushsense_shared::dataset::{Dataset, RobotDataset};
@@ -257,16 +257,59 @@ pub fn evaluate_robot_model(
     dataset: &RobotDataset,
     robot_mass_kg: Option<f32>,
 ) -> Result<Evaluation, EvalError> {
-    if matches!(model.output_layout(), OutputLayout::Along { .. }) {
-        return Err(EvalError::WrongData {
-            model: "a single-motor model",
-            data: "a robot dataset",
-        });
-    }
-    let kernel = Kernel::detect();
+    let lstm = RobotLstm::new(model, robot_mass_kg)?;
     evaluate_robot_dataset(dataset, robot_magnitude_std(dataset).ok(), |run| {
-        Estimator::new(model, kernel).with_robot_mass(robot_mass_kg.unwrap_or(run.mass_kg as f32))
+        lstm.on(run)
     })
+}
+
+/// The runtime's choice between two robot models on `dataset` (its embedded default): each
+/// run answered by `imu` when the run's first sample carries an IMU reading, by `without`
+/// otherwise ([`ImuFallback`]); each configured as [`evaluate_robot_model`] configures its
+/// model.
+pub fn evaluate_robot_models(
+    imu: Model<'_>,
+    without: Model<'_>,
+    dataset: &RobotDataset,
+    robot_mass_kg: Option<f32>,
+) -> Result<Evaluation, EvalError> {
+    let (imu, without) = (
+        RobotLstm::new(imu, robot_mass_kg)?,
+        RobotLstm::new(without, robot_mass_kg)?,
+    );
+    evaluate_robot_dataset(dataset, robot_magnitude_std(dataset).ok(), |run| {
+        ImuFallback::new(imu.on(run), without.on(run))
+    })
+}
+
+/// A robot model with the mass it is run with: the configured one, else each run's own.
+struct RobotLstm<'a> {
+    model: Model<'a>,
+    kernel: Kernel,
+    robot_mass_kg: Option<f32>,
+}
+
+impl<'a> RobotLstm<'a> {
+    /// Refuses a single-motor model.
+    fn new(model: Model<'a>, robot_mass_kg: Option<f32>) -> Result<Self, EvalError> {
+        if matches!(model.output_layout(), OutputLayout::Along { .. }) {
+            return Err(EvalError::WrongData {
+                model: "a single-motor model",
+                data: "a robot dataset",
+            });
+        }
+        Ok(Self {
+            model,
+            kernel: Kernel::detect(),
+            robot_mass_kg,
+        })
+    }
+
+    /// A fresh estimator for `run`.
+    fn on(&self, run: &RobotRunParameters) -> Estimator<'a> {
+        Estimator::new(self.model, self.kernel)
+            .with_robot_mass(self.robot_mass_kg.unwrap_or(run.mass_kg as f32))
+    }
 }
 
 /// The platform observer (a fresh copy per run, configured with `robot_mass_kg` or each run's

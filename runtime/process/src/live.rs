@@ -212,7 +212,12 @@ impl<E: SampleEstimator> Live<E> {
             if stats_every > 0 && monotonic_ns() >= next_stats {
                 next_stats = next_stats.saturating_add(stats_every);
                 let s = self.session.stats();
-                log_stats(&logged, &s, self.options.stats_every);
+                log_stats(
+                    &logged,
+                    &s,
+                    self.session.model_id(),
+                    self.options.stats_every,
+                );
                 logged = s;
             }
         }
@@ -231,9 +236,11 @@ pub fn lost_since(before: &SessionStats, now: &SessionStats) -> u64 {
     now.lost.saturating_sub(before.lost)
 }
 
-/// The periodic statistics line: info, plus a warning when samples were lost in the period.
-fn log_stats(before: &SessionStats, s: &SessionStats, period: Duration) {
+/// The periodic statistics line (with the answering table's id): info, plus a warning when
+/// samples were lost in the period.
+fn log_stats(before: &SessionStats, s: &SessionStats, model_id: u32, period: Duration) {
     tracing::info!(
+        model_id = format_args!("{model_id:08x}"),
         received = s.received,
         answered = s.answered,
         lost = s.lost,

@@ -9,10 +9,12 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use pushsense_core::tables::{EMBEDDED_DOB_NAME, load_dob};
 use pushsense_core::{
-    DEFAULT_MODEL, DEFAULT_PLATFORM, DEFAULT_ROBOT_MODEL, Dob, Estimator, Kernel, Model,
-    PlatformObserver, SampleEstimator,
+    DEFAULT_MODEL, DEFAULT_PLATFORM, DEFAULT_ROBOT_MODEL, Dob, Estimator, ImuFallback, Kernel,
+    Model, PlatformObserver, ROBOT_MODEL_WITHOUT_IMU, SampleEstimator,
 };
-use pushsense_eval::{evaluate_dob, evaluate_model, evaluate_platform, evaluate_robot_model};
+use pushsense_eval::{
+    evaluate_dob, evaluate_model, evaluate_platform, evaluate_robot_model, evaluate_robot_models,
+};
 use pushsense_runtime::live::{Live, LiveOptions, WaitMode};
 use pushsense_shared::DriveKinds;
 use pushsense_shared::cli::Endpoint;
@@ -87,8 +89,9 @@ struct ModelArgs {
     /// Which estimator answers the samples.
     #[arg(long, value_enum, default_value = "lstm")]
     estimator: EstimatorArg,
-    /// LSTM: weight table (.pstable); default: a shipped model embedded in this binary — the
-    /// robot model on a robot (`run` with --robot-mass-kg, `eval` of a robot dataset), the
+    /// LSTM: weight table (.pstable); default: shipped models embedded in this binary — on a
+    /// robot (`run` with --robot-mass-kg, `eval` of a robot dataset) the robot model with the
+    /// IMU where the samples carry an IMU reading and the one without elsewhere, the
     /// single-motor model otherwise.
     #[arg(long, value_name = "FILE")]
     model: Option<PathBuf>,
@@ -118,6 +121,8 @@ struct ModelArgs {
 #[allow(clippy::large_enum_variant)]
 enum Chosen<'b> {
     Lstm(Model<'b>),
+    /// The embedded robot models, with the IMU and without (an [`ImuFallback`]).
+    RobotLstm(Model<'static>, Model<'static>),
     Dob(Dob),
     Platform(PlatformObserver),
 }
@@ -141,7 +146,26 @@ fn choose<'b>(args: &ModelArgs, robot: bool, bytes: &'b mut Vec<u8>) -> Result<C
         bail!("--robot-mass-kg must be a positive number of kg, not {kg}");
     }
     match args.estimator {
-        EstimatorArg::Lstm => Ok(Chosen::Lstm(load(args, robot, bytes)?)),
+        EstimatorArg::Lstm if robot && args.model.is_none() => {
+            let imu = validate(
+                args,
+                Path::new("<embedded robot model>"),
+                DEFAULT_ROBOT_MODEL,
+            )?;
+            let without = validate(
+                args,
+                Path::new("<embedded robot model without an IMU>"),
+                ROBOT_MODEL_WITHOUT_IMU,
+            )?;
+            tracing::info!(
+                with_imu = format_args!("{:08x}", imu.checksum()),
+                without_imu = format_args!("{:08x}", without.checksum()),
+                "each publisher session is answered by the robot model with the IMU when its \
+                 first sample carries an IMU reading, by the one without otherwise"
+            );
+            Ok(Chosen::RobotLstm(imu, without))
+        }
+        EstimatorArg::Lstm => Ok(Chosen::Lstm(load(args, bytes)?)),
         EstimatorArg::Dob => {
             if args.robot_mass_kg.is_some() {
                 bail!("--robot-mass-kg is for a robot estimator (lstm or platform)");
@@ -284,17 +308,35 @@ struct EvalArgs {
     json: bool,
 }
 
-/// Reads and validates the table (before any IPC); `bytes` keeps the file alive.
-fn load<'b>(args: &ModelArgs, robot: bool, bytes: &'b mut Vec<u8>) -> Result<Model<'b>> {
-    let (source, table): (&Path, &'b [u8]) = match &args.model {
-        Some(path) => {
-            *bytes = std::fs::read(path)
-                .with_context(|| format!("cannot read the weight table {}", path.display()))?;
-            (path, bytes.as_slice())
-        }
-        None if robot => (Path::new("<embedded robot model>"), DEFAULT_ROBOT_MODEL),
-        None => (Path::new("<embedded default model>"), DEFAULT_MODEL),
+/// Reads and validates `--model` or the embedded single-motor model (before any IPC); `bytes`
+/// keeps the file alive.
+fn load<'b>(args: &ModelArgs, bytes: &'b mut Vec<u8>) -> Result<Model<'b>> {
+    let Some(path) = &args.model else {
+        return validate(args, Path::new("<embedded default model>"), DEFAULT_MODEL);
     };
+    *bytes = std::fs::read(path)
+        .with_context(|| format!("cannot read the weight table {}", path.display()))?;
+    let model = validate(args, path, bytes.as_slice())?;
+    use pushsense_shared::weight_table::InputSignal;
+    if model.input_signals().iter().any(|s| {
+        matches!(
+            s,
+            InputSignal::ImuAccelX | InputSignal::ImuAccelY | InputSignal::ImuYawRate
+        )
+    }) {
+        tracing::info!(
+            table = %path.display(),
+            "the model reads the robot's IMU: samples without an IMU reading are answered \
+             INVALID_INPUT (for a robot without one: --model models/robot/model.pstable, or \
+             no --model)"
+        );
+    }
+    Ok(model)
+}
+
+/// Parses `table` (named `source` in errors and logs) and applies `--mode` and the checks of
+/// `--robot-mass-kg`.
+fn validate<'b>(args: &ModelArgs, source: &Path, table: &'b [u8]) -> Result<Model<'b>> {
     let model = Model::from_bytes(table)
         .with_context(|| format!("invalid weight table {}", source.display()))?;
     let model = match args.mode {
@@ -309,18 +351,6 @@ fn load<'b>(args: &ModelArgs, robot: bool, bytes: &'b mut Vec<u8>) -> Result<Mod
     }
     use pushsense_shared::weight_table::InputSignal;
     let needs_mass = model.input_signals().contains(&InputSignal::RobotMass);
-    if model.input_signals().iter().any(|s| {
-        matches!(
-            s,
-            InputSignal::ImuAccelX | InputSignal::ImuAccelY | InputSignal::ImuYawRate
-        )
-    }) {
-        tracing::info!(
-            table = %source.display(),
-            "the model reads the robot's IMU: samples without an IMU reading are answered \
-             INVALID_INPUT (for a robot without one: --model models/robot/model.pstable)"
-        );
-    }
     if !needs_mass && args.robot_mass_kg.is_some() {
         bail!(
             "--robot-mass-kg is for a robot model; {} does not read the mass",
@@ -339,6 +369,25 @@ fn load<'b>(args: &ModelArgs, robot: bool, bytes: &'b mut Vec<u8>) -> Result<Mod
     Ok(model)
 }
 
+/// The fixed-point kernel for this CPU, logged.
+fn kernel() -> Kernel {
+    let kernel = Kernel::detect();
+    tracing::info!(kernel = kernel.name(), "fixed-point kernel selected");
+    kernel
+}
+
+/// The LSTM estimator over `model`, given the robot's mass if it reads one.
+fn lstm<'b>(model: Model<'b>, kernel: Kernel, mass_kg: Option<f32>) -> Result<Estimator<'b>> {
+    let estimator = Estimator::new(model, kernel);
+    match mass_kg {
+        Some(kg) => Ok(estimator.with_robot_mass(kg)),
+        None if estimator.needs_robot_mass() => {
+            bail!("this robot model needs the robot's mass: --robot-mass-kg KG")
+        }
+        None => Ok(estimator),
+    }
+}
+
 fn main() -> Result<()> {
     pushsense_shared::logging::init("info");
     let cli = Cli::parse();
@@ -355,16 +404,15 @@ fn main() -> Result<()> {
                 fallback_poll: Duration::from_micros(args.fallback_poll_us.max(1)),
                 stats_every: Duration::from_secs(args.stats_s),
             };
+            let mass = args.model.robot_mass_kg;
             match chosen {
                 Chosen::Lstm(model) => {
-                    let kernel = Kernel::detect();
-                    tracing::info!(kernel = kernel.name(), "fixed-point kernel selected");
-                    let mut estimator = Estimator::new(model, kernel);
-                    if let Some(kg) = args.model.robot_mass_kg {
-                        estimator = estimator.with_robot_mass(kg);
-                    } else if estimator.needs_robot_mass() {
-                        bail!("this robot model needs the robot's mass: --robot-mass-kg KG");
-                    }
+                    serve(lstm(model, kernel(), mass)?, options, &args.realtime)?;
+                }
+                Chosen::RobotLstm(imu, without) => {
+                    let kernel = kernel();
+                    let estimator =
+                        ImuFallback::new(lstm(imu, kernel, mass)?, lstm(without, kernel, mass)?);
                     serve(estimator, options, &args.realtime)?;
                 }
                 Chosen::Dob(dob) => serve(dob, options, &args.realtime)?,
@@ -385,6 +433,13 @@ fn main() -> Result<()> {
                 (Chosen::Lstm(model), false) => evaluate_model(model, &Dataset::open(&args.data)?),
                 (Chosen::Lstm(model), true) => evaluate_robot_model(
                     model,
+                    &RobotDataset::open(&args.data)?,
+                    args.model.robot_mass_kg,
+                ),
+                // Only chosen for a robot dataset.
+                (Chosen::RobotLstm(imu, without), _) => evaluate_robot_models(
+                    imu,
+                    without,
                     &RobotDataset::open(&args.data)?,
                     args.model.robot_mass_kg,
                 ),

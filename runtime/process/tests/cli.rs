@@ -2,6 +2,7 @@
 //! dataset, both robot estimators on a robot dataset, tables from files, and bad tables and
 //! mixed-up options refused with their reason.
 
+use std::path::Path;
 use std::process::Command;
 use std::sync::atomic::AtomicBool;
 
@@ -11,6 +12,40 @@ use pushsense_core::DEFAULT_DOB;
 
 fn runtime() -> Command {
     Command::new(env!("CARGO_BIN_EXE_pushsense-runtime"))
+}
+
+/// `pushsense-runtime eval --json --data DATA ARGS`, which must succeed, as JSON.
+fn eval_json(data: &Path, args: &[&str]) -> serde_json::Value {
+    let out = runtime()
+        .args(["eval", "--json", "--data"])
+        .arg(data)
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Copies the robot dataset `from` to `to` with its IMU (the last three input channels)
+/// reading NaN, as a robot without one records it.
+fn with_a_silent_imu(from: &Path, to: &Path) {
+    use pushsense_shared::npy;
+    std::fs::create_dir_all(to).unwrap();
+    for file in ["truth.npy", "manifest.json"] {
+        std::fs::copy(from.join(file), to.join(file)).unwrap();
+    }
+    let (shape, mut data) =
+        npy::read_f32(&std::fs::read(from.join("inputs.npy")).unwrap()).unwrap();
+    let imu_columns = shape[2] - 3..shape[2];
+    for row in data.chunks_mut(shape[2]) {
+        row[imu_columns.clone()].fill(f32::NAN);
+    }
+    let file = std::fs::File::create(to.join("inputs.npy")).unwrap();
+    npy::write_f32(file, &shape, &data).unwrap();
 }
 
 #[test]
@@ -31,21 +66,7 @@ fn eval_estimator_dob_from_the_command_line() {
         &|| {},
     )
     .unwrap();
-    let json = |args: &[&str]| -> serde_json::Value {
-        let out = runtime()
-            .args(["eval", "--data"])
-            .arg(&data)
-            .args(args)
-            .arg("--json")
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).unwrap()
-    };
+    let json = |args: &[&str]| eval_json(&data, args);
     let dob = json(&["--estimator", "dob"]);
     let ignored = json(&["--estimator", "dob", "--dob-friction", "ignored"]);
     let lstm = json(&["--estimator", "lstm"]);
@@ -141,15 +162,7 @@ fn eval_of_a_robot_dataset_with_both_robot_estimators() {
             .output()
             .unwrap()
     };
-    let json = |args: &[&str]| -> serde_json::Value {
-        let out = run(&[args, &["--json"]].concat());
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).unwrap()
-    };
+    let json = |args: &[&str]| eval_json(&data, args);
     let robot_model = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../models/robot-imu/model.pstable"
@@ -168,6 +181,23 @@ fn eval_of_a_robot_dataset_with_both_robot_estimators() {
     // A configured mass outside the robot model's training range: every sample flagged.
     let heavy = json(&["--model", robot_model, "--robot-mass-kg", "400"]);
     assert_eq!(heavy["out_of_range_rate"], 1.0);
+    // A robot whose IMU reads nothing: the embedded default answers with the model without
+    // one, where the IMU model would answer no sample.
+    let silent = dir.join("silent-imu");
+    with_a_silent_imu(&data, &silent);
+    let on_silent = |args: &[&str]| eval_json(&silent, args);
+    let without_imu = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../models/robot/model.pstable"
+    );
+    let fallback = on_silent(&[]);
+    assert_eq!(fallback, on_silent(&["--model", without_imu]));
+    assert!(
+        fallback["direction_windows"].as_u64().unwrap() > 0,
+        "{fallback}"
+    );
+    let refused = on_silent(&["--model", robot_model]);
+    assert_eq!(refused["direction_windows"], 0, "{refused}");
     // The wrong estimator or option for the data is refused with the reason.
     let out = run(&["--estimator", "dob"]);
     assert!(!out.status.success());
