@@ -113,12 +113,6 @@ impl<A, B> ImuFallback<A, B> {
             reads_imu: None,
         }
     }
-
-    /// Whether the current session is answered by the IMU estimator (`None` before its first
-    /// sample).
-    pub fn reads_imu(&self) -> Option<bool> {
-        self.reads_imu
-    }
 }
 
 impl<A: SampleEstimator, B: SampleEstimator> SampleEstimator for ImuFallback<A, B> {
