@@ -34,7 +34,10 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
-use pushsense_core::{DEFAULT_ROBOT_MODEL, Estimator, Kernel, Model, Session};
+use pushsense_core::{
+    DEFAULT_ROBOT_MODEL, Estimator, EstimatorSession, ImuFallback, Kernel, Model,
+    ROBOT_MODEL_WITHOUT_IMU,
+};
 use pushsense_shared::clock::monotonic_ns;
 use pushsense_shared::ipc::{self, StreamSubscriber};
 use pushsense_shared::rng::SplitMix64;
@@ -158,10 +161,17 @@ const RSS_MIN_SPAN_NS: u64 = 5_000_000_000;
 /// The runtime's stale bound (its default), for the replica sessions.
 const STALE_AFTER_NS: u64 = 50_000_000;
 
-/// A session like the runtime's: the embedded robot model with the soak's mass.
-fn replica(model: Model<'static>, mass_kg: f32) -> Session<'static> {
-    let estimator = Estimator::new(model, Kernel::detect()).with_robot_mass(mass_kg);
-    Session::new(estimator, STALE_AFTER_NS, 0)
+/// A session like the runtime's: its robot default (the embedded robot models behind the IMU
+/// fallback) with the soak's mass.
+type Replica = EstimatorSession<ImuFallback<Estimator<'static>, Estimator<'static>>>;
+
+/// The embedded robot models: with the IMU, and without.
+type RobotModels = (Model<'static>, Model<'static>);
+
+fn replica((imu, without): RobotModels, mass_kg: f32) -> Replica {
+    let lstm = |model| Estimator::new(model, Kernel::detect()).with_robot_mass(mass_kg);
+    let estimator = ImuFallback::new(lstm(imu), lstm(without));
+    EstimatorSession::new(estimator, STALE_AFTER_NS, 0)
 }
 
 /// The numbers of an estimate that must match bit for bit.
@@ -186,11 +196,11 @@ fn rss_kib(pid: u32) -> Option<u64> {
 /// The estimate checks: a replica of the serving runtime, an uninterrupted reference, and
 /// the samples not yet answered.
 struct Checker {
-    model: Model<'static>,
+    models: RobotModels,
     mass_kg: f32,
     pending: VecDeque<MotorSample>,
-    replica: Option<Session<'static>>,
-    reference: Session<'static>,
+    replica: Option<Replica>,
+    reference: Replica,
     /// Reference estimates by sample timestamp, until the live one arrives.
     expected: BTreeMap<u64, ForceEstimate>,
     /// The current runtime incarnation: (started, last mismatch vs the reference).
@@ -206,13 +216,20 @@ struct Checker {
 
 impl Checker {
     fn new(mass_kg: f32) -> Result<Self> {
-        let model = Model::from_bytes(DEFAULT_ROBOT_MODEL).context("the embedded robot model")?;
+        let load = |table, name| Model::from_bytes(table).context(name);
+        let models = (
+            load(DEFAULT_ROBOT_MODEL, "the embedded robot model")?,
+            load(
+                ROBOT_MODEL_WITHOUT_IMU,
+                "the embedded robot model without an IMU",
+            )?,
+        );
         Ok(Self {
-            model,
+            models,
             mass_kg,
             pending: VecDeque::new(),
             replica: None,
-            reference: replica(model, mass_kg),
+            reference: replica(models, mass_kg),
             expected: BTreeMap::new(),
             incarnation: None,
             restarted: false,
@@ -279,7 +296,7 @@ impl Checker {
         };
         let now = monotonic_ns();
         if self.replica.is_none() {
-            self.replica = Some(replica(self.model, self.mass_kg));
+            self.replica = Some(replica(self.models, self.mass_kg));
             self.incarnation = Some((now, None));
         }
         let Some(replica) = self.replica.as_mut() else {
