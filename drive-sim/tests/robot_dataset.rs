@@ -121,7 +121,7 @@ fn robot_datasets_are_the_same_whatever_the_jobs_and_carry_the_schema() {
     // The IMU's channels read back as the sample's IMU, and a dataset written before the IMU
     // was modelled (its channels up to the command) as samples without one.
     let imu = d.sample(2, 100).imu;
-    assert!(imu.accel_x_m_s2.is_finite() && imu.yaw_rate_rad_s.is_finite());
+    assert!(imu.is_reading(), "{imu:?}");
     let older = dir.join("older");
     without_imu(&one, &older);
     let o = RobotDataset::open(&older).unwrap();

@@ -185,7 +185,7 @@ fn a_live_robot_publishes_four_channels_and_follows_cmd_vel() {
     // 0.005 rad/s per sample), its acceleration near 0 at the steady 0.5 m/s.
     let tail = &samples[samples.len() - 200..];
     for s in tail {
-        assert!(s.imu.accel_x_m_s2.is_finite() && s.imu.accel_y_m_s2.is_finite());
+        assert!(s.imu.is_reading(), "{:?}", s.imu);
     }
     let mean = |f: fn(&MotorSample) -> f32| tail.iter().map(f).sum::<f32>() / tail.len() as f32;
     assert!(mean(|s| s.imu.yaw_rate_rad_s).abs() < 0.01);

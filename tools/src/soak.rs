@@ -161,13 +161,13 @@ const RSS_MIN_SPAN_NS: u64 = 5_000_000_000;
 /// The runtime's stale bound (its default), for the replica sessions.
 const STALE_AFTER_NS: u64 = 50_000_000;
 
-/// A session like the runtime's: its robot default (the embedded robot models behind the IMU
-/// fallback) with the soak's mass.
+/// The runtime's robot default: the embedded robot models behind the IMU fallback.
 type Replica = EstimatorSession<ImuFallback<Estimator<'static>, Estimator<'static>>>;
 
 /// The embedded robot models: with the IMU, and without.
 type RobotModels = (Model<'static>, Model<'static>);
 
+/// A session like the runtime's: its robot default with the soak's mass.
 fn replica((imu, without): RobotModels, mass_kg: f32) -> Replica {
     let lstm = |model| Estimator::new(model, Kernel::detect()).with_robot_mass(mass_kg);
     let estimator = ImuFallback::new(lstm(imu), lstm(without));
