@@ -540,14 +540,14 @@ impl DatasetArgs {
             log.display(),
             if self.push_free { " (push-free)" } else { "" }
         );
-        let manifest = pushsense_shared::recording::recorded_manifest(
+        let recording = pushsense_shared::recording::Recording {
             generator,
-            rate,
-            cut.runs,
+            sample_rate_hz: rate,
+            runs: cut.runs,
             per_run,
-            drive,
-            Vec::new(),
-        );
+            scenario_toml: drive,
+        };
+        let manifest = pushsense_shared::recording::recorded_manifest(recording, Vec::new());
         writer.finish(&inputs, &truth, Some(&flags), &manifest)?;
         if json {
             println!("{}", serde_json::to_string(&cut)?);

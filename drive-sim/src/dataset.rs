@@ -25,7 +25,8 @@ use pushsense_shared::dataset::{
     TRUTH_FILE, input_row, truth_row,
 };
 use pushsense_shared::robot::{
-    ROBOT_TRUTH_CHANNELS, RobotManifest, robot_input_channels, robot_input_row, robot_truth_row,
+    ROBOT_TRUTH_CHANNELS, RobotChannel, RobotManifest, robot_input_channels, robot_input_row,
+    robot_truth_row,
 };
 
 use crate::robot::RobotScenario;
@@ -332,11 +333,7 @@ pub fn robot_manifest(scenario: &RobotScenario, runs: usize) -> DatasetManifest 
     let modules = scenario.robot.modules.len();
     let inputs = robot_input_channels(modules)
         .into_iter()
-        .map(|c| Channel {
-            name: c.name,
-            unit: c.unit.into(),
-            description: c.description.into(),
-        })
+        .map(RobotChannel::to_channel)
         .collect();
     let truth = channels(&ROBOT_TRUTH_CHANNELS);
     DatasetManifest {
@@ -344,6 +341,7 @@ pub fn robot_manifest(scenario: &RobotScenario, runs: usize) -> DatasetManifest 
             modules,
             parameters: named(scenario.robot.named_values().into_iter()),
             runs: (0..runs).map(|k| scenario.draw_run(k).0).collect(),
+            mass_kg: None,
         }),
         ..base_manifest(
             f.family(),

@@ -18,8 +18,8 @@ use std::path::{Path, PathBuf};
 use crate::messages::{MAX_MOTOR_CHANNELS, MotorChannel, MotorSample, Truth, motor_flags};
 use crate::npy;
 use crate::robot::{
-    ROBOT_TRUTH_CHANNELS, RobotManifest, imu_of_row, module_channels_of_row, robot_input_channels,
-    robot_input_channels_without_imu,
+    ROBOT_TRUTH_CHANNELS, RobotManifest, imu_of_row, module_channels_of_row, robot_flags_channels,
+    robot_input_channels, robot_input_channels_without_imu,
 };
 
 use serde::{Deserialize, Serialize};
@@ -499,21 +499,7 @@ impl Dataset {
         };
         let inputs = load_array(dir, &path, &manifest, "inputs", &names(&INPUT_CHANNELS))?;
         let truth = load_array(dir, &path, &manifest, "truth", &names(&TRUTH_CHANNELS))?;
-        let flags = manifest
-            .arrays
-            .iter()
-            .any(|a| a.name == "flags")
-            .then(|| load_array(dir, &path, &manifest, "flags", &names(&FLAGS_CHANNELS)))
-            .transpose()?;
-        let bit_set = |v: f32| (0.0..=u32::MAX as f32).contains(&v) && v.fract() == 0.0;
-        let flag_values = flags.iter().flat_map(|f| f.data.iter().copied());
-        if let Some((k, v)) = flag_values.enumerate().find(|&(_, v)| !bit_set(v)) {
-            let (run, sample) = (k / manifest.samples_per_run, k % manifest.samples_per_run);
-            return Err(DatasetError::Array {
-                path: dir.join(FLAGS_FILE),
-                reason: format!("run {run} sample {sample}: flags {v} are not a bit set"),
-            });
-        }
+        let flags = load_flags(dir, &path, &manifest, &names(&FLAGS_CHANNELS))?;
         Ok(Self {
             dir: dir.to_owned(),
             drive_flags: drive_kind_flags(&manifest.drive, ""),
@@ -623,6 +609,37 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<DatasetManifest, Datase
     Ok(manifest)
 }
 
+/// Loads the manifest's optional `flags` array (channels `expected`) and checks that every
+/// value is a bit set.
+fn load_flags(
+    dir: &Path,
+    path: &Path,
+    manifest: &DatasetManifest,
+    expected: &[String],
+) -> Result<Option<Array3>, DatasetError> {
+    if !manifest.arrays.iter().any(|a| a.name == "flags") {
+        return Ok(None);
+    }
+    let flags = load_array(dir, path, manifest, "flags", expected)?;
+    let bit_set = |v: f32| (0.0..=u32::MAX as f32).contains(&v) && v.fract() == 0.0;
+    let per_sample = expected.len().max(1);
+    if let Some((k, v)) = flags.data.iter().enumerate().find(|&(_, &v)| !bit_set(v)) {
+        let (sample, channel) = (k / per_sample, k % per_sample);
+        let (run, sample) = (
+            sample / manifest.samples_per_run,
+            sample % manifest.samples_per_run,
+        );
+        return Err(DatasetError::Array {
+            path: dir.join(FLAGS_FILE),
+            reason: format!(
+                "run {run} sample {sample} channel '{}': flags {v} are not a bit set",
+                expected[channel]
+            ),
+        });
+    }
+    Ok(Some(flags))
+}
+
 /// Loads the array `name` of the manifest at `path`, checking that it carries exactly the
 /// channels `expected` and the manifest's shape.
 fn load_array(
@@ -683,6 +700,8 @@ pub struct RobotDataset {
     pub inputs: Array3,
     /// `truth.npy`: [`ROBOT_TRUTH_CHANNELS`].
     pub truth: Array3,
+    /// [`FLAGS_FILE`], when the dataset has one (a recording): [`robot_flags_channels`].
+    pub flags: Option<Array3>,
     /// The kind of the drive and of the steer motors' drives as [`motor_flags`] bits
     /// ([`drive_kind_flags`] of the robot's `drive.` and `steer.` parameters), in
     /// [`crate::MotorRole`] order.
@@ -701,7 +720,16 @@ impl RobotDataset {
         let robot = manifest.robot.as_ref().ok_or_else(|| {
             bad("a single-motor dataset (no robot section); this reads robot datasets".into())
         })?;
-        if robot.runs.len() != manifest.runs {
+        let recorded = manifest.fidelity == RECORDED && robot.runs.is_empty();
+        if recorded {
+            if !robot.mass_kg.is_some_and(|kg| kg.is_finite() && kg > 0.0) {
+                return Err(bad(format!(
+                    "robot.mass_kg is {:?}: a recording needs its robot's mass (a positive \
+                     number of kg)",
+                    robot.mass_kg
+                )));
+            }
+        } else if robot.runs.len() != manifest.runs {
             return Err(bad(format!(
                 "robot.runs has {} entries for {} runs",
                 robot.runs.len(),
@@ -720,20 +748,27 @@ impl RobotDataset {
             .iter()
             .map(|c| c.name.to_owned())
             .collect();
+        let flag_names: Vec<String> = robot_flags_channels(robot.modules)
+            .into_iter()
+            .map(|c| c.name)
+            .collect();
         let inputs = load_array(dir, &path, &manifest, "inputs", &inputs)?;
         let truth = load_array(dir, &path, &manifest, "truth", &truth)?;
+        let flags = load_flags(dir, &path, &manifest, &flag_names)?;
         let role_flags = ["drive.", "steer."].map(|p| drive_kind_flags(&robot.parameters, p));
         Ok(Self {
             dir: dir.to_owned(),
             manifest,
             inputs,
             truth,
+            flags,
             role_flags,
         })
     }
 
     /// Row `sample` of run `run` as the [`MotorSample`] the runtime would receive (sequence
-    /// and time 0), each channel flagged with its drive's kind ([`Self::role_flags`]).
+    /// and time 0), each channel flagged with its drive's kind ([`Self::role_flags`]) and
+    /// its recorded flags ([`Self::flags`]).
     pub fn sample(&self, run: usize, sample: usize) -> MotorSample {
         let row = self.inputs.row(run, sample);
         let modules = self.robot().modules.min(MAX_MOTOR_CHANNELS / 2);
@@ -741,13 +776,28 @@ impl RobotDataset {
         for module in 0..modules {
             // module_channels_of_row gives the drive, then the steer: MotorRole order.
             for (role, channel) in module_channels_of_row(row, module).into_iter().enumerate() {
-                channels[2 * module + role] = MotorChannel {
-                    flags: self.role_flags[role],
+                let index = 2 * module + role;
+                let recorded = self
+                    .flags
+                    .as_ref()
+                    .map_or(0, |f| f.get(run, sample, index) as u32);
+                channels[index] = MotorChannel {
+                    flags: self.role_flags[role] | recorded,
                     ..channel
                 };
             }
         }
         MotorSample::robot(0, 0, &channels[..2 * modules]).with_imu(imu_of_row(row, modules))
+    }
+
+    /// The mass of run `run`'s robot, kg: drawn for a simulated run, the recorded robot's
+    /// ([`RobotManifest::mass_kg`]) for a recording.
+    pub fn mass_kg(&self, run: usize) -> f64 {
+        let robot = self.robot();
+        robot
+            .runs
+            .get(run)
+            .map_or_else(|| robot.mass_kg.unwrap_or(f64::NAN), |r| r.mass_kg)
     }
 
     /// The robot section.

@@ -1,13 +1,15 @@
-//! Turning a stream of a drive's samples (live, `pushsense record`, or a log,
+//! Turning a stream of a drive's or a robot's samples (live, `pushsense record`, or a log,
 //! `pushsense-bridge import`) into a dataset's runs: [`RunCutter`] cuts them into runs of a
-//! fixed length of consecutive samples, [`recorded_manifest`] describes the result.
+//! fixed length of consecutive samples, [`recorded_manifest`] (a single motor) and
+//! [`recorded_robot_manifest`] describe the result.
 //!
 //! The format's arrays are `[runs, samples, channels]`, so every run has the same length. A
 //! run holds consecutive samples: a sequence gap (a lost sample, or a silent tick of a log),
 //! a sequence number that does not rise (a publisher restart) or a missing truth ends the run
 //! in progress, which is dropped and counted — nothing is interpolated or held. A sample
 //! flagged `STALE` or `DRIVE_FAULT`, or with an infinite input, is kept as it came, with its
-//! flags in the [`FLAGS_FILE`] array (an infinite input gains `STALE`): the trainer masks it
+//! flags in the [`FLAGS_FILE`] array (one channel per motor; an infinite input gains `STALE`
+//! on its motor's channel, an infinite command or IMU value on every one): the trainer masks it
 //! (the runtime answers it `INVALID_INPUT` and leaves its state alone; training holds the
 //! network's state across it and scores nothing there). A NaN input in an unflagged sample
 //! is a signal the source does not have (a log without a motor-current column), which the
@@ -16,11 +18,15 @@
 use serde::Serialize;
 
 use crate::dataset::{
-    Array3, ArrayInfo, ChannelSpec, DATASET_FORMAT, DATASET_VERSION, DatasetManifest,
+    Array3, ArrayInfo, Channel, ChannelSpec, DATASET_FORMAT, DATASET_VERSION, DatasetManifest,
     FLAGS_CHANNELS, FLAGS_FILE, INPUT_CHANNELS, INPUTS_FILE, NamedValue, RECORDED, TRUTH_CHANNELS,
     TRUTH_FILE, input_row, truth_row,
 };
-use crate::messages::{MotorChannel, Truth, motor_flags};
+use crate::messages::{MotorChannel, MotorRole, MotorSample, PlatformTruth, Truth, motor_flags};
+use crate::robot::{
+    INPUTS_PER_MODULE, ROBOT_TRUTH_CHANNELS, RobotChannel, RobotManifest, robot_flags_channels,
+    robot_input_channels, robot_input_row, robot_truth_row,
+};
 
 /// Samples in a run of `run_s` seconds at `sample_rate_hz` (rounded); `None` unless that is
 /// a finite run of at least one sample.
@@ -49,10 +55,18 @@ pub struct CutReport {
     pub samples_written: u64,
 }
 
-/// Cuts samples, in sequence order, into runs of `per_run` (see the module docs).
+/// Cuts samples, in sequence order, into runs of `per_run` (see the module docs): a single
+/// motor's ([`Self::new`], [`Self::push`]) or a robot's ([`Self::for_robot`],
+/// [`Self::push_robot`]).
 #[derive(Debug, Clone)]
 pub struct RunCutter {
     per_run: usize,
+    /// Motor channels per sample (1 for a single motor).
+    motors: usize,
+    /// Channels of the inputs, truth and flags arrays.
+    widths: [usize; 3],
+    /// A robot's inputs row, reused.
+    row: Vec<f32>,
     next_seq: Option<u64>,
     current_inputs: Vec<f32>,
     current_truth: Vec<f32>,
@@ -65,10 +79,35 @@ pub struct RunCutter {
 }
 
 impl RunCutter {
-    /// Runs of `per_run` (≥ 1) samples.
+    /// Runs of `per_run` (≥ 1) samples of a single motor.
     pub fn new(per_run: usize) -> Self {
+        Self::with_motors(per_run, 1)
+    }
+
+    /// Runs of `per_run` (≥ 1) samples of a robot with `modules` swerve modules.
+    pub fn for_robot(per_run: usize, modules: usize) -> Self {
+        Self::with_motors(per_run, 2 * modules)
+    }
+
+    fn with_motors(per_run: usize, motors: usize) -> Self {
+        let widths = if motors == 1 {
+            [
+                INPUT_CHANNELS.len(),
+                TRUTH_CHANNELS.len(),
+                FLAGS_CHANNELS.len(),
+            ]
+        } else {
+            [
+                robot_input_channels(motors / 2).len(),
+                ROBOT_TRUTH_CHANNELS.len(),
+                motors,
+            ]
+        };
         Self {
             per_run: per_run.max(1),
+            motors,
+            widths,
+            row: Vec::new(),
             next_seq: None,
             current_inputs: Vec::new(),
             current_truth: Vec::new(),
@@ -86,8 +125,62 @@ impl RunCutter {
         &self.report
     }
 
-    /// The sample `seq` of `channel`, with its truth if one came.
+    /// The sample `seq` of a single motor's `channel`, with its truth if one came.
     pub fn push(&mut self, seq: u64, channel: &MotorChannel, truth: Option<&Truth>) {
+        let row = input_row(channel);
+        let stale = if row.iter().any(|v| v.is_infinite()) {
+            motor_flags::STALE
+        } else {
+            0
+        };
+        let truth = truth.map(truth_row);
+        self.push_row(
+            seq,
+            &row,
+            truth.as_ref().map(|t| &t[..]),
+            &[channel.flags | stale],
+        );
+    }
+
+    /// A robot's sample (its channels in [`crate::messages::robot_channel_index`] order and
+    /// its IMU) with the velocity `command` in force at it, and its truth if one came.
+    /// `sample.seq` orders it.
+    pub fn push_robot(
+        &mut self,
+        sample: &MotorSample,
+        command: [f32; 3],
+        truth: Option<&PlatformTruth>,
+    ) {
+        let channels = &sample.channels[..self.motors.min(sample.channels.len())];
+        let mut row = std::mem::take(&mut self.row);
+        robot_input_row(channels, command, &sample.imu, &mut row);
+        // Each motor's values in the row, then the command's and the IMU's (shared).
+        let (per_motor, shared) = row.split_at(channels.len() / 2 * INPUTS_PER_MODULE);
+        let shared_stale = shared.iter().any(|v| v.is_infinite());
+        let mut flags = [0u32; crate::messages::MAX_MOTOR_CHANNELS];
+        let mut at = 0;
+        for (c, f) in channels.iter().zip(&mut flags) {
+            let width = if c.role() == Some(MotorRole::Steer) {
+                5
+            } else {
+                4
+            };
+            let stale = shared_stale || per_motor[at..at + width].iter().any(|v| v.is_infinite());
+            *f = c.flags | if stale { motor_flags::STALE } else { 0 };
+            at += width;
+        }
+        let truth = truth.map(robot_truth_row);
+        self.push_row(
+            sample.seq,
+            &row,
+            truth.as_ref().map(|t| &t[..]),
+            &flags[..channels.len()],
+        );
+        self.row = row;
+    }
+
+    /// One sample's inputs row, truth row (if one came) and per-motor flags.
+    fn push_row(&mut self, seq: u64, inputs: &[f32], truth: Option<&[f32]>, flags: &[u32]) {
         self.report.samples_received += 1;
         match self.next_seq {
             Some(next) if seq < next => {
@@ -106,17 +199,11 @@ impl RunCutter {
             self.drop_current();
             return;
         };
-        let row = input_row(channel);
-        let flags = channel.flags
-            | if row.iter().any(|v| v.is_infinite()) {
-                motor_flags::STALE
-            } else {
-                0
-            };
-        self.report.samples_flagged += u64::from(flags & motor_flags::UNTRUSTED != 0);
-        self.current_inputs.extend(row);
-        self.current_truth.extend(truth_row(truth));
-        self.current_flags.push(flags as f32);
+        let untrusted = flags.iter().any(|f| f & motor_flags::UNTRUSTED != 0);
+        self.report.samples_flagged += u64::from(untrusted);
+        self.current_inputs.extend_from_slice(inputs);
+        self.current_truth.extend_from_slice(truth);
+        self.current_flags.extend(flags.iter().map(|&f| f as f32));
         self.current_len += 1;
         if self.current_len == self.per_run {
             self.inputs.append(&mut self.current_inputs);
@@ -142,58 +229,120 @@ impl RunCutter {
     pub fn finish(mut self) -> (Array3, Array3, Array3, CutReport) {
         self.drop_current();
         let runs = self.report.runs;
+        let [inputs, truth, flags] = self.widths;
         let array = |width: usize, data: Vec<f32>| Array3 {
             shape: [runs, self.per_run, width],
             data,
         };
         (
-            array(INPUT_CHANNELS.len(), self.inputs),
-            array(TRUTH_CHANNELS.len(), self.truth),
-            array(FLAGS_CHANNELS.len(), self.flags),
+            array(inputs, self.inputs),
+            array(truth, self.truth),
+            array(flags, self.flags),
             self.report,
         )
     }
 }
 
-/// The manifest of `runs` recorded runs of `per_run` samples at `sample_rate_hz` (inputs,
-/// truth and flags), written by `generator`: `fidelity` and `sampling` [`RECORDED`], no run
-/// parameters, the scenario text and drive parameters as provenance (empty when unknown).
-pub fn recorded_manifest(
-    generator: String,
-    sample_rate_hz: f64,
-    runs: usize,
-    per_run: usize,
-    scenario_toml: String,
+/// The manifest of a single motor's `recording` (inputs, truth and flags): `fidelity` and
+/// `sampling` [`RECORDED`], no run parameters, the scenario text and the drive parameters
+/// `drive` as provenance (empty when unknown).
+pub fn recorded_manifest(recording: Recording, drive: Vec<NamedValue>) -> DatasetManifest {
+    let channels = |specs: &[ChannelSpec]| specs.iter().map(|c| c.to_channel()).collect();
+    DatasetManifest {
+        drive,
+        ..manifest_of(
+            recording,
+            [
+                channels(&INPUT_CHANNELS),
+                channels(&TRUTH_CHANNELS),
+                channels(&FLAGS_CHANNELS),
+            ],
+        )
+    }
+}
+
+/// A recording's description: who wrote it, its rate and size, what was recorded.
+#[derive(Debug, Clone)]
+pub struct Recording {
+    /// What wrote it (`pushsense record 0.1.0 (domain …)`).
+    pub generator: String,
+    /// Samples per second.
+    pub sample_rate_hz: f64,
+    /// Complete runs.
+    pub runs: usize,
+    /// Samples per run.
+    pub per_run: usize,
+    /// The scenario (or robot description) text as provenance, empty when unknown.
+    pub scenario_toml: String,
+}
+
+/// The manifest of a recorded robot: [`recorded_manifest`]'s, with a robot's channels and
+/// flags (one per motor), the drive motors' parameters `drive` and the `robot` section:
+/// `modules`, the robot's named `parameters` (provenance, empty when unknown; their drive
+/// kinds flag the samples, see [`crate::dataset::drive_kind_flags`]), no runs and the
+/// robot's `mass_kg`.
+pub fn recorded_robot_manifest(
+    recording: Recording,
+    modules: usize,
     drive: Vec<NamedValue>,
+    parameters: Vec<NamedValue>,
+    mass_kg: f64,
 ) -> DatasetManifest {
-    let array = |name: &str, file: &str, specs: &[ChannelSpec]| ArrayInfo {
+    let channels = |c: Vec<RobotChannel>| c.into_iter().map(RobotChannel::to_channel).collect();
+    let truth = ROBOT_TRUTH_CHANNELS
+        .iter()
+        .map(|c| c.to_channel())
+        .collect();
+    DatasetManifest {
+        drive,
+        robot: Some(RobotManifest {
+            modules,
+            parameters,
+            runs: Vec::new(),
+            mass_kg: Some(mass_kg),
+        }),
+        ..manifest_of(
+            recording,
+            [
+                channels(robot_input_channels(modules)),
+                truth,
+                channels(robot_flags_channels(modules)),
+            ],
+        )
+    }
+}
+
+/// A recorded manifest with these inputs, truth and flags channels; no drive parameters,
+/// no robot section.
+fn manifest_of(r: Recording, [inputs, truth, flags]: [Vec<Channel>; 3]) -> DatasetManifest {
+    let array = |name: &str, file: &str, channels: Vec<Channel>| ArrayInfo {
         name: name.into(),
         file: file.into(),
         dtype: "<f4".into(),
-        shape: vec![runs, per_run, specs.len()],
-        channels: specs.iter().map(|c| c.to_channel()).collect(),
+        shape: vec![r.runs, r.per_run, channels.len()],
+        channels,
     };
     DatasetManifest {
         format: DATASET_FORMAT.into(),
         version: DATASET_VERSION,
-        generator,
-        sample_rate_hz,
-        samples_per_run: per_run,
-        runs,
+        sample_rate_hz: r.sample_rate_hz,
+        samples_per_run: r.per_run,
+        runs: r.runs,
         sampling: RECORDED.into(),
         fidelity: RECORDED.into(),
         step_s: 0.0,
         settle_s: 0.0,
         seed: 0,
-        scenario_toml,
         arrays: vec![
-            array("inputs", INPUTS_FILE, &INPUT_CHANNELS),
-            array("truth", TRUTH_FILE, &TRUTH_CHANNELS),
-            array("flags", FLAGS_FILE, &FLAGS_CHANNELS),
+            array("inputs", INPUTS_FILE, inputs),
+            array("truth", TRUTH_FILE, truth),
+            array("flags", FLAGS_FILE, flags),
         ],
-        drive,
+        drive: Vec::new(),
         run_parameters: Vec::new(),
         robot: None,
+        generator: r.generator,
+        scenario_toml: r.scenario_toml,
     }
 }
 
@@ -296,5 +445,70 @@ mod tests {
             flags.data,
             [0.0, 0.0, 0.0, stale, stale, fault, 0.0, 0.0, 0.0]
         );
+    }
+
+    #[test]
+    fn a_recorded_robot_is_a_robot_dataset_with_its_mass_and_per_motor_flags() {
+        use crate::dataset::{DatasetError, DatasetWriter, RobotDataset};
+        use crate::messages::GroundTruth;
+
+        let mut cut = RunCutter::for_robot(2, 2);
+        for seq in 0..4u64 {
+            let mut s = MotorSample::two_modules(seq, seq, |module, _| MotorChannel {
+                speed_rpm: f32::from(module) + seq as f32,
+                ..MotorChannel::default()
+            });
+            if seq == 2 {
+                s.channels[3].flags = motor_flags::DRIVE_FAULT; // module 1's steer
+                s.channels[0].dc_current_a = f32::INFINITY; // module 0's drive
+            }
+            let truth = GroundTruth::with_platform(
+                seq,
+                seq,
+                Truth::force(0.0),
+                PlatformTruth {
+                    force_y_n: seq as f32,
+                    ..PlatformTruth::NONE
+                },
+            );
+            cut.push_robot(&s, [0.1, 0.0, 0.0], Some(&truth.platform));
+        }
+        let (inputs, truth, flags, r) = cut.finish();
+        assert_eq!((r.runs, r.samples_flagged), (2, 1), "{r:?}");
+        let dir = std::env::temp_dir().join(format!("pushsense-rec-robot-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let write = |dir: &std::path::Path, mass_kg: f64| {
+            let recording = Recording {
+                generator: "test".into(),
+                sample_rate_hz: 1000.0,
+                runs: r.runs,
+                per_run: 2,
+                scenario_toml: String::new(),
+            };
+            let manifest = recorded_robot_manifest(recording, 2, Vec::new(), Vec::new(), mass_kg);
+            DatasetWriter::begin(dir)
+                .unwrap()
+                .finish(&inputs, &truth, Some(&flags), &manifest)
+                .unwrap();
+        };
+        write(&dir, 72.5);
+        let ds = RobotDataset::open(&dir).unwrap();
+        assert_eq!((ds.mass_kg(0), ds.mass_kg(1)), (72.5, 72.5));
+        assert!(ds.robot().runs.is_empty());
+        let s = ds.sample(1, 0);
+        assert_eq!(s.channel_count, 4);
+        let bits: Vec<u32> = s.valid_channels().iter().map(|c| c.flags).collect();
+        assert_eq!(bits, [motor_flags::STALE, 0, 0, motor_flags::DRIVE_FAULT]);
+        assert_eq!(s.channels[2].speed_rpm, 3.0, "module 1's drive of sample 2");
+        assert_eq!(ds.truth.get(1, 1, 1), 3.0, "force_y of sample 3");
+        std::fs::remove_dir_all(&dir).unwrap();
+        // A recording without its robot's mass is refused by field.
+        write(&dir, f64::NAN);
+        let err = RobotDataset::open(&dir).unwrap_err();
+        assert!(
+            matches!(&err, DatasetError::Manifest { reason, .. } if reason.contains("robot.mass_kg")),
+            "{err}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

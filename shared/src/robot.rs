@@ -142,6 +142,17 @@ pub struct RobotChannel {
     pub description: &'static str,
 }
 
+impl RobotChannel {
+    /// The manifest entry of this channel.
+    pub fn to_channel(self) -> crate::dataset::Channel {
+        crate::dataset::Channel {
+            name: self.name,
+            unit: self.unit.into(),
+            description: self.description.into(),
+        }
+    }
+}
+
 /// The input channels of a robot with `modules` swerve modules, in order: per module, the
 /// drive motor's [`ROBOT_MOTOR_CHANNELS`], then the steer motor's and its
 /// [`STEER_ANGLE_CHANNEL`]; then the [`ROBOT_COMMAND_CHANNELS`] and the
@@ -174,6 +185,16 @@ pub fn robot_input_channels_without_imu(modules: usize) -> Vec<RobotChannel> {
     }
     out.extend(ROBOT_COMMAND_CHANNELS.iter().map(|c| robot_channel("", c)));
     out
+}
+
+/// The channels of a recorded robot dataset's [`crate::dataset::FLAGS_FILE`]: each motor's
+/// [`MotorChannel::flags`] (`drive<m>_motor_flags`, `steer<m>_motor_flags`), in
+/// [`crate::messages::robot_channel_index`] order.
+pub fn robot_flags_channels(modules: usize) -> Vec<RobotChannel> {
+    let [flags] = &crate::dataset::FLAGS_CHANNELS;
+    (0..modules)
+        .flat_map(|m| ["drive", "steer"].map(|role| robot_channel(&format!("{role}{m}_"), flags)))
+        .collect()
 }
 
 /// Inputs per module: the drive's four channels and the steer's five.
@@ -440,8 +461,13 @@ pub struct RobotManifest {
     /// Every robot parameter by name (geometry, tyre, steering, both motors' drives), with
     /// its unit in the name.
     pub parameters: Vec<NamedValue>,
-    /// The parameters each run was simulated with, in run order.
+    /// The parameters each run was simulated with, in run order (empty for a recording,
+    /// whose runs were not simulated).
     pub runs: Vec<RobotRunParameters>,
+    /// A recording's robot mass (platform and payload), kg: what its estimators are run with
+    /// in place of the runs' drawn masses. Absent from simulated datasets.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass_kg: Option<f64>,
 }
 
 #[cfg(test)]

@@ -519,7 +519,7 @@ impl Opened {
     fn robot_mass_kg(&self, run: usize) -> f32 {
         match self {
             Opened::Single(_) => f32::NAN,
-            Opened::Robot(d) => d.robot().runs[run].mass_kg as f32,
+            Opened::Robot(d) => d.mass_kg(run) as f32,
         }
     }
 
@@ -617,6 +617,38 @@ impl Normalisation {
     /// Mean and standard deviation of every input and output, and the inputs' ranges, over
     /// the samples of `runs` that are not masked.
     pub fn of(corpus: &Corpus, runs: &[RunRef]) -> Result<Self, DataError> {
+        Self::with_fallback(corpus, runs, |_| None)
+    }
+
+    /// [`Self::of`] for fine-tuning a model that reads `init_signals` with the statistics
+    /// `init`: an input the new data hold constant (a recorded robot's one mass) keeps
+    /// `init`'s mean and standard deviation, and its range widened to the new value — the
+    /// new data say nothing of its spread. Other constant channels are refused as by
+    /// [`Self::of`].
+    pub fn for_fine_tuning(
+        corpus: &Corpus,
+        runs: &[RunRef],
+        init: &Normalisation,
+        init_signals: &[InputSignal],
+    ) -> Result<Self, DataError> {
+        Self::with_fallback(corpus, runs, |j| {
+            let k = init_signals.iter().position(|s| *s == corpus.signals[j])?;
+            Some((
+                init.input_mean[k],
+                init.input_std[k],
+                init.input_min[k],
+                init.input_max[k],
+            ))
+        })
+    }
+
+    /// [`Self::of`], with `fallback(j)`'s (mean, std, min, max) for input `j` where the data
+    /// hold it constant.
+    fn with_fallback(
+        corpus: &Corpus,
+        runs: &[RunRef],
+        fallback: impl Fn(usize) -> Option<(f32, f32, f32, f32)>,
+    ) -> Result<Self, DataError> {
         let (n_sig, n_out) = (corpus.signals.len(), corpus.outputs.len());
         let mut sum = vec![0f64; n_sig + n_out];
         let mut sq = vec![0f64; n_sig + n_out];
@@ -644,10 +676,24 @@ impl Normalisation {
         let n = count as f64;
         let mut mean = Vec::with_capacity(n_sig + n_out);
         let mut std = Vec::with_capacity(n_sig + n_out);
+        let margin = |j: usize| INPUT_RANGE_MARGIN * (hi[j] - lo[j]);
+        let mut input_min: Vec<f32> = (0..n_sig).map(|j| lo[j] - margin(j)).collect();
+        let mut input_max: Vec<f32> = (0..n_sig).map(|j| hi[j] + margin(j)).collect();
         for j in 0..n_sig + n_out {
             let m = sum[j] / n;
             let s = (sq[j] / n - m * m).max(0.0).sqrt();
-            if s.is_nan() || s <= 1e-9 * m.abs().max(1.0) {
+            let constant = s.is_nan() || s <= 1e-9 * m.abs().max(1.0);
+            if let Some((m, s, min, max)) = (constant && j < n_sig && count > 0)
+                .then(|| fallback(j))
+                .flatten()
+            {
+                mean.push(m);
+                std.push(s);
+                input_min[j] = input_min[j].min(min);
+                input_max[j] = input_max[j].max(max);
+                continue;
+            }
+            if constant {
                 return Err(DataError::ConstantChannel {
                     channel: if j < n_sig {
                         corpus.signals[j].name()
@@ -659,14 +705,13 @@ impl Normalisation {
             mean.push(m as f32);
             std.push(s as f32);
         }
-        let margin = |j: usize| INPUT_RANGE_MARGIN * (hi[j] - lo[j]);
         let drives = runs.iter().fold(DriveKinds::NONE, |d, r| {
             d.union(corpus.sources[r.source].drives)
         });
         Ok(Normalisation {
             drives,
-            input_min: (0..n_sig).map(|j| lo[j] - margin(j)).collect(),
-            input_max: (0..n_sig).map(|j| hi[j] + margin(j)).collect(),
+            input_min,
+            input_max,
             output_mean: mean[n_sig..].to_vec(),
             output_std: std[n_sig..].to_vec(),
             input_mean: mean[..n_sig].to_vec(),

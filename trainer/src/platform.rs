@@ -221,7 +221,7 @@ pub fn identify_platform(
     };
     for ds in &opened {
         for run in 0..ds.manifest.runs {
-            let mass = ds.robot().runs[run].mass_kg as f32;
+            let mass = ds.mass_kg(run) as f32;
             let y0 = outputs(params, mass, ds, run);
             let cols: Vec<Vec<[f32; 3]>> =
                 columns.iter().map(|&c| outputs(c, mass, ds, run)).collect();
@@ -252,7 +252,7 @@ pub fn identify_platform(
     };
     for ds in &opened {
         for run in 0..ds.manifest.runs {
-            let mass = ds.robot().runs[run].mass_kg as f32;
+            let mass = ds.mass_kg(run) as f32;
             let y0 = outputs(params, mass, ds, run);
             let y1 = outputs(with_gyration, mass, ds, run);
             for (k, (a, b)) in y0.iter().zip(&y1).enumerate() {

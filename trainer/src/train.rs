@@ -179,6 +179,17 @@ impl<'a> Problem<'a> {
         config: &'a TrainConfig,
         corpus: &'a Corpus,
     ) -> Result<Self, crate::data::DataError> {
+        Self::with_init(config, corpus, None)
+    }
+
+    /// [`Self::new`] for fine-tuning `init` ([`Self::start_from`]): an input the data hold
+    /// constant keeps `init`'s statistics ([`Normalisation::for_fine_tuning`]) instead of
+    /// being refused — one robot's recording has one mass.
+    pub fn with_init(
+        config: &'a TrainConfig,
+        corpus: &'a Corpus,
+        init: Option<&TrainedModel>,
+    ) -> Result<Self, crate::data::DataError> {
         let split = Split::by_run(corpus, config.seed)?;
         if corpus.samples < WINDOW_LEN {
             return Err(crate::data::DataError::TooShort {
@@ -186,7 +197,15 @@ impl<'a> Problem<'a> {
                 needed: WINDOW_LEN,
             });
         }
-        let norm = Normalisation::of(corpus, &split.train)?;
+        let norm = match init {
+            Some(m) => Normalisation::for_fine_tuning(
+                corpus,
+                &split.train,
+                &m.normalisation,
+                &m.config.signals(),
+            )?,
+            None => Normalisation::of(corpus, &split.train)?,
+        };
         let train = Prepared::new(corpus, &split.train, &norm);
         let validation = Prepared::new(corpus, &split.validation, &norm);
         let shape = Shape {

@@ -688,3 +688,126 @@ fn fine_tuning_starts_from_the_shipped_default_with_the_drives_iq_and_accelerati
     assert!(table(&tuned).is_ok(), "it exports");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A recorded robot (what `pushsense record` writes of one: no run parameters, the robot's
+/// mass, one flags channel per motor) trains like a simulated one: the trainer masks its
+/// flagged samples, reads the recorded mass as the model's mass input, and fine-tunes the
+/// shipped robot model (`models/robot-imu`) from the very function it computes.
+#[test]
+fn a_recorded_robot_fine_tunes_the_shipped_robot_model_with_its_mass_and_masks() {
+    use drive_sim::dataset::generate_robot;
+    use drive_sim::robot::RobotScenario;
+    use pushsense_shared::dataset::{DatasetWriter, RobotDataset};
+    use pushsense_shared::motor_flags::STALE;
+    use pushsense_shared::recording::{Recording, RunCutter, recorded_robot_manifest};
+    use pushsense_shared::robot::{INPUTS_PER_MODULE, platform_truth_of_row};
+
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let dir = scratch("recorded-robot");
+    let mut s = RobotScenario::load(&root.join("drive-sim/scenarios/robot-mixed.toml")).unwrap();
+    s.file.duration_s = 1.0;
+    let sim = dir.join("sim");
+    generate_robot(&s, 8, 2, &sim, &AtomicBool::new(false), &|| {}).unwrap();
+    let sim = RobotDataset::open(&sim).unwrap();
+    let (runs, samples) = (sim.manifest.runs, sim.manifest.samples_per_run);
+    let modules = sim.robot().modules;
+    // The simulated runs as one recording: each run a life of consecutive samples, a gap
+    // between; run 1's drive 0 stale (NaN) for 50 samples.
+    let mut cut = RunCutter::for_robot(samples, modules);
+    for run in 0..runs {
+        for k in 0..samples {
+            let mut sample = sim.sample(run, k);
+            sample.seq = (run * (samples + 1) + k) as u64;
+            if run == 1 && (100..150).contains(&k) {
+                sample.channels[0].flags |= STALE;
+                sample.channels[0].dc_current_a = f32::NAN;
+                sample.channels[0].motor_current_a = f32::NAN;
+            }
+            let command = &sim.inputs.row(run, k)[modules * INPUTS_PER_MODULE..][..3];
+            let truth = platform_truth_of_row(sim.truth.row(run, k));
+            cut.push_robot(&sample, command.try_into().unwrap(), Some(&truth));
+        }
+    }
+    let (inputs, truth, flags, report) = cut.finish();
+    assert_eq!(
+        (report.runs, report.samples_flagged),
+        (runs, 50),
+        "{report:?}"
+    );
+    let mass_kg = 93.0;
+    let recording = Recording {
+        generator: "test".into(),
+        sample_rate_hz: sim.manifest.sample_rate_hz,
+        runs,
+        per_run: samples,
+        scenario_toml: s.text.clone(),
+    };
+    let manifest = recorded_robot_manifest(
+        recording,
+        modules,
+        sim.manifest.drive.clone(),
+        sim.robot().parameters.clone(),
+        mass_kg,
+    );
+    let recorded = dir.join("recorded");
+    DatasetWriter::begin(&recorded)
+        .unwrap()
+        .finish(&inputs, &truth, Some(&flags), &manifest)
+        .unwrap();
+
+    let shipped = trainer::model::TrainedModel::load(&root.join("models/robot-imu")).unwrap();
+    let cfg = TrainConfig {
+        max_epochs: 1,
+        ..TrainConfig::load(&root.join("trainer/configs/robot-imu.toml")).unwrap()
+    };
+    let corpus = corpus_of(&recorded, &cfg);
+    assert_eq!(corpus.sources[0].masked, 50);
+    let n = cfg.signals().len();
+    let mass_at = cfg
+        .signals()
+        .iter()
+        .position(|s| *s == InputSignal::RobotMass);
+    let run = trainer::data::RunRef { source: 0, run: 0 };
+    let raw: Vec<Vec<f32>> = corpus
+        .inputs(run)
+        .chunks_exact(n)
+        .map(|x| x.to_vec())
+        .collect();
+    assert!(raw.iter().all(|x| x[mass_at.unwrap()] == mass_kg as f32));
+    // One robot, one mass: refused from scratch (nothing to z-score it with), kept at the
+    // shipped model's statistics when fine-tuning it.
+    let Err(err) = Problem::new(&cfg, &corpus) else {
+        panic!("a constant mass is z-scored from scratch");
+    };
+    assert!(
+        err.to_string().contains("robot_mass_kg is constant"),
+        "{err}"
+    );
+    let problem = Problem::with_init(&cfg, &corpus, Some(&shipped)).unwrap();
+    let at = mass_at.unwrap();
+    let (shipped_norm, norm) = (&shipped.normalisation, &problem.norm);
+    assert_eq!(
+        (norm.input_mean[at], norm.input_std[at]),
+        (shipped_norm.input_mean[at], shipped_norm.input_std[at])
+    );
+    assert_eq!(
+        (norm.input_min[at], norm.input_max[at]),
+        (shipped_norm.input_min[at], shipped_norm.input_max[at]),
+        "93 kg lies inside the shipped range"
+    );
+    assert_ne!(
+        norm.input_mean[0], shipped_norm.input_mean[0],
+        "the rest is the data's"
+    );
+    let start = problem.start_from(&shipped).unwrap();
+    let warm = warm_model(&problem, &start, &shipped);
+    let worst = largest_difference(
+        &shipped.float_model().run(&raw),
+        &warm.float_model().run(&raw),
+    );
+    assert!(worst < 1e-2, "the warm start differs by up to {worst} N");
+    let tuned = fine_tune(&problem, start, &dir.join("ck.json"));
+    assert!(tuned.history[0].val_loss.is_finite());
+    assert!(table(&tuned).is_ok(), "it exports");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -239,15 +239,17 @@ fn draw<DB: DrawingBackend>(
     let text = text_available();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let root = if text {
-        let p = &dataset.robot().runs[run];
-        let title = format!(
-            "robot run {run}: {:.0} kg, start ({:.2}, {:.2}) m/s {:.2} rad/s, {} push(es)",
-            p.mass_kg,
-            p.initial.vel_x_m_s,
-            p.initial.vel_y_m_s,
-            p.initial.yaw_rate_rad_s,
-            p.pushes.iter().filter(|p| p.peak_n > 0.0).count()
-        );
+        let title = match dataset.robot().runs.get(run) {
+            Some(p) => format!(
+                "robot run {run}: {:.0} kg, start ({:.2}, {:.2}) m/s {:.2} rad/s, {} push(es)",
+                p.mass_kg,
+                p.initial.vel_x_m_s,
+                p.initial.vel_y_m_s,
+                p.initial.yaw_rate_rad_s,
+                p.pushes.iter().filter(|p| p.peak_n > 0.0).count()
+            ),
+            None => format!("robot run {run} (recorded): {:.0} kg", dataset.mass_kg(run)),
+        };
         root.titled(&title, ("sans-serif", 22))
             .map_err(|e| err(&e))?
     } else {

@@ -27,7 +27,6 @@ use pushsense_core::{
     SampleEstimator,
 };
 use pushsense_shared::dataset::{Dataset, RobotDataset};
-use pushsense_shared::robot::RobotRunParameters;
 use pushsense_shared::weight_table::Mode;
 use pushsense_shared::{ForceEstimate, MotorSample, Truth, estimate_flags};
 
@@ -185,14 +184,14 @@ pub fn evaluate_dataset<E: SampleEstimator>(
     })
 }
 
-/// Runs a fresh estimator from `make` (given the run's robot) over every run of the robot
+/// Runs a fresh estimator from `make` (given the run's robot mass, kg) over every run of the robot
 /// dataset `dataset` (its rows as [`MotorSample`]s, see [`run_estimates`]) and scores the
 /// push vectors against the platform truth ([`vector`]); `label_std` normalises the
 /// magnitude's MSE (`None`: not reported). The scored estimates are the magnitudes.
 pub fn evaluate_robot_dataset<E: SampleEstimator>(
     dataset: &RobotDataset,
     label_std: Option<f64>,
-    mut make: impl FnMut(&RobotRunParameters) -> E,
+    mut make: impl FnMut(f32) -> E,
 ) -> Result<Evaluation, EvalError> {
     let m = &dataset.manifest;
     let mut acc = VectorAccumulator::new(m.sample_rate_hz, label_std)?;
@@ -203,7 +202,7 @@ pub fn evaluate_robot_dataset<E: SampleEstimator>(
     for run in 0..runs {
         answers.clear();
         run_estimates(
-            make(&dataset.robot().runs[run]),
+            make(dataset.mass_kg(run) as f32),
             (0..samples).map(|k| dataset.sample(run, k)),
             period_ns,
             Scoring::PerSample,
@@ -258,8 +257,8 @@ pub fn evaluate_robot_model(
     robot_mass_kg: Option<f32>,
 ) -> Result<Evaluation, EvalError> {
     let lstm = RobotLstm::new(model, robot_mass_kg)?;
-    evaluate_robot_dataset(dataset, robot_magnitude_std(dataset).ok(), |run| {
-        lstm.on(run)
+    evaluate_robot_dataset(dataset, robot_magnitude_std(dataset).ok(), |mass| {
+        lstm.on(mass)
     })
 }
 
@@ -277,8 +276,8 @@ pub fn evaluate_robot_models(
         RobotLstm::new(imu, robot_mass_kg)?,
         RobotLstm::new(without, robot_mass_kg)?,
     );
-    evaluate_robot_dataset(dataset, robot_magnitude_std(dataset).ok(), |run| {
-        ImuFallback::new(imu.on(run), without.on(run))
+    evaluate_robot_dataset(dataset, robot_magnitude_std(dataset).ok(), |mass| {
+        ImuFallback::new(imu.on(mass), without.on(mass))
     })
 }
 
@@ -305,10 +304,10 @@ impl<'a> RobotLstm<'a> {
         })
     }
 
-    /// A fresh estimator for `run`.
-    fn on(&self, run: &RobotRunParameters) -> Estimator<'a> {
+    /// A fresh estimator for a run of a robot of `run_mass_kg`.
+    fn on(&self, run_mass_kg: f32) -> Estimator<'a> {
         Estimator::new(self.model, self.kernel)
-            .with_robot_mass(self.robot_mass_kg.unwrap_or(run.mass_kg as f32))
+            .with_robot_mass(self.robot_mass_kg.unwrap_or(run_mass_kg))
     }
 }
 
@@ -320,10 +319,10 @@ pub fn evaluate_platform(
     dataset: &RobotDataset,
     robot_mass_kg: Option<f32>,
 ) -> Result<Evaluation, EvalError> {
-    evaluate_robot_dataset(dataset, robot_magnitude_std(dataset).ok(), |run| {
+    evaluate_robot_dataset(dataset, robot_magnitude_std(dataset).ok(), |mass| {
         let mut fresh = observer.clone();
         fresh.reset();
-        fresh.with_robot_mass(robot_mass_kg.unwrap_or(run.mass_kg as f32))
+        fresh.with_robot_mass(robot_mass_kg.unwrap_or(mass))
     })
 }
 

@@ -42,10 +42,10 @@ enum Cmd {
     /// estimator and the compliance controller commanding the simulated robot, scored from
     /// the simulator's truth (P2–P4 figures).
     ClosedLoop(ClosedLoopArgs),
-    /// Record a live drive's samples and truth (drive-sim, or a bridge with a load cell) as
-    /// a dataset (inputs.npy, truth.npy, manifest.json) the trainer reads: runs of --run-s
-    /// clean consecutive samples; stops on SIGINT/SIGTERM, after --duration or when the
-    /// samples stop.
+    /// Record a live drive's or robot's samples and truth (drive-sim, or a bridge with a load
+    /// cell) as a dataset (inputs.npy, truth.npy, flags.npy, manifest.json) the trainer
+    /// reads: runs of --run-s clean consecutive samples; stops on SIGINT/SIGTERM, after
+    /// --duration or when the samples stop.
     Record(RecordArgs),
     /// Write a single-motor dataset as the CSV log a robot's logger would make of the same
     /// drive: one row per sample, its four signals, a load cell reading the push with its own
@@ -82,6 +82,10 @@ struct RecordArgs {
     /// drive from it).
     #[arg(long, value_name = "FILE")]
     scenario: Option<PathBuf>,
+    /// The recorded robot's mass (platform and payload), kg: required when the samples are a
+    /// robot's (the trainer and the evaluation run its estimators with it).
+    #[arg(long, value_name = "KG")]
+    robot_mass_kg: Option<f64>,
     /// Print the report as one JSON object.
     #[arg(long)]
     json: bool,
@@ -103,6 +107,7 @@ fn record(args: RecordArgs) -> Result<()> {
         duration: args.duration,
         idle: args.idle,
         scenario: args.scenario,
+        robot_mass_kg: args.robot_mass_kg,
     };
     let report = pushsense_tools::record::record(&options)?;
     if args.json {

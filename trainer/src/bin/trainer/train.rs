@@ -84,7 +84,14 @@ fn train(
             "samples masked (a drive fault, a stale signal): the state is held across them, nothing scored there"
         );
     }
-    let problem = Problem::new(&cfg, &corpus)?;
+    let init = init
+        .map(|dir| {
+            trainer::model::TrainedModel::load(&dir)
+                .with_context(|| format!("--init {}", dir.display()))
+                .map(|model| (dir, model))
+        })
+        .transpose()?;
+    let problem = Problem::with_init(&cfg, &corpus, init.as_ref().map(|(_, m)| m))?;
     info!(
         train = problem.split.train.len(),
         validation = problem.split.validation.len(),
@@ -99,11 +106,9 @@ fn train(
     let checkpoint = sibling(&out, ".checkpoint.json");
     let start = if resume {
         Some(Checkpoint::load(&checkpoint, &cfg, &corpus.id())?)
-    } else if let Some(dir) = &init {
-        let model = trainer::model::TrainedModel::load(dir)
-            .with_context(|| format!("--init {}", dir.display()))?;
+    } else if let Some((dir, model)) = &init {
         info!(init = %dir.display(), "fine-tuning from a trained model");
-        Some(problem.start_from(&model)?)
+        Some(problem.start_from(model)?)
     } else {
         None
     };
