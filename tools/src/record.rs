@@ -12,7 +12,8 @@
 //! run the robot's estimators with it). A robot's command inputs are the velocity command in
 //! force at each sample by drive-sim's rule ([`CommandHold`]: the newest command on
 //! `pushsense/<drive>/cmd_vel`, by its timestamp, held 200 ms, then ramped to a stop), NaN
-//! until a command has come (a robot driven by its own scripted or unlogged commands).
+//! until a command has come (a robot driven by its own scripted or unlogged commands). A
+//! later sample of another channel count is refused (counted) and leaves a gap.
 //! Recording stops on SIGINT/SIGTERM, after `duration`, or when no sample came for `idle`
 //! once some had; the complete runs are then written ([`DatasetWriter`]: a temporary
 //! directory taken at the start and renamed, never half-written, never overwriting).
@@ -69,6 +70,9 @@ pub struct RecordReport {
     pub modules: usize,
     /// Velocity commands taken into a robot's command inputs.
     pub commands: u64,
+    /// Samples refused for another channel count than the first sample's (also missing
+    /// from the cut: `samples_lost` counts their sequence numbers).
+    pub samples_refused: u64,
     /// `true` if SIGINT/SIGTERM ended the recording.
     pub stopped_by_signal: bool,
     /// The dataset directory (none when no run was complete: nothing is written).
@@ -91,6 +95,8 @@ struct Pairing {
     commands: BTreeMap<u64, VelocityCommand>,
     hold: CommandHold,
     commands_taken: u64,
+    /// Samples refused for another channel count than the first's.
+    refused: u64,
     last_received: Option<u64>,
 }
 
@@ -106,6 +112,7 @@ impl Pairing {
             commands: BTreeMap::new(),
             hold: CommandHold::default(),
             commands_taken: 0,
+            refused: 0,
             last_received: None,
         }
     }
@@ -120,10 +127,12 @@ impl Pairing {
             );
         }
         match &self.cutter {
-            Some((_, first)) if *first != n => bail!(
-                "sample {} has {n} motor channels, the recording's first had {first}",
-                s.seq
-            ),
+            Some((_, first)) if *first != n => {
+                // Not this recording's kind: left out like a lost sample (the run in
+                // progress ends at the gap), counted in the report, the recording goes on.
+                self.refused += 1;
+                return Ok(());
+            }
             Some(_) => {}
             None if n == 1 => {
                 if self.robot_mass_kg.is_some() {
@@ -271,7 +280,7 @@ pub fn record(options: &RecordOptions) -> Result<RecordReport> {
         pairing.truths.insert(t.seq, t);
     }
     pairing.advance(0, true);
-    let commands = pairing.commands_taken;
+    let (commands, samples_refused) = (pairing.commands_taken, pairing.refused);
     let Some((cutter, channels)) = pairing.cutter else {
         return Ok(RecordReport {
             stopped_by_signal,
@@ -288,6 +297,7 @@ pub fn record(options: &RecordOptions) -> Result<RecordReport> {
         cut,
         modules,
         commands,
+        samples_refused,
         stopped_by_signal,
         out: None,
     };
@@ -473,7 +483,7 @@ mod tests {
     }
 
     #[test]
-    fn what_the_first_sample_says_must_agree_with_the_options_and_later_samples() {
+    fn what_the_first_sample_says_must_agree_with_the_options() {
         let refused = |mut p: Pairing, s: MotorSample| p.sample(s).unwrap_err().to_string();
         let err = refused(pairing(), robot_sample(5));
         assert!(
@@ -489,11 +499,30 @@ mod tests {
         odd.channel_count = 3;
         let err = refused(pairing(), odd);
         assert!(err.contains("sample 8 has 3 motor channels"), "{err}");
+    }
+
+    #[test]
+    fn a_later_sample_of_another_kind_is_refused_as_a_gap_and_the_recording_goes_on() {
         let mut p = pairing();
-        p.sample(sample(0)).unwrap();
-        let mut two = sample(1);
-        two.channel_count = 2;
-        let err = p.sample(two).unwrap_err().to_string();
-        assert!(err.contains("the recording's first had 1"), "{err}");
+        for seq in 0..6 {
+            p.truths
+                .insert(seq, GroundTruth::new(seq, seq, Truth::force(0.0)));
+        }
+        for seq in [0, 1] {
+            p.sample(sample(seq)).unwrap();
+        }
+        p.sample(robot_sample(2)).unwrap();
+        for seq in [3, 4, 5] {
+            p.sample(sample(seq)).unwrap();
+        }
+        p.advance(0, true);
+        assert_eq!(p.refused, 1);
+        let (_, _, _, r) = cutter(p).finish();
+        // 0 1 | 3 4 complete, 5 dropped unfinished; 2 missing from the cut.
+        assert_eq!(
+            (r.runs, r.samples_lost, r.samples_in_partial_runs),
+            (2, 1, 1),
+            "{r:?}"
+        );
     }
 }
