@@ -46,6 +46,10 @@ pub struct CutReport {
     pub publisher_restarts: u64,
     /// Samples flagged `STALE`/`DRIVE_FAULT` or with an infinite input (kept, flagged).
     pub samples_flagged: u64,
+    /// Samples not of the cut's layout, left out (another channel count than the first
+    /// sample's, or a robot's channels not drive and steer per module in order); the gap
+    /// they leave also counts in `samples_lost`.
+    pub samples_refused: u64,
     /// Samples in runs dropped unfinished (a gap, a restart, a missing truth, the end), and
     /// samples without a truth.
     pub samples_in_partial_runs: u64,
@@ -151,7 +155,16 @@ impl RunCutter {
         command: [f32; 3],
         truth: Option<&PlatformTruth>,
     ) {
-        let channels = &sample.channels[..self.motors.min(sample.channels.len())];
+        let channels = sample.valid_channels();
+        let in_layout = channels.len() == self.motors
+            && channels.iter().enumerate().all(|(k, c)| {
+                c.module as usize == k / 2
+                    && c.role() == Some([MotorRole::Drive, MotorRole::Steer][k % 2])
+            });
+        if !in_layout {
+            self.refuse();
+            return;
+        }
         let mut row = std::mem::take(&mut self.row);
         robot_input_row(channels, command, &sample.imu, &mut row);
         // Each motor's values in the row, then the command's and the IMU's (shared).
@@ -177,6 +190,11 @@ impl RunCutter {
             &flags[..channels.len()],
         );
         self.row = row;
+    }
+
+    /// Leaves out a sample not of this cut's layout (counted; the next sample sees the gap).
+    pub fn refuse(&mut self) {
+        self.report.samples_refused += 1;
     }
 
     /// One sample's inputs row, truth row (if one came) and per-motor flags.
@@ -473,8 +491,16 @@ mod tests {
             );
             cut.push_robot(&s, [0.1, 0.0, 0.0], Some(&truth.platform));
         }
+        // Channels out of module order (the steer first): left out, a gap, never a panic.
+        let mut swapped = MotorSample::two_modules(4, 4, |_, _| MotorChannel::default());
+        swapped.channels.swap(0, 1);
+        cut.push_robot(&swapped, [0.0; 3], None);
         let (inputs, truth, flags, r) = cut.finish();
-        assert_eq!((r.runs, r.samples_flagged), (2, 1), "{r:?}");
+        assert_eq!(
+            (r.runs, r.samples_flagged, r.samples_refused),
+            (2, 1, 1),
+            "{r:?}"
+        );
         let dir = std::env::temp_dir().join(format!("pushsense-rec-robot-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let write = |dir: &std::path::Path, mass_kg: f64| {

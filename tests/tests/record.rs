@@ -51,6 +51,37 @@ fn play(domain: &str, scenario: &Path) -> pushsense_tools::proc::Proc {
     )
 }
 
+/// The report of `pushsense record` (1 s runs, `--scenario`, `extra`) of the whole of
+/// `scenario` played live into `out`.
+fn record_whole_run(
+    domain: &str,
+    scenario: &Path,
+    out: &Path,
+    extra: &[&str],
+) -> serde_json::Value {
+    let (out, scenario_s) = (out.display().to_string(), scenario.display().to_string());
+    let mut args = vec![
+        "record",
+        "--domain",
+        domain,
+        "--out",
+        &out,
+        "--run-s",
+        "1",
+        "--idle",
+        "1s",
+        "--scenario",
+        &scenario_s,
+        "--json",
+    ];
+    args.extend(extra);
+    let recorder = spawn("pushsense-tools", "pushsense", &args);
+    let mut sim = play(domain, scenario);
+    let report = json_report(recorder, Duration::from_secs(60));
+    assert_eq!(sim.wait_exit(Duration::from_secs(10)).unwrap(), 0);
+    report
+}
+
 #[test]
 fn a_recording_is_the_dataset_the_simulator_generates_of_the_same_run() {
     let _watchdog = watchdog("record", Duration::from_secs(120));
@@ -59,29 +90,7 @@ fn a_recording_is_the_dataset_the_simulator_generates_of_the_same_run() {
     std::fs::write(&scenario, SCENARIO).unwrap();
     let domain = private_domain("rec");
     let out = dir.join("recorded");
-    let out_s = out.display().to_string();
-    let scenario_s = scenario.display().to_string();
-    let recorder = spawn(
-        "pushsense-tools",
-        "pushsense",
-        &[
-            "record",
-            "--domain",
-            &domain,
-            "--out",
-            &out_s,
-            "--run-s",
-            "1",
-            "--idle",
-            "1s",
-            "--scenario",
-            &scenario_s,
-            "--json",
-        ],
-    );
-    let mut sim = play(&domain, &scenario);
-    let report = json_report(recorder, Duration::from_secs(60));
-    assert_eq!(sim.wait_exit(Duration::from_secs(10)).unwrap(), 0);
+    let report = record_whole_run(&domain, &scenario, &out, &[]);
     // 3.5 s: three runs of 1 s, the last half second dropped; nothing lost.
     assert_eq!(report["runs"], 3, "{report}");
     assert_eq!(report["samples_received"], 3500, "{report}");
@@ -194,30 +203,8 @@ fn a_robot_recording_is_the_robot_dataset_the_simulator_generates_and_evaluates(
     let mass = s.simulation(0).unwrap().mass_kg().to_string();
     let domain = private_domain("rec-robot");
     let out = dir.join("recorded");
-    let (out_s, scenario_s) = (out.display().to_string(), scenario.display().to_string());
-    let recorder = spawn(
-        "pushsense-tools",
-        "pushsense",
-        &[
-            "record",
-            "--domain",
-            &domain,
-            "--out",
-            &out_s,
-            "--run-s",
-            "1",
-            "--idle",
-            "1s",
-            "--scenario",
-            &scenario_s,
-            "--robot-mass-kg",
-            &mass,
-            "--json",
-        ],
-    );
-    let mut sim = play(&domain, &scenario);
-    let report = json_report(recorder, Duration::from_secs(60));
-    assert_eq!(sim.wait_exit(Duration::from_secs(10)).unwrap(), 0);
+    let out_s = out.display().to_string();
+    let report = record_whole_run(&domain, &scenario, &out, &["--robot-mass-kg", &mass]);
     assert_eq!(report["runs"], 2, "{report}");
     assert_eq!(report["modules"], 2, "{report}");
     assert_eq!(report["commands"], 0, "{report}");

@@ -26,7 +26,7 @@ use anyhow::{Context, Result, bail};
 use drive_sim::robot::AnyScenario;
 use drive_sim::robot::command::CommandHold;
 use pushsense_shared::dataset::{DatasetWriter, NamedValue};
-use pushsense_shared::ipc::{self, StreamListener, StreamSubscriber};
+use pushsense_shared::ipc::{self, StreamSubscriber};
 use pushsense_shared::recording::{
     CutReport, Recording, RunCutter, recorded_manifest, recorded_robot_manifest, samples_per_run,
 };
@@ -34,6 +34,9 @@ use pushsense_shared::{
     DriveId, GroundTruth, MAX_MOTOR_CHANNELS, MotorSample, Stream, VelocityCommand,
 };
 use serde::Serialize;
+
+/// How often the recorder drains its subscribers.
+const DRAIN_PERIOD: Duration = Duration::from_millis(10);
 
 /// What to record.
 #[derive(Debug, Clone)]
@@ -70,9 +73,6 @@ pub struct RecordReport {
     pub modules: usize,
     /// Velocity commands taken into a robot's command inputs.
     pub commands: u64,
-    /// Samples refused for another channel count than the first sample's (also missing
-    /// from the cut: `samples_lost` counts their sequence numbers).
-    pub samples_refused: u64,
     /// `true` if SIGINT/SIGTERM ended the recording.
     pub stopped_by_signal: bool,
     /// The dataset directory (none when no run was complete: nothing is written).
@@ -95,8 +95,6 @@ struct Pairing {
     commands: BTreeMap<u64, VelocityCommand>,
     hold: CommandHold,
     commands_taken: u64,
-    /// Samples refused for another channel count than the first's.
-    refused: u64,
     last_received: Option<u64>,
 }
 
@@ -112,7 +110,6 @@ impl Pairing {
             commands: BTreeMap::new(),
             hold: CommandHold::default(),
             commands_taken: 0,
-            refused: 0,
             last_received: None,
         }
     }
@@ -126,11 +123,11 @@ impl Pairing {
                 if n > 1 { "a single motor" } else { "a robot" }
             );
         }
-        match &self.cutter {
-            Some((_, first)) if *first != n => {
+        match &mut self.cutter {
+            Some((cutter, first)) if *first != n => {
                 // Not this recording's kind: left out like a lost sample (the run in
                 // progress ends at the gap), counted in the report, the recording goes on.
-                self.refused += 1;
+                cutter.refuse();
                 return Ok(());
             }
             Some(_) => {}
@@ -240,17 +237,17 @@ pub fn record(options: &RecordOptions) -> Result<RecordReport> {
     let truths = StreamSubscriber::<GroundTruth>::create(&node, &options.drive, Stream::Truth)?;
     let commands =
         StreamSubscriber::<VelocityCommand>::create(&node, &options.drive, Stream::CmdVel)?;
-    let listener = StreamListener::create(&node, &options.drive, Stream::Samples)?;
     let mut pairing = Pairing::new(per_run, options.robot_mass_kg, describes_robot);
     let start = Instant::now();
     let mut last_sample = None::<Instant>;
     let mut stopped_by_signal = false;
     loop {
-        if !ipc::running(&node) {
+        // A 10 ms tick drains what came meanwhile (10 samples at 1 kHz; each subscriber
+        // buffers 256): a wake-up per sample cost a robot's recording 2.6 % of a core.
+        if node.wait(DRAIN_PERIOD).is_err() {
             stopped_by_signal = true;
             break;
         }
-        listener.wait(Duration::from_millis(10))?;
         let mut got = false;
         while let Some(c) = commands.receive()? {
             pairing.commands.insert(c.timestamp_ns, c);
@@ -280,7 +277,7 @@ pub fn record(options: &RecordOptions) -> Result<RecordReport> {
         pairing.truths.insert(t.seq, t);
     }
     pairing.advance(0, true);
-    let (commands, samples_refused) = (pairing.commands_taken, pairing.refused);
+    let commands = pairing.commands_taken;
     let Some((cutter, channels)) = pairing.cutter else {
         return Ok(RecordReport {
             stopped_by_signal,
@@ -297,7 +294,6 @@ pub fn record(options: &RecordOptions) -> Result<RecordReport> {
         cut,
         modules,
         commands,
-        samples_refused,
         stopped_by_signal,
         out: None,
     };
@@ -516,9 +512,9 @@ mod tests {
             p.sample(sample(seq)).unwrap();
         }
         p.advance(0, true);
-        assert_eq!(p.refused, 1);
         let (_, _, _, r) = cutter(p).finish();
         // 0 1 | 3 4 complete, 5 dropped unfinished; 2 missing from the cut.
+        assert_eq!(r.samples_refused, 1, "{r:?}");
         assert_eq!(
             (r.runs, r.samples_lost, r.samples_in_partial_runs),
             (2, 1, 1),
