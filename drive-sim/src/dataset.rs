@@ -291,21 +291,10 @@ fn base_manifest(
             array("inputs", INPUTS_FILE, inputs),
             array("truth", TRUTH_FILE, truth),
         ],
-        drive: named(
-            drive
-                .named_values()
-                .into_iter()
-                .map(|(n, v)| (n.to_owned(), v)),
-        ),
+        drive: NamedValue::list(drive.named_values()),
         run_parameters: Vec::new(),
         robot: None,
     }
-}
-
-fn named(values: impl Iterator<Item = (String, f64)>) -> Vec<NamedValue> {
-    values
-        .map(|(name, value)| NamedValue { name, value })
-        .collect()
 }
 
 /// The manifest of a generated family.
@@ -339,7 +328,7 @@ pub fn robot_manifest(scenario: &RobotScenario, runs: usize) -> DatasetManifest 
     DatasetManifest {
         robot: Some(RobotManifest {
             modules,
-            parameters: named(scenario.robot.named_values().into_iter()),
+            parameters: NamedValue::list(scenario.robot.named_values()),
             runs: (0..runs).map(|k| scenario.draw_run(k).0).collect(),
             mass_kg: None,
         }),

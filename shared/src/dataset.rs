@@ -197,6 +197,20 @@ pub struct NamedValue {
     pub value: f64,
 }
 
+impl NamedValue {
+    /// The named values of (name, value) pairs, in order (a drive's or a robot's
+    /// `named_values()`).
+    pub fn list<N: Into<String>>(pairs: impl IntoIterator<Item = (N, f64)>) -> Vec<Self> {
+        pairs
+            .into_iter()
+            .map(|(name, value)| Self {
+                name: name.into(),
+                value,
+            })
+            .collect()
+    }
+}
+
 /// A speed reference change: a step, or a linear ramp when `ramp_s` > 0.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -24,8 +24,8 @@ use crate::dataset::{
 };
 use crate::messages::{MotorChannel, MotorRole, MotorSample, PlatformTruth, Truth, motor_flags};
 use crate::robot::{
-    INPUTS_PER_MODULE, ROBOT_TRUTH_CHANNELS, RobotChannel, RobotManifest, robot_flags_channels,
-    robot_input_channels, robot_input_row, robot_truth_row,
+    INPUTS_PER_MODULE, ROBOT_MOTOR_CHANNELS, ROBOT_TRUTH_CHANNELS, RobotChannel, RobotManifest,
+    robot_flags_channels, robot_input_channels, robot_input_row, robot_truth_row,
 };
 
 /// Samples in a run of `run_s` seconds at `sample_rate_hz` (rounded); `None` unless that is
@@ -65,9 +65,7 @@ pub struct CutReport {
 #[derive(Debug, Clone)]
 pub struct RunCutter {
     per_run: usize,
-    /// Motor channels per sample (1 for a single motor).
-    motors: usize,
-    /// Channels of the inputs, truth and flags arrays.
+    /// Channels of the inputs, truth and flags arrays (the flags one per motor).
     widths: [usize; 3],
     /// A robot's inputs row, reused.
     row: Vec<f32>,
@@ -109,7 +107,6 @@ impl RunCutter {
         };
         Self {
             per_run: per_run.max(1),
-            motors,
             widths,
             row: Vec::new(),
             next_seq: None,
@@ -124,6 +121,11 @@ impl RunCutter {
         }
     }
 
+    /// Motor channels per sample: 1 for a single motor, two per swerve module for a robot.
+    pub fn motors(&self) -> usize {
+        self.widths[2]
+    }
+
     /// The counts so far.
     pub fn report(&self) -> &CutReport {
         &self.report
@@ -132,17 +134,12 @@ impl RunCutter {
     /// The sample `seq` of a single motor's `channel`, with its truth if one came.
     pub fn push(&mut self, seq: u64, channel: &MotorChannel, truth: Option<&Truth>) {
         let row = input_row(channel);
-        let stale = if row.iter().any(|v| v.is_infinite()) {
-            motor_flags::STALE
-        } else {
-            0
-        };
         let truth = truth.map(truth_row);
         self.push_row(
             seq,
             &row,
             truth.as_ref().map(|t| &t[..]),
-            &[channel.flags | stale],
+            &[channel.flags | stale_if_infinite(&row)],
         );
     }
 
@@ -156,7 +153,7 @@ impl RunCutter {
         truth: Option<&PlatformTruth>,
     ) {
         let channels = sample.valid_channels();
-        let in_layout = channels.len() == self.motors
+        let in_layout = channels.len() == self.motors()
             && channels.iter().enumerate().all(|(k, c)| {
                 c.module as usize == k / 2
                     && c.role() == Some([MotorRole::Drive, MotorRole::Steer][k % 2])
@@ -167,20 +164,16 @@ impl RunCutter {
         }
         let mut row = std::mem::take(&mut self.row);
         robot_input_row(channels, command, &sample.imu, &mut row);
-        // Each motor's values in the row, then the command's and the IMU's (shared).
-        let (per_motor, shared) = row.split_at(channels.len() / 2 * INPUTS_PER_MODULE);
-        let shared_stale = shared.iter().any(|v| v.is_infinite());
+        // Each module's values in the row (the drive's, then the steer's with its angle),
+        // then the command's and the IMU's, shared by every motor.
+        let (modules, shared) = row.split_at(channels.len() / 2 * INPUTS_PER_MODULE);
+        let shared_stale = stale_if_infinite(shared);
         let mut flags = [0u32; crate::messages::MAX_MOTOR_CHANNELS];
-        let mut at = 0;
-        for (c, f) in channels.iter().zip(&mut flags) {
-            let width = if c.role() == Some(MotorRole::Steer) {
-                5
-            } else {
-                4
-            };
-            let stale = shared_stale || per_motor[at..at + width].iter().any(|v| v.is_infinite());
-            *f = c.flags | if stale { motor_flags::STALE } else { 0 };
-            at += width;
+        for (k, (c, f)) in channels.iter().zip(&mut flags).enumerate() {
+            let module = modules[k / 2 * INPUTS_PER_MODULE..][..INPUTS_PER_MODULE]
+                .split_at(ROBOT_MOTOR_CHANNELS.len());
+            let own = if k % 2 == 0 { module.0 } else { module.1 };
+            *f = c.flags | shared_stale | stale_if_infinite(own);
         }
         let truth = truth.map(robot_truth_row);
         self.push_row(
@@ -258,6 +251,15 @@ impl RunCutter {
             array(flags, self.flags),
             self.report,
         )
+    }
+}
+
+/// `STALE` if one of `values` (a sample's inputs) is infinite, else 0.
+fn stale_if_infinite(values: &[f32]) -> u32 {
+    if values.iter().any(|v| v.is_infinite()) {
+        motor_flags::STALE
+    } else {
+        0
     }
 }
 

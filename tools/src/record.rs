@@ -88,7 +88,7 @@ struct Pairing {
     /// Whether `--scenario` describes a robot (`None` without one).
     describes_robot: Option<bool>,
     /// Made by the first sample: a single motor's or a robot's of its module count.
-    cutter: Option<(RunCutter, u32)>,
+    cutter: Option<RunCutter>,
     pending: BTreeMap<u64, MotorSample>,
     truths: BTreeMap<u64, GroundTruth>,
     /// Commands not yet in force, by timestamp.
@@ -124,7 +124,7 @@ impl Pairing {
             );
         }
         match &mut self.cutter {
-            Some((cutter, first)) if *first != n => {
+            Some(cutter) if cutter.motors() != n as usize => {
                 // Not this recording's kind: left out like a lost sample (the run in
                 // progress ends at the gap), counted in the report, the recording goes on.
                 cutter.refuse();
@@ -138,7 +138,7 @@ impl Pairing {
                         s.seq
                     );
                 }
-                self.cutter = Some((RunCutter::new(self.per_run), n));
+                self.cutter = Some(RunCutter::new(self.per_run));
             }
             None if n >= 2 && n.is_multiple_of(2) && n as usize <= MAX_MOTOR_CHANNELS => {
                 if self.robot_mass_kg.is_none() {
@@ -148,7 +148,7 @@ impl Pairing {
                         s.seq
                     );
                 }
-                self.cutter = Some((RunCutter::for_robot(self.per_run, n as usize / 2), n));
+                self.cutter = Some(RunCutter::for_robot(self.per_run, n as usize / 2));
             }
             None => bail!(
                 "sample {} has {n} motor channels: neither a single motor (1) nor a robot (two \
@@ -169,7 +169,7 @@ impl Pairing {
     /// Feeds every sample whose truth has come, in sequence order. A truth may trail its
     /// sample a little; a sample more than `lag` behind goes without (`flush`: all do).
     fn advance(&mut self, lag: usize, flush: bool) {
-        let Some((cutter, channels)) = &mut self.cutter else {
+        let Some(cutter) = &mut self.cutter else {
             return;
         };
         while let Some((&seq, _)) = self.pending.first_key_value() {
@@ -180,7 +180,7 @@ impl Pairing {
             let Some((_, s)) = self.pending.pop_first() else {
                 break;
             };
-            if *channels == 1 {
+            if cutter.motors() == 1 {
                 cutter.push(seq, &s.channels[0], truth.map(|t| t.truth()).as_ref());
                 continue;
             }
@@ -278,16 +278,15 @@ pub fn record(options: &RecordOptions) -> Result<RecordReport> {
     }
     pairing.advance(0, true);
     let commands = pairing.commands_taken;
-    let Some((cutter, channels)) = pairing.cutter else {
+    let Some(cutter) = pairing.cutter else {
         return Ok(RecordReport {
             stopped_by_signal,
             ..RecordReport::default()
         });
     };
-    let modules = if channels == 1 {
-        0
-    } else {
-        channels as usize / 2
+    let modules = match cutter.motors() {
+        1 => 0,
+        motors => motors / 2,
     };
     let (inputs, truth, flags, cut) = cutter.finish();
     let mut report = RecordReport {
@@ -298,7 +297,10 @@ pub fn record(options: &RecordOptions) -> Result<RecordReport> {
         out: None,
     };
     if report.cut.runs > 0 {
-        let mut recording = Recording {
+        let (text, drive, parameters) = provenance.map_or_else(Default::default, |p| {
+            (p.text, p.drive, p.robot.unwrap_or_default())
+        });
+        let recording = Recording {
             generator: format!(
                 "pushsense record {} (domain {}, drive {})",
                 env!("CARGO_PKG_VERSION"),
@@ -308,12 +310,8 @@ pub fn record(options: &RecordOptions) -> Result<RecordReport> {
             sample_rate_hz: options.sample_rate_hz,
             runs: report.cut.runs,
             per_run,
-            scenario_toml: String::new(),
+            scenario_toml: text,
         };
-        let (text, drive, parameters) = provenance.map_or_else(Default::default, |p| {
-            (p.text, p.drive, p.robot.unwrap_or_default())
-        });
-        recording.scenario_toml = text;
         let manifest = match options.robot_mass_kg {
             Some(mass_kg) if modules > 0 => {
                 recorded_robot_manifest(recording, modules, drive, parameters, mass_kg)
@@ -340,30 +338,15 @@ struct Provenance {
 
 impl Provenance {
     fn of(path: &Path) -> Result<Self> {
-        let named = |values: Vec<(&str, f64)>| -> Vec<NamedValue> {
-            values
-                .into_iter()
-                .map(|(name, value)| NamedValue {
-                    name: name.to_owned(),
-                    value,
-                })
-                .collect()
-        };
         Ok(match AnyScenario::load(path)? {
             AnyScenario::Motor(s) => Self {
-                drive: named(s.file.drive.named_values()),
+                drive: NamedValue::list(s.file.drive.named_values()),
                 text: s.text,
                 robot: None,
             },
             AnyScenario::Robot(s) => Self {
-                drive: named(s.robot.drive.named_values()),
-                robot: Some(
-                    s.robot
-                        .named_values()
-                        .into_iter()
-                        .map(|(name, value)| NamedValue { name, value })
-                        .collect(),
-                ),
+                drive: NamedValue::list(s.robot.drive.named_values()),
+                robot: Some(NamedValue::list(s.robot.named_values())),
                 text: s.text,
             },
         })
@@ -405,7 +388,7 @@ mod tests {
     }
 
     fn cutter(p: Pairing) -> RunCutter {
-        p.cutter.expect("a sample came").0
+        p.cutter.expect("a sample came")
     }
 
     #[test]
@@ -420,7 +403,7 @@ mod tests {
         p.truths
             .insert(1, GroundTruth::new(1, 1, Truth::force(1.0)));
         p.advance(8, false);
-        let report = |p: &Pairing| p.cutter.as_ref().unwrap().0.report().clone();
+        let report = |p: &Pairing| p.cutter.as_ref().unwrap().report().clone();
         assert_eq!(report(&p).runs, 1);
         p.sample(sample(2)).unwrap();
         p.advance(8, false);
