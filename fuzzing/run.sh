@@ -9,7 +9,7 @@ set -eu
 cd "$(dirname "$0")"
 secs=${1:-120}
 [ $# -gt 0 ] && shift
-targets=${*:-"weight_table observer_table platform_table scenario manifest candump_line csv can_frame controller_params session"}
+targets=${*:-"weight_table observer_table platform_table scenario manifest candump_line csv can_frame controller_params robot_file session"}
 root=$(cd .. && pwd)
 export CARGO_TARGET_DIR="$root/target/fuzz"
 corpus="$root/target/fuzz-corpus"

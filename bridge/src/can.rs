@@ -1,11 +1,14 @@
 //! The live SocketCAN path: frames from a CAN interface, decoded by the same [`Protocol`] as
-//! the `candump` path, resampled onto the grid in real time and published.
+//! the `candump` path, resampled onto the grid in real time and published — for one drive
+//! ([`SingleDrive`]) or a swerve robot's motors ([`RobotBus`]).
 //!
 //! The socket is non-blocking and also receives error frames (all error classes). Each grid
 //! tick sleeps until its absolute deadline, drains every frame queued since the last tick
 //! (each stamped with CLOCK_MONOTONIC when read, so a frame's age is known to within one
 //! period), and publishes the resampled sample — or nothing when every signal is stale
-//! (bus silent), which the runtime answers with its own `STALE` heartbeats.
+//! (bus silent), which the runtime answers with its own `STALE` heartbeats. A robot's
+//! `candump` log replays through the same loop ([`CandumpClock`]: each frame arrives its log
+//! time after the first), so a robot replay is what the live bridge would have published.
 
 use std::io::ErrorKind;
 use std::time::Duration;
@@ -14,13 +17,17 @@ use pushsense_shared::clock::monotonic_ns;
 use pushsense_shared::pace::Pacer;
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame as _, Socket, SocketOptions};
 
-use crate::candump::CandumpCounters;
-use crate::decode::{Decoded, Protocol};
+use pushsense_shared::ipc;
+use pushsense_shared::{MAX_MOTOR_CHANNELS, MotorChannel};
+
+use crate::candump::{CandumpCounters, CandumpFrames};
+use crate::decode::{Decoded, FrameCounters, Protocol};
 use crate::error::{BridgeError, CanError};
 use crate::frame::{Frame, FrameKind};
 use crate::replay::Output;
 use crate::report::Report;
 use crate::resample::Resampler;
+use crate::robot::RobotBus;
 use crate::signal::Negate;
 
 /// A received SocketCAN frame as a [`Frame`] — the same value [`crate::frame`] parses from
@@ -50,22 +57,20 @@ pub fn frame_from_socketcan(frame: &CanFrame) -> Frame {
 /// How to run the live path.
 #[derive(Debug, Clone)]
 pub struct LiveCanOptions {
-    /// The SocketCAN interface (`can0`).
-    pub iface: String,
-    /// The drive protocol and node.
-    pub protocol: Protocol,
-    /// Sign flips.
-    pub negate: Negate,
+    /// Where the frames come from (the interface, or the log replayed), for the logs.
+    pub source: String,
     /// The grid period, ns.
     pub period_ns: u64,
     /// Lateness above which a tick counts as late, ns.
     pub late_ns: u64,
     /// Period of the info-level counters log line (zero: never).
     pub stats_every: Duration,
+    /// How long to stay up after a replayed log ends, so subscribers can drain their queues.
+    pub linger: Duration,
 }
 
 /// Opens `iface` non-blocking, receiving data, remote and error frames.
-pub fn open(iface: &str) -> Result<CanSocket, CanError> {
+pub fn open(iface: &str) -> Result<LiveSocket, CanError> {
     let fail = |source| CanError::Open {
         iface: iface.to_owned(),
         source,
@@ -73,26 +78,193 @@ pub fn open(iface: &str) -> Result<CanSocket, CanError> {
     let socket = CanSocket::open(iface).map_err(fail)?;
     socket.set_nonblocking(true).map_err(fail)?;
     socket.set_error_filter_accept_all().map_err(fail)?;
-    Ok(socket)
+    Ok(LiveSocket {
+        socket,
+        iface: iface.to_owned(),
+    })
 }
 
-/// Where the live loop gets its frames: a non-blocking [`CanSocket`], or a test double.
+/// What a [`FrameReader`] has for a tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Received {
+    /// A frame and when it arrived (CLOCK_MONOTONIC, ns).
+    Frame(Frame, u64),
+    /// Nothing more until the tick.
+    Idle,
+    /// The source is over (a replayed log's end).
+    End,
+}
+
+/// Where the live loop gets its frames: a non-blocking CAN socket, a `candump` log in real
+/// time ([`CandumpClock`]), or a test double.
 pub trait FrameReader {
-    /// The next queued frame; `ErrorKind::WouldBlock` when none is queued.
-    fn read(&mut self) -> std::io::Result<Frame>;
-}
-
-impl FrameReader for CanSocket {
-    fn read(&mut self) -> std::io::Result<Frame> {
-        self.read_frame().map(|f| frame_from_socketcan(&f))
+    /// The next frame that arrived by `until_ns`, the tick being sampled.
+    fn read(&mut self, until_ns: u64) -> Result<Received, BridgeError>;
+    /// The line counters of a log around `frames` (a live socket has none).
+    fn counters(&self, frames: FrameCounters) -> CandumpCounters {
+        CandumpCounters {
+            frames,
+            ..CandumpCounters::default()
+        }
     }
 }
 
-/// Runs until SIGINT/SIGTERM, or until reading fails with anything but `WouldBlock` (no
-/// frame queued) or `Interrupted`.
+/// A SocketCAN interface opened by [`open`].
+#[derive(Debug)]
+pub struct LiveSocket {
+    socket: CanSocket,
+    iface: String,
+}
+
+impl FrameReader for LiveSocket {
+    /// Whatever is queued; each frame stamped when read.
+    fn read(&mut self, _until_ns: u64) -> Result<Received, BridgeError> {
+        loop {
+            match self.socket.read_frame() {
+                Ok(f) => return Ok(Received::Frame(frame_from_socketcan(&f), monotonic_ns())),
+                Err(e) if e.kind() == ErrorKind::WouldBlock => return Ok(Received::Idle),
+                Err(e) if e.kind() == ErrorKind::Interrupted => continue,
+                Err(source) => {
+                    return Err(BridgeError::Can(CanError::Read {
+                        iface: self.iface.clone(),
+                        source,
+                    }));
+                }
+            }
+        }
+    }
+}
+
+/// A `candump -l` log played as if it were the bus: its first frame arrives at the first
+/// tick, every later one its log interval after, so a tick sees exactly the frames logged up
+/// to its time, whatever the scheduling.
+#[derive(Debug)]
+pub struct CandumpClock {
+    frames: CandumpFrames,
+    /// The next frame and its arrival time.
+    pending: Option<(Frame, u64)>,
+    /// Arrival = log time + offset (fixed by the first frame).
+    offset: Option<i128>,
+    ended: bool,
+}
+
+impl CandumpClock {
+    /// Plays `frames` from its start.
+    pub fn new(frames: CandumpFrames) -> Self {
+        Self {
+            frames,
+            pending: None,
+            offset: None,
+            ended: false,
+        }
+    }
+}
+
+impl FrameReader for CandumpClock {
+    fn read(&mut self, until_ns: u64) -> Result<Received, BridgeError> {
+        if self.pending.is_none() && !self.ended {
+            match self.frames.next_frame()? {
+                Some((t, frame)) => {
+                    let offset = *self
+                        .offset
+                        .get_or_insert(i128::from(until_ns) - i128::from(t));
+                    let at = (i128::from(t) + offset).max(0) as u64;
+                    self.pending = Some((frame, at));
+                }
+                None => self.ended = true,
+            }
+        }
+        Ok(match self.pending {
+            Some((frame, at)) if at <= until_ns => {
+                self.pending = None;
+                Received::Frame(frame, at)
+            }
+            Some(_) => Received::Idle,
+            None => Received::End,
+        })
+    }
+
+    fn counters(&self, frames: FrameCounters) -> CandumpCounters {
+        self.frames.counters(frames)
+    }
+}
+
+/// What is on the bus: the drives whose frames are decoded and whose samples are published.
+pub trait Bus {
+    /// Applies `frame`, arrived at `at_ns`; returns how it decoded (for the counters).
+    fn receive(&mut self, frame: &Frame, at_ns: u64) -> Decoded;
+    /// Publishes tick `index`'s sample at `t_ns`; returns its flags (every channel's), `None`
+    /// when every signal is stale and nothing is published.
+    fn publish(
+        &mut self,
+        index: u64,
+        t_ns: u64,
+        out: &mut Output,
+    ) -> Result<Option<u32>, BridgeError>;
+}
+
+/// One drive on the bus.
+#[derive(Debug, Clone)]
+pub struct SingleDrive {
+    /// Its protocol and node.
+    pub protocol: Protocol,
+    /// Sign flips.
+    pub negate: Negate,
+    /// Its held signals.
+    pub resampler: Resampler,
+}
+
+impl Bus for SingleDrive {
+    fn receive(&mut self, frame: &Frame, at_ns: u64) -> Decoded {
+        let decoded = self.protocol.decode(frame);
+        if let Decoded::Signals(updates) = decoded {
+            for &u in updates.negated(self.negate).as_slice() {
+                self.resampler.update(u, at_ns);
+            }
+        }
+        decoded
+    }
+
+    fn publish(
+        &mut self,
+        index: u64,
+        t_ns: u64,
+        out: &mut Output,
+    ) -> Result<Option<u32>, BridgeError> {
+        let Some(s) = self.resampler.sample(t_ns) else {
+            return Ok(None);
+        };
+        out.publisher.publish(index, s.channel, None)?;
+        Ok(Some(s.channel.flags))
+    }
+}
+
+impl Bus for RobotBus {
+    fn receive(&mut self, frame: &Frame, at_ns: u64) -> Decoded {
+        RobotBus::receive(self, frame, at_ns)
+    }
+
+    fn publish(
+        &mut self,
+        index: u64,
+        t_ns: u64,
+        out: &mut Output,
+    ) -> Result<Option<u32>, BridgeError> {
+        let mut channels = [MotorChannel::default(); MAX_MOTOR_CHANNELS];
+        if !self.sample(t_ns, &mut channels) {
+            return Ok(None);
+        }
+        let channels = &channels[..self.motors()];
+        out.publisher
+            .publish_robot(index, channels, RobotBus::IMU, None)?;
+        Ok(Some(channels.iter().fold(0, |f, c| f | c.flags)))
+    }
+}
+
+/// Runs until SIGINT/SIGTERM, until the reader ends (a replayed log) or fails.
 pub fn run(
-    socket: &mut dyn FrameReader,
-    resampler: &mut Resampler,
+    reader: &mut dyn FrameReader,
+    bus: &mut dyn Bus,
     out: &mut Output,
     options: &LiveCanOptions,
 ) -> Result<Report, BridgeError> {
@@ -100,58 +272,48 @@ pub fn run(
         passes: 1,
         ..Report::default()
     };
-    let mut counters = CandumpCounters::default();
+    let mut frames = FrameCounters::default();
     let stats_every = options.stats_every.as_nanos() as u64;
     let mut next_stats = monotonic_ns().saturating_add(stats_every);
     let mut pacer = Pacer::start(options.period_ns, options.late_ns, 0);
-    tracing::info!(iface = %options.iface, protocol = ?options.protocol, "reading CAN");
+    tracing::info!(source = %options.source, "reading CAN");
     let mut index = 0u64;
     loop {
         let deadline = pacer.deadline(index);
         if !pacer.sleep_until_due(index, || out.running()) {
             report.stopped_by_signal = true;
-            report.can = Some(counters);
-            report.pace = pacer.stats();
-            return Ok(report);
+            break;
         }
-        loop {
-            match socket.read() {
-                Ok(frame) => {
-                    let at = monotonic_ns();
-                    let decoded = options.protocol.decode(&frame);
-                    counters.frames.count(&frame, &decoded);
-                    if let Decoded::Signals(updates) = decoded {
-                        for &u in updates.negated(options.negate).as_slice() {
-                            resampler.update(u, at);
-                        }
-                    }
+        let ended = loop {
+            match reader.read(deadline)? {
+                Received::Frame(frame, at) => {
+                    let decoded = bus.receive(&frame, at);
+                    frames.count(&frame, &decoded);
                 }
-                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
-                Err(e) if e.kind() == ErrorKind::Interrupted => continue,
-                Err(source) => {
-                    return Err(BridgeError::Can(CanError::Read {
-                        iface: options.iface.clone(),
-                        source,
-                    }));
-                }
+                Received::Idle => break false,
+                Received::End => break true,
             }
-        }
-        match resampler.sample(deadline) {
-            Some(s) => {
-                out.publisher.publish(index, s.channel, None)?;
-                report.count(Some(&s.channel), false);
-            }
-            None => report.count(None, false),
-        }
+        };
+        let flags = bus.publish(index, deadline, out)?;
+        report.count(flags, false);
         let now = monotonic_ns();
         pacer.account(index, now);
         if stats_every > 0 && now >= next_stats {
             next_stats = now.saturating_add(stats_every);
-            report.can = Some(counters);
+            report.can = Some(reader.counters(frames));
             report.log("counters");
         }
         index += 1;
+        if ended {
+            if !ipc::linger(&out.node, options.linger) {
+                report.stopped_by_signal = true;
+            }
+            break;
+        }
     }
+    report.can = Some(reader.counters(frames));
+    report.pace = pacer.stats();
+    Ok(report)
 }
 
 #[cfg(test)]
@@ -208,6 +370,36 @@ mod tests {
             vesc.decode(&from_log)
         );
         assert!(matches!(vesc.decode(&from_log), Decoded::Signals(_)));
+    }
+
+    #[test]
+    fn a_candump_log_arrives_frame_by_frame_at_its_log_intervals_from_the_first_tick() {
+        let path = std::env::temp_dir().join(format!("pushsense-clock-{}.log", std::process::id()));
+        std::fs::write(
+            &path,
+            "(100.000000) can0 077#0000C44100005040\n\
+             not a frame\n\
+             (100.001500) can1 077#0000C44100005040\n\
+             (100.003000) can0 061#0000000008000000\n",
+        )
+        .unwrap();
+        let frames = CandumpFrames::open(&path, Some("can0".into())).unwrap();
+        let mut clock = CandumpClock::new(frames);
+        let first = parsed("(1.000000) can0 077#0000C44100005040");
+        const T0: u64 = 5_000_000;
+        assert_eq!(clock.read(T0).unwrap(), Received::Frame(first, T0));
+        assert_eq!(clock.read(T0).unwrap(), Received::Idle);
+        // can1's frame is not this interface's; the heartbeat arrives 3 ms after the first.
+        assert_eq!(clock.read(T0 + 2_999_999).unwrap(), Received::Idle);
+        let heartbeat = parsed("(1.000000) can0 061#0000000008000000");
+        assert_eq!(
+            clock.read(T0 + 3_000_000).unwrap(),
+            Received::Frame(heartbeat, T0 + 3_000_000)
+        );
+        assert_eq!(clock.read(T0 + 9_000_000).unwrap(), Received::End);
+        let counters = clock.counters(FrameCounters::default());
+        assert_eq!((counters.bad_lines, counters.other_interface), (1, 1));
+        std::fs::remove_file(&path).unwrap();
     }
 
     #[test]

@@ -11,7 +11,7 @@ use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 
 use crate::decode::{Decoded, FrameCounters, Protocol};
-use crate::frame::{LineError, parse_candump_line};
+use crate::frame::{Frame, LineError, parse_candump_line};
 use crate::signal::Negate;
 use crate::timeline::{Event, EventSource};
 
@@ -75,40 +75,34 @@ pub struct CandumpCounters {
     pub other_interface: u64,
 }
 
-/// A `candump -l` log read frame by frame.
+/// A `candump -l` log read frame by frame, lines counted: what [`CandumpSource`] decodes for
+/// one drive, and a robot's replay reads ([`crate::can::CandumpClock`]).
 #[derive(Debug)]
-pub struct CandumpSource {
+pub struct CandumpFrames {
     path: PathBuf,
-    protocol: Protocol,
-    negate: Negate,
     interface: Option<String>,
     reader: BufReader<File>,
     buf: Vec<u8>,
     line: usize,
     parsed_in_pass: u64,
     first_bad: Option<(usize, LineError)>,
-    counters: CandumpCounters,
+    bad_lines: u64,
+    other_interface: u64,
 }
 
-impl CandumpSource {
-    /// Opens `path`; frames are decoded with `protocol`, only those of `interface` if given.
-    pub fn open(
-        path: &Path,
-        protocol: Protocol,
-        negate: Negate,
-        interface: Option<String>,
-    ) -> Result<Self, CandumpError> {
+impl CandumpFrames {
+    /// Opens `path`; only frames of `interface` are read if given.
+    pub fn open(path: &Path, interface: Option<String>) -> Result<Self, CandumpError> {
         Ok(Self {
             reader: Self::reader(path)?,
             buf: Vec::new(),
             path: path.to_owned(),
-            protocol,
-            negate,
             interface,
             line: 0,
             parsed_in_pass: 0,
             first_bad: None,
-            counters: CandumpCounters::default(),
+            bad_lines: 0,
+            other_interface: 0,
         })
     }
 
@@ -120,16 +114,17 @@ impl CandumpSource {
         Ok(BufReader::new(file))
     }
 
-    /// The counters so far (all passes).
-    pub fn counters(&self) -> CandumpCounters {
-        self.counters
+    /// The line counters so far (all passes) around `frames`.
+    pub fn counters(&self, frames: FrameCounters) -> CandumpCounters {
+        CandumpCounters {
+            frames,
+            bad_lines: self.bad_lines,
+            other_interface: self.other_interface,
+        }
     }
-}
 
-impl EventSource for CandumpSource {
-    type Error = CandumpError;
-
-    fn next_event(&mut self) -> Result<Option<Event>, CandumpError> {
+    /// The next frame of the interface with its log time, ns; `None` at the end of the log.
+    pub fn next_frame(&mut self) -> Result<Option<(u64, Frame)>, CandumpError> {
         loop {
             self.buf.clear();
             let read = self
@@ -150,13 +145,13 @@ impl EventSource for CandumpSource {
                 Ok(Some(r)) => r,
                 Ok(None) => continue,
                 Err(why) => {
-                    self.counters.bad_lines += 1;
+                    self.bad_lines += 1;
                     self.first_bad.get_or_insert((self.line, why));
-                    if self.counters.bad_lines.is_power_of_two() {
+                    if self.bad_lines.is_power_of_two() {
                         tracing::warn!(
                             file = %self.path.display(),
                             line = self.line,
-                            count = self.counters.bad_lines,
+                            count = self.bad_lines,
                             "malformed candump line skipped: {why}"
                         );
                     }
@@ -169,32 +164,79 @@ impl EventSource for CandumpSource {
                 .as_deref()
                 .is_some_and(|want| want != record.interface)
             {
-                self.counters.other_interface += 1;
+                self.other_interface += 1;
                 continue;
             }
-            let decoded = self.protocol.decode(&record.frame);
-            self.counters.frames.count(&record.frame, &decoded);
-            if let Decoded::Signals(updates) = decoded {
-                return Ok(Some(Event {
-                    t_ns: record.time_ns,
-                    updates: updates.negated(self.negate),
-                }));
-            }
+            return Ok(Some((record.time_ns, record.frame)));
         }
         if self.parsed_in_pass == 0 {
             return Err(CandumpError::NoFrames {
                 path: self.path.clone(),
-                bad_lines: self.counters.bad_lines,
+                bad_lines: self.bad_lines,
                 first: self.first_bad,
             });
         }
         Ok(None)
     }
 
-    fn rewind(&mut self) -> Result<(), CandumpError> {
+    /// Starts over at the beginning of the log (the counters keep counting).
+    pub fn rewind(&mut self) -> Result<(), CandumpError> {
         self.reader = Self::reader(&self.path)?;
         self.line = 0;
         self.parsed_in_pass = 0;
         Ok(())
+    }
+}
+
+/// A `candump -l` log as one drive's [`Event`]s.
+#[derive(Debug)]
+pub struct CandumpSource {
+    frames: CandumpFrames,
+    protocol: Protocol,
+    negate: Negate,
+    counters: FrameCounters,
+}
+
+impl CandumpSource {
+    /// Opens `path`; frames are decoded with `protocol`, only those of `interface` if given.
+    pub fn open(
+        path: &Path,
+        protocol: Protocol,
+        negate: Negate,
+        interface: Option<String>,
+    ) -> Result<Self, CandumpError> {
+        Ok(Self {
+            frames: CandumpFrames::open(path, interface)?,
+            protocol,
+            negate,
+            counters: FrameCounters::default(),
+        })
+    }
+
+    /// The counters so far (all passes).
+    pub fn counters(&self) -> CandumpCounters {
+        self.frames.counters(self.counters)
+    }
+}
+
+impl EventSource for CandumpSource {
+    type Error = CandumpError;
+
+    fn next_event(&mut self) -> Result<Option<Event>, CandumpError> {
+        while let Some((t_ns, frame)) = self.frames.next_frame()? {
+            let decoded = self.protocol.decode(&frame);
+            self.counters.count(&frame, &decoded);
+            if let Decoded::Signals(updates) = decoded {
+                return Ok(Some(Event {
+                    t_ns,
+                    updates: updates.negated(self.negate),
+                }));
+            }
+        }
+        Ok(None)
+    }
+
+    fn rewind(&mut self) -> Result<(), CandumpError> {
+        self.frames.rewind()
     }
 }

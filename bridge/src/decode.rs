@@ -8,7 +8,7 @@
 //! | cmd | message | bytes | used as |
 //! |---|---|---|---|
 //! | `0x01` | Heartbeat | 0–3 `Axis_Error` u32, 4 state, … (8) | fault ⇔ `Axis_Error ≠ 0` |
-//! | `0x09` | Get_Encoder_Estimates | 0–3 `Pos_Estimate` f32 \[rev\], 4–7 `Vel_Estimate` f32 \[rev/s\] (8) | speed = vel · 60 rpm |
+//! | `0x09` | Get_Encoder_Estimates | 0–3 `Pos_Estimate` f32 \[rev\], 4–7 `Vel_Estimate` f32 \[rev/s\] (8) | speed = vel · 60 rpm; position = pos rev |
 //! | `0x14` | Get_Iq | 0–3 `Iq_Setpoint` f32 \[A\], 4–7 `Iq_Measured` f32 \[A\] (8) | motor current = `Iq_Measured` |
 //! | `0x17` | Get_Bus_Voltage_Current | 0–3 `Bus_Voltage` f32 \[V\], 4–7 `Bus_Current` f32 \[A\] (8; firmware ≤ 0.5.4 sends only the voltage, 4) | DC-link voltage, DC-link current |
 //!
@@ -22,7 +22,11 @@
 //! |---|---|---|---|
 //! | 9 | `CAN_PACKET_STATUS` | 0–3 ERPM i32, 4–5 current ×10 i16, 6–7 duty ×1000 i16 | speed = ERPM / pole pairs; motor current |
 //! | 16 | `CAN_PACKET_STATUS_4` | 0–1 FET temp ×10, 2–3 motor temp ×10, 4–5 input current ×10, 6–7 PID pos ×50 (i16) | DC-link current = input current |
-//! | 27 | `CAN_PACKET_STATUS_5` | 0–3 tachometer i32, 4–5 input voltage ×10 i16, 6–7 reserved | DC-link voltage |
+//! | 27 | `CAN_PACKET_STATUS_5` | 0–3 tachometer i32, 4–5 input voltage ×10 i16, 6–7 reserved | DC-link voltage; position = tachometer / (6 · pole pairs) rev |
+//!
+//! The tachometer counts motor steps, six per electrical revolution (`mc_interface.c`,
+//! `mc_interface_get_tachometer_value`: "the number of motor revolutions will be this number
+//! divided by (3 * MOTOR_POLE_NUMBER)", the pole number being twice the pole pairs).
 //!
 //! # Classification
 //! A frame is, in this order: an [`Decoded::ErrorFrame`]; [`Decoded::Unsupported`] (CAN FD);
@@ -244,9 +248,12 @@ fn decode_odrive(frame: &Frame) -> Result<Option<Updates>, MalformedReason> {
         }
         odrive::ENCODER_ESTIMATES => {
             let b = need(frame, 8)?;
-            let vel_rev_s = f32_le(b, 4);
-            finite(&[f32_le(b, 0), vel_rev_s])?;
-            Updates::from([Update::Value(Signal::Speed, vel_rev_s * 60.0)])
+            let (pos_rev, vel_rev_s) = (f32_le(b, 0), f32_le(b, 4));
+            finite(&[pos_rev, vel_rev_s])?;
+            Updates::from([
+                Update::Value(Signal::Speed, vel_rev_s * 60.0),
+                Update::Value(Signal::Position, pos_rev),
+            ])
         }
         odrive::IQ => {
             let b = need(frame, 8)?;
@@ -290,8 +297,15 @@ fn decode_vesc(frame: &Frame, pole_pairs: f32) -> Result<Option<Updates>, Malfor
         }
         vesc::STATUS_5 => {
             let b = need(frame, 8)?;
+            let tachometer = f64::from(i32_be(b, 0));
             let v_in = f32::from(i16_be(b, 4)) / 10.0;
-            Updates::from([Update::Value(Signal::DcVoltage, v_in)])
+            Updates::from([
+                Update::Value(Signal::DcVoltage, v_in),
+                Update::Value(
+                    Signal::Position,
+                    (tachometer / (6.0 * f64::from(pole_pairs))) as f32,
+                ),
+            ])
         }
         _ => return Ok(None),
     }))
@@ -397,10 +411,13 @@ mod tests {
 
     #[test]
     fn odrive_encoder_iq_and_heartbeat() {
-        // 2.5 rev/s = 150 rpm.
+        // 2.5 rev/s = 150 rpm, at 12 rev.
         assert_eq!(
             signals(ODRIVE.decode(&odrive_frame(0x09, 12.0, 2.5))),
-            [Update::Value(Signal::Speed, 150.0)]
+            [
+                Update::Value(Signal::Speed, 150.0),
+                Update::Value(Signal::Position, 12.0)
+            ]
         );
         assert_eq!(
             signals(ODRIVE.decode(&odrive_frame(0x14, 4.0, -1.5))),
@@ -477,16 +494,26 @@ mod tests {
             signals(VESC.decode(&f)),
             [Update::Value(Signal::DcCurrent, 5.5)]
         );
-        // STATUS_5 (27 = 0x1B): tachometer 1234, input voltage 24.2 V → 242 = 0x00F2.
+        // STATUS_5 (27 = 0x1B): tachometer 1260 = 0x04EC (30 revolutions of 6 steps per
+        // electrical revolution × 7 pole pairs), input voltage 24.2 V → 242 = 0x00F2.
         let f = Frame::data(
             0x1B1A,
             true,
-            &[0x00, 0x00, 0x04, 0xD2, 0x00, 0xF2, 0x00, 0x00],
+            &[0x00, 0x00, 0x04, 0xEC, 0x00, 0xF2, 0x00, 0x00],
         )
         .unwrap();
         assert_eq!(
             signals(VESC.decode(&f)),
-            [Update::Value(Signal::DcVoltage, 24.2)]
+            [
+                Update::Value(Signal::DcVoltage, 24.2),
+                Update::Value(Signal::Position, 30.0)
+            ]
+        );
+        // Backwards: −42 steps = 0xFFFFFFD6 is −1 revolution.
+        let f = Frame::data(0x1B1A, true, &[0xFF, 0xFF, 0xFF, 0xD6, 0x00, 0xF2, 0, 0]).unwrap();
+        assert_eq!(
+            signals(VESC.decode(&f))[1],
+            Update::Value(Signal::Position, -1.0)
         );
     }
 

@@ -12,7 +12,8 @@
 //! * [`csv`], [`candump`]: the log readers.
 //! * [`replay`]: replay sources (logs, datasets), the [`replay::Output`] (the shared sample
 //!   publisher) and the paced replay loop.
-//! * [`can`]: the live SocketCAN path.
+//! * [`can`]: the live SocketCAN path (one drive, or a robot; a robot's `candump` log too).
+//! * [`robot`]: a swerve robot's motors on one bus: its file, and its samples.
 //! * [`report`]: the run's counters; [`error`]: every way a run fails.
 //!
 //! Pacing, publishing and the dataset reader are `pushsense_shared`'s (`pace`, `ipc`,
@@ -28,5 +29,6 @@ pub mod frame;
 pub mod replay;
 pub mod report;
 pub mod resample;
+pub mod robot;
 pub mod signal;
 pub mod timeline;

@@ -8,8 +8,8 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::parser::ValueSource;
 use clap::{ArgMatches, Args, CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
-use pushsense_bridge::can;
-use pushsense_bridge::candump::CandumpSource;
+use pushsense_bridge::can::{self, Bus, CandumpClock, FrameReader, SingleDrive};
+use pushsense_bridge::candump::{CandumpFrames, CandumpSource};
 use pushsense_bridge::csv::{
     ColumnSpec, CsvOptions, CsvSource, CurrentUnit, ForceUnit, SpeedUnit, TimeBase, TimeUnit,
     VoltageUnit,
@@ -18,6 +18,7 @@ use pushsense_bridge::decode::Protocol;
 use pushsense_bridge::replay::{self, DatasetSource, Output, ReplayOptions, TickSource};
 use pushsense_bridge::report::Report;
 use pushsense_bridge::resample::{DEFAULT_FAULT_STALE_MS, DEFAULT_STALE_MS, Resampler};
+use pushsense_bridge::robot::{Robot, RobotBus};
 use pushsense_bridge::signal::{Negate, Signal, SignalSet};
 use pushsense_bridge::timeline::Grid;
 use pushsense_shared::cli::{Endpoint, named};
@@ -35,7 +36,8 @@ use pushsense_shared::pace::Pace;
     pushsense-bridge replay run.csv --rate 1000 --current-col ibus --current-unit mA\n  \
     pushsense-bridge replay data/case6 --run 3 --pace max\n  \
     pushsense-bridge can --iface can0 --protocol odrive --node 3\n  \
-    pushsense-bridge can --candump drive.log --protocol vesc --node 26 --pole-pairs 7\n\n\
+    pushsense-bridge can --candump drive.log --protocol vesc --node 26 --pole-pairs 7\n  \
+    pushsense-bridge can --iface can0 --robot bridge/config/robot.toml\n\n\
     Signal mapping, units and what to check on a real drive: bridge/README.md"
 )]
 struct Cli {
@@ -212,12 +214,17 @@ struct CanArgs {
     /// Replay a `candump -l` log instead of reading a live interface.
     #[arg(long, value_name = "FILE")]
     candump: Option<PathBuf>,
+    /// A swerve robot's motors on the bus instead of one drive: a TOML file with each
+    /// module's drive and steer motor (bridge/config/robot.toml). Publishes robot samples;
+    /// a --candump log replays in real time.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["protocol", "node", "pole_pairs", "signals"])]
+    robot: Option<PathBuf>,
     /// The drive's protocol.
-    #[arg(long, value_enum)]
-    protocol: ProtocolArg,
+    #[arg(long, value_enum, required_unless_present = "robot")]
+    protocol: Option<ProtocolArg>,
     /// The drive's node: ODrive axis can_node_id (0-63) or VESC controller_id (0-255).
-    #[arg(long)]
-    node: u32,
+    #[arg(long, required_unless_present = "robot")]
+    node: Option<u32>,
     /// VESC: motor pole pairs (mechanical rpm = ERPM / pole pairs).
     #[arg(long)]
     pole_pairs: Option<f32>,
@@ -560,15 +567,21 @@ impl DatasetArgs {
 }
 
 fn can_command(args: CanArgs) -> Result<()> {
-    let protocol = match args.protocol {
+    if let Some(file) = &args.robot {
+        return robot_command(&args, file);
+    }
+    let (Some(protocol), Some(node)) = (args.protocol, args.node) else {
+        bail!("clap requires --protocol and --node without --robot");
+    };
+    let protocol = match protocol {
         ProtocolArg::Odrive => {
             if args.pole_pairs.is_some() {
                 bail!("--pole-pairs is for VESC (ODrive reports mechanical turns/s)");
             }
-            Protocol::ODrive { node: args.node }
+            Protocol::ODrive { node }
         }
         ProtocolArg::Vesc => Protocol::Vesc {
-            node: args.node,
+            node,
             pole_pairs: args
                 .pole_pairs
                 .context("VESC reports electrical rpm: give the motor's --pole-pairs")?,
@@ -617,34 +630,93 @@ fn can_command(args: CanArgs) -> Result<()> {
                 bail!("--pace and --loop are for --candump replays; a live bus is real time");
             }
             let mut socket = can::open(&iface)?;
-            let mut resampler = Resampler::new(provided, p.stale_ns(), motor_flags::FIELD_ORIENTED)
-                .with_fault_stale_after(fault_stale_ns);
-            let mut out = p.open(false)?;
-            if !out
-                .publisher
-                .wait_for_subscribers(&out.node, p.wait_subscribers)
-            {
-                return p.finish(&Report {
-                    stopped_by_signal: true,
-                    ..Report::default()
-                });
-            }
-            let report = can::run(
-                &mut socket,
-                &mut resampler,
-                &mut out,
-                &can::LiveCanOptions {
-                    iface,
-                    protocol,
-                    negate: p.negate(),
-                    period_ns,
-                    late_ns: p.late_us * 1000,
-                    stats_every: Duration::from_secs(p.stats_s),
-                },
-            )?;
-            p.finish(&report)
+            let mut drive = SingleDrive {
+                protocol,
+                negate: p.negate(),
+                resampler: Resampler::new(provided, p.stale_ns(), motor_flags::FIELD_ORIENTED)
+                    .with_fault_stale_after(fault_stale_ns),
+            };
+            live(&mut socket, &mut drive, p, iface, period_ns)
         }
     }
+}
+
+/// `can --robot FILE`: a robot's motors, live or from a `candump` log in real time.
+fn robot_command(args: &CanArgs, file: &std::path::Path) -> Result<()> {
+    let p = &args.publish;
+    if !p.negate.is_empty() {
+        bail!("--negate: with --robot, each motor's negate is in the robot file");
+    }
+    if args.dataset.to_dataset.is_some() {
+        bail!(
+            "--to-dataset is for one drive; record a robot with pushsense record --robot-mass-kg"
+        );
+    }
+    if args.pace.pace != Pace::Realtime || args.pace.repeat {
+        bail!(
+            "--pace and --loop are for one drive's --candump log; a robot's replays in real time"
+        );
+    }
+    let robot = Robot::load(file)?;
+    let period_ns = p.period_ns()?;
+    let fault_stale_ns = args.fault_stale_ms * 1_000_000;
+    // Each motor's kind (field-oriented or six-step) is the robot file's.
+    let bus = |flags| RobotBus::new(&robot, p.stale_ns(), fault_stale_ns, flags);
+    tracing::info!(file = %file.display(), modules = robot.modules(), "robot file read");
+    match &args.candump {
+        Some(path) => {
+            let mut reader = CandumpClock::new(CandumpFrames::open(path, args.iface.clone())?);
+            let mut bus = bus(motor_flags::REPLAYED);
+            live(
+                &mut reader,
+                &mut bus,
+                p,
+                path.display().to_string(),
+                period_ns,
+            )
+        }
+        None => {
+            let iface = args
+                .iface
+                .clone()
+                .context("clap requires --iface or --candump")?;
+            let mut socket = can::open(&iface)?;
+            live(&mut socket, &mut bus(0), p, iface, period_ns)
+        }
+    }
+}
+
+/// The live loop over `reader` for `bus`, once the subscribers asked for are there.
+fn live(
+    reader: &mut dyn FrameReader,
+    bus: &mut dyn Bus,
+    p: &PublishArgs,
+    source: String,
+    period_ns: u64,
+) -> Result<()> {
+    let mut out = p.open(false)?;
+    if !out
+        .publisher
+        .wait_for_subscribers(&out.node, p.wait_subscribers)
+    {
+        return p.finish(&Report {
+            stopped_by_signal: true,
+            ..Report::default()
+        });
+    }
+    let report = can::run(
+        reader,
+        bus,
+        &mut out,
+        &can::LiveCanOptions {
+            source,
+            period_ns,
+            late_ns: p.late_us * 1000,
+            stats_every: Duration::from_secs(p.stats_s),
+            linger: Duration::from_millis(p.linger_ms),
+        },
+    )?;
+    p.finish(&report)
 }
 
 fn main() -> Result<()> {

@@ -220,7 +220,7 @@ pub fn run(
             }
             let sent_ns = out.publisher.publish(tick.index, channel, tick.truth)?;
             report.count(
-                Some(&channel),
+                Some(channel.flags),
                 tick.truth.is_some() && out.publisher.has_truth(),
             );
             if let Some(p) = pacer.as_mut() {

@@ -1,7 +1,7 @@
 //! What a bridge run did: counters logged periodically and printed (or as JSON) at the end.
 
+use pushsense_shared::motor_flags;
 use pushsense_shared::pace::PaceStats;
-use pushsense_shared::{MotorChannel, motor_flags};
 
 use crate::candump::CandumpCounters;
 
@@ -61,12 +61,12 @@ impl Report {
     }
 
     /// Counts one tick's outcome.
-    pub fn count(&mut self, channel: Option<&MotorChannel>, truth_sent: bool) {
-        match channel {
-            Some(c) => {
+    pub fn count(&mut self, flags: Option<u32>, truth_sent: bool) {
+        match flags {
+            Some(flags) => {
                 self.published += 1;
                 self.truths += u64::from(truth_sent);
-                self.stale_samples += u64::from(c.flags & motor_flags::STALE != 0);
+                self.stale_samples += u64::from(flags & motor_flags::STALE != 0);
             }
             None => self.silent_ticks += 1,
         }
@@ -80,13 +80,8 @@ mod tests {
     #[test]
     fn report_counts_published_stale_and_silent_ticks() {
         let mut r = Report::default();
-        let fresh = MotorChannel::default();
-        let stale = MotorChannel {
-            flags: motor_flags::STALE,
-            ..MotorChannel::default()
-        };
-        r.count(Some(&fresh), true);
-        r.count(Some(&stale), false);
+        r.count(Some(motor_flags::REPLAYED), true);
+        r.count(Some(motor_flags::STALE), false);
         r.count(None, false);
         assert_eq!(
             (r.published, r.truths, r.stale_samples, r.silent_ticks),

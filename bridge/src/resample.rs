@@ -53,6 +53,9 @@ pub struct Resampled {
     pub channel: MotorChannel,
     /// The force signal: `None` if the source has none, NaN if stale.
     pub force_n: Option<f32>,
+    /// The encoder position, rev: `None` if not provided, NaN if stale (then the channel is
+    /// flagged `STALE` as for a channel signal).
+    pub position_rev: Option<f32>,
 }
 
 /// Holds the latest value of each signal (see the module docs).
@@ -87,6 +90,11 @@ impl Resampler {
         self
     }
 
+    /// The flags every channel carries (given to [`Self::new`]).
+    pub fn base_flags(&self) -> u32 {
+        self.base_flags
+    }
+
     /// Forgets every value (a replay starting over).
     pub fn reset(&mut self) {
         self.held = [None; Signal::ALL.len()];
@@ -111,12 +119,19 @@ impl Resampler {
             .map(|h| h.value)
     }
 
-    /// The sample at `t_ns`, or `None` if no provided channel signal is fresh.
+    /// The sample at `t_ns`, or `None` if no provided channel signal (or position) is fresh.
     pub fn sample(&self, t_ns: u64) -> Option<Resampled> {
-        let mut values = [f32::NAN; 4];
+        const HELD: [Signal; 5] = [
+            Signal::DcCurrent,
+            Signal::DcVoltage,
+            Signal::Speed,
+            Signal::MotorCurrent,
+            Signal::Position,
+        ];
+        let mut values = [f32::NAN; HELD.len()];
         let mut any_stale = false;
         let mut any_fresh = false;
-        for (slot, signal) in values.iter_mut().zip(Signal::CHANNEL) {
+        for (slot, signal) in values.iter_mut().zip(HELD) {
             if !self.provided.contains(signal) {
                 continue;
             }
@@ -156,6 +171,10 @@ impl Resampler {
                 ..MotorChannel::default()
             },
             force_n,
+            position_rev: self
+                .provided
+                .contains(Signal::Position)
+                .then_some(values[4]),
         })
     }
 }

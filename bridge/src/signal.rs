@@ -16,16 +16,20 @@ pub enum Signal {
     MotorCurrent,
     /// External force from a force sensor in newtons (replays only; published as truth).
     Force,
+    /// Shaft position from the drive's encoder in motor revolutions, multi-turn: a swerve
+    /// module's steer angle (a robot's steer motor, [`crate::robot`]); unused for a drive motor.
+    Position,
 }
 
 impl Signal {
     /// Every signal, in [`Signal::index`] order.
-    pub const ALL: [Signal; 5] = [
+    pub const ALL: [Signal; 6] = [
         Signal::DcCurrent,
         Signal::DcVoltage,
         Signal::Speed,
         Signal::MotorCurrent,
         Signal::Force,
+        Signal::Position,
     ];
 
     /// The signals of a [`pushsense_shared::MotorChannel`] (all but [`Signal::Force`]).
@@ -44,10 +48,12 @@ impl Signal {
             Signal::Speed => 2,
             Signal::MotorCurrent => 3,
             Signal::Force => 4,
+            Signal::Position => 5,
         }
     }
 
-    /// The name of the field it fills (`dc_current_a`, …, `external_force_n`).
+    /// The name of the field it fills (`dc_current_a`, …, `external_force_n`; a steer motor's
+    /// position becomes its `angle_rad`).
     pub const fn field(self) -> &'static str {
         match self {
             Signal::DcCurrent => "dc_current_a",
@@ -55,6 +61,7 @@ impl Signal {
             Signal::Speed => "speed_rpm",
             Signal::MotorCurrent => "motor_current_a",
             Signal::Force => "external_force_n",
+            Signal::Position => "position_rev",
         }
     }
 }
@@ -67,6 +74,7 @@ impl Signal {
         "speed",
         "motor-current",
         "force",
+        "position",
     ];
 }
 

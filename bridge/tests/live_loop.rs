@@ -5,11 +5,9 @@
 //! interface. No timing is asserted: whatever the machine's load, every published sample
 //! must carry only values the script sent, and sequence numbers must rise.
 
-use std::io::ErrorKind;
-
-use pushsense_bridge::can::{self, FrameReader, LiveCanOptions};
+use pushsense_bridge::can::{self, FrameReader, LiveCanOptions, Received, SingleDrive};
 use pushsense_bridge::decode::Protocol;
-use pushsense_bridge::error::BridgeError;
+use pushsense_bridge::error::{BridgeError, CanError};
 use pushsense_bridge::frame::Frame;
 use pushsense_bridge::replay::Output;
 use pushsense_bridge::resample::Resampler;
@@ -20,7 +18,8 @@ use pushsense_shared::{DriveId, MotorSample, Stream, motor_flags};
 
 const MS: u64 = 1_000_000;
 
-/// Frames released at `start + offset`; then `WouldBlock` until `end`, then an error.
+/// Frames released at `start + offset` (stamped when read, as a socket's are); then idle
+/// until `end`, then a read error of interface `scripted0`.
 struct Script {
     start: u64,
     frames: Vec<(u64, Frame)>,
@@ -29,16 +28,19 @@ struct Script {
 }
 
 impl FrameReader for Script {
-    fn read(&mut self) -> std::io::Result<Frame> {
+    fn read(&mut self, _until_ns: u64) -> Result<Received, BridgeError> {
         let now = monotonic_ns();
         match self.frames.get(self.next) {
             Some(&(at, frame)) if self.start + at <= now => {
                 self.next += 1;
-                Ok(frame)
+                Ok(Received::Frame(frame, now))
             }
-            Some(_) => Err(ErrorKind::WouldBlock.into()),
-            None if now < self.start + self.end => Err(ErrorKind::WouldBlock.into()),
-            None => Err(std::io::Error::other("script over")),
+            Some(_) => Ok(Received::Idle),
+            None if now < self.start + self.end => Ok(Received::Idle),
+            None => Err(BridgeError::Can(CanError::Read {
+                iface: "scripted0".into(),
+                source: std::io::Error::other("script over"),
+            })),
         }
     }
 }
@@ -73,30 +75,33 @@ fn frames_are_drained_at_each_tick_and_published_with_rising_sequence_numbers() 
         next: 0,
         end: 120 * MS,
     };
-    let mut resampler = Resampler::new(
-        SignalSet::of(&[
-            Signal::DcCurrent,
-            Signal::DcVoltage,
-            Signal::Speed,
-            Signal::MotorCurrent,
-        ]),
-        25 * MS,
-        0,
-    );
+    let mut drive = SingleDrive {
+        protocol: Protocol::Vesc {
+            node: 0x1A,
+            pole_pairs: 7.0,
+        },
+        negate: Negate(SignalSet::of(&[Signal::Speed])),
+        resampler: Resampler::new(
+            SignalSet::of(&[
+                Signal::DcCurrent,
+                Signal::DcVoltage,
+                Signal::Speed,
+                Signal::MotorCurrent,
+            ]),
+            25 * MS,
+            0,
+        ),
+    };
     let result = can::run(
         &mut script,
-        &mut resampler,
+        &mut drive,
         &mut out,
         &LiveCanOptions {
-            iface: "scripted0".into(),
-            protocol: Protocol::Vesc {
-                node: 0x1A,
-                pole_pairs: 7.0,
-            },
-            negate: Negate(SignalSet::of(&[Signal::Speed])),
+            source: "scripted0".into(),
             period_ns: MS,
             late_ns: 200_000,
             stats_every: std::time::Duration::ZERO,
+            linger: std::time::Duration::ZERO,
         },
     );
     match result {

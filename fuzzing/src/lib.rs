@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 use pushsense_bridge::csv::{ColumnSpec, CsvOptions, CsvSource, TimeBase, TimeUnit};
 use pushsense_bridge::decode::{FrameCounters, Protocol};
 use pushsense_bridge::frame::{Frame, FrameKind, parse_candump_line};
+use pushsense_bridge::robot::{Robot, RobotBus};
 use pushsense_bridge::signal::{Negate, Signal, SignalSet};
 use pushsense_core::{
     DEFAULT_DOB, DEFAULT_MODEL, DEFAULT_PLATFORM, DEFAULT_ROBOT_MODEL, Dob, Estimator,
@@ -26,7 +27,7 @@ use pushsense_shared::{Imu, MAX_MOTOR_CHANNELS, MotorChannel, MotorSample, estim
 pub type Harness = (&'static str, fn(&[u8]));
 
 /// Every harness, by target name.
-pub const HARNESSES: [Harness; 10] = [
+pub const HARNESSES: [Harness; 11] = [
     ("weight_table", weight_table),
     ("observer_table", observer_table),
     ("platform_table", platform_table),
@@ -36,6 +37,7 @@ pub const HARNESSES: [Harness; 10] = [
     ("csv", csv),
     ("can_frame", can_frame),
     ("controller_params", controller_params),
+    ("robot_file", robot_file),
     ("session", session),
 ];
 
@@ -111,10 +113,63 @@ const PROTOCOLS: [Protocol; 2] = [
     },
 ];
 
+/// A robot on one bus with both protocols on node 3 (and ODrive axes 0-2): every frame also
+/// goes through a robot's bus.
+const ROBOT: &str = r#"
+[[module]]
+drive = { protocol = "odrive", node = 0 }
+steer = { protocol = "odrive", node = 3, gear_ratio = 12.0, zero_rev = 0.5 }
+[[module]]
+drive = { protocol = "odrive", node = 2, negate = ["speed"] }
+steer = { protocol = "vesc", node = 3, pole_pairs = 7, gear_ratio = -20.0, kind = "six-step" }
+"#;
+
 fn decode_all(frame: &Frame) {
     for p in PROTOCOLS {
         let decoded = p.decode(frame);
         FrameCounters::default().count(frame, &decoded);
+    }
+    let robot = Robot::parse(ROBOT, Path::new("fuzz-robot.toml")).expect("the harness's robot");
+    let mut bus = RobotBus::new(&robot, 25_000_000, 300_000_000, 0);
+    bus.receive(frame, 0);
+    check_robot_sample(&bus);
+}
+
+/// A robot sample holds no infinity (a steer angle is wrapped, a value came finite or is NaN).
+fn check_robot_sample(bus: &RobotBus) {
+    let mut out = [MotorChannel::default(); MAX_MOTOR_CHANNELS];
+    if bus.sample(0, &mut out) {
+        for c in &out[..bus.motors()] {
+            for v in [
+                c.dc_current_a,
+                c.dc_voltage_v,
+                c.speed_rpm,
+                c.motor_current_a,
+            ] {
+                assert!(!v.is_infinite(), "{c:?}");
+            }
+            assert!(
+                c.angle_rad.is_nan() || c.angle_rad.abs() <= core::f32::consts::PI,
+                "{c:?}"
+            );
+        }
+    }
+}
+
+/// A robot file (`Robot::parse`): an error names the file; an accepted robot builds a bus of
+/// two motors per module that has no sample before a frame.
+pub fn robot_file(data: &[u8]) {
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
+    match Robot::parse(text, Path::new("fuzz-robot.toml")) {
+        Err(e) => assert!(e.to_string().contains("fuzz-robot.toml"), "unnamed: {e}"),
+        Ok(robot) => {
+            let bus = RobotBus::new(&robot, 25_000_000, 300_000_000, 0);
+            assert_eq!(bus.motors(), 2 * robot.modules());
+            let mut out = [MotorChannel::default(); MAX_MOTOR_CHANNELS];
+            assert!(!bus.sample(0, &mut out), "nothing heard");
+        }
     }
 }
 
@@ -381,6 +436,7 @@ pub fn seeds(name: &str, root: &Path) -> Vec<Vec<u8>> {
             "tools/scenarios/closed-loop-shove.toml",
         ],
         "controller_params" => &["controller/config/default.toml"],
+        "robot_file" => &["bridge/config/robot.toml"],
         _ => &[],
     };
     let mut out: Vec<Vec<u8>> = files
@@ -395,6 +451,7 @@ pub fn seeds(name: &str, root: &Path) -> Vec<Vec<u8>> {
         "bridge/tests/fixtures/vesc.log",
     ];
     match name {
+        "robot_file" => out.push(ROBOT.as_bytes().to_vec()),
         "candump_line" | "can_frame" => {
             for f in fixtures {
                 let text = std::fs::read_to_string(root.join(f)).expect("candump fixture");

@@ -131,6 +131,17 @@ pub const ROBOT_TRUTH_CHANNELS: [ChannelSpec; 10] = [
     },
 ];
 
+/// `x` wrapped to `(-π, π]`: a steer angle as robot samples carry it.
+pub fn wrap_angle(x: f64) -> f64 {
+    let tau = core::f64::consts::TAU;
+    let y = x - tau * (x / tau).round();
+    if y <= -core::f64::consts::PI {
+        y + tau
+    } else {
+        y
+    }
+}
+
 /// One input channel of a robot: name, unit and description.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotChannel {
@@ -473,6 +484,15 @@ pub struct RobotManifest {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn angles_wrap_into_the_half_open_interval() {
+        use core::f64::consts::PI;
+        assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
+        assert!((wrap_angle(-PI) - PI).abs() < 1e-12);
+        assert!((wrap_angle(0.5) - 0.5).abs() < 1e-12);
+        assert!((wrap_angle(-7.0) - (-7.0 + 2.0 * PI)).abs() < 1e-12);
+    }
 
     #[test]
     fn channels_are_named_per_module_and_role() {

@@ -637,3 +637,204 @@ fn a_candump_log_becomes_a_push_free_dataset_for_the_identification() {
     assert!((0..300).all(|t| ds.motor_channel(t / 50, t % 50).flags & foc != 0));
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// One sample's frames from ODrive axes `0..4` (module 0 drive, steer, module 1 drive,
+/// steer), as `candump -l` lines at `t_us`: bus voltage/current, Iq and encoder estimates.
+/// The steer axes' positions turn their module through a 12:1 gear from 0.25 rev; module
+/// 1's drive is mounted mirrored (its speed and current logged negated).
+fn robot_frames(t_us: u64, channels: &[MotorChannel], skip_node: Option<u32>) -> String {
+    let mut text = String::new();
+    let mut line = |node: u32, cmd: u32, a: f32, b: f32| {
+        let mut bytes = a.to_le_bytes().to_vec();
+        bytes.extend(b.to_le_bytes());
+        let hex: String = bytes.iter().map(|x| format!("{x:02X}")).collect();
+        text += &format!(
+            "({}.{:06}) can0 {:03X}#{hex}\n",
+            t_us / 1_000_000,
+            t_us % 1_000_000,
+            node << 5 | cmd
+        );
+    };
+    for (node, c) in (0u32..).zip(channels) {
+        if skip_node == Some(node) {
+            continue;
+        }
+        let sign = if node == 2 { -1.0 } else { 1.0 };
+        let position = if node % 2 == 1 {
+            0.25 + 12.0 * c.angle_rad / core::f32::consts::TAU
+        } else {
+            0.0
+        };
+        line(node, 0x17, c.dc_voltage_v, c.dc_current_a);
+        line(node, 0x14, 0.0, sign * c.motor_current_a);
+        line(node, 0x09, position, sign * c.speed_rpm / 60.0);
+    }
+    text
+}
+
+const ROBOT_FILE: &str = r#"
+[[module]]
+drive = { protocol = "odrive", node = 0 }
+steer = { protocol = "odrive", node = 1, gear_ratio = 12.0, zero_rev = 0.25 }
+[[module]]
+drive = { protocol = "odrive", node = 2, negate = ["speed", "motor-current"] }
+steer = { protocol = "odrive", node = 3, gear_ratio = 12.0, zero_rev = 0.25 }
+"#;
+
+/// `can --robot`: drive-sim's FOC robot logged as four ODrive axes on one bus replays as
+/// robot samples — each channel the simulator's (steer angles through the gear, a mirrored
+/// drive negated back), in module order — and the runtime answers each one as the same
+/// samples answered in this process do (flagged `OUT_OF_RANGE`: the model never saw
+/// field-oriented steering motors); a steer axis silent for 100 ms makes the samples from
+/// 25 ms on stale and refused, and nothing else.
+#[test]
+fn a_robots_candump_log_replays_as_robot_samples_the_runtime_answers() {
+    let _watchdog = watchdog("robot_candump", LIMIT);
+    let data_dir = scratch("robot-foc-data");
+    let _ = std::fs::remove_dir_all(&data_dir);
+    let scenario =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../drive-sim/scenarios/robot-foc-mixed.toml");
+    #[rustfmt::skip]
+    let mut sim = pushsense_tests::spawn("drive-sim", "drive-sim", &[
+        "generate", "--scenario", scenario.to_str().unwrap(), "--runs", "1", "--seed", "7",
+        "--jobs", "1", "--out", data_dir.to_str().unwrap(),
+    ]);
+    assert_eq!(sim.wait_exit(WAIT).unwrap(), 0, "drive-sim generate");
+    let data = pushsense_shared::dataset::RobotDataset::open(&data_dir).unwrap();
+    let n = data.manifest.samples_per_run as u64;
+    let silent = 1000..1100u64;
+    let mut log = String::new();
+    for k in 0..n {
+        let s = data.sample(0, k as usize);
+        let skip = silent.contains(&k).then_some(3);
+        log += &robot_frames(100_000_000 + 1000 * k, &s.channels[..4], skip);
+    }
+    let log_path = scratch("robot.log");
+    std::fs::write(&log_path, log).unwrap();
+    let robot_path = scratch("robot.toml");
+    std::fs::write(&robot_path, ROBOT_FILE).unwrap();
+
+    let domain = private_domain("robotcan");
+    let mut c = Collector::open(&domain, &drive(), "test").unwrap();
+    let model_path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/robot-foc/model.pstable");
+    let mass = format!("{}", data.mass_kg(0));
+    #[rustfmt::skip]
+    let rt = pushsense_tests::spawn("pushsense-runtime", "pushsense-runtime", &[
+        "run", "--domain", &domain, "--stats-s", "0", "--model", model_path.to_str().unwrap(),
+        "--robot-mass-kg", &mass,
+    ]);
+    c.wait_for_runtime(WAIT).unwrap();
+    let node = pushsense_shared::ipc::node(&domain, "test-samples").unwrap();
+    let samples = pushsense_shared::ipc::StreamSubscriber::<MotorSample>::create(
+        &node,
+        &drive(),
+        pushsense_shared::Stream::Samples,
+    )
+    .unwrap();
+    #[rustfmt::skip]
+    let mut b = bridge(&[
+        "can", "--robot", robot_path.to_str().unwrap(), "--candump", log_path.to_str().unwrap(),
+        "--domain", &domain, "--wait-subscribers", "2", "--json",
+    ]);
+    let mut got = Vec::new();
+    while b.try_exit().is_none() {
+        while let Some(s) = samples.receive().unwrap() {
+            got.push(s);
+        }
+        c.drain().unwrap();
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    while let Some(s) = samples.receive().unwrap() {
+        got.push(s);
+    }
+    let r = report(b);
+    assert_eq!(r["published"], n);
+    assert_eq!(r["stale_samples"], 75, "ticks 1025..=1099");
+    assert_eq!(r["can"]["frames"]["decoded"], 12 * n - 3 * 100);
+    assert_eq!(r["can"]["frames"]["unknown_id"], 0);
+
+    assert_eq!(got.len() as u64, n, "every tick a sample");
+    let stale = 1025..1100u64;
+    for (k, s) in (0u64..).zip(&got) {
+        assert_eq!((s.seq, s.channel_count), (k, 4));
+        assert!(!s.imu.is_reading(), "no IMU on the bus");
+        let want = data.sample(0, k as usize);
+        // Module 1's steer holds its last values while silent, until they are stale.
+        let held = data.sample(0, silent.start as usize - 1);
+        for (m, (c, w)) in s.channels[..4].iter().zip(&want.channels).enumerate() {
+            let w = if m == 3 && silent.contains(&k) {
+                &held.channels[3]
+            } else {
+                w
+            };
+            assert_eq!(
+                (c.module, c.role),
+                (w.module, w.role),
+                "sample {k} motor {m}"
+            );
+            if m == 3 && stale.contains(&k) {
+                assert!(c.dc_voltage_v.is_nan() && c.angle_rad.is_nan());
+                assert_ne!(c.flags & pushsense_shared::motor_flags::STALE, 0);
+                continue;
+            }
+            assert_eq!(
+                c.flags,
+                pushsense_shared::motor_flags::REPLAYED
+                    | pushsense_shared::motor_flags::FIELD_ORIENTED,
+                "sample {k} motor {m}"
+            );
+            let close = |a: f32, b: f32, what: &str| {
+                assert!(
+                    (a - b).abs() <= 1e-5 * b.abs().max(1.0),
+                    "sample {k} motor {m} {what}: {a} vs {b}"
+                );
+            };
+            assert_eq!(
+                (c.dc_voltage_v, c.dc_current_a, c.motor_current_a),
+                (w.dc_voltage_v, w.dc_current_a, w.motor_current_a),
+                "sample {k} motor {m}"
+            );
+            close(c.speed_rpm, w.speed_rpm, "speed");
+            if m % 2 == 1 {
+                close(c.angle_rad, w.angle_rad, "steer angle");
+            } else {
+                assert!(c.angle_rad.is_nan());
+            }
+        }
+    }
+
+    // The runtime answered each sample as this process does.
+    c.until("every sample answered", WAIT, |c| {
+        c.estimates.len() as u64 >= n
+    })
+    .unwrap();
+    let estimates = answers(&c, n);
+    let table = std::fs::read(&model_path).unwrap();
+    let model = Model::from_bytes(&table).unwrap();
+    let mut est = Estimator::new(model, Kernel::detect()).with_robot_mass(data.mass_kg(0) as f32);
+    for (e, s) in estimates.iter().zip(&got) {
+        let want = est.push_sample(s).push(model.output_layout());
+        assert_eq!(
+            (e.force_x_n.to_bits(), e.force_y_n.to_bits()),
+            (want.force_x_n.to_bits(), want.force_y_n.to_bits()),
+            "seq {}",
+            e.sample_seq
+        );
+        let invalid = e.flags & f::INVALID_INPUT != 0;
+        assert_eq!(
+            invalid,
+            stale.contains(&e.sample_seq),
+            "seq {}",
+            e.sample_seq
+        );
+        // The model was trained with six-step steering motors; ODrive steers are beyond it.
+        assert!(
+            invalid || e.flags & f::OUT_OF_RANGE != 0,
+            "seq {}: {:#x}",
+            e.sample_seq,
+            e.flags
+        );
+    }
+    stop(rt);
+}

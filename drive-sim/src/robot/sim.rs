@@ -2,7 +2,9 @@
 //! pushes and velocity command, sampled at the sample rate. See [`crate::robot`] for the
 //! model.
 
-use pushsense_shared::robot::{MotorDraw, PlatformVelocity, RobotRunParameters, VectorPush};
+use pushsense_shared::robot::{
+    MotorDraw, PlatformVelocity, RobotRunParameters, VectorPush, wrap_angle,
+};
 use pushsense_shared::{Imu, MotorChannel, MotorRole, PlatformTruth, motor_flags};
 
 use crate::drive::{Drive, DriveStart, DriveTick, RAD_S_TO_RPM, StepSums};
@@ -206,17 +208,6 @@ fn cross_z(w: f64, r: [f64; 2]) -> [f64; 2] {
 /// `r × f` (z component).
 fn moment(r: [f64; 2], f: [f64; 2]) -> f64 {
     r[0] * f[1] - r[1] * f[0]
-}
-
-/// `x` wrapped to `(-π, π]`.
-pub fn wrap_angle(x: f64) -> f64 {
-    let tau = core::f64::consts::TAU;
-    let y = x - tau * (x / tau).round();
-    if y <= -core::f64::consts::PI {
-        y + tau
-    } else {
-        y
-    }
 }
 
 /// The trapezoid factor (0..1) of a push at time `t`.
@@ -1134,14 +1125,5 @@ mod tests {
             "{sc:?} vs {s}, {c}"
         );
         assert_eq!(rotated(sc, 0.5, 1.0), 1.0f64.sin_cos());
-    }
-
-    #[test]
-    fn angles_wrap_into_the_half_open_interval() {
-        use core::f64::consts::PI;
-        assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
-        assert!((wrap_angle(-PI) - PI).abs() < 1e-12);
-        assert!((wrap_angle(0.5) - 0.5).abs() < 1e-12);
-        assert!((wrap_angle(-7.0) - (-7.0 + 2.0 * PI)).abs() < 1e-12);
     }
 }

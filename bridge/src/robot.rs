@@ -1,0 +1,691 @@
+//! A swerve robot on one CAN bus: every module's drive and steer motor, each an ODrive axis
+//! or a VESC with its own node, decoded by the same [`Protocol`] as a single drive, each
+//! resampled by its own [`Resampler`] (the same zero-order hold and staleness rules), and
+//! assembled into one robot sample per tick in drive-sim's layout
+//! ([`pushsense_shared::robot_channel_index`]: per module the drive, then the steer motor).
+//!
+//! A steer motor's encoder position becomes the module's steer angle:
+//! `angle = 2π · (position − zero_rev) / gear_ratio`, wrapped to (−π, π] (0 = forward,
+//! counter-clockwise, as the robot models were trained). A motor that is silent at a tick while
+//! another one is heard publishes a channel of NaN flagged `STALE` (the runtime answers
+//! `INVALID_INPUT`); when every motor is silent there is no sample. The robot has no IMU on
+//! the bus: samples carry [`Imu::NONE`], which the runtime's default answers with its robot
+//! model that does not read one.
+//!
+//! The robot is described by a TOML file ([`RobotConfig`], `bridge/config/robot.toml`).
+
+use core::fmt;
+use std::path::{Path, PathBuf};
+
+use pushsense_shared::robot::wrap_angle;
+use pushsense_shared::{Imu, MAX_MOTOR_CHANNELS, MotorChannel, MotorRole, motor_flags};
+use serde::Deserialize;
+
+use crate::decode::{Decoded, Protocol, ProtocolError};
+use crate::frame::Frame;
+use crate::resample::Resampler;
+use crate::signal::{Negate, Signal, SignalSet};
+
+/// Most swerve modules a robot sample carries (two motors each).
+pub const MAX_MODULES: usize = MAX_MOTOR_CHANNELS / 2;
+
+/// A robot's drives, from its TOML file: `[[module]]` tables in the robot model's module
+/// order, each with a `drive` and a `steer` motor.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// The swerve modules, in order.
+    #[serde(default)]
+    pub module: Vec<ModuleConfig>,
+}
+
+/// One swerve module.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModuleConfig {
+    /// The motor that turns the wheel.
+    pub drive: MotorConfig,
+    /// The motor that turns the module about its vertical axis.
+    pub steer: MotorConfig,
+}
+
+/// The drive protocol of a motor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ProtocolName {
+    /// ODrive CANSimple.
+    Odrive,
+    /// VESC status messages.
+    Vesc,
+}
+
+/// One motor of a module.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotorConfig {
+    /// `odrive` or `vesc`.
+    pub protocol: ProtocolName,
+    /// ODrive axis `can_node_id` (0–63) or VESC `controller_id` (0–255).
+    pub node: u32,
+    /// VESC: motor pole pairs (mechanical rpm = ERPM / pole pairs; position from the
+    /// tachometer).
+    pub pole_pairs: Option<f32>,
+    /// Signals to negate (`dc-current`, `speed`, …) to match the model's convention.
+    #[serde(default)]
+    pub negate: Vec<String>,
+    /// The signals the motor sends (default all four, and `position` for a steer motor);
+    /// others are NaN and never make a sample stale.
+    pub signals: Option<Vec<String>>,
+    /// Steer: motor revolutions per module revolution (the steering gear; negative when a
+    /// positive motor turn steers clockwise).
+    pub gear_ratio: Option<f64>,
+    /// Steer: the motor position, rev, at which the module points forward.
+    pub zero_rev: Option<f64>,
+    /// How the drive commutates: `foc` (default; ODrive always) or `six-step` (a VESC in its
+    /// BLDC mode). A model trained on the other kind flags its estimates `OUT_OF_RANGE`.
+    #[serde(default)]
+    pub kind: MotorKind,
+}
+
+/// A motor drive's commutation, as its samples are flagged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MotorKind {
+    /// Field-oriented control (flagged `FIELD_ORIENTED`).
+    #[default]
+    Foc,
+    /// Six-step (trapezoidal) commutation.
+    SixStep,
+}
+
+/// Why a robot file is refused; each names the file, and the module and motor at fault.
+#[derive(Debug)]
+pub enum RobotConfigError {
+    /// The file cannot be read.
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Not TOML of the expected shape (the parser's message names the line and key).
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message.
+        message: String,
+    },
+    /// No module, or more than a robot sample carries.
+    Modules {
+        /// The file.
+        path: PathBuf,
+        /// How many it has.
+        found: usize,
+    },
+    /// One motor's settings are wrong.
+    Motor {
+        /// The file.
+        path: PathBuf,
+        /// `module[i].drive` or `module[i].steer`.
+        motor: String,
+        /// What is wrong.
+        why: String,
+    },
+}
+
+impl fmt::Display for RobotConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RobotConfigError::Io { path, source } => {
+                write!(f, "robot file {}: {source}", path.display())
+            }
+            RobotConfigError::Parse { path, message } => {
+                write!(f, "robot file {}: {message}", path.display())
+            }
+            RobotConfigError::Modules { path, found } => write!(
+                f,
+                "robot file {}: {found} [[module]] tables; a robot has 1 to {MAX_MODULES}",
+                path.display()
+            ),
+            RobotConfigError::Motor { path, motor, why } => {
+                write!(f, "robot file {}: {motor}: {why}", path.display())
+            }
+        }
+    }
+}
+
+impl core::error::Error for RobotConfigError {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            RobotConfigError::Io { source, .. } => Some(source),
+            _ => None,
+        }
+    }
+}
+
+/// The module angle of a steer motor's encoder.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SteerGear {
+    gear_ratio: f64,
+    zero_rev: f64,
+}
+
+impl SteerGear {
+    fn angle_rad(self, position_rev: f32) -> f32 {
+        let turns = (f64::from(position_rev) - self.zero_rev) / self.gear_ratio;
+        wrap_angle(core::f64::consts::TAU * turns) as f32
+    }
+}
+
+/// One motor on the bus, checked.
+#[derive(Debug, Clone, PartialEq)]
+struct BusMotor {
+    protocol: Protocol,
+    /// The motor's own flags (`FIELD_ORIENTED` or none).
+    kind_flags: u32,
+    negate: Negate,
+    provided: SignalSet,
+    module: u8,
+    role: MotorRole,
+    steer: Option<SteerGear>,
+}
+
+/// A checked robot file: what [`RobotBus::new`] builds on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Robot {
+    motors: Vec<BusMotor>,
+}
+
+fn signal_names(names: &[String]) -> Result<Vec<Signal>, String> {
+    names
+        .iter()
+        .map(|n| {
+            n.parse::<Signal>()
+                .map_err(|_| format!("unknown signal '{n}' ({})", Signal::NAMES.join(", ")))
+        })
+        .collect()
+}
+
+impl MotorConfig {
+    fn check(&self, module: usize, role: MotorRole) -> Result<BusMotor, String> {
+        let protocol = match (self.protocol, self.pole_pairs) {
+            (ProtocolName::Odrive, None) => Protocol::ODrive { node: self.node },
+            (ProtocolName::Odrive, Some(_)) => {
+                return Err("pole_pairs is for a VESC (an ODrive reports rev/s)".into());
+            }
+            (ProtocolName::Vesc, Some(pole_pairs)) => Protocol::Vesc {
+                node: self.node,
+                pole_pairs,
+            },
+            (ProtocolName::Vesc, None) => {
+                return Err("a VESC needs pole_pairs (it reports electrical rpm)".into());
+            }
+        }
+        .validate()
+        .map_err(|e: ProtocolError| e.to_string())?;
+        let kind_flags = match (self.kind, self.protocol) {
+            (MotorKind::Foc, _) => motor_flags::FIELD_ORIENTED,
+            (MotorKind::SixStep, ProtocolName::Vesc) => 0,
+            (MotorKind::SixStep, ProtocolName::Odrive) => {
+                return Err(
+                    "an ODrive commutates field-oriented: kind six-step is for a VESC \
+                            in BLDC mode"
+                        .into(),
+                );
+            }
+        };
+        let steer = match (role, self.gear_ratio, self.zero_rev) {
+            (MotorRole::Steer, Some(gear_ratio), zero_rev) => {
+                if !(gear_ratio.is_finite() && gear_ratio != 0.0) {
+                    return Err(format!("gear_ratio {gear_ratio} must be a non-zero number"));
+                }
+                let zero_rev = zero_rev.unwrap_or(0.0);
+                if !zero_rev.is_finite() {
+                    return Err(format!("zero_rev {zero_rev} must be a number"));
+                }
+                Some(SteerGear {
+                    gear_ratio,
+                    zero_rev,
+                })
+            }
+            (MotorRole::Steer, None, _) => {
+                return Err(
+                    "a steer motor needs gear_ratio (motor revolutions per module revolution)"
+                        .into(),
+                );
+            }
+            (MotorRole::Drive, None, None) => None,
+            (MotorRole::Drive, ..) => {
+                return Err("gear_ratio and zero_rev are for a steer motor".into());
+            }
+        };
+        let defaults: &[Signal] = match role {
+            MotorRole::Drive => &Signal::CHANNEL,
+            MotorRole::Steer => &[
+                Signal::DcCurrent,
+                Signal::DcVoltage,
+                Signal::Speed,
+                Signal::MotorCurrent,
+                Signal::Position,
+            ],
+        };
+        let signals = match &self.signals {
+            Some(names) => signal_names(names)?,
+            None => defaults.to_vec(),
+        };
+        if let Some(s) = signals.iter().find(|s| !defaults.contains(s)) {
+            return Err(format!(
+                "a {} motor does not send '{}'",
+                role_name(role),
+                Signal::NAMES[s.index()]
+            ));
+        }
+        if role == MotorRole::Steer && !signals.contains(&Signal::Position) {
+            return Err("a steer motor must send its position (the module angle)".into());
+        }
+        Ok(BusMotor {
+            protocol,
+            kind_flags,
+            negate: Negate(SignalSet::of(&signal_names(&self.negate)?)),
+            provided: SignalSet::of(&signals),
+            module: module as u8,
+            role,
+            steer,
+        })
+    }
+}
+
+fn role_name(role: MotorRole) -> &'static str {
+    match role {
+        MotorRole::Drive => "drive",
+        MotorRole::Steer => "steer",
+    }
+}
+
+impl Robot {
+    /// Reads and checks the robot file at `path`.
+    pub fn load(path: &Path) -> Result<Self, RobotConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| RobotConfigError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses and checks the text of a robot file (`path` names it in errors).
+    pub fn parse(text: &str, path: &Path) -> Result<Self, RobotConfigError> {
+        let config: RobotConfig = toml::from_str(text).map_err(|e| RobotConfigError::Parse {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
+        Self::check(&config, path)
+    }
+
+    /// Checks `config` (read from `path`, named in errors): 1 to [`MAX_MODULES`] modules,
+    /// each motor's protocol settings, steer gears, and no node used twice.
+    pub fn check(config: &RobotConfig, path: &Path) -> Result<Self, RobotConfigError> {
+        let n = config.module.len();
+        if n == 0 || n > MAX_MODULES {
+            return Err(RobotConfigError::Modules {
+                path: path.to_owned(),
+                found: n,
+            });
+        }
+        let mut motors: Vec<BusMotor> = Vec::with_capacity(2 * n);
+        for (m, module) in config.module.iter().enumerate() {
+            for (role, motor) in [
+                (MotorRole::Drive, &module.drive),
+                (MotorRole::Steer, &module.steer),
+            ] {
+                let fail = |why: String| RobotConfigError::Motor {
+                    path: path.to_owned(),
+                    motor: format!("module[{m}].{}", role_name(role)),
+                    why,
+                };
+                let checked = motor.check(m, role).map_err(fail)?;
+                if let Some(other) = motors
+                    .iter()
+                    .find(|o| same_node(o.protocol, checked.protocol))
+                {
+                    return Err(fail(format!(
+                        "node {} is module[{}].{}'s already",
+                        motor.node,
+                        other.module,
+                        role_name(other.role)
+                    )));
+                }
+                motors.push(checked);
+            }
+        }
+        Ok(Self { motors })
+    }
+
+    /// How many modules.
+    pub fn modules(&self) -> usize {
+        self.motors.len() / 2
+    }
+}
+
+/// Whether two motors would answer the same frames.
+fn same_node(a: Protocol, b: Protocol) -> bool {
+    match (a, b) {
+        (Protocol::ODrive { node: x }, Protocol::ODrive { node: y }) => x == y,
+        (Protocol::Vesc { node: x, .. }, Protocol::Vesc { node: y, .. }) => x == y,
+        _ => false,
+    }
+}
+
+/// The robot's motors with their held signals: frames in, one robot sample per tick out.
+#[derive(Debug, Clone)]
+pub struct RobotBus {
+    motors: Vec<(BusMotor, Resampler)>,
+}
+
+impl RobotBus {
+    /// The bus of `robot`: each motor's signals go stale after `stale_after_ns`, its fault
+    /// state after `fault_stale_after_ns`; every channel carries its kind's flag
+    /// (`FIELD_ORIENTED` for `foc`) and `base_flags` besides.
+    pub fn new(
+        robot: &Robot,
+        stale_after_ns: u64,
+        fault_stale_after_ns: u64,
+        base_flags: u32,
+    ) -> Self {
+        let motors = robot
+            .motors
+            .iter()
+            .map(|m| {
+                let r = Resampler::new(m.provided, stale_after_ns, base_flags | m.kind_flags)
+                    .with_fault_stale_after(fault_stale_after_ns);
+                (m.clone(), r)
+            })
+            .collect();
+        Self { motors }
+    }
+
+    /// How many motors (two per module).
+    pub fn motors(&self) -> usize {
+        self.motors.len()
+    }
+
+    /// Applies `frame`, received at `at_ns`, to the motor whose node sent it. Returns how
+    /// the frame decoded for that motor, [`Decoded::UnknownId`] when it is none of them.
+    pub fn receive(&mut self, frame: &Frame, at_ns: u64) -> Decoded {
+        for (motor, resampler) in &mut self.motors {
+            let decoded = motor.protocol.decode(frame);
+            if decoded == Decoded::UnknownId {
+                continue;
+            }
+            if let Decoded::Signals(updates) = decoded {
+                for &u in updates.negated(motor.negate).as_slice() {
+                    resampler.update(u, at_ns);
+                }
+            }
+            return decoded;
+        }
+        Decoded::UnknownId
+    }
+
+    /// The robot's channels at `t_ns` into `out` (its first [`Self::motors`] entries), or
+    /// `false` when every motor is silent (no sample).
+    pub fn sample(&self, t_ns: u64, out: &mut [MotorChannel; MAX_MOTOR_CHANNELS]) -> bool {
+        let mut heard = false;
+        for ((motor, resampler), slot) in self.motors.iter().zip(out.iter_mut()) {
+            let mut channel = match resampler.sample(t_ns) {
+                Some(s) => {
+                    heard = true;
+                    let mut c = s.channel;
+                    if let (Some(gear), Some(position)) = (motor.steer, s.position_rev) {
+                        c.angle_rad = gear.angle_rad(position);
+                    }
+                    c
+                }
+                None => MotorChannel {
+                    dc_current_a: f32::NAN,
+                    dc_voltage_v: f32::NAN,
+                    speed_rpm: f32::NAN,
+                    motor_current_a: f32::NAN,
+                    flags: resampler.base_flags() | motor_flags::STALE,
+                    ..MotorChannel::default()
+                },
+            };
+            channel.role = motor.role as u8;
+            channel.module = motor.module;
+            *slot = channel;
+        }
+        heard
+    }
+
+    /// The IMU reading of a sample: there is none on the bus.
+    pub const IMU: Imu = Imu::NONE;
+
+    /// Forgets every held value.
+    pub fn reset(&mut self) {
+        for (_, r) in &mut self.motors {
+            r.reset();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::decode::odrive;
+
+    const MS: u64 = 1_000_000;
+
+    fn config(text: &str) -> Result<Robot, RobotConfigError> {
+        Robot::parse(text, Path::new("robot.toml"))
+    }
+
+    const TWO_ODRIVE_MODULES: &str = r#"
+        [[module]]
+        drive = { protocol = "odrive", node = 0 }
+        steer = { protocol = "odrive", node = 1, gear_ratio = 10.0, zero_rev = 2.0 }
+        [[module]]
+        drive = { protocol = "odrive", node = 2, negate = ["speed", "motor-current"] }
+        steer = { protocol = "vesc", node = 3, pole_pairs = 7, gear_ratio = -20.0, kind = "six-step" }
+    "#;
+
+    fn odrive(node: u32, cmd: u32, a: f32, b: f32) -> Frame {
+        let mut d = [0u8; 8];
+        d[..4].copy_from_slice(&a.to_le_bytes());
+        d[4..].copy_from_slice(&b.to_le_bytes());
+        Frame::data(node << 5 | cmd, false, &d).unwrap()
+    }
+
+    fn vesc_status_5(node: u32, tachometer: i32, volts_x10: i16) -> Frame {
+        let mut d = [0u8; 8];
+        d[..4].copy_from_slice(&tachometer.to_be_bytes());
+        d[4..6].copy_from_slice(&volts_x10.to_be_bytes());
+        Frame::data(27 << 8 | node, true, &d).unwrap()
+    }
+
+    #[test]
+    fn a_robot_file_is_checked_motor_by_motor() {
+        let robot = config(TWO_ODRIVE_MODULES).unwrap();
+        assert_eq!(robot.modules(), 2);
+        let err = |text: &str| config(text).unwrap_err().to_string();
+        let module = |drive: &str, steer: &str| {
+            format!("[[module]]\ndrive = {{ {drive} }}\nsteer = {{ {steer} }}\n")
+        };
+        let odrive_steer = r#"protocol = "odrive", node = 1, gear_ratio = 10.0"#;
+        assert_eq!(
+            err(&module(
+                r#"protocol = "odrive", node = 0"#,
+                r#"protocol = "odrive", node = 1"#
+            )),
+            "robot file robot.toml: module[0].steer: a steer motor needs gear_ratio (motor \
+             revolutions per module revolution)"
+        );
+        assert_eq!(
+            err(&module(r#"protocol = "vesc", node = 0"#, odrive_steer)),
+            "robot file robot.toml: module[0].drive: a VESC needs pole_pairs (it reports \
+             electrical rpm)"
+        );
+        assert_eq!(
+            err(&module(r#"protocol = "odrive", node = 1"#, odrive_steer)),
+            "robot file robot.toml: module[0].steer: node 1 is module[0].drive's already"
+        );
+        assert_eq!(
+            err(&module(r#"protocol = "odrive", node = 64"#, odrive_steer)),
+            "robot file robot.toml: module[0].drive: node id 64 does not fit the protocol \
+             (0..=63)"
+        );
+        assert_eq!(
+            err(&module(
+                r#"protocol = "odrive", node = 0, gear_ratio = 2.0"#,
+                odrive_steer
+            )),
+            "robot file robot.toml: module[0].drive: gear_ratio and zero_rev are for a steer \
+             motor"
+        );
+        assert!(
+            err(&module(
+                r#"protocol = "odrive", node = 0, negate = ["sped"]"#,
+                odrive_steer
+            ))
+            .ends_with(
+                "module[0].drive: unknown signal 'sped' (dc-current, dc-voltage, speed, \
+                        motor-current, force, position)"
+            )
+        );
+        assert_eq!(
+            err(&module(
+                r#"protocol = "odrive", node = 0"#,
+                r#"protocol = "odrive", node = 1, gear_ratio = 10.0, signals = ["speed"]"#
+            )),
+            "robot file robot.toml: module[0].steer: a steer motor must send its position (the \
+             module angle)"
+        );
+        assert_eq!(
+            err(&module(
+                r#"protocol = "odrive", node = 0, signals = ["position"]"#,
+                odrive_steer
+            )),
+            "robot file robot.toml: module[0].drive: a drive motor does not send 'position'"
+        );
+        assert_eq!(
+            err(""),
+            "robot file robot.toml: 0 [[module]] tables; a robot has 1 to 2"
+        );
+        assert_eq!(
+            err(&module(r#"protocol = "odrive", node = 0"#, odrive_steer).repeat(3)),
+            "robot file robot.toml: 3 [[module]] tables; a robot has 1 to 2"
+        );
+        assert_eq!(
+            err(&module(
+                r#"protocol = "odrive", node = 0, kind = "six-step""#,
+                odrive_steer
+            )),
+            "robot file robot.toml: module[0].drive: an ODrive commutates field-oriented: kind \
+             six-step is for a VESC in BLDC mode"
+        );
+        let unknown = err(&module(
+            r#"protocol = "odrive", node = 0, nod = 3"#,
+            odrive_steer,
+        ));
+        assert!(
+            unknown.starts_with("robot file robot.toml: TOML parse error at line 2")
+                && unknown.contains("unknown field `nod`"),
+            "{unknown}"
+        );
+    }
+
+    #[test]
+    fn frames_of_four_nodes_make_one_robot_sample_with_steer_angles() {
+        let robot = config(TWO_ODRIVE_MODULES).unwrap();
+        let mut bus = RobotBus::new(&robot, 5 * MS, 300 * MS, motor_flags::REPLAYED);
+        let mut out = [MotorChannel::default(); MAX_MOTOR_CHANNELS];
+        assert!(!bus.sample(0, &mut out), "nothing heard yet: no sample");
+        for node in 0..3 {
+            let k = node as f32;
+            for frame in [
+                odrive(node, odrive::BUS_VOLTAGE_CURRENT, 24.0 + k, 1.0 + k),
+                odrive(node, odrive::IQ, 0.0, 2.0 + k),
+                odrive(node, odrive::ENCODER_ESTIMATES, 2.0 + 2.5 * k, 0.5 + k),
+            ] {
+                assert!(matches!(bus.receive(&frame, MS), Decoded::Signals(_)));
+            }
+        }
+        // The VESC steer: 7 pole pairs, 42 steps per revolution; −5 revolutions of a −20:1
+        // gear is a quarter turn counter-clockwise.
+        assert!(matches!(
+            bus.receive(&vesc_status_5(3, -5 * 42, 240), MS),
+            Decoded::Signals(_)
+        ));
+        let other_node = odrive(9, odrive::IQ, 0.0, 1.0);
+        assert_eq!(bus.receive(&other_node, MS), Decoded::UnknownId);
+        assert!(bus.sample(2 * MS, &mut out));
+        let [d0, s0, d1, s1] = out;
+        assert_eq!(
+            (d0.module, d0.role, s0.module, s0.role, d1.module, s1.role),
+            (0, 0, 0, 1, 1, 1)
+        );
+        assert_eq!(
+            (
+                d0.dc_voltage_v,
+                d0.dc_current_a,
+                d0.motor_current_a,
+                d0.speed_rpm
+            ),
+            (24.0, 1.0, 2.0, 30.0)
+        );
+        assert!(
+            d0.angle_rad.is_nan() && d1.angle_rad.is_nan(),
+            "drives have no angle"
+        );
+        // Module 0: (4.5 − 2) / 10 = a quarter turn.
+        assert!((s0.angle_rad - core::f32::consts::FRAC_PI_2).abs() < 1e-6);
+        // Module 1's drive is negated as configured.
+        assert_eq!((d1.speed_rpm, d1.motor_current_a), (-150.0, -4.0));
+        assert!((s1.angle_rad - core::f32::consts::FRAC_PI_2).abs() < 1e-6);
+        assert_eq!(s1.dc_voltage_v, 24.0);
+        // The VESC sent only its voltage and position: the rest stale, flagged.
+        assert!(s1.speed_rpm.is_nan());
+        assert_ne!(s1.flags & motor_flags::STALE, 0);
+        assert_eq!(
+            d0.flags,
+            motor_flags::REPLAYED | motor_flags::FIELD_ORIENTED,
+            "a fully heard motor is not stale; an ODrive is field-oriented"
+        );
+        assert_eq!(
+            s1.flags & motor_flags::FIELD_ORIENTED,
+            0,
+            "the VESC steer in BLDC mode"
+        );
+        // Module 0's steer turns past half a turn, (8 − 2) / 10 = 0.6: the angle wraps.
+        bus.receive(&odrive(1, odrive::ENCODER_ESTIMATES, 8.0, 0.0), 3 * MS);
+        bus.sample(3 * MS, &mut out);
+        assert!((out[1].angle_rad - (-0.8 * core::f32::consts::PI)).abs() < 1e-5);
+    }
+
+    #[test]
+    fn a_silent_motor_is_a_stale_channel_and_a_silent_bus_no_sample() {
+        let robot = config(TWO_ODRIVE_MODULES).unwrap();
+        let mut bus = RobotBus::new(&robot, 5 * MS, 300 * MS, 0);
+        let mut out = [MotorChannel::default(); MAX_MOTOR_CHANNELS];
+        bus.receive(&odrive(2, odrive::IQ, 0.0, 3.0), MS);
+        assert!(bus.sample(MS, &mut out));
+        assert_eq!(out[2].motor_current_a, -3.0);
+        for silent in [0, 1, 3] {
+            let c = out[silent];
+            assert!(c.dc_current_a.is_nan() && c.speed_rpm.is_nan() && c.angle_rad.is_nan());
+            assert_eq!(
+                c.flags,
+                motor_flags::STALE
+                    | if silent == 3 {
+                        0
+                    } else {
+                        motor_flags::FIELD_ORIENTED
+                    },
+                "motor {silent}"
+            );
+            assert_eq!(c.module as usize, silent / 2);
+        }
+        assert!(!bus.sample(7 * MS, &mut out), "all silent past the bound");
+        bus.receive(&odrive(2, odrive::IQ, 0.0, 3.0), 7 * MS);
+        bus.reset();
+        assert!(!bus.sample(7 * MS, &mut out), "reset forgets");
+    }
+}
