@@ -10,7 +10,7 @@ req="$root/tests/ros2/requirements.txt"
 [[ -f $req ]] || { echo "ros2-peers: $req not found" >&2; exit 1; }
 cache="${PUSHSENSE_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/pushsense}"
 venv="$cache/ros2-peers-$(sha256sum "$req" | cut -c1-16)"
-check='import rclpy, rclpy.qos, geometry_msgs.msg, diagnostic_msgs.msg, cyclonedds.domain, colcon_ros_cargo'
+check='import rclpy, rclpy.qos, geometry_msgs.msg, diagnostic_msgs.msg, sensor_msgs.msg, cyclonedds.domain, colcon_ros_cargo'
 # Tests call this in parallel: one installs, the others wait.
 mkdir -p "$cache"
 exec 9>"$cache/.ros2-peers.lock"

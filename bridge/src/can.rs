@@ -17,8 +17,8 @@ use pushsense_shared::clock::monotonic_ns;
 use pushsense_shared::pace::Pacer;
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame as _, Socket, SocketOptions};
 
-use pushsense_shared::ipc;
-use pushsense_shared::{MAX_MOTOR_CHANNELS, MotorChannel};
+use pushsense_shared::ipc::{self, StreamSubscriber};
+use pushsense_shared::{ImuReading, MAX_MOTOR_CHANNELS, MotorChannel};
 
 use crate::candump::{CandumpCounters, CandumpFrames};
 use crate::decode::{Decoded, FrameCounters, Protocol};
@@ -201,6 +201,10 @@ pub trait Bus {
         t_ns: u64,
         out: &mut Output,
     ) -> Result<Option<u32>, BridgeError>;
+    /// Samples that should have carried an IMU reading and had none (`None`: no IMU).
+    fn samples_without_imu(&self) -> Option<u64> {
+        None
+    }
 }
 
 /// One drive on the bus.
@@ -255,9 +259,67 @@ impl Bus for RobotBus {
             return Ok(None);
         }
         let channels = &channels[..self.motors()];
-        out.publisher
-            .publish_robot(index, channels, RobotBus::IMU, None)?;
+        let imu = self.imu_at(t_ns);
+        out.publisher.publish_robot(index, channels, imu, None)?;
         Ok(Some(channels.iter().fold(0, |f, c| f | c.flags)))
+    }
+
+    fn samples_without_imu(&self) -> Option<u64> {
+        RobotBus::samples_without_imu(self)
+    }
+}
+
+/// A robot's bus fed its IMU's readings from `pushsense/<robot>/imu` (each held from its
+/// timestamp, or from when it was taken if that is later).
+pub struct RobotWithImu {
+    /// The bus (with [`RobotBus::with_imu`]).
+    pub bus: RobotBus,
+    /// The readings.
+    pub readings: StreamSubscriber<ImuReading>,
+}
+
+impl RobotWithImu {
+    fn drain(&mut self) -> Result<(), BridgeError> {
+        while let Some(r) = self.readings.receive()? {
+            self.bus
+                .update_imu(r.imu, r.timestamp_ns.min(monotonic_ns()));
+        }
+        Ok(())
+    }
+
+    /// Waits for the first reading (the runtime's robot default chooses its model by the
+    /// first sample); `false` when a signal came first.
+    pub fn wait_for_first_reading(&mut self, out: &Output) -> Result<bool, BridgeError> {
+        tracing::info!("waiting for the robot's first IMU reading");
+        loop {
+            self.drain()?;
+            if self.bus.imu_heard() {
+                return Ok(true);
+            }
+            if !ipc::linger(&out.node, Duration::from_millis(10)) {
+                return Ok(false);
+            }
+        }
+    }
+}
+
+impl Bus for RobotWithImu {
+    fn receive(&mut self, frame: &Frame, at_ns: u64) -> Decoded {
+        self.bus.receive(frame, at_ns)
+    }
+
+    fn publish(
+        &mut self,
+        index: u64,
+        t_ns: u64,
+        out: &mut Output,
+    ) -> Result<Option<u32>, BridgeError> {
+        self.drain()?;
+        Bus::publish(&mut self.bus, index, t_ns, out)
+    }
+
+    fn samples_without_imu(&self) -> Option<u64> {
+        self.bus.samples_without_imu()
     }
 }
 
@@ -312,6 +374,7 @@ pub fn run(
         }
     }
     report.can = Some(reader.counters(frames));
+    report.samples_without_imu = bus.samples_without_imu();
     report.pace = pacer.stats();
     Ok(report)
 }

@@ -8,7 +8,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::parser::ValueSource;
 use clap::{ArgMatches, Args, CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
-use pushsense_bridge::can::{self, Bus, CandumpClock, FrameReader, SingleDrive};
+use pushsense_bridge::can::{self, Bus, CandumpClock, FrameReader, RobotWithImu, SingleDrive};
 use pushsense_bridge::candump::{CandumpFrames, CandumpSource};
 use pushsense_bridge::csv::{
     ColumnSpec, CsvOptions, CsvSource, CurrentUnit, ForceUnit, SpeedUnit, TimeBase, TimeUnit,
@@ -23,8 +23,10 @@ use pushsense_bridge::signal::{Negate, Signal, SignalSet};
 use pushsense_bridge::timeline::Grid;
 use pushsense_shared::cli::{Endpoint, named};
 use pushsense_shared::dataset::Dataset;
+use pushsense_shared::ipc::StreamSubscriber;
 use pushsense_shared::motor_flags;
 use pushsense_shared::pace::Pace;
+use pushsense_shared::service::Stream;
 
 /// pushsense bridge: real drives and recorded logs onto the runtime's sample service
 /// (pushsense/<drive>/samples, and …/truth for logs with a force sensor).
@@ -219,6 +221,15 @@ struct CanArgs {
     /// a --candump log replays in real time.
     #[arg(long, value_name = "FILE", conflicts_with_all = ["protocol", "node", "pole_pairs", "signals"])]
     robot: Option<PathBuf>,
+    /// With --robot: put the robot's IMU into its samples, the latest reading on
+    /// pushsense/<drive>/imu (pushsense-ros2 --imu-in forwards a ROS sensor_msgs/Imu topic
+    /// there) no older than --imu-stale-ms, else none (a model that reads the IMU then
+    /// answers INVALID_INPUT). The first sample waits for the first reading.
+    #[arg(long, requires = "robot")]
+    imu: bool,
+    /// With --imu: a reading older than this many ms is not put into a sample.
+    #[arg(long, default_value_t = DEFAULT_STALE_MS, requires = "imu")]
+    imu_stale_ms: u64,
     /// The drive's protocol.
     #[arg(long, value_enum, required_unless_present = "robot")]
     protocol: Option<ProtocolArg>,
@@ -636,12 +647,16 @@ fn can_command(args: CanArgs) -> Result<()> {
                 resampler: Resampler::new(provided, p.stale_ns(), motor_flags::FIELD_ORIENTED)
                     .with_fault_stale_after(fault_stale_ns),
             };
-            live(&mut socket, &mut drive, p, iface, period_ns)
+            let Some(mut out) = open_and_wait(p)? else {
+                return stopped(p);
+            };
+            live(&mut socket, &mut drive, &mut out, p, iface, period_ns)
         }
     }
 }
 
-/// `can --robot FILE`: a robot's motors, live or from a `candump` log in real time.
+/// `can --robot FILE`: a robot's motors, live or from a `candump` log in real time, with its
+/// IMU's readings beside them (`--imu`).
 fn robot_command(args: &CanArgs, file: &std::path::Path) -> Result<()> {
     let p = &args.publish;
     if !p.negate.is_empty() {
@@ -660,54 +675,77 @@ fn robot_command(args: &CanArgs, file: &std::path::Path) -> Result<()> {
     let robot = Robot::load(file)?;
     let period_ns = p.period_ns()?;
     let fault_stale_ns = args.fault_stale_ms * 1_000_000;
-    // Each motor's kind (field-oriented or six-step) is the robot file's.
-    let bus = |flags| RobotBus::new(&robot, p.stale_ns(), fault_stale_ns, flags);
     tracing::info!(file = %file.display(), modules = robot.modules(), "robot file read");
-    match &args.candump {
-        Some(path) => {
-            let mut reader = CandumpClock::new(CandumpFrames::open(path, args.iface.clone())?);
-            let mut bus = bus(motor_flags::REPLAYED);
-            live(
-                &mut reader,
-                &mut bus,
-                p,
-                path.display().to_string(),
-                period_ns,
-            )
-        }
+    // Each motor's kind (field-oriented or six-step) is the robot file's.
+    let flags = match args.candump {
+        Some(_) => motor_flags::REPLAYED,
+        None => 0,
+    };
+    let bus = RobotBus::new(&robot, p.stale_ns(), fault_stale_ns, flags);
+    let (mut reader, source): (Box<dyn FrameReader>, String) = match &args.candump {
+        Some(path) => (
+            Box::new(CandumpClock::new(CandumpFrames::open(
+                path,
+                args.iface.clone(),
+            )?)),
+            path.display().to_string(),
+        ),
         None => {
             let iface = args
                 .iface
                 .clone()
                 .context("clap requires --iface or --candump")?;
-            let mut socket = can::open(&iface)?;
-            live(&mut socket, &mut bus(0), p, iface, period_ns)
+            (Box::new(can::open(&iface)?), iface)
         }
+    };
+    let Some(mut out) = open_and_wait(p)? else {
+        return stopped(p);
+    };
+    if !args.imu {
+        let mut bus = bus;
+        return live(reader.as_mut(), &mut bus, &mut out, p, source, period_ns);
     }
+    let readings = StreamSubscriber::create(&out.node, &p.endpoint.drive, Stream::Imu)?;
+    let mut bus = RobotWithImu {
+        bus: bus.with_imu(args.imu_stale_ms * 1_000_000),
+        readings,
+    };
+    if !bus.wait_for_first_reading(&out)? {
+        return stopped(p);
+    }
+    live(reader.as_mut(), &mut bus, &mut out, p, source, period_ns)
 }
 
-/// The live loop over `reader` for `bus`, once the subscribers asked for are there.
+/// The publisher, once the subscribers asked for are there; `None` when a signal came first.
+fn open_and_wait(p: &PublishArgs) -> Result<Option<Output>> {
+    let out = p.open(false)?;
+    Ok(out
+        .publisher
+        .wait_for_subscribers(&out.node, p.wait_subscribers)
+        .then_some(out))
+}
+
+/// The report of a run a signal stopped before its first sample.
+fn stopped(p: &PublishArgs) -> Result<()> {
+    p.finish(&Report {
+        stopped_by_signal: true,
+        ..Report::default()
+    })
+}
+
+/// The live loop over `reader` for `bus`, publishing through `out`.
 fn live(
     reader: &mut dyn FrameReader,
     bus: &mut dyn Bus,
+    out: &mut Output,
     p: &PublishArgs,
     source: String,
     period_ns: u64,
 ) -> Result<()> {
-    let mut out = p.open(false)?;
-    if !out
-        .publisher
-        .wait_for_subscribers(&out.node, p.wait_subscribers)
-    {
-        return p.finish(&Report {
-            stopped_by_signal: true,
-            ..Report::default()
-        });
-    }
     let report = can::run(
         reader,
         bus,
-        &mut out,
+        out,
         &can::LiveCanOptions {
             source,
             period_ns,

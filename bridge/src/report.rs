@@ -23,6 +23,9 @@ pub struct Report {
     pub pace: PaceStats,
     /// Frame and line counters of a CAN source.
     pub can: Option<CandumpCounters>,
+    /// A robot with its IMU (`--imu`): samples published without a reading (none fresh).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub samples_without_imu: Option<u64>,
     /// `true` if SIGINT/SIGTERM ended the run.
     pub stopped_by_signal: bool,
 }

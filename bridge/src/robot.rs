@@ -8,9 +8,10 @@
 //! `angle = 2π · (position − zero_rev) / gear_ratio`, wrapped to (−π, π] (0 = forward,
 //! counter-clockwise, as the robot models were trained). A motor that is silent at a tick while
 //! another one is heard publishes a channel of NaN flagged `STALE` (the runtime answers
-//! `INVALID_INPUT`); when every motor is silent there is no sample. The robot has no IMU on
-//! the bus: samples carry [`Imu::NONE`], which the runtime's default answers with its robot
-//! model that does not read one.
+//! `INVALID_INPUT`); when every motor is silent there is no sample. The robot's IMU is not on
+//! the bus: its readings come beside it ([`RobotBus::with_imu`], held like a signal; the bridge
+//! takes them from `pushsense/<robot>/imu`); without them samples carry [`Imu::NONE`], which
+//! the runtime's default answers with its robot model that does not read one.
 //!
 //! The robot is described by a TOML file ([`RobotConfig`], `bridge/config/robot.toml`).
 
@@ -375,10 +376,49 @@ fn same_node(a: Protocol, b: Protocol) -> bool {
     }
 }
 
-/// The robot's motors with their held signals: frames in, one robot sample per tick out.
+/// The robot's latest IMU reading, held like a motor signal: one older than the bound, or
+/// none yet, is unknown ([`Imu::NONE`]: a model that reads the IMU answers `INVALID_INPUT`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuHold {
+    latest: Option<(Imu, u64)>,
+    stale_after_ns: u64,
+}
+
+impl ImuHold {
+    /// Readings go stale after `stale_after_ns`.
+    pub fn new(stale_after_ns: u64) -> Self {
+        Self {
+            latest: None,
+            stale_after_ns,
+        }
+    }
+
+    /// Holds `imu`, read at `at_ns`.
+    pub fn update(&mut self, imu: Imu, at_ns: u64) {
+        self.latest = Some((imu, at_ns));
+    }
+
+    /// Whether a reading ever came.
+    pub fn heard(&self) -> bool {
+        self.latest.is_some()
+    }
+
+    /// The reading in force at `t_ns`.
+    pub fn at(&self, t_ns: u64) -> Imu {
+        match self.latest {
+            Some((imu, at)) if t_ns.saturating_sub(at) <= self.stale_after_ns => imu,
+            _ => Imu::NONE,
+        }
+    }
+}
+
+/// The robot's motors with their held signals (and its IMU's, when it has one on the way):
+/// frames in, one robot sample per tick out.
 #[derive(Debug, Clone)]
 pub struct RobotBus {
     motors: Vec<(BusMotor, Resampler)>,
+    imu: Option<ImuHold>,
+    samples_without_imu: u64,
 }
 
 impl RobotBus {
@@ -400,7 +440,46 @@ impl RobotBus {
                 (m.clone(), r)
             })
             .collect();
-        Self { motors }
+        Self {
+            motors,
+            imu: None,
+            samples_without_imu: 0,
+        }
+    }
+
+    /// The same with the robot's IMU readings ([`Self::update_imu`]) held for
+    /// `stale_after_ns` and put into its samples.
+    pub fn with_imu(mut self, stale_after_ns: u64) -> Self {
+        self.imu = Some(ImuHold::new(stale_after_ns));
+        self
+    }
+
+    /// Holds the IMU reading `imu`, read at `at_ns` (ignored without [`Self::with_imu`]).
+    pub fn update_imu(&mut self, imu: Imu, at_ns: u64) {
+        if let Some(hold) = &mut self.imu {
+            hold.update(imu, at_ns);
+        }
+    }
+
+    /// Whether the bus takes IMU readings and one came.
+    pub fn imu_heard(&self) -> bool {
+        self.imu.is_some_and(|h| h.heard())
+    }
+
+    /// The IMU reading of a sample at `t_ns` ([`Imu::NONE`] without an IMU or when stale),
+    /// counted in [`Self::samples_without_imu`] when the bus takes readings and has none.
+    pub fn imu_at(&mut self, t_ns: u64) -> Imu {
+        let Some(hold) = self.imu else {
+            return Imu::NONE;
+        };
+        let imu = hold.at(t_ns);
+        self.samples_without_imu += u64::from(!imu.is_reading());
+        imu
+    }
+
+    /// Samples that should have carried an IMU reading and had none; `None` without an IMU.
+    pub fn samples_without_imu(&self) -> Option<u64> {
+        self.imu.map(|_| self.samples_without_imu)
     }
 
     /// How many motors (two per module).
@@ -456,13 +535,13 @@ impl RobotBus {
         heard
     }
 
-    /// The IMU reading of a sample: there is none on the bus.
-    pub const IMU: Imu = Imu::NONE;
-
     /// Forgets every held value.
     pub fn reset(&mut self) {
         for (_, r) in &mut self.motors {
             r.reset();
+        }
+        if let Some(hold) = &mut self.imu {
+            *hold = ImuHold::new(hold.stale_after_ns);
         }
     }
 }
@@ -658,6 +737,34 @@ mod tests {
         bus.receive(&odrive(1, odrive::ENCODER_ESTIMATES, 8.0, 0.0), 3 * MS);
         bus.sample(3 * MS, &mut out);
         assert!((out[1].angle_rad - (-0.8 * core::f32::consts::PI)).abs() < 1e-5);
+    }
+
+    #[test]
+    fn imu_readings_are_held_until_stale_and_counted_when_missing() {
+        let robot = config(TWO_ODRIVE_MODULES).unwrap();
+        let mut plain = RobotBus::new(&robot, 5 * MS, 300 * MS, 0);
+        plain.update_imu(reading(1.0), 0);
+        assert!(!plain.imu_at(0).is_reading() && plain.samples_without_imu().is_none());
+        let mut bus = RobotBus::new(&robot, 5 * MS, 300 * MS, 0).with_imu(3 * MS);
+        assert!(!bus.imu_heard() && !bus.imu_at(0).is_reading());
+        bus.update_imu(reading(0.5), MS);
+        assert!(bus.imu_heard());
+        assert_eq!(bus.imu_at(4 * MS), reading(0.5), "held 3 ms");
+        assert!(!bus.imu_at(4 * MS + 1).is_reading(), "stale after");
+        bus.update_imu(reading(0.7), 5 * MS);
+        assert_eq!(bus.imu_at(5 * MS), reading(0.7));
+        assert_eq!(bus.samples_without_imu(), Some(2));
+        bus.reset();
+        assert!(!bus.imu_heard());
+    }
+
+    fn reading(accel_x_m_s2: f32) -> Imu {
+        Imu {
+            accel_x_m_s2,
+            accel_y_m_s2: -0.25,
+            yaw_rate_rad_s: 0.125,
+            reserved: 0,
+        }
     }
 
     #[test]

@@ -32,8 +32,12 @@ ros2:
   cmd-vel-out: true # the controller's commands on /cmd_vel for the base driver
   cmd-vel-topic: /cmd_vel
   cmd-vel-rate: 50
+  imu-in: false # true: the robot's sensor_msgs/Imu on imu-topic to pushsense/<robot>/imu (for bridge --imu)
+  imu-topic: /imu
 
 # pushsense-bridge: the real drive (started with bridge:=true); its subcommand and arguments.
+# A swerve robot instead: `robot: <its robot file>` (bridge/config/robot.toml) and `imu: true`
+# (with ros2.imu-in: true) in place of protocol and node.
 bridge:
   subcommand: can
   iface: can0

@@ -1,10 +1,10 @@
 //! From pushsense's iceoryx2 messages to ROS 2 messages and back: which estimates are
-//! published, how they are stamped and decimated, and how a ROS `Twist` becomes a
-//! [`VelocityCommand`].
+//! published, how they are stamped and decimated, how a ROS `Twist` becomes a
+//! [`VelocityCommand`] and a ROS `Imu` an [`ImuReading`].
 
-use pushsense_shared::{ForceEstimate, VelocityCommand, estimate_flags};
+use pushsense_shared::{ForceEstimate, Imu, ImuReading, VelocityCommand, estimate_flags};
 
-use crate::msgs::{Header, Time, Twist, Vector3, Wrench, WrenchStamped};
+use crate::msgs::{self, Header, Time, Twist, Vector3, Wrench, WrenchStamped};
 
 /// Maps CLOCK_MONOTONIC (every pushsense timestamp) to ROS time (the system clock, as ROS
 /// nodes stamp without simulated time). Anchored once, at start-up: stamps then advance
@@ -129,9 +129,9 @@ pub fn is_stop(c: &VelocityCommand) -> bool {
     c.vel_x_m_s == 0.0 && c.vel_y_m_s == 0.0 && c.yaw_rate_rad_s == 0.0
 }
 
-/// Why a ROS `Twist` was not handed to the robot.
+/// Why a ROS message (a `Twist`, an `Imu`) was not handed on.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum TwistError {
+pub enum FieldError {
     /// A component is NaN or infinite.
     NotFinite(&'static str),
     /// A component the base cannot follow (z velocity, roll or pitch rate) is not zero.
@@ -140,30 +140,46 @@ pub enum TwistError {
     OutOfRange(&'static str, f64),
 }
 
-impl core::fmt::Display for TwistError {
+impl core::fmt::Display for FieldError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            TwistError::NotFinite(field) => write!(f, "{field} is not a finite number"),
-            TwistError::Unsupported(field, v) => {
+            FieldError::NotFinite(field) => write!(f, "{field} is not a finite number"),
+            FieldError::Unsupported(field, v) => {
                 write!(
                     f,
                     "{field} = {v}: a planar base takes only linear x, y and angular z"
                 )
             }
-            TwistError::OutOfRange(field, v) => write!(f, "{field} = {v} is out of range"),
+            FieldError::OutOfRange(field, v) => write!(f, "{field} = {v} is out of range"),
         }
     }
 }
 
-impl core::error::Error for TwistError {}
+impl core::error::Error for FieldError {}
 
 /// Largest velocity component accepted from ROS (m/s or rad/s): far above any base, far
 /// below where f32 loses meaning; anything larger is a corrupt message.
 pub const MAX_ABS_TWIST: f64 = 1.0e3;
 
+/// Largest IMU component accepted from ROS (m/s² or rad/s): 100 g, far beyond any robot.
+pub const MAX_ABS_IMU: f64 = 1.0e3;
+
+/// Each `(name, value)` finite and within `max`.
+fn finite_within(fields: &[(&'static str, f64)], max: f64) -> Result<(), FieldError> {
+    for &(name, v) in fields {
+        if !v.is_finite() {
+            return Err(FieldError::NotFinite(name));
+        }
+        if v.abs() > max {
+            return Err(FieldError::OutOfRange(name, v));
+        }
+    }
+    Ok(())
+}
+
 /// A ROS `Twist` as a [`VelocityCommand`] numbered `seq` at `timestamp_ns`. A planar base
 /// takes linear x, y and angular z; every other component must be zero.
-pub fn command(t: &Twist, seq: u64, timestamp_ns: u64) -> Result<VelocityCommand, TwistError> {
+pub fn command(t: &Twist, seq: u64, timestamp_ns: u64) -> Result<VelocityCommand, FieldError> {
     let fields = [
         ("linear.x", t.linear.x),
         ("linear.y", t.linear.y),
@@ -172,17 +188,10 @@ pub fn command(t: &Twist, seq: u64, timestamp_ns: u64) -> Result<VelocityCommand
         ("angular.y", t.angular.y),
         ("angular.z", t.angular.z),
     ];
-    for (name, v) in fields {
-        if !v.is_finite() {
-            return Err(TwistError::NotFinite(name));
-        }
-        if v.abs() > MAX_ABS_TWIST {
-            return Err(TwistError::OutOfRange(name, v));
-        }
-    }
+    finite_within(&fields, MAX_ABS_TWIST)?;
     for (name, v) in [fields[2], fields[3], fields[4]] {
         if v != 0.0 {
-            return Err(TwistError::Unsupported(name, v));
+            return Err(FieldError::Unsupported(name, v));
         }
     }
     Ok(VelocityCommand {
@@ -192,6 +201,32 @@ pub fn command(t: &Twist, seq: u64, timestamp_ns: u64) -> Result<VelocityCommand
         vel_y_m_s: t.linear.y as f32,
         yaw_rate_rad_s: t.angular.z as f32,
         reserved: 0,
+    })
+}
+
+/// A ROS `Imu` as an [`ImuReading`] numbered `seq` at `timestamp_ns`: the horizontal
+/// accelerations (x, y: on a level robot the specific force is the acceleration; a tilt adds
+/// g·sin(tilt)) and the yaw rate (angular z), in the message's frame. The orientation and the
+/// covariances are not used.
+pub fn imu_reading(m: &msgs::Imu, seq: u64, timestamp_ns: u64) -> Result<ImuReading, FieldError> {
+    let (a, w) = (m.linear_acceleration, m.angular_velocity);
+    finite_within(
+        &[
+            ("linear_acceleration.x", a.x),
+            ("linear_acceleration.y", a.y),
+            ("angular_velocity.z", w.z),
+        ],
+        MAX_ABS_IMU,
+    )?;
+    Ok(ImuReading {
+        seq,
+        timestamp_ns,
+        imu: Imu {
+            accel_x_m_s2: a.x as f32,
+            accel_y_m_s2: a.y as f32,
+            yaw_rate_rad_s: w.z as f32,
+            reserved: 0,
+        },
     })
 }
 
@@ -302,18 +337,53 @@ mod tests {
         t.angular.x = 0.1;
         assert_eq!(
             command(&t, 0, 0).unwrap_err(),
-            TwistError::Unsupported("angular.x", 0.1)
+            FieldError::Unsupported("angular.x", 0.1)
         );
         let mut t = Twist::default();
         t.linear.y = f64::NAN;
         let e = command(&t, 0, 0).unwrap_err();
-        assert_eq!(e, TwistError::NotFinite("linear.y"));
+        assert_eq!(e, FieldError::NotFinite("linear.y"));
         assert_eq!(e.to_string(), "linear.y is not a finite number");
         let mut t = Twist::default();
         t.linear.x = 1e9;
         assert_eq!(
             command(&t, 0, 0).unwrap_err(),
-            TwistError::OutOfRange("linear.x", 1e9)
+            FieldError::OutOfRange("linear.x", 1e9)
+        );
+    }
+
+    #[test]
+    fn a_ros_imu_becomes_a_reading_of_its_planar_components_or_is_refused_by_field() {
+        let mut m = msgs::Imu {
+            linear_acceleration: Vector3 {
+                x: 0.75,
+                y: -0.5,
+                z: 9.81,
+            },
+            angular_velocity: Vector3 {
+                x: 3.0,
+                y: 0.0,
+                z: 0.25,
+            },
+            ..msgs::Imu::default()
+        };
+        let r = imu_reading(&m, 7, 42).unwrap();
+        assert_eq!((r.seq, r.timestamp_ns), (7, 42));
+        assert_eq!(
+            (r.imu.accel_x_m_s2, r.imu.accel_y_m_s2, r.imu.yaw_rate_rad_s),
+            (0.75, -0.5, 0.25),
+            "gravity (z) and roll rate (x) are not the planar reading"
+        );
+        m.linear_acceleration.y = f64::NAN;
+        assert_eq!(
+            imu_reading(&m, 0, 0),
+            Err(FieldError::NotFinite("linear_acceleration.y"))
+        );
+        m.linear_acceleration.y = 0.0;
+        m.angular_velocity.z = 1e6;
+        assert_eq!(
+            imu_reading(&m, 0, 0).unwrap_err().to_string(),
+            "angular_velocity.z = 1000000 is out of range"
         );
     }
 }

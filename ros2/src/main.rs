@@ -1,6 +1,6 @@
 //! `pushsense-ros2`: pushsense's force estimates, the controller's commands and the
 //! estimator's diagnostics on ROS 2 (pure-Rust DDS: ros2-client over RustDDS), and
-//! optionally ROS `/cmd_vel` into pushsense. One thread; the iceoryx2 side only ever reads,
+//! optionally ROS `/cmd_vel` and a robot's `/imu` into pushsense. One thread; the iceoryx2 side only ever reads,
 //! so nothing on ROS can slow the runtime (ros2/README.md "QoS").
 
 use std::time::Duration;
@@ -21,7 +21,7 @@ use pushsense_shared::clock::monotonic_ns;
 use pushsense_shared::ipc::{self, StreamListener, StreamPublisher, StreamSubscriber};
 use pushsense_shared::pace::Pacer;
 use pushsense_shared::service::Stream;
-use pushsense_shared::{ForceEstimate, VelocityCommand};
+use pushsense_shared::{ForceEstimate, ImuReading, VelocityCommand};
 
 /// pushsense on ROS 2: force estimates, commands and diagnostics on ROS 2 topics.
 #[derive(Debug, Parser)]
@@ -86,6 +86,15 @@ struct RunArgs {
     /// for up to this much more latency; every estimate is still published, in order).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=100))]
     batch_ms: Option<u32>,
+    /// Take sensor_msgs/Imu from --imu-topic and publish it on pushsense/<robot>/imu, for the
+    /// bridge to put into a real robot's samples (`pushsense-bridge can --robot … --imu`):
+    /// the linear acceleration's x, y and the angular velocity's z, in the message's frame,
+    /// which must be --frame-id's axes (a message in another frame is forwarded and warned of).
+    #[arg(long)]
+    imu_in: bool,
+    /// Topic of the IMU.
+    #[arg(long, default_value = "/imu")]
+    imu_topic: String,
     /// Twist messages per second with --cmd-vel-out (a stop is always sent at once).
     #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u32).range(1..=10_000))]
     cmd_vel_rate: u32,
@@ -113,6 +122,10 @@ const CMD_VEL_IN_QOS: QosProfile = QosProfile::subscription_default()
     .reliability_best_effort()
     .durability(Durability::Volatile)
     .history(History::KeepLast { depth: 10 });
+
+/// The IMU: a best-effort reader (ROS's sensor-data QoS; it matches reliable and best-effort
+/// writers alike), keep last 10.
+const IMU_IN_QOS: QosProfile = CMD_VEL_IN_QOS;
 
 /// How long the loop sleeps at most without an estimate (bounds the latency of the other
 /// streams it forwards).
@@ -168,6 +181,7 @@ struct Ros {
     diagnostics: Publisher<DiagnosticArray>,
     cmd_vel_out: Option<Publisher<Twist>>,
     cmd_vel_in: Option<Subscription<Twist>>,
+    imu_in: Option<Subscription<msgs::Imu>>,
     node: Node,
 }
 
@@ -187,6 +201,7 @@ impl Ros {
         let wrench_name = resolve(&args.wrench_topic)?;
         let diagnostics_name = resolve(&args.diagnostics_topic)?;
         let cmd_vel_name = resolve(&args.cmd_vel_topic)?;
+        let imu_name = resolve(&args.imu_topic)?;
         let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
             .map_err(|e| anyhow!("creating the DDS participant (domain {domain_id}): {e:?}"))?;
         let mut node = context
@@ -229,6 +244,16 @@ impl Ros {
                     .map_err(|e| anyhow!("subscription {}: {e:?}", args.cmd_vel_topic))?,
             );
         }
+        let imu_in = match args.imu_in {
+            true => {
+                let t = topic(&node, &imu_name, msgs::imu_type(), &IMU_IN_QOS)?;
+                Some(
+                    node.create_subscription(&t, None)
+                        .map_err(|e| anyhow!("subscription {}: {e:?}", args.imu_topic))?,
+                )
+            }
+            false => None,
+        };
         tracing::info!(
             domain_id,
             node = format_args!("{}", node.fully_qualified_name()),
@@ -240,6 +265,7 @@ impl Ros {
             diagnostics,
             cmd_vel_out,
             cmd_vel_in,
+            imu_in,
             node,
         })
     }
@@ -294,6 +320,56 @@ impl CommandsIn {
                 Err(e) => {
                     self.refused += 1;
                     tracing::warn!(topic, refused = self.refused, "command refused: {e}");
+                }
+            }
+        }
+    }
+}
+
+/// Hands the robot's IMU readings from ROS to pushsense.
+struct ImuIn {
+    publisher: StreamPublisher<ImuReading>,
+    seq: u64,
+    refused: u64,
+    other_frame: u64,
+}
+
+impl ImuIn {
+    fn forward(
+        &mut self,
+        subscription: &Subscription<msgs::Imu>,
+        topic: &str,
+        frame_id: &str,
+    ) -> Result<()> {
+        loop {
+            let m = match subscription.take() {
+                Ok(Some((m, _info))) => m,
+                Ok(None) => return Ok(()),
+                Err(e) => {
+                    tracing::warn!(topic, error = ?e, "unreadable message dropped");
+                    continue;
+                }
+            };
+            if m.header.frame_id != frame_id {
+                self.other_frame += 1;
+                if self.other_frame.is_power_of_two() {
+                    tracing::warn!(
+                        topic,
+                        frame = m.header.frame_id,
+                        expected = frame_id,
+                        count = self.other_frame,
+                        "IMU reading in another frame, forwarded as if in the robot's"
+                    );
+                }
+            }
+            match convert::imu_reading(&m, self.seq, monotonic_ns()) {
+                Ok(r) => {
+                    self.publisher.send(r)?;
+                    self.seq += 1;
+                }
+                Err(e) => {
+                    self.refused += 1;
+                    tracing::warn!(topic, refused = self.refused, "IMU reading refused: {e}");
                 }
             }
         }
@@ -367,6 +443,15 @@ fn run(args: RunArgs) -> Result<()> {
         }),
         None => None,
     };
+    let mut imu_in = match ros.imu_in {
+        Some(_) => Some(ImuIn {
+            publisher: StreamPublisher::create(&node, robot, Stream::Imu)?,
+            seq: 0,
+            refused: 0,
+            other_frame: 0,
+        }),
+        None => None,
+    };
     let clock = RosClock::anchor();
     let mut decimator = Decimator::new(args.rate);
     let mut health = Health::new(robot.as_str(), &args.estimator);
@@ -377,6 +462,7 @@ fn run(args: RunArgs) -> Result<()> {
         rate = ?args.rate,
         cmd_vel_out = args.cmd_vel_out,
         cmd_vel_in = args.cmd_vel_in,
+        imu_in = args.imu_in,
         batch_ms = ?args.batch_ms,
         "forwarding"
     );
@@ -399,6 +485,9 @@ fn run(args: RunArgs) -> Result<()> {
         }
         if let (Some(c), Some(s)) = (commands_in.as_mut(), ros.cmd_vel_in.as_ref()) {
             c.forward(s, &args.cmd_vel_topic)?;
+        }
+        if let (Some(i), Some(s)) = (imu_in.as_mut(), ros.imu_in.as_ref()) {
+            i.forward(s, &args.imu_topic, &args.frame_id)?;
         }
         let now = monotonic_ns();
         if now >= next_diagnostics_ns {

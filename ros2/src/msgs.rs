@@ -46,6 +46,38 @@ pub struct Vector3 {
     pub z: f64,
 }
 
+/// `geometry_msgs/msg/Quaternion`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Quaternion {
+    /// x component.
+    pub x: f64,
+    /// y component.
+    pub y: f64,
+    /// z component.
+    pub z: f64,
+    /// w component.
+    pub w: f64,
+}
+
+/// `sensor_msgs/msg/Imu` (covariances row-major; element 0 of one −1 means "no estimate").
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Imu {
+    /// Stamp and the frame the IMU's axes are in.
+    pub header: Header,
+    /// Orientation.
+    pub orientation: Quaternion,
+    /// Its covariance.
+    pub orientation_covariance: [f64; 9],
+    /// Angular velocity, rad/s.
+    pub angular_velocity: Vector3,
+    /// Its covariance.
+    pub angular_velocity_covariance: [f64; 9],
+    /// Linear acceleration (specific force: gravity included), m/s².
+    pub linear_acceleration: Vector3,
+    /// Its covariance.
+    pub linear_acceleration_covariance: [f64; 9],
+}
+
 /// `geometry_msgs/msg/Wrench`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Wrench {
@@ -110,6 +142,7 @@ pub struct DiagnosticArray {
 impl Message for WrenchStamped {}
 impl Message for Twist {}
 impl Message for DiagnosticArray {}
+impl Message for Imu {}
 
 /// `diagnostic_msgs/msg/DiagnosticStatus` levels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -130,6 +163,11 @@ pub fn wrench_stamped_type() -> MessageTypeName {
 /// `geometry_msgs/msg/Twist`.
 pub fn twist_type() -> MessageTypeName {
     MessageTypeName::new("geometry_msgs", "Twist")
+}
+
+/// `sensor_msgs/msg/Imu`.
+pub fn imu_type() -> MessageTypeName {
+    MessageTypeName::new("sensor_msgs", "Imu")
 }
 
 /// `diagnostic_msgs/msg/DiagnosticArray`.
@@ -172,5 +210,6 @@ mod tests {
             diagnostic_array_type().dds_msg_type(),
             "diagnostic_msgs::msg::dds_::DiagnosticArray_"
         );
+        assert_eq!(imu_type().dds_msg_type(), "sensor_msgs::msg::dds_::Imu_");
     }
 }

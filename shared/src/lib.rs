@@ -58,9 +58,9 @@ pub mod recording;
 pub mod robot;
 
 pub use messages::{
-    CMD_VEL_TIMEOUT_NS, DriveKinds, ForceEstimate, GroundTruth, Imu, MAX_MOTOR_CHANNELS,
-    MotorChannel, MotorRole, MotorSample, PlatformTruth, Push, Truth, VelocityCommand,
-    estimate_flags, hypot, motor_flags, robot_channel_index,
+    CMD_VEL_TIMEOUT_NS, DriveKinds, ForceEstimate, GroundTruth, Imu, ImuReading,
+    MAX_MOTOR_CHANNELS, MotorChannel, MotorRole, MotorSample, PlatformTruth, Push, Truth,
+    VelocityCommand, estimate_flags, hypot, motor_flags, robot_channel_index,
 };
 pub use names::{UnknownName, by_name};
 pub use service::{

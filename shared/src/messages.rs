@@ -271,6 +271,22 @@ impl Default for Imu {
     }
 }
 
+/// One reading of the robot's IMU on `pushsense/<robot>/imu`, from whatever reads the IMU
+/// (`pushsense-ros2 --imu-in` from a ROS `sensor_msgs/Imu` topic) to the bridge, which puts
+/// the latest one into the robot's samples (`pushsense-bridge can --robot … --imu`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
+#[cfg_attr(feature = "iceoryx2", type_name("pushsense.ImuReading.v1"))]
+#[repr(C)]
+pub struct ImuReading {
+    /// Sequence number, +1 per reading.
+    pub seq: u64,
+    /// CLOCK_MONOTONIC time of the reading (when it reached this machine's pushsense), ns.
+    pub timestamp_ns: u64,
+    /// The reading, robot frame.
+    pub imu: Imu,
+}
+
 /// One sample of the drive, published at the sample rate (1 kHz by default) on
 /// `pushsense/<drive>/samples`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

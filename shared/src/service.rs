@@ -26,6 +26,8 @@ pub enum Stream {
     Force,
     /// [`crate::VelocityCommand`]s to a robot (its id in the place of the drive's).
     CmdVel,
+    /// [`crate::ImuReading`]s of a robot's IMU, for the bridge to put into its samples.
+    Imu,
 }
 
 impl Stream {
@@ -36,6 +38,7 @@ impl Stream {
             Stream::Truth => "truth",
             Stream::Force => "force",
             Stream::CmdVel => "cmd_vel",
+            Stream::Imu => "imu",
         }
     }
 }
@@ -196,6 +199,7 @@ mod tests {
             service_name(&d, Stream::CmdVel),
             "pushsense/front-left_1/cmd_vel"
         );
+        assert_eq!(service_name(&d, Stream::Imu), "pushsense/front-left_1/imu");
     }
 
     #[test]

@@ -146,6 +146,33 @@ def rclpy_cmd_vel(args):
     return True
 
 
+def rclpy_imu(args):
+    """Publishes --count sensor_msgs/Imu at 100 Hz (frame base_link) once pushsense-ros2
+    subscribes: linear acceleration (--vx, --vy, 9.81), angular velocity (0.5, 0, --wz)."""
+    rclpy, node = rclpy_node("pushsense_test_imu")
+    from sensor_msgs.msg import Imu
+
+    pub = node.create_publisher(Imu, args.topic, 10)
+    if not spin_until(rclpy, node, lambda: pub.get_subscription_count() > 0, args.timeout):
+        return False
+    emit({"ready": True})
+    for i in range(args.count):
+        m = Imu()
+        m.header.frame_id = "base_link"
+        m.header.stamp = node.get_clock().now().to_msg()
+        m.linear_acceleration.x = args.vx
+        m.linear_acceleration.y = args.vy
+        m.linear_acceleration.z = 9.81
+        m.angular_velocity.x = 0.5
+        m.angular_velocity.z = args.wz
+        m.orientation.w = 1.0
+        m.orientation_covariance[0] = -1.0
+        pub.publish(m)
+        emit({"sent": i})
+        rclpy.spin_once(node, timeout_sec=0.01)
+    return True
+
+
 def cyclone_wrench(args):
     from dataclasses import dataclass
 
@@ -243,6 +270,7 @@ MODES = {
     "rclpy-wrench": rclpy_wrench,
     "rclpy-diagnostics": rclpy_diagnostics,
     "rclpy-cmd-vel": rclpy_cmd_vel,
+    "rclpy-imu": rclpy_imu,
     "cyclone-wrench": cyclone_wrench,
 }
 

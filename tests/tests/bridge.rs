@@ -687,10 +687,14 @@ steer = { protocol = "odrive", node = 3, gear_ratio = 12.0, zero_rev = 0.25 }
 /// samples answered in this process do (flagged `OUT_OF_RANGE`: the model never saw
 /// field-oriented steering motors); a steer axis silent for 100 ms makes the samples from
 /// 25 ms on stale and refused, and nothing else.
-#[test]
-fn a_robots_candump_log_replays_as_robot_samples_the_runtime_answers() {
-    let _watchdog = watchdog("robot_candump", LIMIT);
-    let data_dir = scratch("robot-foc-data");
+/// drive-sim's FOC robot (one 2 s run of `robot-foc-mixed.toml`) logged as four ODrive axes
+/// ([`robot_frames`]), the axis of node `silent` sending nothing for samples 1000..1100, and
+/// the robot file that names them.
+fn robot_bus_log(
+    tag: &str,
+    silent: Option<u32>,
+) -> (pushsense_shared::dataset::RobotDataset, PathBuf, PathBuf) {
+    let data_dir = scratch(&format!("{tag}-data"));
     let _ = std::fs::remove_dir_all(&data_dir);
     let scenario =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../drive-sim/scenarios/robot-foc-mixed.toml");
@@ -701,19 +705,25 @@ fn a_robots_candump_log_replays_as_robot_samples_the_runtime_answers() {
     ]);
     assert_eq!(sim.wait_exit(WAIT).unwrap(), 0, "drive-sim generate");
     let data = pushsense_shared::dataset::RobotDataset::open(&data_dir).unwrap();
+    let mut log = String::new();
+    for k in 0..data.manifest.samples_per_run {
+        let s = data.sample(0, k);
+        let skip = silent.filter(|_| (1000..1100).contains(&k));
+        log += &robot_frames(100_000_000 + 1000 * k as u64, &s.channels[..4], skip);
+    }
+    let log_path = scratch(&format!("{tag}.log"));
+    std::fs::write(&log_path, log).unwrap();
+    let robot_path = scratch(&format!("{tag}.toml"));
+    std::fs::write(&robot_path, ROBOT_FILE).unwrap();
+    (data, log_path, robot_path)
+}
+
+#[test]
+fn a_robots_candump_log_replays_as_robot_samples_the_runtime_answers() {
+    let _watchdog = watchdog("robot_candump", LIMIT);
+    let (data, log_path, robot_path) = robot_bus_log("robot-foc", Some(3));
     let n = data.manifest.samples_per_run as u64;
     let silent = 1000..1100u64;
-    let mut log = String::new();
-    for k in 0..n {
-        let s = data.sample(0, k as usize);
-        let skip = silent.contains(&k).then_some(3);
-        log += &robot_frames(100_000_000 + 1000 * k, &s.channels[..4], skip);
-    }
-    let log_path = scratch("robot.log");
-    std::fs::write(&log_path, log).unwrap();
-    let robot_path = scratch("robot.toml");
-    std::fs::write(&robot_path, ROBOT_FILE).unwrap();
-
     let domain = private_domain("robotcan");
     let mut c = Collector::open(&domain, &drive(), "test").unwrap();
     let model_path =
@@ -837,4 +847,77 @@ fn a_robots_candump_log_replays_as_robot_samples_the_runtime_answers() {
         );
     }
     stop(rt);
+}
+
+/// `can --robot … --imu`: readings published on `pushsense/<robot>/imu` beside the bus go into
+/// the robot's samples — the first sample waits for the first reading, each carries the
+/// latest one (or none when it is older than the bound), in the order they were sent.
+#[test]
+fn a_robots_samples_carry_the_imu_readings_published_beside_its_bus() {
+    use pushsense_shared::ipc::{StreamPublisher, StreamSubscriber};
+    use pushsense_shared::{Imu, ImuReading, Stream};
+    let _watchdog = watchdog("robot_imu", LIMIT);
+    let (data, log_path, robot_path) = robot_bus_log("robot-imu", None);
+    let n = data.manifest.samples_per_run;
+    let domain = private_domain("robotimu");
+    let node = pushsense_shared::ipc::node(&domain, "test").unwrap();
+    let samples =
+        StreamSubscriber::<MotorSample>::create(&node, &drive(), Stream::Samples).unwrap();
+    let imu = StreamPublisher::<ImuReading>::create(&node, &drive(), Stream::Imu).unwrap();
+    #[rustfmt::skip]
+    let mut b = bridge(&[
+        "can", "--robot", robot_path.to_str().unwrap(), "--candump", log_path.to_str().unwrap(),
+        "--imu", "--domain", &domain, "--wait-subscribers", "1", "--json",
+    ]);
+    let mut got = Vec::new();
+    let mut sent = 0u64;
+    while b.try_exit().is_none() {
+        let k = sent as f32;
+        imu.send(ImuReading {
+            seq: sent,
+            timestamp_ns: pushsense_shared::clock::monotonic_ns(),
+            imu: Imu {
+                accel_x_m_s2: k,
+                accel_y_m_s2: -k,
+                yaw_rate_rad_s: 0.5,
+                reserved: 0,
+            },
+        })
+        .unwrap();
+        sent += 1;
+        while let Some(s) = samples.receive().unwrap() {
+            got.push(s);
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    while let Some(s) = samples.receive().unwrap() {
+        got.push(s);
+    }
+    let r = report(b);
+    assert_eq!(got.len(), n, "every tick a sample");
+    assert!(
+        got[0].imu.is_reading(),
+        "the first sample waited for a reading"
+    );
+    let carried: Vec<f32> = got
+        .iter()
+        .filter(|s| s.imu.is_reading())
+        .map(|s| s.imu.accel_x_m_s2)
+        .collect();
+    for s in got.iter().filter(|s| s.imu.is_reading()) {
+        let i = s.imu;
+        assert!(
+            i.accel_y_m_s2 == -i.accel_x_m_s2
+                && i.yaw_rate_rad_s == 0.5
+                && i.accel_x_m_s2 < sent as f32,
+            "sample {}: a reading as sent: {i:?}",
+            s.seq
+        );
+    }
+    assert!(carried.windows(2).all(|w| w[1] >= w[0]), "in order");
+    assert_eq!(
+        r["samples_without_imu"],
+        (n - carried.len()) as u64,
+        "every sample without a reading counted"
+    );
 }

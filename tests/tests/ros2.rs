@@ -8,7 +8,9 @@
 //!   framed `base_link`, stamped with the samples' times; `/diagnostics` parses in rclpy —
 //!   with the node woken by each estimate, and forwarding in batches (`--batch-ms`);
 //! - rclpy publishes `/cmd_vel`: pushsense-ros2 hands it to iceoryx2 and drive-sim's robot
-//!   moves.
+//!   moves;
+//! - rclpy publishes a robot's `/imu`: pushsense-ros2 hands each reading to iceoryx2, for the
+//!   bridge to put into the robot's samples.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -19,7 +21,9 @@ use std::time::{Duration, Instant};
 use pushsense_eval::vector::percentile;
 use pushsense_ros2::convert::{Decimator, publishable};
 use pushsense_shared::ipc::{self, StreamSubscriber};
-use pushsense_shared::{DriveId, ForceEstimate, GroundTruth, MotorSample, Stream, VelocityCommand};
+use pushsense_shared::{
+    DriveId, ForceEstimate, GroundTruth, ImuReading, MotorSample, Stream, VelocityCommand,
+};
 use pushsense_tests::{NetNs, private_domain, spawn, watchdog};
 use pushsense_tools::proc::Proc;
 use serde_json::Value;
@@ -466,5 +470,65 @@ fn a_cmd_vel_from_rclpy_moves_the_simulated_robot() {
         bridge.try_exit().is_none(),
         "{}",
         Proc::log_tail(&ros2_log, 20)
+    );
+}
+
+#[test]
+fn imu_readings_from_rclpy_reach_iceoryx2_as_the_robots_planar_imu() {
+    let _watchdog = watchdog("ros2_imu", LIMIT);
+    let python = peer_python();
+    let ns = NetNs::new(ROS_DOMAIN_ID);
+    let domain = private_domain("ros2i");
+    let robot = DriveId::new("robot0").unwrap();
+    let node = ipc::node(&domain, "ros2-test").unwrap();
+    let readings = StreamSubscriber::<ImuReading>::create(&node, &robot, Stream::Imu).unwrap();
+    let ros2_log = log_path(&domain, "pushsense-ros2");
+    #[rustfmt::skip]
+    let mut ros2 = ns.spawn("pushsense-ros2", "pushsense-ros2", &[
+        "run", "--domain", &domain, "--drive", "robot0", "--imu-in",
+    ], &ros2_log);
+    // 0.75 m/s² forward, 0.5 m/s² right, 0.25 rad/s, at 100 Hz for 2 s.
+    #[rustfmt::skip]
+    let mut peer = Peer::start(&ns, &python, "rclpy-imu", &[
+        "--topic", "/imu", "--count", "200", "--vx", "0.75", "--vy", "-0.5", "--wz", "0.25",
+        "--timeout", "120",
+    ]);
+    peer.ready(Duration::from_secs(60));
+    let sent = peer.finish(Duration::from_secs(60)).len();
+    let mut got = Vec::new();
+    let start = Instant::now();
+    while got.len() < sent && start.elapsed() < Duration::from_secs(10) {
+        while let Some(r) = readings.receive().unwrap() {
+            got.push(r);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(
+        got.len() > 100,
+        "{} of {sent} readings reached iceoryx2",
+        got.len()
+    );
+    for r in &got {
+        assert_eq!(
+            (r.imu.accel_x_m_s2, r.imu.accel_y_m_s2, r.imu.yaw_rate_rad_s),
+            (0.75, -0.5, 0.25),
+            "the planar reading as sent (gravity and roll rate left out)"
+        );
+    }
+    assert!(
+        got.windows(2)
+            .all(|w| w[1].seq == w[0].seq + 1 && w[1].timestamp_ns > w[0].timestamp_ns),
+        "numbered and stamped in order"
+    );
+    assert!(
+        ros2.try_exit().is_none(),
+        "{}",
+        Proc::log_tail(&ros2_log, 20)
+    );
+    assert!(
+        !std::fs::read_to_string(&ros2_log)
+            .unwrap()
+            .contains("another frame"),
+        "base_link is the robot's frame"
     );
 }
