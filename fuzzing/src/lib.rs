@@ -423,6 +423,7 @@ pub fn seeds(name: &str, root: &Path) -> Vec<Vec<u8>> {
             "models/default.pstable",
             "models/robot/model.pstable",
             "models/robot-imu/model.pstable",
+            "models/robot-foc-steer-imu/model.pstable",
             "models/wide/model.pstable",
         ],
         "observer_table" => &["models/dob/default.psdob"],

@@ -672,6 +672,76 @@ fn robot_frames(t_us: u64, channels: &[MotorChannel], skip_node: Option<u32>) ->
     text
 }
 
+/// A runtime answering with the robot model `model` (a path from the repository root) at
+/// `mass_kg`, and a collector, in a fresh domain.
+fn robot_runtime(tag: &str, model: &str, mass_kg: f64) -> (String, Proc, Collector) {
+    let domain = private_domain(tag);
+    let c = Collector::open(&domain, &drive(), "test").unwrap();
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(model);
+    let mass = format!("{mass_kg}");
+    #[rustfmt::skip]
+    let rt = pushsense_tests::spawn("pushsense-runtime", "pushsense-runtime", &[
+        "run", "--domain", &domain, "--stats-s", "0", "--model", model.to_str().unwrap(),
+        "--robot-mass-kg", &mass,
+    ]);
+    c.wait_for_runtime(WAIT).unwrap();
+    (domain, rt, c)
+}
+
+/// The samples `b` publishes until it exits, calling `each` with those received so far every
+/// millisecond meanwhile.
+fn receive_while_running(
+    b: &mut Proc,
+    samples: &pushsense_shared::ipc::StreamSubscriber<MotorSample>,
+    mut each: impl FnMut(&[MotorSample]),
+) -> Vec<MotorSample> {
+    let mut got = Vec::new();
+    while b.try_exit().is_none() {
+        each(&got);
+        while let Some(s) = samples.receive().unwrap() {
+            got.push(s);
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    while let Some(s) = samples.receive().unwrap() {
+        got.push(s);
+    }
+    got
+}
+
+/// Asserts the runtime answered `samples` (`estimates`, in order) exactly as the robot model
+/// `model` at `mass_kg` does in this process: the same force bits, and the same
+/// `INVALID_INPUT` and `OUT_OF_RANGE` flags.
+fn answered_as_in_process(
+    estimates: &[pushsense_shared::ForceEstimate],
+    samples: &[MotorSample],
+    model: &str,
+    mass_kg: f64,
+) {
+    let table =
+        std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(model)).unwrap();
+    let model = Model::from_bytes(&table).unwrap();
+    let mut est = Estimator::new(model, Kernel::detect()).with_robot_mass(mass_kg as f32);
+    let judged = f::INVALID_INPUT | f::OUT_OF_RANGE;
+    for (e, s) in estimates.iter().zip(samples) {
+        let want = est.push_sample(s).push(model.output_layout());
+        assert_eq!(
+            (
+                e.force_x_n.to_bits(),
+                e.force_y_n.to_bits(),
+                e.flags & judged
+            ),
+            (
+                want.force_x_n.to_bits(),
+                want.force_y_n.to_bits(),
+                want.flags & judged
+            ),
+            "seq {}",
+            e.sample_seq
+        );
+    }
+}
+
 const ROBOT_FILE: &str = r#"
 [[module]]
 drive = { protocol = "odrive", node = 0 }
@@ -681,23 +751,19 @@ drive = { protocol = "odrive", node = 2, negate = ["speed", "motor-current"] }
 steer = { protocol = "odrive", node = 3, gear_ratio = 12.0, zero_rev = 0.25 }
 "#;
 
-/// `can --robot`: drive-sim's FOC robot logged as four ODrive axes on one bus replays as
-/// robot samples — each channel the simulator's (steer angles through the gear, a mirrored
-/// drive negated back), in module order — and the runtime answers each one as the same
-/// samples answered in this process do (flagged `OUT_OF_RANGE`: the model never saw
-/// field-oriented steering motors); a steer axis silent for 100 ms makes the samples from
-/// 25 ms on stale and refused, and nothing else.
-/// drive-sim's FOC robot (one 2 s run of `robot-foc-mixed.toml`) logged as four ODrive axes
-/// ([`robot_frames`]), the axis of node `silent` sending nothing for samples 1000..1100, and
-/// the robot file that names them.
+/// One run of the robot `scenario` (a path from the repository root) logged as four ODrive
+/// axes ([`robot_frames`]), the axis of node `silent` sending nothing for samples
+/// 1000..1100, and the robot file that names them.
 fn robot_bus_log(
     tag: &str,
+    scenario: &str,
     silent: Option<u32>,
 ) -> (pushsense_shared::dataset::RobotDataset, PathBuf, PathBuf) {
     let data_dir = scratch(&format!("{tag}-data"));
     let _ = std::fs::remove_dir_all(&data_dir);
-    let scenario =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../drive-sim/scenarios/robot-foc-mixed.toml");
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(scenario);
     #[rustfmt::skip]
     let mut sim = pushsense_tests::spawn("drive-sim", "drive-sim", &[
         "generate", "--scenario", scenario.to_str().unwrap(), "--runs", "1", "--seed", "7",
@@ -718,23 +784,24 @@ fn robot_bus_log(
     (data, log_path, robot_path)
 }
 
+/// `can --robot`: drive-sim's FOC robot logged as four ODrive axes on one bus replays as
+/// robot samples — each channel the simulator's (steer angles through the gear, a mirrored
+/// drive negated back), in module order — and the runtime answers each one as the same
+/// samples answered in this process do (flagged `OUT_OF_RANGE`: the model never saw
+/// field-oriented steering motors); a steer axis silent for 100 ms makes the samples from
+/// 25 ms on stale and refused, and nothing else.
 #[test]
 fn a_robots_candump_log_replays_as_robot_samples_the_runtime_answers() {
     let _watchdog = watchdog("robot_candump", LIMIT);
-    let (data, log_path, robot_path) = robot_bus_log("robot-foc", Some(3));
+    let (data, log_path, robot_path) = robot_bus_log(
+        "robot-foc",
+        "drive-sim/scenarios/robot-foc-mixed.toml",
+        Some(3),
+    );
     let n = data.manifest.samples_per_run as u64;
     let silent = 1000..1100u64;
-    let domain = private_domain("robotcan");
-    let mut c = Collector::open(&domain, &drive(), "test").unwrap();
-    let model_path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/robot-foc/model.pstable");
-    let mass = format!("{}", data.mass_kg(0));
-    #[rustfmt::skip]
-    let rt = pushsense_tests::spawn("pushsense-runtime", "pushsense-runtime", &[
-        "run", "--domain", &domain, "--stats-s", "0", "--model", model_path.to_str().unwrap(),
-        "--robot-mass-kg", &mass,
-    ]);
-    c.wait_for_runtime(WAIT).unwrap();
+    let model = "models/robot-foc/model.pstable";
+    let (domain, rt, mut c) = robot_runtime("robotcan", model, data.mass_kg(0));
     let node = pushsense_shared::ipc::node(&domain, "test-samples").unwrap();
     let samples = pushsense_shared::ipc::StreamSubscriber::<MotorSample>::create(
         &node,
@@ -747,17 +814,9 @@ fn a_robots_candump_log_replays_as_robot_samples_the_runtime_answers() {
         "can", "--robot", robot_path.to_str().unwrap(), "--candump", log_path.to_str().unwrap(),
         "--domain", &domain, "--wait-subscribers", "2", "--json",
     ]);
-    let mut got = Vec::new();
-    while b.try_exit().is_none() {
-        while let Some(s) = samples.receive().unwrap() {
-            got.push(s);
-        }
+    let got = receive_while_running(&mut b, &samples, |_| {
         c.drain().unwrap();
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    while let Some(s) = samples.receive().unwrap() {
-        got.push(s);
-    }
+    });
     let r = report(b);
     assert_eq!(r["published"], n);
     assert_eq!(r["stale_samples"], 75, "ticks 1025..=1099");
@@ -820,17 +879,8 @@ fn a_robots_candump_log_replays_as_robot_samples_the_runtime_answers() {
     })
     .unwrap();
     let estimates = answers(&c, n);
-    let table = std::fs::read(&model_path).unwrap();
-    let model = Model::from_bytes(&table).unwrap();
-    let mut est = Estimator::new(model, Kernel::detect()).with_robot_mass(data.mass_kg(0) as f32);
-    for (e, s) in estimates.iter().zip(&got) {
-        let want = est.push_sample(s).push(model.output_layout());
-        assert_eq!(
-            (e.force_x_n.to_bits(), e.force_y_n.to_bits()),
-            (want.force_x_n.to_bits(), want.force_y_n.to_bits()),
-            "seq {}",
-            e.sample_seq
-        );
+    answered_as_in_process(&estimates, &got, model, data.mass_kg(0));
+    for e in &estimates {
         let invalid = e.flags & f::INVALID_INPUT != 0;
         assert_eq!(
             invalid,
@@ -857,7 +907,11 @@ fn a_robots_samples_carry_the_imu_readings_published_beside_its_bus() {
     use pushsense_shared::ipc::{StreamPublisher, StreamSubscriber};
     use pushsense_shared::{Imu, ImuReading, Stream};
     let _watchdog = watchdog("robot_imu", LIMIT);
-    let (data, log_path, robot_path) = robot_bus_log("robot-imu", None);
+    let (data, log_path, robot_path) = robot_bus_log(
+        "robot-imu",
+        "drive-sim/scenarios/robot-foc-mixed.toml",
+        None,
+    );
     let n = data.manifest.samples_per_run;
     let domain = private_domain("robotimu");
     let node = pushsense_shared::ipc::node(&domain, "test").unwrap();
@@ -869,9 +923,8 @@ fn a_robots_samples_carry_the_imu_readings_published_beside_its_bus() {
         "can", "--robot", robot_path.to_str().unwrap(), "--candump", log_path.to_str().unwrap(),
         "--imu", "--domain", &domain, "--wait-subscribers", "1", "--json",
     ]);
-    let mut got = Vec::new();
     let mut sent = 0u64;
-    while b.try_exit().is_none() {
+    let got = receive_while_running(&mut b, &samples, |_| {
         let k = sent as f32;
         imu.send(ImuReading {
             seq: sent,
@@ -885,14 +938,7 @@ fn a_robots_samples_carry_the_imu_readings_published_beside_its_bus() {
         })
         .unwrap();
         sent += 1;
-        while let Some(s) = samples.receive().unwrap() {
-            got.push(s);
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    while let Some(s) = samples.receive().unwrap() {
-        got.push(s);
-    }
+    });
     let r = report(b);
     assert_eq!(got.len(), n, "every tick a sample");
     assert!(
@@ -920,4 +966,71 @@ fn a_robots_samples_carry_the_imu_readings_published_beside_its_bus() {
         (n - carried.len()) as u64,
         "every sample without a reading counted"
     );
+}
+
+/// A robot steered by ODrives, end to end on the model trained for such drives: drive-sim's
+/// `foc-steer` robot (held-out seed) logged as four ODrive axes, its IMU published beside the
+/// bus (each sample's reading as the bridge reaches it) and put into the samples (`--imu`),
+/// answered by `models/robot-foc-steer-imu` in range — it knows field-oriented steering
+/// motors — and exactly as the same samples are answered in this process.
+#[test]
+fn an_odrive_steered_robot_with_its_imu_is_answered_in_range_by_its_model() {
+    use pushsense_shared::ipc::{StreamPublisher, StreamSubscriber};
+    use pushsense_shared::{ImuReading, Stream};
+    let _watchdog = watchdog("robot_foc_steer", LIMIT);
+    let (data, log_path, robot_path) = robot_bus_log(
+        "robot-foc-steer",
+        "trainer/scenarios/robot-foc-steer-mixed.toml",
+        None,
+    );
+    let n = data.manifest.samples_per_run as u64;
+    let model = "models/robot-foc-steer-imu/model.pstable";
+    let (domain, rt, mut c) = robot_runtime("robotfs", model, data.mass_kg(0));
+    let node = pushsense_shared::ipc::node(&domain, "test-imu").unwrap();
+    let samples =
+        StreamSubscriber::<MotorSample>::create(&node, &drive(), Stream::Samples).unwrap();
+    let imu = StreamPublisher::<ImuReading>::create(&node, &drive(), Stream::Imu).unwrap();
+    #[rustfmt::skip]
+    let mut b = bridge(&[
+        "can", "--robot", robot_path.to_str().unwrap(), "--candump", log_path.to_str().unwrap(),
+        "--imu", "--domain", &domain, "--wait-subscribers", "2", "--json",
+    ]);
+    let mut sent = 0u64;
+    let got = receive_while_running(&mut b, &samples, |got| {
+        let next = got.last().map_or(0, |s| s.seq + 1).min(n - 1);
+        imu.send(ImuReading {
+            seq: sent,
+            timestamp_ns: pushsense_shared::clock::monotonic_ns(),
+            imu: data.sample(0, next as usize).imu,
+        })
+        .unwrap();
+        sent += 1;
+        c.drain().unwrap();
+    });
+    let r = report(b);
+    assert_eq!(got.len() as u64, n);
+    c.until("every sample answered", WAIT, |c| {
+        c.estimates.len() as u64 >= n
+    })
+    .unwrap();
+    let estimates = answers(&c, n);
+    answered_as_in_process(&estimates, &got, model, data.mass_kg(0));
+    let mut out_of_range = 0;
+    let mut without_imu = 0;
+    for (e, s) in estimates.iter().zip(&got) {
+        without_imu += u64::from(!s.imu.is_reading());
+        out_of_range += u64::from(e.flags & f::OUT_OF_RANGE != 0);
+        assert_eq!(
+            e.flags & f::INVALID_INPUT != 0,
+            !s.imu.is_reading(),
+            "seq {}: refused exactly when the IMU reading is missing",
+            e.sample_seq
+        );
+    }
+    assert_eq!(r["samples_without_imu"], without_imu);
+    assert_eq!(
+        out_of_range, 0,
+        "an ODrive-steered robot is within the foc-steer model's ranges"
+    );
+    stop(rt);
 }

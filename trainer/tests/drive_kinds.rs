@@ -1,9 +1,9 @@
 //! `OUT_OF_RANGE` separates the kinds of drive: each shipped model, through the runtime's
 //! session path (`pushsense-eval`, as `pushsense-runtime eval` runs it), on fresh drive-sim
 //! runs of its own kind of drive and of the other kind — six-step (the reference drive) and
-//! field-oriented (the VESC hub motor) — flags fewer than 0.1 % of the samples of its own
-//! kind and at least 99 % of the other's; and the trainer records the kinds of its training
-//! data in the model and its table.
+//! field-oriented (the VESC hub motor; on a robot the steering motors too, as ODrives) — flags
+//! fewer than 0.1 % of the samples of its own kinds and at least 99 % of the others'; and the
+//! trainer records the kinds of its training data in the model and its table.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
@@ -33,7 +33,7 @@ fn table(model: &str) -> Vec<u8> {
 }
 
 fn robot_set(scenario: &str, out: &Path) -> RobotDataset {
-    let mut s = RobotScenario::load(&repo().join("drive-sim/scenarios").join(scenario)).unwrap();
+    let mut s = RobotScenario::load(&repo().join(scenario)).unwrap();
     s.file.seed += FRESH;
     s.file.duration_s = DURATION_S;
     generate_robot(&s, RUNS, 2, out, &AtomicBool::new(false), &|| {}).unwrap();
@@ -64,8 +64,18 @@ fn flagged_robot(model: &[u8], data: &RobotDataset) -> f64 {
 fn each_shipped_model_flags_the_other_kind_of_drive_and_not_its_own() {
     let dir = std::env::temp_dir().join(format!("trainer-drive-kinds-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let six_step = robot_set("robot-mixed.toml", &dir.join("robot-six-step"));
-    let foc = robot_set("robot-foc-mixed.toml", &dir.join("robot-foc"));
+    let six_step = robot_set(
+        "drive-sim/scenarios/robot-mixed.toml",
+        &dir.join("robot-six-step"),
+    );
+    let foc = robot_set(
+        "drive-sim/scenarios/robot-foc-mixed.toml",
+        &dir.join("robot-foc"),
+    );
+    let foc_steer = robot_set(
+        "trainer/scenarios/robot-foc-steer-mixed.toml",
+        &dir.join("robot-foc-steer"),
+    );
     let kinds = |set: u8, steer: u8| DriveKinds { drive: set, steer };
     assert_eq!(
         six_step.role_flags,
@@ -78,8 +88,14 @@ fn each_shipped_model_flags_the_other_kind_of_drive_and_not_its_own() {
         kinds(DriveKinds::FIELD_ORIENTED, DriveKinds::SIX_STEP),
         "FOC hub drive motors, six-step steering"
     );
+    assert_eq!(
+        DriveKinds::of_sample(&foc_steer.sample(0, 0)),
+        kinds(DriveKinds::FIELD_ORIENTED, DriveKinds::FIELD_ORIENTED),
+        "FOC steering too"
+    );
 
     let (robot, robot_foc, robot_imu) = (table("robot"), table("robot-foc"), table("robot-imu"));
+    let robot_foc_steer = table("robot-foc-steer-imu");
     for (name, bytes, trained) in [
         (
             "robot",
@@ -100,6 +116,11 @@ fn each_shipped_model_flags_the_other_kind_of_drive_and_not_its_own() {
             "robot-foc-imu",
             &table("robot-foc-imu"),
             kinds(DriveKinds::FIELD_ORIENTED, DriveKinds::SIX_STEP),
+        ),
+        (
+            "robot-foc-steer-imu",
+            &robot_foc_steer,
+            kinds(DriveKinds::FIELD_ORIENTED, DriveKinds::FIELD_ORIENTED),
         ),
     ] {
         let model = Model::from_bytes(bytes).unwrap();
@@ -123,6 +144,18 @@ fn each_shipped_model_flags_the_other_kind_of_drive_and_not_its_own() {
             flagged_robot(&robot_imu, &six_step),
         ),
         ("robot-imu on FOC", flagged_robot(&robot_imu, &foc)),
+        (
+            "robot-foc-steer-imu on FOC steering",
+            flagged_robot(&robot_foc_steer, &foc_steer),
+        ),
+        (
+            "robot-foc-steer-imu on six-step steering",
+            flagged_robot(&robot_foc_steer, &foc),
+        ),
+        (
+            "robot-foc on FOC steering",
+            flagged_robot(&robot_foc, &foc_steer),
+        ),
     ];
 
     let motor_six = motor_set("tools/scenarios/demo.toml", &dir.join("motor-six-step"));
@@ -148,8 +181,15 @@ fn each_shipped_model_flags_the_other_kind_of_drive_and_not_its_own() {
     for (what, rate) in rates.iter().chain(&motor_rates) {
         eprintln!("{what}: {:.4} of the samples flagged OUT_OF_RANGE", rate);
     }
-    let own = [rates[0], rates[2], rates[4], motor_rates[0]];
-    let other = [rates[1], rates[3], rates[5], motor_rates[1]];
+    let own = [rates[0], rates[2], rates[4], rates[6], motor_rates[0]];
+    let other = [
+        rates[1],
+        rates[3],
+        rates[5],
+        rates[7],
+        rates[8],
+        motor_rates[1],
+    ];
     for (what, rate) in own {
         assert!(rate < 0.001, "{what}: {rate} flagged");
     }
