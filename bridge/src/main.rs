@@ -225,10 +225,10 @@ struct CanArgs {
     /// pushsense/<drive>/imu (pushsense-ros2 --imu-in forwards a ROS sensor_msgs/Imu topic
     /// there) no older than --imu-stale-ms, else none (a model that reads the IMU then
     /// answers INVALID_INPUT). The first sample waits for the first reading.
-    #[arg(long, requires = "robot")]
+    #[arg(long)]
     imu: bool,
     /// With --imu: a reading older than this many ms is not put into a sample.
-    #[arg(long, default_value_t = DEFAULT_STALE_MS, requires = "imu")]
+    #[arg(long, default_value_t = DEFAULT_STALE_MS)]
     imu_stale_ms: u64,
     /// The drive's protocol.
     #[arg(long, value_enum, required_unless_present = "robot")]
@@ -580,6 +580,9 @@ impl DatasetArgs {
 fn can_command(args: CanArgs) -> Result<()> {
     if let Some(file) = &args.robot {
         return robot_command(&args, file);
+    }
+    if args.imu {
+        bail!("--imu is for a robot (--robot FILE): a single drive's samples carry no IMU");
     }
     let (Some(protocol), Some(node)) = (args.protocol, args.node) else {
         bail!("clap requires --protocol and --node without --robot");

@@ -1034,3 +1034,53 @@ fn an_odrive_steered_robot_with_its_imu_is_answered_in_range_by_its_model() {
     );
     stop(rt);
 }
+
+/// `can --robot`: what a robot's bus cannot use is refused before anything is opened, naming
+/// the flag or the file: one drive's flags, `--pace max`, `--to-dataset`, `--negate` (each
+/// motor's is in the robot file), `--imu` without a robot, a robot file that is wrong.
+#[test]
+fn a_robot_bridge_refuses_what_it_cannot_use_naming_it() {
+    let _watchdog = watchdog("robot_flags", LIMIT);
+    let bin = binary("pushsense-bridge", "pushsense-bridge").unwrap();
+    let robot = scratch("flags-robot.toml");
+    std::fs::write(&robot, ROBOT_FILE).unwrap();
+    let bad = scratch("flags-bad-robot.toml");
+    std::fs::write(&bad, ROBOT_FILE.replace("gear_ratio = 12.0, ", "")).unwrap();
+    let (robot, bad) = (robot.to_str().unwrap(), bad.to_str().unwrap());
+    let log = scratch("robot-flags.log");
+    let refused = |args: &[&str], why: &str| {
+        let mut all = vec!["can", "--candump", "none.log", "--domain", "robotflags"];
+        all.extend_from_slice(args);
+        let mut b = Proc::spawn_logged("pushsense-bridge", &bin, &all, &log).unwrap();
+        let code = b.wait_exit(WAIT).unwrap();
+        let text = std::fs::read_to_string(&log).unwrap();
+        assert!(
+            code != 0 && text.contains(why),
+            "{args:?}: exit {code}: {text}"
+        );
+    };
+    refused(
+        &["--robot", robot, "--node", "3"],
+        "the argument '--robot <FILE>' cannot be used with '--node <NODE>'",
+    );
+    refused(
+        &["--robot", robot, "--pace", "max"],
+        "--pace and --loop are for one drive's --candump log",
+    );
+    refused(
+        &["--robot", robot, "--to-dataset", "out"],
+        "record a robot with pushsense record --robot-mass-kg",
+    );
+    refused(
+        &["--robot", robot, "--negate", "speed"],
+        "each motor's negate is in the robot file",
+    );
+    refused(
+        &["--protocol", "odrive", "--node", "3", "--imu"],
+        "--imu is for a robot (--robot FILE)",
+    );
+    refused(
+        &["--robot", bad],
+        "flags-bad-robot.toml: module[0].steer: a steer motor needs gear_ratio",
+    );
+}
