@@ -18,7 +18,7 @@ use pushsense_shared::pace::Pacer;
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame as _, Socket, SocketOptions};
 
 use pushsense_shared::ipc::{self, StreamSubscriber};
-use pushsense_shared::{ImuReading, MAX_MOTOR_CHANNELS, MotorChannel};
+use pushsense_shared::{ForceReading, ImuReading, MAX_MOTOR_CHANNELS, MotorChannel};
 
 use crate::candump::{CandumpCounters, CandumpFrames};
 use crate::decode::{Decoded, FrameCounters, Protocol};
@@ -193,18 +193,32 @@ impl FrameReader for CandumpClock {
 pub trait Bus {
     /// Applies `frame`, arrived at `at_ns`; returns how it decoded (for the counters).
     fn receive(&mut self, frame: &Frame, at_ns: u64) -> Decoded;
-    /// Publishes tick `index`'s sample at `t_ns`; returns its flags (every channel's), `None`
-    /// when every signal is stale and nothing is published.
+    /// Publishes tick `index`'s sample at `t_ns`; `None` when every signal is stale and
+    /// nothing is published.
     fn publish(
         &mut self,
         index: u64,
         t_ns: u64,
         out: &mut Output,
-    ) -> Result<Option<u32>, BridgeError>;
+    ) -> Result<Option<Published>, BridgeError>;
     /// Samples that should have carried an IMU reading and had none (`None`: no IMU).
     fn samples_without_imu(&self) -> Option<u64> {
         None
     }
+    /// Samples published without a truth for want of a fresh force reading (`None`: no
+    /// force sensor).
+    fn samples_without_truth(&self) -> Option<u64> {
+        None
+    }
+}
+
+/// What one tick published.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Published {
+    /// Every channel's flags.
+    pub flags: u32,
+    /// Whether a truth went with the sample.
+    pub truth: bool,
 }
 
 /// One drive on the bus.
@@ -234,12 +248,15 @@ impl Bus for SingleDrive {
         index: u64,
         t_ns: u64,
         out: &mut Output,
-    ) -> Result<Option<u32>, BridgeError> {
+    ) -> Result<Option<Published>, BridgeError> {
         let Some(s) = self.resampler.sample(t_ns) else {
             return Ok(None);
         };
         out.publisher.publish(index, s.channel, None)?;
-        Ok(Some(s.channel.flags))
+        Ok(Some(Published {
+            flags: s.channel.flags,
+            truth: false,
+        }))
     }
 }
 
@@ -253,47 +270,68 @@ impl Bus for RobotBus {
         index: u64,
         t_ns: u64,
         out: &mut Output,
-    ) -> Result<Option<u32>, BridgeError> {
+    ) -> Result<Option<Published>, BridgeError> {
         let mut channels = [MotorChannel::default(); MAX_MOTOR_CHANNELS];
         if !self.sample(t_ns, &mut channels) {
             return Ok(None);
         }
         let channels = &channels[..self.motors()];
         let imu = self.imu_at(t_ns);
-        out.publisher.publish_robot(index, channels, imu, None)?;
-        Ok(Some(channels.iter().fold(0, |f, c| f | c.flags)))
+        let truth = self.truth_at(t_ns);
+        out.publisher.publish_robot(index, channels, imu, truth)?;
+        Ok(Some(Published {
+            flags: channels.iter().fold(0, |f, c| f | c.flags),
+            truth: truth.is_some() && out.publisher.has_truth(),
+        }))
     }
 
     fn samples_without_imu(&self) -> Option<u64> {
         RobotBus::samples_without_imu(self)
     }
+
+    fn samples_without_truth(&self) -> Option<u64> {
+        RobotBus::samples_without_truth(self)
+    }
 }
 
-/// A robot's bus fed its IMU's readings from `pushsense/<robot>/imu` (each held from its
+/// A robot's bus fed the readings of the sensors beside it: its IMU's from
+/// `pushsense/<robot>/imu`, a force sensor's from `…/force_sensor` (each held from its
 /// timestamp, or from when it was taken if that is later).
-pub struct RobotWithImu {
-    /// The bus (with [`RobotBus::with_imu`]).
+pub struct RobotWithSensors {
+    /// The bus (with [`RobotBus::with_imu`] / [`RobotBus::with_force_sensor`] for the
+    /// subscribers given).
     pub bus: RobotBus,
-    /// The readings.
-    pub readings: StreamSubscriber<ImuReading>,
+    /// The IMU's readings.
+    pub imu: Option<StreamSubscriber<ImuReading>>,
+    /// The force sensor's.
+    pub force_sensor: Option<StreamSubscriber<ForceReading>>,
 }
 
-impl RobotWithImu {
+impl RobotWithSensors {
     fn drain(&mut self) -> Result<(), BridgeError> {
-        while let Some(r) = self.readings.receive()? {
-            self.bus
-                .update_imu(r.imu, r.timestamp_ns.min(monotonic_ns()));
+        if let Some(s) = &self.imu {
+            while let Some(r) = s.receive()? {
+                self.bus
+                    .update_imu(r.imu, r.timestamp_ns.min(monotonic_ns()));
+            }
+        }
+        if let Some(s) = &self.force_sensor {
+            while let Some(r) = s.receive()? {
+                self.bus
+                    .update_force_sensor(r, r.timestamp_ns.min(monotonic_ns()));
+            }
         }
         Ok(())
     }
 
-    /// Waits for the first reading (the runtime's robot default chooses its model by the
-    /// first sample); `false` when a signal came first.
-    pub fn wait_for_first_reading(&mut self, out: &Output) -> Result<bool, BridgeError> {
-        tracing::info!("waiting for the robot's first IMU reading");
+    /// Waits for each sensor's first reading (the runtime's robot default chooses its model
+    /// by the first sample; a recording's first run needs its truth); `false` when a signal
+    /// came first.
+    pub fn wait_for_first_readings(&mut self, out: &Output) -> Result<bool, BridgeError> {
+        tracing::info!("waiting for the first reading of each sensor beside the bus");
         loop {
             self.drain()?;
-            if self.bus.imu_heard() {
+            if self.bus.sensors_heard() {
                 return Ok(true);
             }
             if !ipc::linger(&out.node, Duration::from_millis(10)) {
@@ -303,7 +341,7 @@ impl RobotWithImu {
     }
 }
 
-impl Bus for RobotWithImu {
+impl Bus for RobotWithSensors {
     fn receive(&mut self, frame: &Frame, at_ns: u64) -> Decoded {
         self.bus.receive(frame, at_ns)
     }
@@ -313,13 +351,17 @@ impl Bus for RobotWithImu {
         index: u64,
         t_ns: u64,
         out: &mut Output,
-    ) -> Result<Option<u32>, BridgeError> {
+    ) -> Result<Option<Published>, BridgeError> {
         self.drain()?;
         Bus::publish(&mut self.bus, index, t_ns, out)
     }
 
     fn samples_without_imu(&self) -> Option<u64> {
         self.bus.samples_without_imu()
+    }
+
+    fn samples_without_truth(&self) -> Option<u64> {
+        self.bus.samples_without_truth()
     }
 }
 
@@ -356,8 +398,11 @@ pub fn run(
                 Received::End => break true,
             }
         };
-        let flags = bus.publish(index, deadline, out)?;
-        report.count(flags, false);
+        let published = bus.publish(index, deadline, out)?;
+        report.count(
+            published.map(|p| p.flags),
+            published.is_some_and(|p| p.truth),
+        );
         let now = monotonic_ns();
         pacer.account(index, now);
         if stats_every > 0 && now >= next_stats {
@@ -375,6 +420,7 @@ pub fn run(
     }
     report.can = Some(reader.counters(frames));
     report.samples_without_imu = bus.samples_without_imu();
+    report.samples_without_truth = bus.samples_without_truth();
     report.pace = pacer.stats();
     Ok(report)
 }

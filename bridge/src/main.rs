@@ -8,7 +8,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::parser::ValueSource;
 use clap::{ArgMatches, Args, CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
-use pushsense_bridge::can::{self, Bus, CandumpClock, FrameReader, RobotWithImu, SingleDrive};
+use pushsense_bridge::can::{self, Bus, CandumpClock, FrameReader, RobotWithSensors, SingleDrive};
 use pushsense_bridge::candump::{CandumpFrames, CandumpSource};
 use pushsense_bridge::csv::{
     ColumnSpec, CsvOptions, CsvSource, CurrentUnit, ForceUnit, SpeedUnit, TimeBase, TimeUnit,
@@ -230,6 +230,16 @@ struct CanArgs {
     /// With --imu: a reading older than this many ms is not put into a sample.
     #[arg(long, default_value_t = DEFAULT_STALE_MS)]
     imu_stale_ms: u64,
+    /// With --robot: publish a force sensor's readings as the samples' truth (the push while
+    /// one robot carries a load cell or F/T sensor, for `pushsense record`): the latest on
+    /// pushsense/<drive>/force_sensor (pushsense-ros2 --force-sensor-in forwards a ROS
+    /// WrenchStamped there) no older than --force-sensor-stale-ms, else no truth. The first
+    /// sample waits for the first reading.
+    #[arg(long)]
+    force_sensor: bool,
+    /// With --force-sensor: a reading older than this many ms is no sample's truth.
+    #[arg(long, default_value_t = DEFAULT_STALE_MS)]
+    force_sensor_stale_ms: u64,
     /// The drive's protocol.
     #[arg(long, value_enum, required_unless_present = "robot")]
     protocol: Option<ProtocolArg>,
@@ -581,8 +591,11 @@ fn can_command(args: CanArgs) -> Result<()> {
     if let Some(file) = &args.robot {
         return robot_command(&args, file);
     }
-    if args.imu {
-        bail!("--imu is for a robot (--robot FILE): a single drive's samples carry no IMU");
+    if args.imu || args.force_sensor {
+        bail!(
+            "--imu and --force-sensor are for a robot (--robot FILE); a single drive's force \
+             sensor is replayed from a CSV log (--force-col)"
+        );
     }
     let (Some(protocol), Some(node)) = (args.protocol, args.node) else {
         bail!("clap requires --protocol and --node without --robot");
@@ -650,7 +663,7 @@ fn can_command(args: CanArgs) -> Result<()> {
                 resampler: Resampler::new(provided, p.stale_ns(), motor_flags::FIELD_ORIENTED)
                     .with_fault_stale_after(fault_stale_ns),
             };
-            let Some(mut out) = open_and_wait(p)? else {
+            let Some(mut out) = open_and_wait(p, false)? else {
                 return stopped(p);
             };
             live(&mut socket, &mut drive, &mut out, p, iface, period_ns)
@@ -658,8 +671,8 @@ fn can_command(args: CanArgs) -> Result<()> {
     }
 }
 
-/// `can --robot FILE`: a robot's motors, live or from a `candump` log in real time, with its
-/// IMU's readings beside them (`--imu`).
+/// `can --robot FILE`: a robot's motors, live or from a `candump` log in real time, with the
+/// readings of its IMU (`--imu`) and a force sensor (`--force-sensor`) beside them.
 fn robot_command(args: &CanArgs, file: &std::path::Path) -> Result<()> {
     let p = &args.publish;
     if !p.negate.is_empty() {
@@ -701,27 +714,43 @@ fn robot_command(args: &CanArgs, file: &std::path::Path) -> Result<()> {
             (Box::new(can::open(&iface)?), iface)
         }
     };
-    let Some(mut out) = open_and_wait(p)? else {
+    let Some(mut out) = open_and_wait(p, args.force_sensor)? else {
         return stopped(p);
     };
-    if !args.imu {
+    if !(args.imu || args.force_sensor) {
         let mut bus = bus;
         return live(reader.as_mut(), &mut bus, &mut out, p, source, period_ns);
     }
-    let readings = StreamSubscriber::create(&out.node, &p.endpoint.drive, Stream::Imu)?;
-    let mut bus = RobotWithImu {
-        bus: bus.with_imu(args.imu_stale_ms * 1_000_000),
-        readings,
+    let drive = &p.endpoint.drive;
+    let mut bus = RobotWithSensors {
+        bus,
+        imu: None,
+        force_sensor: None,
     };
-    if !bus.wait_for_first_reading(&out)? {
+    if args.imu {
+        bus.bus = bus.bus.with_imu(args.imu_stale_ms * 1_000_000);
+        bus.imu = Some(StreamSubscriber::create(&out.node, drive, Stream::Imu)?);
+    }
+    if args.force_sensor {
+        bus.bus = bus
+            .bus
+            .with_force_sensor(args.force_sensor_stale_ms * 1_000_000);
+        bus.force_sensor = Some(StreamSubscriber::create(
+            &out.node,
+            drive,
+            Stream::ForceSensor,
+        )?);
+    }
+    if !bus.wait_for_first_readings(&out)? {
         return stopped(p);
     }
     live(reader.as_mut(), &mut bus, &mut out, p, source, period_ns)
 }
 
-/// The publisher, once the subscribers asked for are there; `None` when a signal came first.
-fn open_and_wait(p: &PublishArgs) -> Result<Option<Output>> {
-    let out = p.open(false)?;
+/// The publisher (with truth when `with_truth`), once the subscribers asked for are there;
+/// `None` when a signal came first.
+fn open_and_wait(p: &PublishArgs, with_truth: bool) -> Result<Option<Output>> {
+    let out = p.open(with_truth)?;
     Ok(out
         .publisher
         .wait_for_subscribers(&out.node, p.wait_subscribers)

@@ -26,6 +26,10 @@ pub struct Report {
     /// A robot with its IMU (`--imu`): samples published without a reading (none fresh).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub samples_without_imu: Option<u64>,
+    /// A robot with a force sensor (`--force-sensor`): samples published without a truth
+    /// (no fresh reading).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub samples_without_truth: Option<u64>,
     /// `true` if SIGINT/SIGTERM ended the run.
     pub stopped_by_signal: bool,
 }

@@ -19,7 +19,10 @@ use core::fmt;
 use std::path::{Path, PathBuf};
 
 use pushsense_shared::robot::wrap_angle;
-use pushsense_shared::{Imu, MAX_MOTOR_CHANNELS, MotorChannel, MotorRole, motor_flags};
+use pushsense_shared::{
+    ForceReading, Imu, MAX_MOTOR_CHANNELS, MotorChannel, MotorRole, PlatformTruth, Truth,
+    motor_flags,
+};
 use serde::Deserialize;
 
 use crate::decode::{Decoded, Protocol, ProtocolError};
@@ -376,15 +379,15 @@ fn same_node(a: Protocol, b: Protocol) -> bool {
     }
 }
 
-/// The robot's latest IMU reading, held like a motor signal: one older than the bound, or
-/// none yet, is unknown ([`Imu::NONE`]: a model that reads the IMU answers `INVALID_INPUT`).
+/// The latest reading of a sensor beside the bus (the robot's IMU, a force sensor), held like
+/// a motor signal: one older than the bound, or none yet, is unknown.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ImuHold {
-    latest: Option<(Imu, u64)>,
+pub struct Held<T> {
+    latest: Option<(T, u64)>,
     stale_after_ns: u64,
 }
 
-impl ImuHold {
+impl<T: Copy> Held<T> {
     /// Readings go stale after `stale_after_ns`.
     pub fn new(stale_after_ns: u64) -> Self {
         Self {
@@ -393,9 +396,9 @@ impl ImuHold {
         }
     }
 
-    /// Holds `imu`, read at `at_ns`.
-    pub fn update(&mut self, imu: Imu, at_ns: u64) {
-        self.latest = Some((imu, at_ns));
+    /// Holds `value`, read at `at_ns`.
+    pub fn update(&mut self, value: T, at_ns: u64) {
+        self.latest = Some((value, at_ns));
     }
 
     /// Whether a reading ever came.
@@ -403,13 +406,32 @@ impl ImuHold {
         self.latest.is_some()
     }
 
-    /// The reading in force at `t_ns`.
-    pub fn at(&self, t_ns: u64) -> Imu {
-        match self.latest {
-            Some((imu, at)) if t_ns.saturating_sub(at) <= self.stale_after_ns => imu,
-            _ => Imu::NONE,
-        }
+    /// The reading in force at `t_ns`, if any.
+    pub fn at(&self, t_ns: u64) -> Option<T> {
+        self.latest
+            .filter(|&(_, at)| t_ns.saturating_sub(at) <= self.stale_after_ns)
+            .map(|(value, _)| value)
     }
+
+    /// The same, forgotten.
+    fn cleared(self) -> Self {
+        Self::new(self.stale_after_ns)
+    }
+}
+
+/// A force sensor's push: the truth of a robot's sample (its magnitude as the motor truth's
+/// force, the platform's velocity, pose and traction unknown).
+fn truth_of(r: &ForceReading) -> (Truth, PlatformTruth) {
+    let force = pushsense_shared::hypot(r.force_x_n, r.force_y_n);
+    (
+        Truth::force(force),
+        PlatformTruth {
+            force_x_n: r.force_x_n,
+            force_y_n: r.force_y_n,
+            torque_z_nm: r.torque_z_nm,
+            ..PlatformTruth::NONE
+        },
+    )
 }
 
 /// The robot's motors with their held signals (and its IMU's, when it has one on the way):
@@ -417,8 +439,10 @@ impl ImuHold {
 #[derive(Debug, Clone)]
 pub struct RobotBus {
     motors: Vec<(BusMotor, Resampler)>,
-    imu: Option<ImuHold>,
+    imu: Option<Held<Imu>>,
+    force_sensor: Option<Held<ForceReading>>,
     samples_without_imu: u64,
+    samples_without_truth: u64,
 }
 
 impl RobotBus {
@@ -443,14 +467,23 @@ impl RobotBus {
         Self {
             motors,
             imu: None,
+            force_sensor: None,
             samples_without_imu: 0,
+            samples_without_truth: 0,
         }
     }
 
     /// The same with the robot's IMU readings ([`Self::update_imu`]) held for
     /// `stale_after_ns` and put into its samples.
     pub fn with_imu(mut self, stale_after_ns: u64) -> Self {
-        self.imu = Some(ImuHold::new(stale_after_ns));
+        self.imu = Some(Held::new(stale_after_ns));
+        self
+    }
+
+    /// The same with a force sensor's readings ([`Self::update_force_sensor`]) held for
+    /// `stale_after_ns` and published as the samples' truth.
+    pub fn with_force_sensor(mut self, stale_after_ns: u64) -> Self {
+        self.force_sensor = Some(Held::new(stale_after_ns));
         self
     }
 
@@ -461,9 +494,17 @@ impl RobotBus {
         }
     }
 
-    /// Whether the bus takes IMU readings and one came.
-    pub fn imu_heard(&self) -> bool {
-        self.imu.is_some_and(|h| h.heard())
+    /// Holds the force sensor's `reading`, read at `at_ns` (ignored without
+    /// [`Self::with_force_sensor`]).
+    pub fn update_force_sensor(&mut self, reading: ForceReading, at_ns: u64) {
+        if let Some(hold) = &mut self.force_sensor {
+            hold.update(reading, at_ns);
+        }
+    }
+
+    /// Whether every sensor beside the bus the bus takes has been heard.
+    pub fn sensors_heard(&self) -> bool {
+        self.imu.is_none_or(|h| h.heard()) && self.force_sensor.is_none_or(|h| h.heard())
     }
 
     /// The IMU reading of a sample at `t_ns` ([`Imu::NONE`] without an IMU or when stale),
@@ -472,14 +513,29 @@ impl RobotBus {
         let Some(hold) = self.imu else {
             return Imu::NONE;
         };
-        let imu = hold.at(t_ns);
+        let imu = hold.at(t_ns).unwrap_or(Imu::NONE);
         self.samples_without_imu += u64::from(!imu.is_reading());
         imu
+    }
+
+    /// The truth of a sample at `t_ns` from the force sensor (none without one or when
+    /// stale: counted in [`Self::samples_without_truth`] when the bus takes readings).
+    pub fn truth_at(&mut self, t_ns: u64) -> Option<(Truth, PlatformTruth)> {
+        let hold = self.force_sensor?;
+        let truth = hold.at(t_ns).map(|r| truth_of(&r));
+        self.samples_without_truth += u64::from(truth.is_none());
+        truth
     }
 
     /// Samples that should have carried an IMU reading and had none; `None` without an IMU.
     pub fn samples_without_imu(&self) -> Option<u64> {
         self.imu.map(|_| self.samples_without_imu)
+    }
+
+    /// Samples published without a truth for want of a fresh force reading; `None` without a
+    /// force sensor.
+    pub fn samples_without_truth(&self) -> Option<u64> {
+        self.force_sensor.map(|_| self.samples_without_truth)
     }
 
     /// How many motors (two per module).
@@ -540,9 +596,8 @@ impl RobotBus {
         for (_, r) in &mut self.motors {
             r.reset();
         }
-        if let Some(hold) = &mut self.imu {
-            *hold = ImuHold::new(hold.stale_after_ns);
-        }
+        self.imu = self.imu.map(Held::cleared);
+        self.force_sensor = self.force_sensor.map(Held::cleared);
     }
 }
 
@@ -746,16 +801,49 @@ mod tests {
         plain.update_imu(reading(1.0), 0);
         assert!(!plain.imu_at(0).is_reading() && plain.samples_without_imu().is_none());
         let mut bus = RobotBus::new(&robot, 5 * MS, 300 * MS, 0).with_imu(3 * MS);
-        assert!(!bus.imu_heard() && !bus.imu_at(0).is_reading());
+        assert!(!bus.sensors_heard() && !bus.imu_at(0).is_reading());
         bus.update_imu(reading(0.5), MS);
-        assert!(bus.imu_heard());
+        assert!(bus.sensors_heard());
         assert_eq!(bus.imu_at(4 * MS), reading(0.5), "held 3 ms");
         assert!(!bus.imu_at(4 * MS + 1).is_reading(), "stale after");
         bus.update_imu(reading(0.7), 5 * MS);
         assert_eq!(bus.imu_at(5 * MS), reading(0.7));
         assert_eq!(bus.samples_without_imu(), Some(2));
         bus.reset();
-        assert!(!bus.imu_heard());
+        assert!(!bus.sensors_heard());
+    }
+
+    #[test]
+    fn a_force_sensors_readings_are_the_truth_until_stale() {
+        let robot = config(TWO_ODRIVE_MODULES).unwrap();
+        let mut plain = RobotBus::new(&robot, 5 * MS, 300 * MS, 0);
+        assert_eq!(plain.truth_at(0), None);
+        assert_eq!(plain.samples_without_truth(), None);
+        let mut bus = RobotBus::new(&robot, 5 * MS, 300 * MS, 0)
+            .with_imu(3 * MS)
+            .with_force_sensor(2 * MS);
+        bus.update_imu(reading(0.5), 0);
+        assert!(!bus.sensors_heard(), "the force sensor not yet");
+        let push = ForceReading {
+            seq: 0,
+            timestamp_ns: 0,
+            force_x_n: 30.0,
+            force_y_n: -40.0,
+            torque_z_nm: 2.5,
+            reserved: 0,
+        };
+        bus.update_force_sensor(push, MS);
+        assert!(bus.sensors_heard());
+        let (truth, platform) = bus.truth_at(3 * MS).unwrap();
+        assert_eq!((truth.external_force_n, truth.label_n), (50.0, 50.0));
+        assert!(truth.load_torque_nm.is_nan(), "not measured, not invented");
+        assert_eq!(
+            (platform.force_x_n, platform.force_y_n, platform.torque_z_nm),
+            (30.0, -40.0, 2.5)
+        );
+        assert!(platform.vel_x_m_s.is_nan() && platform.traction_used.is_nan());
+        assert_eq!(bus.truth_at(3 * MS + 1), None, "stale after 2 ms");
+        assert_eq!(bus.samples_without_truth(), Some(1));
     }
 
     fn reading(accel_x_m_s2: f32) -> Imu {

@@ -34,10 +34,13 @@ ros2:
   cmd-vel-rate: 50
   imu-in: false # true: the robot's sensor_msgs/Imu on imu-topic to pushsense/<robot>/imu (for bridge --imu)
   imu-topic: /imu
+  force-sensor-in: false # true: a force sensor's WrenchStamped on force-sensor-topic to pushsense/<robot>/force_sensor (for bridge --force-sensor)
+  force-sensor-topic: /force_sensor
 
 # pushsense-bridge: the real drive (started with bridge:=true); its subcommand and arguments.
 # A swerve robot instead: `robot: <its robot file>` (bridge/config/robot.toml) and `imu: true`
-# (with ros2.imu-in: true) in place of protocol and node.
+# (with ros2.imu-in: true; `force-sensor: true` with ros2.force-sensor-in to record it) in place
+# of protocol and node.
 bridge:
   subcommand: can
   iface: can0

@@ -1,8 +1,11 @@
 //! From pushsense's iceoryx2 messages to ROS 2 messages and back: which estimates are
 //! published, how they are stamped and decimated, how a ROS `Twist` becomes a
-//! [`VelocityCommand`] and a ROS `Imu` an [`ImuReading`].
+//! [`VelocityCommand`], a ROS `Imu` an [`ImuReading`] and a force sensor's `WrenchStamped` a
+//! [`ForceReading`].
 
-use pushsense_shared::{ForceEstimate, Imu, ImuReading, VelocityCommand, estimate_flags};
+use pushsense_shared::{
+    ForceEstimate, ForceReading, Imu, ImuReading, VelocityCommand, estimate_flags,
+};
 
 use crate::msgs::{self, Header, Time, Twist, Vector3, Wrench, WrenchStamped};
 
@@ -164,6 +167,9 @@ pub const MAX_ABS_TWIST: f64 = 1.0e3;
 /// Largest IMU component accepted from ROS (m/s² or rad/s): 100 g, far beyond any robot.
 pub const MAX_ABS_IMU: f64 = 1.0e3;
 
+/// Largest force sensor component accepted from ROS (N or N·m): far beyond any push.
+pub const MAX_ABS_WRENCH: f64 = 1.0e4;
+
 /// Each `(name, value)` finite and within `max`.
 fn finite_within(fields: &[(&'static str, f64)], max: f64) -> Result<(), FieldError> {
     for &(name, v) in fields {
@@ -200,6 +206,33 @@ pub fn command(t: &Twist, seq: u64, timestamp_ns: u64) -> Result<VelocityCommand
         vel_x_m_s: t.linear.x as f32,
         vel_y_m_s: t.linear.y as f32,
         yaw_rate_rad_s: t.angular.z as f32,
+        reserved: 0,
+    })
+}
+
+/// A force sensor's ROS `WrenchStamped` as a [`ForceReading`] numbered `seq` at
+/// `timestamp_ns`: force x, y and torque z, in the message's frame (the push on the robot:
+/// the sensor's sign and axes must be the robot's). The other components are not used.
+pub fn force_reading(
+    m: &WrenchStamped,
+    seq: u64,
+    timestamp_ns: u64,
+) -> Result<ForceReading, FieldError> {
+    let (f, t) = (m.wrench.force, m.wrench.torque);
+    finite_within(
+        &[
+            ("wrench.force.x", f.x),
+            ("wrench.force.y", f.y),
+            ("wrench.torque.z", t.z),
+        ],
+        MAX_ABS_WRENCH,
+    )?;
+    Ok(ForceReading {
+        seq,
+        timestamp_ns,
+        force_x_n: f.x as f32,
+        force_y_n: f.y as f32,
+        torque_z_nm: t.z as f32,
         reserved: 0,
     })
 }
@@ -384,6 +417,39 @@ mod tests {
         assert_eq!(
             imu_reading(&m, 0, 0).unwrap_err().to_string(),
             "angular_velocity.z = 1000000 is out of range"
+        );
+    }
+
+    #[test]
+    fn a_force_sensors_wrench_becomes_a_reading_or_is_refused_by_field() {
+        let mut m = WrenchStamped::default();
+        m.wrench.force = Vector3 {
+            x: -60.0,
+            y: 80.0,
+            z: 5.0,
+        };
+        m.wrench.torque.z = 1.5;
+        let r = force_reading(&m, 3, 9).unwrap();
+        assert_eq!(
+            (
+                r.seq,
+                r.timestamp_ns,
+                r.force_x_n,
+                r.force_y_n,
+                r.torque_z_nm
+            ),
+            (3, 9, -60.0, 80.0, 1.5)
+        );
+        m.wrench.torque.z = f64::INFINITY;
+        assert_eq!(
+            force_reading(&m, 0, 0),
+            Err(FieldError::NotFinite("wrench.torque.z"))
+        );
+        m.wrench.torque.z = 0.0;
+        m.wrench.force.x = 2e4;
+        assert_eq!(
+            force_reading(&m, 0, 0).unwrap_err().to_string(),
+            "wrench.force.x = 20000 is out of range"
         );
     }
 }

@@ -1,6 +1,6 @@
 //! `pushsense-ros2`: pushsense's force estimates, the controller's commands and the
 //! estimator's diagnostics on ROS 2 (pure-Rust DDS: ros2-client over RustDDS), and
-//! optionally ROS `/cmd_vel` and a robot's `/imu` into pushsense. One thread; the iceoryx2 side only ever reads,
+//! optionally ROS `/cmd_vel`, a robot's `/imu` and a force sensor into pushsense. One thread; the iceoryx2 side only ever reads,
 //! so nothing on ROS can slow the runtime (ros2/README.md "QoS").
 
 use std::time::Duration;
@@ -18,10 +18,12 @@ use pushsense_ros2::msgs::{self, DiagnosticArray, Header, Twist, WrenchStamped};
 use pushsense_ros2::resolve_topic;
 use pushsense_shared::cli::Endpoint;
 use pushsense_shared::clock::monotonic_ns;
-use pushsense_shared::ipc::{self, StreamListener, StreamPublisher, StreamSubscriber};
+use pushsense_shared::ipc::{
+    self, StreamListener, StreamMessage, StreamPublisher, StreamSubscriber,
+};
 use pushsense_shared::pace::Pacer;
 use pushsense_shared::service::Stream;
-use pushsense_shared::{ForceEstimate, ImuReading, VelocityCommand};
+use pushsense_shared::{ForceEstimate, VelocityCommand};
 
 /// pushsense on ROS 2: force estimates, commands and diagnostics on ROS 2 topics.
 #[derive(Debug, Parser)]
@@ -95,6 +97,16 @@ struct RunArgs {
     /// Topic of the IMU.
     #[arg(long, default_value = "/imu")]
     imu_topic: String,
+    /// Take a force sensor's geometry_msgs/WrenchStamped (the push on the robot while it
+    /// carries a load cell or F/T sensor) from --force-sensor-topic and publish it on
+    /// pushsense/<robot>/force_sensor, for the bridge to publish as the samples' truth
+    /// (`pushsense-bridge can --robot … --force-sensor`, then `pushsense record`): force x, y
+    /// and torque z, in the message's frame, which must be --frame-id's.
+    #[arg(long)]
+    force_sensor_in: bool,
+    /// Topic of the force sensor.
+    #[arg(long, default_value = "/force_sensor")]
+    force_sensor_topic: String,
     /// Twist messages per second with --cmd-vel-out (a stop is always sent at once).
     #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u32).range(1..=10_000))]
     cmd_vel_rate: u32,
@@ -123,9 +135,9 @@ const CMD_VEL_IN_QOS: QosProfile = QosProfile::subscription_default()
     .durability(Durability::Volatile)
     .history(History::KeepLast { depth: 10 });
 
-/// The IMU: a best-effort reader (ROS's sensor-data QoS; it matches reliable and best-effort
-/// writers alike), keep last 10.
-const IMU_IN_QOS: QosProfile = CMD_VEL_IN_QOS;
+/// The sensors in (the IMU, a force sensor): a best-effort reader (ROS's sensor-data QoS; it
+/// matches reliable and best-effort writers alike), keep last 10.
+const SENSOR_IN_QOS: QosProfile = CMD_VEL_IN_QOS;
 
 /// How long the loop sleeps at most without an estimate (bounds the latency of the other
 /// streams it forwards).
@@ -182,6 +194,7 @@ struct Ros {
     cmd_vel_out: Option<Publisher<Twist>>,
     cmd_vel_in: Option<Subscription<Twist>>,
     imu_in: Option<Subscription<msgs::Imu>>,
+    force_sensor_in: Option<Subscription<WrenchStamped>>,
     node: Node,
 }
 
@@ -202,6 +215,7 @@ impl Ros {
         let diagnostics_name = resolve(&args.diagnostics_topic)?;
         let cmd_vel_name = resolve(&args.cmd_vel_topic)?;
         let imu_name = resolve(&args.imu_topic)?;
+        let force_sensor_name = resolve(&args.force_sensor_topic)?;
         let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
             .map_err(|e| anyhow!("creating the DDS participant (domain {domain_id}): {e:?}"))?;
         let mut node = context
@@ -246,10 +260,25 @@ impl Ros {
         }
         let imu_in = match args.imu_in {
             true => {
-                let t = topic(&node, &imu_name, msgs::imu_type(), &IMU_IN_QOS)?;
+                let t = topic(&node, &imu_name, msgs::imu_type(), &SENSOR_IN_QOS)?;
                 Some(
                     node.create_subscription(&t, None)
                         .map_err(|e| anyhow!("subscription {}: {e:?}", args.imu_topic))?,
+                )
+            }
+            false => None,
+        };
+        let force_sensor_in = match args.force_sensor_in {
+            true => {
+                let t = topic(
+                    &node,
+                    &force_sensor_name,
+                    msgs::wrench_stamped_type(),
+                    &SENSOR_IN_QOS,
+                )?;
+                Some(
+                    node.create_subscription(&t, None)
+                        .map_err(|e| anyhow!("subscription {}: {e:?}", args.force_sensor_topic))?,
                 )
             }
             false => None,
@@ -266,6 +295,7 @@ impl Ros {
             cmd_vel_out,
             cmd_vel_in,
             imu_in,
+            force_sensor_in,
             node,
         })
     }
@@ -326,21 +356,44 @@ impl CommandsIn {
     }
 }
 
-/// Hands the robot's IMU readings from ROS to pushsense.
-struct ImuIn {
-    publisher: StreamPublisher<ImuReading>,
+/// A sensor's ROS messages (`M`: an IMU's `Imu`, a force sensor's `WrenchStamped`) handed to
+/// pushsense as readings (`R`), each through `convert`.
+struct SensorIn<M, R: StreamMessage> {
+    /// What the sensor is, for the logs.
+    what: &'static str,
+    publisher: StreamPublisher<R>,
+    convert: fn(&M, u64, u64) -> Result<R, convert::FieldError>,
     seq: u64,
     refused: u64,
     other_frame: u64,
 }
 
-impl ImuIn {
+impl<M, R: StreamMessage> SensorIn<M, R>
+where
+    M: msgs::Stamped + ros2_client::Message + 'static,
+{
+    fn new(
+        what: &'static str,
+        publisher: StreamPublisher<R>,
+        convert: fn(&M, u64, u64) -> Result<R, convert::FieldError>,
+    ) -> Self {
+        Self {
+            what,
+            publisher,
+            convert,
+            seq: 0,
+            refused: 0,
+            other_frame: 0,
+        }
+    }
+
     fn forward(
         &mut self,
-        subscription: &Subscription<msgs::Imu>,
+        subscription: &Subscription<M>,
         topic: &str,
         frame_id: &str,
     ) -> Result<()> {
+        let what = self.what;
         loop {
             let m = match subscription.take() {
                 Ok(Some((m, _info))) => m,
@@ -350,26 +403,26 @@ impl ImuIn {
                     continue;
                 }
             };
-            if m.header.frame_id != frame_id {
+            if m.header().frame_id != frame_id {
                 self.other_frame += 1;
                 if self.other_frame.is_power_of_two() {
                     tracing::warn!(
                         topic,
-                        frame = m.header.frame_id,
+                        frame = m.header().frame_id,
                         expected = frame_id,
                         count = self.other_frame,
-                        "IMU reading in another frame, forwarded as if in the robot's"
+                        "{what} reading in another frame, forwarded as if in the robot's"
                     );
                 }
             }
-            match convert::imu_reading(&m, self.seq, monotonic_ns()) {
+            match (self.convert)(&m, self.seq, monotonic_ns()) {
                 Ok(r) => {
                     self.publisher.send(r)?;
                     self.seq += 1;
                 }
                 Err(e) => {
                     self.refused += 1;
-                    tracing::warn!(topic, refused = self.refused, "IMU reading refused: {e}");
+                    tracing::warn!(topic, refused = self.refused, "{what} reading refused: {e}");
                 }
             }
         }
@@ -444,12 +497,19 @@ fn run(args: RunArgs) -> Result<()> {
         None => None,
     };
     let mut imu_in = match ros.imu_in {
-        Some(_) => Some(ImuIn {
-            publisher: StreamPublisher::create(&node, robot, Stream::Imu)?,
-            seq: 0,
-            refused: 0,
-            other_frame: 0,
-        }),
+        Some(_) => Some(SensorIn::new(
+            "IMU",
+            StreamPublisher::create(&node, robot, Stream::Imu)?,
+            convert::imu_reading,
+        )),
+        None => None,
+    };
+    let mut force_sensor_in = match ros.force_sensor_in {
+        Some(_) => Some(SensorIn::new(
+            "force sensor",
+            StreamPublisher::create(&node, robot, Stream::ForceSensor)?,
+            convert::force_reading,
+        )),
         None => None,
     };
     let clock = RosClock::anchor();
@@ -463,6 +523,7 @@ fn run(args: RunArgs) -> Result<()> {
         cmd_vel_out = args.cmd_vel_out,
         cmd_vel_in = args.cmd_vel_in,
         imu_in = args.imu_in,
+        force_sensor_in = args.force_sensor_in,
         batch_ms = ?args.batch_ms,
         "forwarding"
     );
@@ -488,6 +549,9 @@ fn run(args: RunArgs) -> Result<()> {
         }
         if let (Some(i), Some(s)) = (imu_in.as_mut(), ros.imu_in.as_ref()) {
             i.forward(s, &args.imu_topic, &args.frame_id)?;
+        }
+        if let (Some(f), Some(s)) = (force_sensor_in.as_mut(), ros.force_sensor_in.as_ref()) {
+            f.forward(s, &args.force_sensor_topic, &args.frame_id)?;
         }
         let now = monotonic_ns();
         if now >= next_diagnostics_ns {

@@ -140,6 +140,24 @@ pub struct DiagnosticArray {
 }
 
 impl Message for WrenchStamped {}
+
+/// A message with a header: what a reading coming from ROS is stamped and framed with.
+pub trait Stamped {
+    /// Its header.
+    fn header(&self) -> &Header;
+}
+
+impl Stamped for WrenchStamped {
+    fn header(&self) -> &Header {
+        &self.header
+    }
+}
+
+impl Stamped for Imu {
+    fn header(&self) -> &Header {
+        &self.header
+    }
+}
 impl Message for Twist {}
 impl Message for DiagnosticArray {}
 impl Message for Imu {}

@@ -717,6 +717,12 @@ impl StreamListener {
     }
 }
 
+/// What a stream carries: a plain `Copy` message iceoryx2 can send without serialising (every
+/// message of [`crate::messages`]).
+pub trait StreamMessage: Debug + ZeroCopySend + Copy + 'static {}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> StreamMessage for T {}
+
 /// A publisher that wakes blocking subscribers: [`StreamPublisher::send`] publishes a copy of
 /// the value on the stream's publish-subscribe service, then notifies its [`event`] service.
 pub struct StreamPublisher<T: Debug + ZeroCopySend + 'static> {

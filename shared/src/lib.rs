@@ -58,7 +58,7 @@ pub mod recording;
 pub mod robot;
 
 pub use messages::{
-    CMD_VEL_TIMEOUT_NS, DriveKinds, ForceEstimate, GroundTruth, Imu, ImuReading,
+    CMD_VEL_TIMEOUT_NS, DriveKinds, ForceEstimate, ForceReading, GroundTruth, Imu, ImuReading,
     MAX_MOTOR_CHANNELS, MotorChannel, MotorRole, MotorSample, PlatformTruth, Push, Truth,
     VelocityCommand, estimate_flags, hypot, motor_flags, robot_channel_index,
 };

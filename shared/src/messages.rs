@@ -287,6 +287,30 @@ pub struct ImuReading {
     pub imu: Imu,
 }
 
+/// One reading of a force sensor on the robot (a load cell or force/torque sensor at its
+/// handle, the ground truth while one robot of a fleet carries one) on
+/// `pushsense/<robot>/force_sensor`, from `pushsense-ros2 --force-sensor-in` (a ROS
+/// `geometry_msgs/WrenchStamped`) to the bridge, which publishes it as the truth of the
+/// robot's samples (`pushsense-bridge can --robot … --force-sensor`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
+#[cfg_attr(feature = "iceoryx2", type_name("pushsense.ForceReading.v1"))]
+#[repr(C)]
+pub struct ForceReading {
+    /// Sequence number, +1 per reading.
+    pub seq: u64,
+    /// CLOCK_MONOTONIC time of the reading (when it reached this machine's pushsense), ns.
+    pub timestamp_ns: u64,
+    /// The push on the robot along its x axis (forward), N.
+    pub force_x_n: f32,
+    /// Along its y axis (left), N.
+    pub force_y_n: f32,
+    /// Its yaw torque about the robot's origin, N·m (NaN when the sensor does not give it).
+    pub torque_z_nm: f32,
+    /// Reserved, zero; keeps the layout explicit.
+    pub reserved: u32,
+}
+
 /// One sample of the drive, published at the sample rate (1 kHz by default) on
 /// `pushsense/<drive>/samples`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -28,6 +28,9 @@ pub enum Stream {
     CmdVel,
     /// [`crate::ImuReading`]s of a robot's IMU, for the bridge to put into its samples.
     Imu,
+    /// [`crate::ForceReading`]s of a force sensor on a robot, for the bridge to publish as
+    /// its samples' truth.
+    ForceSensor,
 }
 
 impl Stream {
@@ -39,6 +42,7 @@ impl Stream {
             Stream::Force => "force",
             Stream::CmdVel => "cmd_vel",
             Stream::Imu => "imu",
+            Stream::ForceSensor => "force_sensor",
         }
     }
 }

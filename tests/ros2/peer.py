@@ -173,6 +173,31 @@ def rclpy_imu(args):
     return True
 
 
+def rclpy_force_sensor(args):
+    """Publishes --count geometry_msgs/WrenchStamped at 100 Hz (frame base_link) once
+    pushsense-ros2 subscribes: force (--vx, --vy, 5.0), torque (0.1, 0, --wz)."""
+    rclpy, node = rclpy_node("pushsense_test_force_sensor")
+    from geometry_msgs.msg import WrenchStamped
+
+    pub = node.create_publisher(WrenchStamped, args.topic, 10)
+    if not spin_until(rclpy, node, lambda: pub.get_subscription_count() > 0, args.timeout):
+        return False
+    emit({"ready": True})
+    for i in range(args.count):
+        m = WrenchStamped()
+        m.header.frame_id = "base_link"
+        m.header.stamp = node.get_clock().now().to_msg()
+        m.wrench.force.x = args.vx
+        m.wrench.force.y = args.vy
+        m.wrench.force.z = 5.0
+        m.wrench.torque.x = 0.1
+        m.wrench.torque.z = args.wz
+        pub.publish(m)
+        emit({"sent": i})
+        rclpy.spin_once(node, timeout_sec=0.01)
+    return True
+
+
 def cyclone_wrench(args):
     from dataclasses import dataclass
 
@@ -271,6 +296,7 @@ MODES = {
     "rclpy-diagnostics": rclpy_diagnostics,
     "rclpy-cmd-vel": rclpy_cmd_vel,
     "rclpy-imu": rclpy_imu,
+    "rclpy-force-sensor": rclpy_force_sensor,
     "cyclone-wrench": cyclone_wrench,
 }
 

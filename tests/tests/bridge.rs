@@ -1037,7 +1037,8 @@ fn an_odrive_steered_robot_with_its_imu_is_answered_in_range_by_its_model() {
 
 /// `can --robot`: what a robot's bus cannot use is refused before anything is opened, naming
 /// the flag or the file: one drive's flags, `--pace max`, `--to-dataset`, `--negate` (each
-/// motor's is in the robot file), `--imu` without a robot, a robot file that is wrong.
+/// motor's is in the robot file), `--imu` or `--force-sensor` without a robot, a robot file that
+/// is wrong.
 #[test]
 fn a_robot_bridge_refuses_what_it_cannot_use_naming_it() {
     let _watchdog = watchdog("robot_flags", LIMIT);
@@ -1075,12 +1076,104 @@ fn a_robot_bridge_refuses_what_it_cannot_use_naming_it() {
         &["--robot", robot, "--negate", "speed"],
         "each motor's negate is in the robot file",
     );
-    refused(
-        &["--protocol", "odrive", "--node", "3", "--imu"],
-        "--imu is for a robot (--robot FILE)",
-    );
+    for sensor in ["--imu", "--force-sensor"] {
+        refused(
+            &["--protocol", "odrive", "--node", "3", sensor],
+            "--imu and --force-sensor are for a robot (--robot FILE)",
+        );
+    }
     refused(
         &["--robot", bad],
         "flags-bad-robot.toml: module[0].steer: a steer motor needs gear_ratio",
     );
+}
+
+/// A real robot recorded with its force sensor, as the premise has it (one robot of
+/// the fleet carries one for a while): the robot's bus (a candump log of drive-sim's
+/// ODrive-steered robot), its IMU and a force sensor's readings published beside it
+/// (`--imu --force-sensor`), recorded by `pushsense record --robot-mass-kg`: the dataset's runs
+/// hold the bridge's samples with the sensor's push as their truth (velocity, pose and traction
+/// unknown: NaN) and the robot's mass.
+#[test]
+fn a_robot_with_a_force_sensor_beside_its_bus_records_as_a_robot_dataset() {
+    use pushsense_shared::ipc::{StreamPublisher, StreamSubscriber};
+    use pushsense_shared::{ForceReading, ImuReading, Stream};
+    let _watchdog = watchdog("robot_record", LIMIT);
+    let (data, log_path, robot_path) = robot_bus_log(
+        "robot-rec",
+        "trainer/scenarios/robot-foc-steer-mixed.toml",
+        None,
+    );
+    let n = data.manifest.samples_per_run as u64;
+    let domain = private_domain("robotrec");
+    let node = pushsense_shared::ipc::node(&domain, "test-sensors").unwrap();
+    let samples =
+        StreamSubscriber::<MotorSample>::create(&node, &drive(), Stream::Samples).unwrap();
+    let imu = StreamPublisher::<ImuReading>::create(&node, &drive(), Stream::Imu).unwrap();
+    let force =
+        StreamPublisher::<ForceReading>::create(&node, &drive(), Stream::ForceSensor).unwrap();
+    let out = scratch("robot-recorded");
+    let _ = std::fs::remove_dir_all(&out);
+    #[rustfmt::skip]
+    let recorder = pushsense_tests::spawn("pushsense-tools", "pushsense", &[
+        "record", "--domain", &domain, "--out", out.to_str().unwrap(), "--run-s", "0.5",
+        "--idle", "1s", "--robot-mass-kg", "95", "--json",
+    ]);
+    #[rustfmt::skip]
+    let mut b = bridge(&[
+        "can", "--robot", robot_path.to_str().unwrap(), "--candump", log_path.to_str().unwrap(),
+        "--imu", "--force-sensor", "--domain", &domain, "--wait-subscribers", "1", "--json",
+    ]);
+    let platform = |set: &pushsense_shared::dataset::RobotDataset, run: usize, k: usize| {
+        pushsense_shared::robot::platform_truth_of_row(set.truth.row(run, k))
+    };
+    let mut sent = Vec::new();
+    let got = receive_while_running(&mut b, &samples, |got| {
+        let next = got.last().map_or(0, |s| s.seq + 1).min(n - 1) as usize;
+        let now = pushsense_shared::clock::monotonic_ns();
+        let seq = sent.len() as u64;
+        imu.send(ImuReading {
+            seq,
+            timestamp_ns: now,
+            imu: data.sample(0, next).imu,
+        })
+        .unwrap();
+        let push = platform(&data, 0, next);
+        let reading = ForceReading {
+            seq,
+            timestamp_ns: now,
+            force_x_n: push.force_x_n,
+            force_y_n: push.force_y_n,
+            torque_z_nm: push.torque_z_nm,
+            reserved: 0,
+        };
+        force.send(reading).unwrap();
+        sent.push(reading);
+    });
+    let r = report(b);
+    assert_eq!(got.len() as u64, n);
+    assert_eq!(
+        r["truths"],
+        n - r["samples_without_truth"].as_u64().unwrap()
+    );
+    let rec = json_report(recorder, WAIT);
+    assert!(rec["runs"].as_u64().unwrap() >= 1, "{rec}");
+    let recorded = pushsense_shared::dataset::RobotDataset::open(&out).unwrap();
+    assert_eq!(recorded.mass_kg(0), 95.0);
+    for run in 0..recorded.manifest.runs {
+        for k in 0..recorded.manifest.samples_per_run {
+            let t = platform(&recorded, run, k);
+            let (x, y, z) = (t.force_x_n, t.force_y_n, t.torque_z_nm);
+            assert!(
+                sent.iter()
+                    .any(|r| (r.force_x_n, r.force_y_n, r.torque_z_nm) == (x, y, z)),
+                "run {run} sample {k}: a truth the sensor sent ({x}, {y}, {z})"
+            );
+            assert!(
+                t.vel_x_m_s.is_nan() && t.pose_x_m.is_nan() && t.traction_used.is_nan(),
+                "not measured, not invented: {t:?}"
+            );
+            assert!(recorded.sample(run, k).imu.is_reading(), "with its IMU");
+        }
+    }
 }

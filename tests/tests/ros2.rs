@@ -9,8 +9,9 @@
 //!   with the node woken by each estimate, and forwarding in batches (`--batch-ms`);
 //! - rclpy publishes `/cmd_vel`: pushsense-ros2 hands it to iceoryx2 and drive-sim's robot
 //!   moves;
-//! - rclpy publishes a robot's `/imu`: pushsense-ros2 hands each reading to iceoryx2, for the
-//!   bridge to put into the robot's samples.
+//! - rclpy publishes a robot's `/imu` and a force sensor's `/force_sensor`: pushsense-ros2
+//!   hands each reading to iceoryx2, for the bridge to put into the robot's samples and
+//!   their truth.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -22,7 +23,8 @@ use pushsense_eval::vector::percentile;
 use pushsense_ros2::convert::{Decimator, publishable};
 use pushsense_shared::ipc::{self, StreamSubscriber};
 use pushsense_shared::{
-    DriveId, ForceEstimate, GroundTruth, ImuReading, MotorSample, Stream, VelocityCommand,
+    DriveId, ForceEstimate, ForceReading, GroundTruth, ImuReading, MotorSample, Stream,
+    VelocityCommand,
 };
 use pushsense_tests::{NetNs, private_domain, spawn, watchdog};
 use pushsense_tools::proc::Proc;
@@ -473,26 +475,16 @@ fn a_cmd_vel_from_rclpy_moves_the_simulated_robot() {
     );
 }
 
-#[test]
-fn imu_readings_from_rclpy_reach_iceoryx2_as_the_robots_planar_imu() {
-    let _watchdog = watchdog("ros2_imu", LIMIT);
-    let python = peer_python();
-    let ns = NetNs::new(ROS_DOMAIN_ID);
-    let domain = private_domain("ros2i");
-    let robot = DriveId::new("robot0").unwrap();
-    let node = ipc::node(&domain, "ros2-test").unwrap();
-    let readings = StreamSubscriber::<ImuReading>::create(&node, &robot, Stream::Imu).unwrap();
-    let ros2_log = log_path(&domain, "pushsense-ros2");
-    #[rustfmt::skip]
-    let mut ros2 = ns.spawn("pushsense-ros2", "pushsense-ros2", &[
-        "run", "--domain", &domain, "--drive", "robot0", "--imu-in",
-    ], &ros2_log);
-    // 0.75 m/s² forward, 0.5 m/s² right, 0.25 rad/s, at 100 Hz for 2 s.
-    #[rustfmt::skip]
-    let mut peer = Peer::start(&ns, &python, "rclpy-imu", &[
-        "--topic", "/imu", "--count", "200", "--vx", "0.75", "--vy", "-0.5", "--wz", "0.25",
-        "--timeout", "120",
-    ]);
+/// What a peer publishing `count` messages of one sensor at 100 Hz hands to iceoryx2 on
+/// `readings` (those that came within 10 s of its end).
+fn forwarded<T: pushsense_shared::ipc::StreamMessage>(
+    ns: &NetNs,
+    python: &Path,
+    readings: &StreamSubscriber<T>,
+    mode: &str,
+    args: &[&str],
+) -> (usize, Vec<T>) {
+    let mut peer = Peer::start(ns, python, mode, args);
     peer.ready(Duration::from_secs(60));
     let sent = peer.finish(Duration::from_secs(60)).len();
     let mut got = Vec::new();
@@ -503,9 +495,34 @@ fn imu_readings_from_rclpy_reach_iceoryx2_as_the_robots_planar_imu() {
         }
         std::thread::sleep(Duration::from_millis(5));
     }
+    (sent, got)
+}
+
+#[test]
+fn imu_and_force_sensor_readings_from_rclpy_reach_iceoryx2_as_the_robots() {
+    let _watchdog = watchdog("ros2_sensors", LIMIT);
+    let python = peer_python();
+    let ns = NetNs::new(ROS_DOMAIN_ID);
+    let domain = private_domain("ros2i");
+    let robot = DriveId::new("robot0").unwrap();
+    let node = ipc::node(&domain, "ros2-test").unwrap();
+    let imu = StreamSubscriber::<ImuReading>::create(&node, &robot, Stream::Imu).unwrap();
+    let force =
+        StreamSubscriber::<ForceReading>::create(&node, &robot, Stream::ForceSensor).unwrap();
+    let ros2_log = log_path(&domain, "pushsense-ros2");
+    #[rustfmt::skip]
+    let mut ros2 = ns.spawn("pushsense-ros2", "pushsense-ros2", &[
+        "run", "--domain", &domain, "--drive", "robot0", "--imu-in", "--force-sensor-in",
+    ], &ros2_log);
+    // 0.75 m/s² forward, 0.5 m/s² right, 0.25 rad/s, at 100 Hz for 2 s.
+    #[rustfmt::skip]
+    let (sent, got) = forwarded(&ns, &python, &imu, "rclpy-imu", &[
+        "--topic", "/imu", "--count", "200", "--vx", "0.75", "--vy", "-0.5", "--wz", "0.25",
+        "--timeout", "120",
+    ]);
     assert!(
         got.len() > 100,
-        "{} of {sent} readings reached iceoryx2",
+        "{} of {sent} IMU readings reached iceoryx2",
         got.len()
     );
     for r in &got {
@@ -520,6 +537,25 @@ fn imu_readings_from_rclpy_reach_iceoryx2_as_the_robots_planar_imu() {
             .all(|w| w[1].seq == w[0].seq + 1 && w[1].timestamp_ns > w[0].timestamp_ns),
         "numbered and stamped in order"
     );
+    // A push of (-60, 80) N and 1.5 N·m.
+    #[rustfmt::skip]
+    let (sent, got) = forwarded(&ns, &python, &force, "rclpy-force-sensor", &[
+        "--topic", "/force_sensor", "--count", "200", "--vx", "-60", "--vy", "80", "--wz", "1.5",
+        "--timeout", "120",
+    ]);
+    assert!(
+        got.len() > 100,
+        "{} of {sent} force readings reached iceoryx2",
+        got.len()
+    );
+    for r in &got {
+        assert_eq!(
+            (r.force_x_n, r.force_y_n, r.torque_z_nm),
+            (-60.0, 80.0, 1.5),
+            "the planar push as sent (force z and torque x left out)"
+        );
+    }
+    assert!(got.windows(2).all(|w| w[1].seq == w[0].seq + 1), "in order");
     assert!(
         ros2.try_exit().is_none(),
         "{}",
