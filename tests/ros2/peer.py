@@ -126,40 +126,47 @@ def rclpy_diagnostics(args):
     return spin_until(rclpy, node, got.done, args.timeout)
 
 
-def rclpy_cmd_vel(args):
-    """Publishes --count Twists at 50 Hz once pushsense-ros2 subscribes."""
-    rclpy, node = rclpy_node("pushsense_test_cmd_vel")
-    from geometry_msgs.msg import Twist
-
-    pub = node.create_publisher(Twist, args.topic, 10)
+def publish_count(args, node_name, msg_type, fill, period_s):
+    """Publishes --count messages of msg_type, each filled by fill(msg, node), every period_s
+    once pushsense-ros2 subscribes."""
+    rclpy, node = rclpy_node(node_name)
+    pub = node.create_publisher(msg_type, args.topic, 10)
     if not spin_until(rclpy, node, lambda: pub.get_subscription_count() > 0, args.timeout):
         return False
     emit({"ready": True})
     for i in range(args.count):
-        t = Twist()
+        m = msg_type()
+        fill(m, node)
+        pub.publish(m)
+        emit({"sent": i})
+        rclpy.spin_once(node, timeout_sec=period_s)
+    return True
+
+
+def rclpy_cmd_vel(args):
+    """Publishes --count Twists at 50 Hz once pushsense-ros2 subscribes."""
+    from geometry_msgs.msg import Twist
+
+    def fill(t, _node):
         t.linear.x = args.vx
         t.linear.y = args.vy
         t.angular.z = args.wz
-        pub.publish(t)
-        emit({"sent": i})
-        rclpy.spin_once(node, timeout_sec=0.02)
-    return True
+
+    return publish_count(args, "pushsense_test_cmd_vel", Twist, fill, 0.02)
+
+
+def stamp(m, node):
+    m.header.frame_id = "base_link"
+    m.header.stamp = node.get_clock().now().to_msg()
 
 
 def rclpy_imu(args):
     """Publishes --count sensor_msgs/Imu at 100 Hz (frame base_link) once pushsense-ros2
     subscribes: linear acceleration (--vx, --vy, 9.81), angular velocity (0.5, 0, --wz)."""
-    rclpy, node = rclpy_node("pushsense_test_imu")
     from sensor_msgs.msg import Imu
 
-    pub = node.create_publisher(Imu, args.topic, 10)
-    if not spin_until(rclpy, node, lambda: pub.get_subscription_count() > 0, args.timeout):
-        return False
-    emit({"ready": True})
-    for i in range(args.count):
-        m = Imu()
-        m.header.frame_id = "base_link"
-        m.header.stamp = node.get_clock().now().to_msg()
+    def fill(m, node):
+        stamp(m, node)
         m.linear_acceleration.x = args.vx
         m.linear_acceleration.y = args.vy
         m.linear_acceleration.z = 9.81
@@ -167,35 +174,24 @@ def rclpy_imu(args):
         m.angular_velocity.z = args.wz
         m.orientation.w = 1.0
         m.orientation_covariance[0] = -1.0
-        pub.publish(m)
-        emit({"sent": i})
-        rclpy.spin_once(node, timeout_sec=0.01)
-    return True
+
+    return publish_count(args, "pushsense_test_imu", Imu, fill, 0.01)
 
 
 def rclpy_force_sensor(args):
     """Publishes --count geometry_msgs/WrenchStamped at 100 Hz (frame base_link) once
     pushsense-ros2 subscribes: force (--vx, --vy, 5.0), torque (0.1, 0, --wz)."""
-    rclpy, node = rclpy_node("pushsense_test_force_sensor")
     from geometry_msgs.msg import WrenchStamped
 
-    pub = node.create_publisher(WrenchStamped, args.topic, 10)
-    if not spin_until(rclpy, node, lambda: pub.get_subscription_count() > 0, args.timeout):
-        return False
-    emit({"ready": True})
-    for i in range(args.count):
-        m = WrenchStamped()
-        m.header.frame_id = "base_link"
-        m.header.stamp = node.get_clock().now().to_msg()
+    def fill(m, node):
+        stamp(m, node)
         m.wrench.force.x = args.vx
         m.wrench.force.y = args.vy
         m.wrench.force.z = 5.0
         m.wrench.torque.x = 0.1
         m.wrench.torque.z = args.wz
-        pub.publish(m)
-        emit({"sent": i})
-        rclpy.spin_once(node, timeout_sec=0.01)
-    return True
+
+    return publish_count(args, "pushsense_test_force_sensor", WrenchStamped, fill, 0.01)
 
 
 def cyclone_wrench(args):

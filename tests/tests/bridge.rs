@@ -709,6 +709,23 @@ fn receive_while_running(
     got
 }
 
+/// `pushsense-bridge can --robot ROBOT --candump LOG --domain DOMAIN --json` and `extra`.
+fn robot_bridge(domain: &str, robot: &Path, log: &Path, extra: &[&str]) -> Proc {
+    let (robot, log) = (robot.to_str().unwrap(), log.to_str().unwrap());
+    let mut args = vec![
+        "can",
+        "--robot",
+        robot,
+        "--candump",
+        log,
+        "--domain",
+        domain,
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    bridge(&args)
+}
+
 /// Asserts the runtime answered `samples` (`estimates`, in order) exactly as the robot model
 /// `model` at `mass_kg` does in this process: the same force bits, and the same
 /// `INVALID_INPUT` and `OUT_OF_RANGE` flags.
@@ -809,11 +826,12 @@ fn a_robots_candump_log_replays_as_robot_samples_the_runtime_answers() {
         pushsense_shared::Stream::Samples,
     )
     .unwrap();
-    #[rustfmt::skip]
-    let mut b = bridge(&[
-        "can", "--robot", robot_path.to_str().unwrap(), "--candump", log_path.to_str().unwrap(),
-        "--domain", &domain, "--wait-subscribers", "2", "--json",
-    ]);
+    let mut b = robot_bridge(
+        &domain,
+        &robot_path,
+        &log_path,
+        &["--wait-subscribers", "2"],
+    );
     let got = receive_while_running(&mut b, &samples, |_| {
         c.drain().unwrap();
     });
@@ -918,11 +936,12 @@ fn a_robots_samples_carry_the_imu_readings_published_beside_its_bus() {
     let samples =
         StreamSubscriber::<MotorSample>::create(&node, &drive(), Stream::Samples).unwrap();
     let imu = StreamPublisher::<ImuReading>::create(&node, &drive(), Stream::Imu).unwrap();
-    #[rustfmt::skip]
-    let mut b = bridge(&[
-        "can", "--robot", robot_path.to_str().unwrap(), "--candump", log_path.to_str().unwrap(),
-        "--imu", "--domain", &domain, "--wait-subscribers", "1", "--json",
-    ]);
+    let mut b = robot_bridge(
+        &domain,
+        &robot_path,
+        &log_path,
+        &["--imu", "--wait-subscribers", "1"],
+    );
     let mut sent = 0u64;
     let got = receive_while_running(&mut b, &samples, |_| {
         let k = sent as f32;
@@ -990,11 +1009,12 @@ fn an_odrive_steered_robot_with_its_imu_is_answered_in_range_by_its_model() {
     let samples =
         StreamSubscriber::<MotorSample>::create(&node, &drive(), Stream::Samples).unwrap();
     let imu = StreamPublisher::<ImuReading>::create(&node, &drive(), Stream::Imu).unwrap();
-    #[rustfmt::skip]
-    let mut b = bridge(&[
-        "can", "--robot", robot_path.to_str().unwrap(), "--candump", log_path.to_str().unwrap(),
-        "--imu", "--domain", &domain, "--wait-subscribers", "2", "--json",
-    ]);
+    let mut b = robot_bridge(
+        &domain,
+        &robot_path,
+        &log_path,
+        &["--imu", "--wait-subscribers", "2"],
+    );
     let mut sent = 0u64;
     let got = receive_while_running(&mut b, &samples, |got| {
         let next = got.last().map_or(0, |s| s.seq + 1).min(n - 1);
@@ -1119,11 +1139,12 @@ fn a_robot_with_a_force_sensor_beside_its_bus_records_as_a_robot_dataset() {
         "record", "--domain", &domain, "--out", out.to_str().unwrap(), "--run-s", "0.5",
         "--idle", "1s", "--robot-mass-kg", "95", "--json",
     ]);
-    #[rustfmt::skip]
-    let mut b = bridge(&[
-        "can", "--robot", robot_path.to_str().unwrap(), "--candump", log_path.to_str().unwrap(),
-        "--imu", "--force-sensor", "--domain", &domain, "--wait-subscribers", "1", "--json",
-    ]);
+    let mut b = robot_bridge(
+        &domain,
+        &robot_path,
+        &log_path,
+        &["--imu", "--force-sensor", "--wait-subscribers", "1"],
+    );
     let platform = |set: &pushsense_shared::dataset::RobotDataset, run: usize, k: usize| {
         pushsense_shared::robot::platform_truth_of_row(set.truth.row(run, k))
     };
