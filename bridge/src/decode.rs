@@ -32,8 +32,9 @@
 //! A frame is, in this order: an [`Decoded::ErrorFrame`]; [`Decoded::Unsupported`] (CAN FD);
 //! [`Decoded::UnknownId`] (another id format, another node, another protocol);
 //! [`Decoded::Ignored`] (the configured node's remote requests and messages that carry no
-//! model signal); [`Decoded::Malformed`] (a signal message of the wrong length or with a
-//! non-finite float: it updates nothing); or [`Decoded::Signals`].
+//! model signal); [`Decoded::Malformed`] (a signal message of the wrong length, or with a
+//! value that is not finite as sent or once in the model's unit: it updates nothing); or
+//! [`Decoded::Signals`].
 
 use core::fmt;
 
@@ -141,7 +142,8 @@ pub enum MalformedReason {
         /// What arrived.
         found: u8,
     },
-    /// A float field is NaN or infinite.
+    /// A float field is NaN or infinite, as sent or in the model's unit (a finite speed so
+    /// large that it overflows when scaled to rpm).
     NotFinite,
 }
 
@@ -151,7 +153,9 @@ impl fmt::Display for MalformedReason {
             MalformedReason::Length { expected, found } => {
                 write!(f, "{found} data bytes, the message has {expected}")
             }
-            MalformedReason::NotFinite => f.write_str("a float field is NaN or infinite"),
+            MalformedReason::NotFinite => {
+                f.write_str("a value is NaN or infinite (as sent, or in the model's unit)")
+            }
         }
     }
 }
@@ -248,10 +252,10 @@ fn decode_odrive(frame: &Frame) -> Result<Option<Updates>, MalformedReason> {
         }
         odrive::ENCODER_ESTIMATES => {
             let b = need(frame, 8)?;
-            let (pos_rev, vel_rev_s) = (f32_le(b, 0), f32_le(b, 4));
-            finite(&[pos_rev, vel_rev_s])?;
+            let (pos_rev, rpm) = (f32_le(b, 0), f32_le(b, 4) * 60.0);
+            finite(&[pos_rev, rpm])?;
             Updates::from([
-                Update::Value(Signal::Speed, vel_rev_s * 60.0),
+                Update::Value(Signal::Speed, rpm),
                 Update::Value(Signal::Position, pos_rev),
             ])
         }
@@ -283,10 +287,11 @@ fn decode_vesc(frame: &Frame, pole_pairs: f32) -> Result<Option<Updates>, Malfor
     Ok(Some(match frame.id >> 8 {
         vesc::STATUS => {
             let b = need(frame, 8)?;
-            let erpm = i32_be(b, 0) as f32;
+            let rpm = i32_be(b, 0) as f32 / pole_pairs;
             let current = f32::from(i16_be(b, 4)) / 10.0;
+            finite(&[rpm])?;
             Updates::from([
-                Update::Value(Signal::Speed, erpm / pole_pairs),
+                Update::Value(Signal::Speed, rpm),
                 Update::Value(Signal::MotorCurrent, current),
             ])
         }
@@ -297,14 +302,12 @@ fn decode_vesc(frame: &Frame, pole_pairs: f32) -> Result<Option<Updates>, Malfor
         }
         vesc::STATUS_5 => {
             let b = need(frame, 8)?;
-            let tachometer = f64::from(i32_be(b, 0));
+            let revolutions = (f64::from(i32_be(b, 0)) / (6.0 * f64::from(pole_pairs))) as f32;
             let v_in = f32::from(i16_be(b, 4)) / 10.0;
+            finite(&[revolutions])?;
             Updates::from([
                 Update::Value(Signal::DcVoltage, v_in),
-                Update::Value(
-                    Signal::Position,
-                    (tachometer / (6.0 * f64::from(pole_pairs))) as f32,
-                ),
+                Update::Value(Signal::Position, revolutions),
             ])
         }
         _ => return Ok(None),
@@ -514,6 +517,26 @@ mod tests {
         assert_eq!(
             signals(VESC.decode(&f))[1],
             Update::Value(Signal::Position, -1.0)
+        );
+    }
+
+    #[test]
+    fn a_finite_value_that_overflows_in_the_models_unit_is_malformed() {
+        // −6.3e37 rev/s is a finite f32, −3.8e39 rpm is not (found by the can_frame fuzzer:
+        // regressions/can_frame-156b7334.bin).
+        assert_eq!(
+            ODRIVE.decode(&odrive_frame(0x09, 1.0, -6.3e37)),
+            Decoded::Malformed(MalformedReason::NotFinite)
+        );
+        let tiny = Protocol::Vesc {
+            node: 0x1A,
+            pole_pairs: 1e-40,
+        };
+        let status = Frame::data(0x091A, true, &[0x7F, 0xFF, 0xFF, 0xFF, 0, 0, 0, 0]).unwrap();
+        assert_eq!(
+            tiny.decode(&status),
+            Decoded::Malformed(MalformedReason::NotFinite),
+            "ERPM over 1e-40 pole pairs"
         );
     }
 
