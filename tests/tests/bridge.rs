@@ -726,6 +726,23 @@ fn robot_bridge(domain: &str, robot: &Path, log: &Path, extra: &[&str]) -> Proc 
     bridge(&args)
 }
 
+/// In `domain`: a node, a subscriber of the robot's samples and a publisher of its IMU
+/// readings (the node must outlive both).
+fn samples_and_imu(
+    domain: &str,
+) -> (
+    pushsense_shared::ipc::DomainNode,
+    pushsense_shared::ipc::StreamSubscriber<MotorSample>,
+    pushsense_shared::ipc::StreamPublisher<pushsense_shared::ImuReading>,
+) {
+    use pushsense_shared::Stream;
+    let node = pushsense_shared::ipc::node(domain, "test-samples").unwrap();
+    let samples =
+        pushsense_shared::ipc::StreamSubscriber::create(&node, &drive(), Stream::Samples).unwrap();
+    let imu = pushsense_shared::ipc::StreamPublisher::create(&node, &drive(), Stream::Imu).unwrap();
+    (node, samples, imu)
+}
+
 /// Asserts the runtime answered `samples` (`estimates`, in order) exactly as the robot model
 /// `model` at `mass_kg` does in this process: the same force bits, and the same
 /// `INVALID_INPUT` and `OUT_OF_RANGE` flags.
@@ -922,8 +939,7 @@ fn a_robots_candump_log_replays_as_robot_samples_the_runtime_answers() {
 /// latest one (or none when it is older than the bound), in the order they were sent.
 #[test]
 fn a_robots_samples_carry_the_imu_readings_published_beside_its_bus() {
-    use pushsense_shared::ipc::{StreamPublisher, StreamSubscriber};
-    use pushsense_shared::{Imu, ImuReading, Stream};
+    use pushsense_shared::{Imu, ImuReading};
     let _watchdog = watchdog("robot_imu", LIMIT);
     let (data, log_path, robot_path) = robot_bus_log(
         "robot-imu",
@@ -932,10 +948,7 @@ fn a_robots_samples_carry_the_imu_readings_published_beside_its_bus() {
     );
     let n = data.manifest.samples_per_run;
     let domain = private_domain("robotimu");
-    let node = pushsense_shared::ipc::node(&domain, "test").unwrap();
-    let samples =
-        StreamSubscriber::<MotorSample>::create(&node, &drive(), Stream::Samples).unwrap();
-    let imu = StreamPublisher::<ImuReading>::create(&node, &drive(), Stream::Imu).unwrap();
+    let (_node, samples, imu) = samples_and_imu(&domain);
     let mut b = robot_bridge(
         &domain,
         &robot_path,
@@ -994,8 +1007,7 @@ fn a_robots_samples_carry_the_imu_readings_published_beside_its_bus() {
 /// motors — and exactly as the same samples are answered in this process.
 #[test]
 fn an_odrive_steered_robot_with_its_imu_is_answered_in_range_by_its_model() {
-    use pushsense_shared::ipc::{StreamPublisher, StreamSubscriber};
-    use pushsense_shared::{ImuReading, Stream};
+    use pushsense_shared::ImuReading;
     let _watchdog = watchdog("robot_foc_steer", LIMIT);
     let (data, log_path, robot_path) = robot_bus_log(
         "robot-foc-steer",
@@ -1005,10 +1017,7 @@ fn an_odrive_steered_robot_with_its_imu_is_answered_in_range_by_its_model() {
     let n = data.manifest.samples_per_run as u64;
     let model = "models/robot-foc-steer-imu/model.pstable";
     let (domain, rt, mut c) = robot_runtime("robotfs", model, data.mass_kg(0));
-    let node = pushsense_shared::ipc::node(&domain, "test-imu").unwrap();
-    let samples =
-        StreamSubscriber::<MotorSample>::create(&node, &drive(), Stream::Samples).unwrap();
-    let imu = StreamPublisher::<ImuReading>::create(&node, &drive(), Stream::Imu).unwrap();
+    let (_node, samples, imu) = samples_and_imu(&domain);
     let mut b = robot_bridge(
         &domain,
         &robot_path,
@@ -1116,7 +1125,7 @@ fn a_robot_bridge_refuses_what_it_cannot_use_naming_it() {
 /// unknown: NaN) and the robot's mass.
 #[test]
 fn a_robot_with_a_force_sensor_beside_its_bus_records_as_a_robot_dataset() {
-    use pushsense_shared::ipc::{StreamPublisher, StreamSubscriber};
+    use pushsense_shared::ipc::StreamPublisher;
     use pushsense_shared::{ForceReading, ImuReading, Stream};
     let _watchdog = watchdog("robot_record", LIMIT);
     let (data, log_path, robot_path) = robot_bus_log(
@@ -1126,10 +1135,7 @@ fn a_robot_with_a_force_sensor_beside_its_bus_records_as_a_robot_dataset() {
     );
     let n = data.manifest.samples_per_run as u64;
     let domain = private_domain("robotrec");
-    let node = pushsense_shared::ipc::node(&domain, "test-sensors").unwrap();
-    let samples =
-        StreamSubscriber::<MotorSample>::create(&node, &drive(), Stream::Samples).unwrap();
-    let imu = StreamPublisher::<ImuReading>::create(&node, &drive(), Stream::Imu).unwrap();
+    let (node, samples, imu) = samples_and_imu(&domain);
     let force =
         StreamPublisher::<ForceReading>::create(&node, &drive(), Stream::ForceSensor).unwrap();
     let out = scratch("robot-recorded");
