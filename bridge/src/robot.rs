@@ -11,7 +11,9 @@
 //! `INVALID_INPUT`); when every motor is silent there is no sample. The robot's IMU is not on
 //! the bus: its readings come beside it ([`RobotBus::with_imu`], held like a signal; the bridge
 //! takes them from `pushsense/<robot>/imu`); without them samples carry [`Imu::NONE`], which
-//! the runtime's default answers with its robot model that does not read one.
+//! the runtime's default answers with its robot model that does not read one. A force
+//! sensor's readings, held the same way ([`RobotBus::with_force_sensor`], from
+//! `…/force_sensor`), are the samples' truth while a robot carries one.
 //!
 //! The robot is described by a TOML file ([`RobotConfig`], `bridge/config/robot.toml`).
 
@@ -434,8 +436,8 @@ fn truth_of(r: &ForceReading) -> (Truth, PlatformTruth) {
     )
 }
 
-/// The robot's motors with their held signals (and its IMU's, when it has one on the way):
-/// frames in, one robot sample per tick out.
+/// The robot's motors with their held signals (and the readings of the sensors beside the
+/// bus, when it takes them): frames in, one robot sample (and its truth) per tick out.
 #[derive(Debug, Clone)]
 pub struct RobotBus {
     motors: Vec<(BusMotor, Resampler)>,
