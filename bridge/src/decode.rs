@@ -94,7 +94,7 @@ pub enum ProtocolError {
         /// The largest allowed.
         max: u32,
     },
-    /// VESC pole pairs must be a positive finite number.
+    /// VESC pole pairs must be a whole number, at least 1.
     PolePairs(f32),
 }
 
@@ -105,7 +105,10 @@ impl fmt::Display for ProtocolError {
                 write!(f, "node id {node} does not fit the protocol (0..={max})")
             }
             ProtocolError::PolePairs(p) => {
-                write!(f, "pole pairs must be a positive number, not {p}")
+                write!(
+                    f,
+                    "pole pairs must be a whole number of at least 1, not {p}"
+                )
             }
         }
     }
@@ -114,12 +117,12 @@ impl fmt::Display for ProtocolError {
 impl core::error::Error for ProtocolError {}
 
 impl Protocol {
-    /// Checks the node id range and the pole pairs.
+    /// Checks the node id range and the pole pairs (a motor's magnets come in whole pairs).
     pub fn validate(self) -> Result<Self, ProtocolError> {
         let (node, max) = match self {
             Protocol::ODrive { node } => (node, odrive::MAX_NODE),
             Protocol::Vesc { node, pole_pairs } => {
-                if !(pole_pairs.is_finite() && pole_pairs > 0.0) {
+                if !(pole_pairs >= 1.0 && pole_pairs.is_finite() && pole_pairs.fract() == 0.0) {
                     return Err(ProtocolError::PolePairs(pole_pairs));
                 }
                 (node, vesc::MAX_NODE)
@@ -559,14 +562,27 @@ mod tests {
             Protocol::ODrive { node: 64 }.validate(),
             Err(ProtocolError::Node { node: 64, max: 63 })
         );
-        assert!(matches!(
+        for bad in [0.0, 0.5, 7.5, 1e-40, f32::INFINITY, f32::NAN] {
+            assert!(
+                matches!(
+                    Protocol::Vesc {
+                        node: 1,
+                        pole_pairs: bad
+                    }
+                    .validate(),
+                    Err(ProtocolError::PolePairs(_))
+                ),
+                "{bad}"
+            );
+        }
+        assert!(
             Protocol::Vesc {
                 node: 1,
-                pole_pairs: 0.0
+                pole_pairs: 15.0
             }
-            .validate(),
-            Err(ProtocolError::PolePairs(_))
-        ));
+            .validate()
+            .is_ok()
+        );
     }
 
     #[test]
