@@ -1,6 +1,6 @@
 //! The live SocketCAN path: frames from a CAN interface, decoded by the same [`Protocol`] as
 //! the `candump` path, resampled onto the grid in real time and published — for one drive
-//! ([`SingleDrive`]) or a swerve robot's motors ([`RobotBus`]).
+//! ([`Drive`]) or a swerve robot's motors ([`crate::robot::RobotWithSensors`]).
 //!
 //! The socket is non-blocking and also receives error frames (all error classes). Each grid
 //! tick sleeps until its absolute deadline, drains every frame queued since the last tick
@@ -17,8 +17,7 @@ use pushsense_shared::clock::monotonic_ns;
 use pushsense_shared::pace::Pacer;
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame as _, Socket, SocketOptions};
 
-use pushsense_shared::ipc::{self, StreamSubscriber};
-use pushsense_shared::{ForceReading, ImuReading, MAX_MOTOR_CHANNELS, MotorChannel};
+use pushsense_shared::ipc;
 
 use crate::candump::{CandumpCounters, CandumpFrames};
 use crate::decode::{Decoded, FrameCounters, Protocol};
@@ -27,7 +26,6 @@ use crate::frame::{Frame, FrameKind};
 use crate::replay::Output;
 use crate::report::Report;
 use crate::resample::Resampler;
-use crate::robot::RobotBus;
 use crate::signal::Negate;
 
 /// A received SocketCAN frame as a [`Frame`] — the same value [`crate::frame`] parses from
@@ -221,9 +219,10 @@ pub struct Published {
     pub truth: bool,
 }
 
-/// One drive on the bus.
+/// One drive on the bus: its protocol and node, its sign flips and its held signals (the
+/// single drive of `can --protocol`, each motor of a robot's [`crate::robot::RobotBus`]).
 #[derive(Debug, Clone)]
-pub struct SingleDrive {
+pub struct Drive {
     /// Its protocol and node.
     pub protocol: Protocol,
     /// Sign flips.
@@ -232,8 +231,10 @@ pub struct SingleDrive {
     pub resampler: Resampler,
 }
 
-impl Bus for SingleDrive {
-    fn receive(&mut self, frame: &Frame, at_ns: u64) -> Decoded {
+impl Drive {
+    /// Decodes `frame`, arrived at `at_ns`, and holds the signals it carries for this drive;
+    /// returns how it decoded ([`Decoded::UnknownId`]: not this drive's).
+    pub fn receive(&mut self, frame: &Frame, at_ns: u64) -> Decoded {
         let decoded = self.protocol.decode(frame);
         if let Decoded::Signals(updates) = decoded {
             for &u in updates.negated(self.negate).as_slice() {
@@ -241,6 +242,12 @@ impl Bus for SingleDrive {
             }
         }
         decoded
+    }
+}
+
+impl Bus for Drive {
+    fn receive(&mut self, frame: &Frame, at_ns: u64) -> Decoded {
+        Drive::receive(self, frame, at_ns)
     }
 
     fn publish(
@@ -257,111 +264,6 @@ impl Bus for SingleDrive {
             flags: s.channel.flags,
             truth: false,
         }))
-    }
-}
-
-impl Bus for RobotBus {
-    fn receive(&mut self, frame: &Frame, at_ns: u64) -> Decoded {
-        RobotBus::receive(self, frame, at_ns)
-    }
-
-    fn publish(
-        &mut self,
-        index: u64,
-        t_ns: u64,
-        out: &mut Output,
-    ) -> Result<Option<Published>, BridgeError> {
-        let mut channels = [MotorChannel::default(); MAX_MOTOR_CHANNELS];
-        if !self.sample(t_ns, &mut channels) {
-            return Ok(None);
-        }
-        let channels = &channels[..self.motors()];
-        let imu = self.imu_at(t_ns);
-        let truth = self.truth_at(t_ns);
-        out.publisher.publish_robot(index, channels, imu, truth)?;
-        Ok(Some(Published {
-            flags: channels.iter().fold(0, |f, c| f | c.flags),
-            truth: truth.is_some() && out.publisher.has_truth(),
-        }))
-    }
-
-    fn samples_without_imu(&self) -> Option<u64> {
-        RobotBus::samples_without_imu(self)
-    }
-
-    fn samples_without_truth(&self) -> Option<u64> {
-        RobotBus::samples_without_truth(self)
-    }
-}
-
-/// A robot's bus fed the readings of the sensors beside it: its IMU's from
-/// `pushsense/<robot>/imu`, a force sensor's from `…/force_sensor` (each held from its
-/// timestamp, or from when it was taken if that is later).
-pub struct RobotWithSensors {
-    /// The bus (with [`RobotBus::with_imu`] / [`RobotBus::with_force_sensor`] for the
-    /// subscribers given).
-    pub bus: RobotBus,
-    /// The IMU's readings.
-    pub imu: Option<StreamSubscriber<ImuReading>>,
-    /// The force sensor's.
-    pub force_sensor: Option<StreamSubscriber<ForceReading>>,
-}
-
-impl RobotWithSensors {
-    fn drain(&mut self) -> Result<(), BridgeError> {
-        if let Some(s) = &self.imu {
-            while let Some(r) = s.receive()? {
-                self.bus
-                    .update_imu(r.imu, r.timestamp_ns.min(monotonic_ns()));
-            }
-        }
-        if let Some(s) = &self.force_sensor {
-            while let Some(r) = s.receive()? {
-                self.bus
-                    .update_force_sensor(r, r.timestamp_ns.min(monotonic_ns()));
-            }
-        }
-        Ok(())
-    }
-
-    /// Waits for each sensor's first reading (the runtime's robot default chooses its model
-    /// by the first sample; a recording's first run needs its truth); `false` when a signal
-    /// came first.
-    pub fn wait_for_first_readings(&mut self, out: &Output) -> Result<bool, BridgeError> {
-        tracing::info!("waiting for the first reading of each sensor beside the bus");
-        loop {
-            self.drain()?;
-            if self.bus.sensors_heard() {
-                return Ok(true);
-            }
-            if !ipc::linger(&out.node, Duration::from_millis(10)) {
-                return Ok(false);
-            }
-        }
-    }
-}
-
-impl Bus for RobotWithSensors {
-    fn receive(&mut self, frame: &Frame, at_ns: u64) -> Decoded {
-        self.bus.receive(frame, at_ns)
-    }
-
-    fn publish(
-        &mut self,
-        index: u64,
-        t_ns: u64,
-        out: &mut Output,
-    ) -> Result<Option<Published>, BridgeError> {
-        self.drain()?;
-        Bus::publish(&mut self.bus, index, t_ns, out)
-    }
-
-    fn samples_without_imu(&self) -> Option<u64> {
-        self.bus.samples_without_imu()
-    }
-
-    fn samples_without_truth(&self) -> Option<u64> {
-        self.bus.samples_without_truth()
     }
 }
 

@@ -13,7 +13,7 @@
 //! * [`replay`]: replay sources (logs, datasets), the [`replay::Output`] (the shared sample
 //!   publisher) and the paced replay loop.
 //! * [`can`]: the live SocketCAN path (one drive, or a robot; a robot's `candump` log too).
-//! * [`robot`]: a swerve robot's motors on one bus: its file, and its samples.
+//! * [`robot`]: a swerve robot's motors on one bus: its file, its samples, the sensors beside it.
 //! * [`report`]: the run's counters; [`error`]: every way a run fails.
 //!
 //! Pacing, publishing and the dataset reader are `pushsense_shared`'s (`pace`, `ipc`,

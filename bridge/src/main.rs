@@ -8,7 +8,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::parser::ValueSource;
 use clap::{ArgMatches, Args, CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
-use pushsense_bridge::can::{self, Bus, CandumpClock, FrameReader, RobotWithSensors, SingleDrive};
+use pushsense_bridge::can::{self, Bus, CandumpClock, Drive, FrameReader};
 use pushsense_bridge::candump::{CandumpFrames, CandumpSource};
 use pushsense_bridge::csv::{
     ColumnSpec, CsvOptions, CsvSource, CurrentUnit, ForceUnit, SpeedUnit, TimeBase, TimeUnit,
@@ -18,15 +18,13 @@ use pushsense_bridge::decode::Protocol;
 use pushsense_bridge::replay::{self, DatasetSource, Output, ReplayOptions, TickSource};
 use pushsense_bridge::report::Report;
 use pushsense_bridge::resample::{DEFAULT_FAULT_STALE_MS, DEFAULT_STALE_MS, Resampler};
-use pushsense_bridge::robot::{Robot, RobotBus};
+use pushsense_bridge::robot::{Robot, RobotBus, RobotWithSensors};
 use pushsense_bridge::signal::{Negate, Signal, SignalSet};
 use pushsense_bridge::timeline::Grid;
 use pushsense_shared::cli::{Endpoint, named};
 use pushsense_shared::dataset::Dataset;
-use pushsense_shared::ipc::StreamSubscriber;
 use pushsense_shared::motor_flags;
 use pushsense_shared::pace::Pace;
-use pushsense_shared::service::Stream;
 
 /// pushsense bridge: real drives and recorded logs onto the runtime's sample service
 /// (pushsense/<drive>/samples, and …/truth for logs with a force sensor).
@@ -657,7 +655,7 @@ fn can_command(args: CanArgs) -> Result<()> {
                 bail!("--pace and --loop are for --candump replays; a live bus is real time");
             }
             let mut socket = can::open(&iface)?;
-            let mut drive = SingleDrive {
+            let mut drive = Drive {
                 protocol,
                 negate: p.negate(),
                 resampler: Resampler::new(provided, p.stale_ns(), motor_flags::FIELD_ORIENTED)
@@ -717,30 +715,14 @@ fn robot_command(args: &CanArgs, file: &std::path::Path) -> Result<()> {
     let Some(mut out) = open_and_wait(p, args.force_sensor)? else {
         return stopped(p);
     };
-    if !(args.imu || args.force_sensor) {
-        let mut bus = bus;
-        return live(reader.as_mut(), &mut bus, &mut out, p, source, period_ns);
-    }
-    let drive = &p.endpoint.drive;
-    let mut bus = RobotWithSensors {
+    let stale_ns = |on: bool, ms: u64| on.then_some(ms * 1_000_000);
+    let mut bus = RobotWithSensors::new(
         bus,
-        imu: None,
-        force_sensor: None,
-    };
-    if args.imu {
-        bus.bus = bus.bus.with_imu(args.imu_stale_ms * 1_000_000);
-        bus.imu = Some(StreamSubscriber::create(&out.node, drive, Stream::Imu)?);
-    }
-    if args.force_sensor {
-        bus.bus = bus
-            .bus
-            .with_force_sensor(args.force_sensor_stale_ms * 1_000_000);
-        bus.force_sensor = Some(StreamSubscriber::create(
-            &out.node,
-            drive,
-            Stream::ForceSensor,
-        )?);
-    }
+        &out,
+        &p.endpoint.drive,
+        stale_ns(args.imu, args.imu_stale_ms),
+        stale_ns(args.force_sensor, args.force_sensor_stale_ms),
+    )?;
     if !bus.wait_for_first_readings(&out)? {
         return stopped(p);
     }

@@ -19,16 +19,23 @@
 
 use core::fmt;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
+use pushsense_shared::clock::monotonic_ns;
+use pushsense_shared::ipc::{self, StreamSubscriber};
 use pushsense_shared::robot::wrap_angle;
+use pushsense_shared::service::Stream;
 use pushsense_shared::{
-    ForceReading, Imu, MAX_MOTOR_CHANNELS, MotorChannel, MotorRole, PlatformTruth, Truth,
-    motor_flags,
+    DriveId, ForceReading, Imu, ImuReading, MAX_MOTOR_CHANNELS, MotorChannel, MotorRole,
+    PlatformTruth, Truth, motor_flags,
 };
 use serde::Deserialize;
 
+use crate::can::{Bus, Drive, Published};
 use crate::decode::{Decoded, Protocol, ProtocolError};
+use crate::error::BridgeError;
 use crate::frame::Frame;
+use crate::replay::Output;
 use crate::resample::Resampler;
 use crate::signal::{Negate, Signal, SignalSet};
 
@@ -183,17 +190,23 @@ impl SteerGear {
     }
 }
 
+/// Where a motor sits on the robot: its module, its role and, for a steer motor, its gear.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct MotorPlace {
+    module: u8,
+    role: MotorRole,
+    steer: Option<SteerGear>,
+}
+
 /// One motor on the bus, checked.
 #[derive(Debug, Clone, PartialEq)]
 struct BusMotor {
+    place: MotorPlace,
     protocol: Protocol,
     /// The motor's own flags (`FIELD_ORIENTED` or none).
     kind_flags: u32,
     negate: Negate,
     provided: SignalSet,
-    module: u8,
-    role: MotorRole,
-    steer: Option<SteerGear>,
 }
 
 /// A checked robot file: what [`RobotBus::new`] builds on.
@@ -290,13 +303,15 @@ impl MotorConfig {
             return Err("a steer motor must send its position (the module angle)".into());
         }
         Ok(BusMotor {
+            place: MotorPlace {
+                module: module as u8,
+                role,
+                steer,
+            },
             protocol,
             kind_flags,
             negate: Negate(SignalSet::of(&signal_names(&self.negate)?)),
             provided: SignalSet::of(&signals),
-            module: module as u8,
-            role,
-            steer,
         })
     }
 }
@@ -356,8 +371,8 @@ impl Robot {
                     return Err(fail(format!(
                         "node {} is module[{}].{}'s already",
                         motor.node,
-                        other.module,
-                        role_name(other.role)
+                        other.place.module,
+                        role_name(other.place.role)
                     )));
                 }
                 motors.push(checked);
@@ -440,7 +455,7 @@ fn truth_of(r: &ForceReading) -> (Truth, PlatformTruth) {
 /// bus, when it takes them): frames in, one robot sample (and its truth) per tick out.
 #[derive(Debug, Clone)]
 pub struct RobotBus {
-    motors: Vec<(BusMotor, Resampler)>,
+    motors: Vec<(MotorPlace, Drive)>,
     imu: Option<Held<Imu>>,
     force_sensor: Option<Held<ForceReading>>,
     samples_without_imu: u64,
@@ -461,9 +476,15 @@ impl RobotBus {
             .motors
             .iter()
             .map(|m| {
-                let r = Resampler::new(m.provided, stale_after_ns, base_flags | m.kind_flags)
-                    .with_fault_stale_after(fault_stale_after_ns);
-                (m.clone(), r)
+                let resampler =
+                    Resampler::new(m.provided, stale_after_ns, base_flags | m.kind_flags)
+                        .with_fault_stale_after(fault_stale_after_ns);
+                let drive = Drive {
+                    protocol: m.protocol,
+                    negate: m.negate,
+                    resampler,
+                };
+                (m.place, drive)
             })
             .collect();
         Self {
@@ -548,31 +569,24 @@ impl RobotBus {
     /// Applies `frame`, received at `at_ns`, to the motor whose node sent it. Returns how
     /// the frame decoded for that motor, [`Decoded::UnknownId`] when it is none of them.
     pub fn receive(&mut self, frame: &Frame, at_ns: u64) -> Decoded {
-        for (motor, resampler) in &mut self.motors {
-            let decoded = motor.protocol.decode(frame);
-            if decoded == Decoded::UnknownId {
-                continue;
-            }
-            if let Decoded::Signals(updates) = decoded {
-                for &u in updates.negated(motor.negate).as_slice() {
-                    resampler.update(u, at_ns);
-                }
-            }
-            return decoded;
-        }
-        Decoded::UnknownId
+        self.motors
+            .iter_mut()
+            .map(|(_, drive)| drive.receive(frame, at_ns))
+            .find(|d| *d != Decoded::UnknownId)
+            .unwrap_or(Decoded::UnknownId)
     }
 
     /// The robot's channels at `t_ns` into `out` (its first [`Self::motors`] entries), or
     /// `false` when every motor is silent (no sample).
     pub fn sample(&self, t_ns: u64, out: &mut [MotorChannel; MAX_MOTOR_CHANNELS]) -> bool {
         let mut heard = false;
-        for ((motor, resampler), slot) in self.motors.iter().zip(out.iter_mut()) {
+        for ((place, drive), slot) in self.motors.iter().zip(out.iter_mut()) {
+            let resampler = &drive.resampler;
             let mut channel = match resampler.sample(t_ns) {
                 Some(s) => {
                     heard = true;
                     let mut c = s.channel;
-                    if let (Some(gear), Some(position)) = (motor.steer, s.position_rev) {
+                    if let (Some(gear), Some(position)) = (place.steer, s.position_rev) {
                         c.angle_rad = gear.angle_rad(position);
                     }
                     c
@@ -586,8 +600,8 @@ impl RobotBus {
                     ..MotorChannel::default()
                 },
             };
-            channel.role = motor.role as u8;
-            channel.module = motor.module;
+            channel.role = place.role as u8;
+            channel.module = place.module;
             *slot = channel;
         }
         heard
@@ -595,11 +609,144 @@ impl RobotBus {
 
     /// Forgets every held value.
     pub fn reset(&mut self) {
-        for (_, r) in &mut self.motors {
-            r.reset();
+        for (_, drive) in &mut self.motors {
+            drive.resampler.reset();
         }
         self.imu = self.imu.map(Held::cleared);
         self.force_sensor = self.force_sensor.map(Held::cleared);
+    }
+}
+
+impl Bus for RobotBus {
+    fn receive(&mut self, frame: &Frame, at_ns: u64) -> Decoded {
+        RobotBus::receive(self, frame, at_ns)
+    }
+
+    fn publish(
+        &mut self,
+        index: u64,
+        t_ns: u64,
+        out: &mut Output,
+    ) -> Result<Option<Published>, BridgeError> {
+        let mut channels = [MotorChannel::default(); MAX_MOTOR_CHANNELS];
+        if !self.sample(t_ns, &mut channels) {
+            return Ok(None);
+        }
+        let channels = &channels[..self.motors()];
+        let imu = self.imu_at(t_ns);
+        let truth = self.truth_at(t_ns);
+        out.publisher.publish_robot(index, channels, imu, truth)?;
+        Ok(Some(Published {
+            flags: channels.iter().fold(0, |f, c| f | c.flags),
+            truth: truth.is_some() && out.publisher.has_truth(),
+        }))
+    }
+
+    fn samples_without_imu(&self) -> Option<u64> {
+        RobotBus::samples_without_imu(self)
+    }
+
+    fn samples_without_truth(&self) -> Option<u64> {
+        RobotBus::samples_without_truth(self)
+    }
+}
+
+/// A robot's bus fed the readings of the sensors beside it that it takes: its IMU's from
+/// `pushsense/<robot>/imu`, a force sensor's from `…/force_sensor` (each held from its
+/// timestamp, or from when it was taken if that is later).
+pub struct RobotWithSensors {
+    bus: RobotBus,
+    imu: Option<StreamSubscriber<ImuReading>>,
+    force_sensor: Option<StreamSubscriber<ForceReading>>,
+}
+
+impl RobotWithSensors {
+    /// `bus` with the readings of robot `drive`'s IMU (held `imu_stale_ns` when given) and
+    /// force sensor (`force_sensor_stale_ns`), subscribed on `out`'s node.
+    pub fn new(
+        bus: RobotBus,
+        out: &Output,
+        drive: &DriveId,
+        imu_stale_ns: Option<u64>,
+        force_sensor_stale_ns: Option<u64>,
+    ) -> Result<Self, BridgeError> {
+        let mut with = Self {
+            bus,
+            imu: None,
+            force_sensor: None,
+        };
+        if let Some(stale_ns) = imu_stale_ns {
+            with.bus = with.bus.with_imu(stale_ns);
+            with.imu = Some(StreamSubscriber::create(&out.node, drive, Stream::Imu)?);
+        }
+        if let Some(stale_ns) = force_sensor_stale_ns {
+            with.bus = with.bus.with_force_sensor(stale_ns);
+            with.force_sensor = Some(StreamSubscriber::create(
+                &out.node,
+                drive,
+                Stream::ForceSensor,
+            )?);
+        }
+        Ok(with)
+    }
+
+    fn drain(&mut self) -> Result<(), BridgeError> {
+        if let Some(s) = &self.imu {
+            while let Some(r) = s.receive()? {
+                self.bus
+                    .update_imu(r.imu, r.timestamp_ns.min(monotonic_ns()));
+            }
+        }
+        if let Some(s) = &self.force_sensor {
+            while let Some(r) = s.receive()? {
+                self.bus
+                    .update_force_sensor(r, r.timestamp_ns.min(monotonic_ns()));
+            }
+        }
+        Ok(())
+    }
+
+    /// Waits for each sensor's first reading (the runtime's robot default chooses its model
+    /// by the first sample; a recording's first run needs its truth); at once without a
+    /// sensor; `false` when a signal came first.
+    pub fn wait_for_first_readings(&mut self, out: &Output) -> Result<bool, BridgeError> {
+        if self.bus.sensors_heard() {
+            return Ok(true);
+        }
+        tracing::info!("waiting for the first reading of each sensor beside the bus");
+        loop {
+            self.drain()?;
+            if self.bus.sensors_heard() {
+                return Ok(true);
+            }
+            if !ipc::linger(&out.node, Duration::from_millis(10)) {
+                return Ok(false);
+            }
+        }
+    }
+}
+
+impl Bus for RobotWithSensors {
+    fn receive(&mut self, frame: &Frame, at_ns: u64) -> Decoded {
+        self.bus.receive(frame, at_ns)
+    }
+
+    fn publish(
+        &mut self,
+        index: u64,
+        t_ns: u64,
+        out: &mut Output,
+    ) -> Result<Option<Published>, BridgeError> {
+        self.drain()?;
+        Bus::publish(&mut self.bus, index, t_ns, out)
+    }
+
+    fn samples_without_imu(&self) -> Option<u64> {
+        self.bus.samples_without_imu()
+    }
+
+    fn samples_without_truth(&self) -> Option<u64> {
+        self.bus.samples_without_truth()
     }
 }
 

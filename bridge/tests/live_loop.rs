@@ -5,7 +5,7 @@
 //! interface. No timing is asserted: whatever the machine's load, every published sample
 //! must carry only values the script sent, and sequence numbers must rise.
 
-use pushsense_bridge::can::{self, FrameReader, LiveCanOptions, Received, SingleDrive};
+use pushsense_bridge::can::{self, Drive, FrameReader, LiveCanOptions, Received};
 use pushsense_bridge::decode::Protocol;
 use pushsense_bridge::error::{BridgeError, CanError};
 use pushsense_bridge::frame::Frame;
@@ -75,7 +75,7 @@ fn frames_are_drained_at_each_tick_and_published_with_rising_sequence_numbers() 
         next: 0,
         end: 120 * MS,
     };
-    let mut drive = SingleDrive {
+    let mut drive = Drive {
         protocol: Protocol::Vesc {
             node: 0x1A,
             pole_pairs: 7.0,
