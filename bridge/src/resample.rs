@@ -121,17 +121,10 @@ impl Resampler {
 
     /// The sample at `t_ns`, or `None` if no provided channel signal (or position) is fresh.
     pub fn sample(&self, t_ns: u64) -> Option<Resampled> {
-        const HELD: [Signal; 5] = [
-            Signal::DcCurrent,
-            Signal::DcVoltage,
-            Signal::Speed,
-            Signal::MotorCurrent,
-            Signal::Position,
-        ];
-        let mut values = [f32::NAN; HELD.len()];
+        let mut values = [f32::NAN; Signal::MOTOR.len()];
         let mut any_stale = false;
         let mut any_fresh = false;
-        for (slot, signal) in values.iter_mut().zip(HELD) {
+        for (slot, signal) in values.iter_mut().zip(Signal::MOTOR) {
             if !self.provided.contains(signal) {
                 continue;
             }

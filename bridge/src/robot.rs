@@ -280,13 +280,7 @@ impl MotorConfig {
         };
         let defaults: &[Signal] = match role {
             MotorRole::Drive => &Signal::CHANNEL,
-            MotorRole::Steer => &[
-                Signal::DcCurrent,
-                Signal::DcVoltage,
-                Signal::Speed,
-                Signal::MotorCurrent,
-                Signal::Position,
-            ],
+            MotorRole::Steer => &Signal::MOTOR,
         };
         let signals = match &self.signals {
             Some(names) => signal_names(names)?,
@@ -295,7 +289,7 @@ impl MotorConfig {
         if let Some(s) = signals.iter().find(|s| !defaults.contains(s)) {
             return Err(format!(
                 "a {} motor does not send '{}'",
-                role_name(role),
+                role.name(),
                 Signal::NAMES[s.index()]
             ));
         }
@@ -313,13 +307,6 @@ impl MotorConfig {
             negate: Negate(SignalSet::of(&signal_names(&self.negate)?)),
             provided: SignalSet::of(&signals),
         })
-    }
-}
-
-fn role_name(role: MotorRole) -> &'static str {
-    match role {
-        MotorRole::Drive => "drive",
-        MotorRole::Steer => "steer",
     }
 }
 
@@ -354,13 +341,13 @@ impl Robot {
         }
         let mut motors: Vec<BusMotor> = Vec::with_capacity(2 * n);
         for (m, module) in config.module.iter().enumerate() {
-            for (role, motor) in [
-                (MotorRole::Drive, &module.drive),
-                (MotorRole::Steer, &module.steer),
-            ] {
+            for (role, motor) in MotorRole::ALL
+                .into_iter()
+                .zip([&module.drive, &module.steer])
+            {
                 let fail = |why: String| RobotConfigError::Motor {
                     path: path.to_owned(),
-                    motor: format!("module[{m}].{}", role_name(role)),
+                    motor: format!("module[{m}].{}", role.name()),
                     why,
                 };
                 let checked = motor.check(m, role).map_err(fail)?;
@@ -372,7 +359,7 @@ impl Robot {
                         "node {} is module[{}].{}'s already",
                         motor.node,
                         other.place.module,
-                        role_name(other.place.role)
+                        other.place.role.name()
                     )));
                 }
                 motors.push(checked);

@@ -40,6 +40,16 @@ impl Signal {
         Signal::MotorCurrent,
     ];
 
+    /// A motor's held signals: those of a channel and the encoder position (a steer motor's
+    /// angle), all but [`Signal::Force`].
+    pub const MOTOR: [Signal; 5] = [
+        Signal::DcCurrent,
+        Signal::DcVoltage,
+        Signal::Speed,
+        Signal::MotorCurrent,
+        Signal::Position,
+    ];
+
     /// Position in [`Signal::ALL`].
     pub const fn index(self) -> usize {
         match self {

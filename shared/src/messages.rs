@@ -26,6 +26,17 @@ pub enum MotorRole {
 }
 
 impl MotorRole {
+    /// Both roles, in a module's channel order (drive, then steer).
+    pub const ALL: [MotorRole; 2] = [MotorRole::Drive, MotorRole::Steer];
+
+    /// Its name, as robot channels (`drive0_…`) and messages spell it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            MotorRole::Drive => "drive",
+            MotorRole::Steer => "steer",
+        }
+    }
+
     /// The role of a `role` byte; `None` for a value no role has.
     pub const fn from_byte(byte: u8) -> Option<Self> {
         match byte {
@@ -776,7 +787,7 @@ mod tests {
         });
         assert_eq!((s.seq, s.timestamp_ns, s.channel_count), (3, 4, 4));
         for module in 0..2u8 {
-            for role in [MotorRole::Drive, MotorRole::Steer] {
+            for role in MotorRole::ALL {
                 let c = s.robot_channel(module.into(), role).unwrap();
                 assert_eq!(c.speed_rpm, f32::from(module) * 10.0 + role as u8 as f32);
                 assert_eq!(c.angle_rad.is_nan(), role == MotorRole::Drive);

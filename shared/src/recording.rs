@@ -155,8 +155,7 @@ impl RunCutter {
         let channels = sample.valid_channels();
         let in_layout = channels.len() == self.motors()
             && channels.iter().enumerate().all(|(k, c)| {
-                c.module as usize == k / 2
-                    && c.role() == Some([MotorRole::Drive, MotorRole::Steer][k % 2])
+                c.module as usize == k / 2 && c.role() == Some(MotorRole::ALL[k % 2])
             });
         if !in_layout {
             self.refuse();

@@ -188,10 +188,16 @@ pub fn robot_input_channels_without_imu(modules: usize) -> Vec<RobotChannel> {
     let mut out = Vec::new();
     for m in 0..modules {
         for c in &ROBOT_MOTOR_CHANNELS {
-            out.push(robot_channel(&format!("drive{m}_"), c));
+            out.push(robot_channel(
+                &format!("{}{m}_", MotorRole::Drive.name()),
+                c,
+            ));
         }
         for c in ROBOT_MOTOR_CHANNELS.iter().chain([&STEER_ANGLE_CHANNEL]) {
-            out.push(robot_channel(&format!("steer{m}_"), c));
+            out.push(robot_channel(
+                &format!("{}{m}_", MotorRole::Steer.name()),
+                c,
+            ));
         }
     }
     out.extend(ROBOT_COMMAND_CHANNELS.iter().map(|c| robot_channel("", c)));
@@ -204,7 +210,9 @@ pub fn robot_input_channels_without_imu(modules: usize) -> Vec<RobotChannel> {
 pub fn robot_flags_channels(modules: usize) -> Vec<RobotChannel> {
     let [flags] = &crate::dataset::FLAGS_CHANNELS;
     (0..modules)
-        .flat_map(|m| ["drive", "steer"].map(|role| robot_channel(&format!("{role}{m}_"), flags)))
+        .flat_map(|m| {
+            MotorRole::ALL.map(|role| robot_channel(&format!("{}{m}_", role.name()), flags))
+        })
         .collect()
 }
 
