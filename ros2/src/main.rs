@@ -243,7 +243,7 @@ impl Ros {
         let diagnostics = node
             .create_publisher(&diagnostics_topic, None)
             .map_err(|e| anyhow!("publisher {}: {e:?}", args.diagnostics_topic))?;
-        let (mut cmd_vel_out, mut cmd_vel_in) = (None, None);
+        let mut cmd_vel_out = None;
         if args.cmd_vel_out {
             let t = topic(&node, &cmd_vel_name, msgs::twist_type(), &RELIABLE_QOS)?;
             cmd_vel_out = Some(
@@ -251,38 +251,39 @@ impl Ros {
                     .map_err(|e| anyhow!("publisher {}: {e:?}", args.cmd_vel_topic))?,
             );
         }
-        if args.cmd_vel_in {
-            let t = topic(&node, &cmd_vel_name, msgs::twist_type(), &CMD_VEL_IN_QOS)?;
-            cmd_vel_in = Some(
-                node.create_subscription(&t, None)
-                    .map_err(|e| anyhow!("subscription {}: {e:?}", args.cmd_vel_topic))?,
-            );
-        }
-        let imu_in = match args.imu_in {
-            true => {
-                let t = topic(&node, &imu_name, msgs::imu_type(), &SENSOR_IN_QOS)?;
-                Some(
-                    node.create_subscription(&t, None)
-                        .map_err(|e| anyhow!("subscription {}: {e:?}", args.imu_topic))?,
+        let cmd_vel_in = args
+            .cmd_vel_in
+            .then(|| {
+                let ty = msgs::twist_type();
+                subscription(
+                    &mut node,
+                    &cmd_vel_name,
+                    ty,
+                    &CMD_VEL_IN_QOS,
+                    &args.cmd_vel_topic,
                 )
-            }
-            false => None,
-        };
-        let force_sensor_in = match args.force_sensor_in {
-            true => {
-                let t = topic(
-                    &node,
-                    &force_sensor_name,
-                    msgs::wrench_stamped_type(),
+            })
+            .transpose()?;
+        let imu_in = args
+            .imu_in
+            .then(|| {
+                let ty = msgs::imu_type();
+                subscription(&mut node, &imu_name, ty, &SENSOR_IN_QOS, &args.imu_topic)
+            })
+            .transpose()?;
+        let force_sensor_in = args
+            .force_sensor_in
+            .then(|| {
+                let (name, ty) = (&force_sensor_name, msgs::wrench_stamped_type());
+                subscription(
+                    &mut node,
+                    name,
+                    ty,
                     &SENSOR_IN_QOS,
-                )?;
-                Some(
-                    node.create_subscription(&t, None)
-                        .map_err(|e| anyhow!("subscription {}: {e:?}", args.force_sensor_topic))?,
+                    &args.force_sensor_topic,
                 )
-            }
-            false => None,
-        };
+            })
+            .transpose()?;
         tracing::info!(
             domain_id,
             node = format_args!("{}", node.fully_qualified_name()),
@@ -299,6 +300,21 @@ impl Ros {
             node,
         })
     }
+}
+
+/// A subscription of `node` to topic `name` (`given` on the command line) of type `ty`.
+fn subscription<M: serde::de::DeserializeOwned + 'static>(
+    node: &mut Node,
+    name: &ros2_client::Name,
+    ty: ros2_client::MessageTypeName,
+    qos: &QosProfile,
+    given: &str,
+) -> Result<Subscription<M>> {
+    let topic = node
+        .create_topic(name, ty, qos)
+        .map_err(|e| anyhow!("topic {name}: {e:?}"))?;
+    node.create_subscription(&topic, None)
+        .map_err(|e| anyhow!("subscription {given}: {e:?}"))
 }
 
 /// Forwards the controller's commands to ROS: decimated, but a stop at once.
