@@ -340,42 +340,10 @@ impl CommandsOut {
     }
 }
 
-/// Hands ROS commands to pushsense.
-struct CommandsIn {
-    publisher: StreamPublisher<VelocityCommand>,
-    seq: u64,
-    refused: u64,
-}
-
-impl CommandsIn {
-    fn forward(&mut self, subscription: &Subscription<Twist>, topic: &str) -> Result<()> {
-        loop {
-            let twist = match subscription.take() {
-                Ok(Some((twist, _info))) => twist,
-                Ok(None) => return Ok(()),
-                Err(e) => {
-                    tracing::warn!(topic, error = ?e, "unreadable message dropped");
-                    continue;
-                }
-            };
-            match convert::command(&twist, self.seq, monotonic_ns()) {
-                Ok(c) => {
-                    self.publisher.send(c)?;
-                    self.seq += 1;
-                }
-                Err(e) => {
-                    self.refused += 1;
-                    tracing::warn!(topic, refused = self.refused, "command refused: {e}");
-                }
-            }
-        }
-    }
-}
-
-/// A sensor's ROS messages (`M`: an IMU's `Imu`, a force sensor's `WrenchStamped`) handed to
-/// pushsense as readings (`R`), each through `convert`.
-struct SensorIn<M, R: StreamMessage> {
-    /// What the sensor is, for the logs.
+/// ROS messages (`M`: `/cmd_vel`'s `Twist`, an IMU's `Imu`, a force sensor's `WrenchStamped`)
+/// handed to pushsense (`R`), each through `convert`; one it refuses is counted and logged.
+struct Incoming<M, R: StreamMessage> {
+    /// What a message is, for the logs.
     what: &'static str,
     publisher: StreamPublisher<R>,
     convert: fn(&M, u64, u64) -> Result<R, convert::FieldError>,
@@ -384,9 +352,9 @@ struct SensorIn<M, R: StreamMessage> {
     other_frame: u64,
 }
 
-impl<M, R: StreamMessage> SensorIn<M, R>
+impl<M, R: StreamMessage> Incoming<M, R>
 where
-    M: msgs::Stamped + ros2_client::Message + 'static,
+    M: msgs::Framed + ros2_client::Message + 'static,
 {
     fn new(
         what: &'static str,
@@ -403,6 +371,8 @@ where
         }
     }
 
+    /// Hands on every message queued; one that names a frame other than `frame_id` is
+    /// forwarded and warned of.
     fn forward(
         &mut self,
         subscription: &Subscription<M>,
@@ -419,15 +389,15 @@ where
                     continue;
                 }
             };
-            if m.header().frame_id != frame_id {
+            if let Some(frame) = m.frame_id().filter(|f| *f != frame_id) {
                 self.other_frame += 1;
                 if self.other_frame.is_power_of_two() {
                     tracing::warn!(
                         topic,
-                        frame = m.header().frame_id,
+                        frame,
                         expected = frame_id,
                         count = self.other_frame,
-                        "{what} reading in another frame, forwarded as if in the robot's"
+                        "{what} in another frame, forwarded as if in the robot's"
                     );
                 }
             }
@@ -438,7 +408,7 @@ where
                 }
                 Err(e) => {
                     self.refused += 1;
-                    tracing::warn!(topic, refused = self.refused, "{what} reading refused: {e}");
+                    tracing::warn!(topic, refused = self.refused, "{what} refused: {e}");
                 }
             }
         }
@@ -505,24 +475,24 @@ fn run(args: RunArgs) -> Result<()> {
         None => None,
     };
     let mut commands_in = match ros.cmd_vel_in {
-        Some(_) => Some(CommandsIn {
-            publisher: StreamPublisher::create(&node, robot, Stream::CmdVel)?,
-            seq: 0,
-            refused: 0,
-        }),
+        Some(_) => Some(Incoming::new(
+            "command",
+            StreamPublisher::create(&node, robot, Stream::CmdVel)?,
+            convert::command,
+        )),
         None => None,
     };
     let mut imu_in = match ros.imu_in {
-        Some(_) => Some(SensorIn::new(
-            "IMU",
+        Some(_) => Some(Incoming::new(
+            "IMU reading",
             StreamPublisher::create(&node, robot, Stream::Imu)?,
             convert::imu_reading,
         )),
         None => None,
     };
     let mut force_sensor_in = match ros.force_sensor_in {
-        Some(_) => Some(SensorIn::new(
-            "force sensor",
+        Some(_) => Some(Incoming::new(
+            "force sensor reading",
             StreamPublisher::create(&node, robot, Stream::ForceSensor)?,
             convert::force_reading,
         )),
@@ -561,7 +531,7 @@ fn run(args: RunArgs) -> Result<()> {
             c.forward(p, &mut health)?;
         }
         if let (Some(c), Some(s)) = (commands_in.as_mut(), ros.cmd_vel_in.as_ref()) {
-            c.forward(s, &args.cmd_vel_topic)?;
+            c.forward(s, &args.cmd_vel_topic, &args.frame_id)?;
         }
         if let (Some(i), Some(s)) = (imu_in.as_mut(), ros.imu_in.as_ref()) {
             i.forward(s, &args.imu_topic, &args.frame_id)?;

@@ -140,27 +140,33 @@ pub struct DiagnosticArray {
 }
 
 impl Message for WrenchStamped {}
-
-/// A message with a header: what a reading coming from ROS is stamped and framed with.
-pub trait Stamped {
-    /// Its header.
-    fn header(&self) -> &Header;
-}
-
-impl Stamped for WrenchStamped {
-    fn header(&self) -> &Header {
-        &self.header
-    }
-}
-
-impl Stamped for Imu {
-    fn header(&self) -> &Header {
-        &self.header
-    }
-}
 impl Message for Twist {}
 impl Message for DiagnosticArray {}
 impl Message for Imu {}
+
+/// A message coming from ROS, and the frame its data are in when it names one.
+pub trait Framed {
+    /// `header.frame_id`, or `None` for a message without a header.
+    fn frame_id(&self) -> Option<&str>;
+}
+
+impl Framed for WrenchStamped {
+    fn frame_id(&self) -> Option<&str> {
+        Some(&self.header.frame_id)
+    }
+}
+
+impl Framed for Imu {
+    fn frame_id(&self) -> Option<&str> {
+        Some(&self.header.frame_id)
+    }
+}
+
+impl Framed for Twist {
+    fn frame_id(&self) -> Option<&str> {
+        None
+    }
+}
 
 /// `diagnostic_msgs/msg/DiagnosticStatus` levels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
