@@ -633,7 +633,7 @@ pub struct StreamSubscriber<T: Debug + ZeroCopySend + 'static> {
     name: ServiceNameBuf,
 }
 
-impl<T: Debug + ZeroCopySend + Copy + 'static> StreamSubscriber<T> {
+impl<T: StreamMessage> StreamSubscriber<T> {
     /// Creates the subscriber of `stream` for `drive`.
     pub fn create(
         node: &Node<ipc::Service>,
@@ -732,7 +732,7 @@ pub struct StreamPublisher<T: Debug + ZeroCopySend + 'static> {
     name: ServiceNameBuf,
 }
 
-impl<T: Debug + ZeroCopySend + Copy + 'static> StreamPublisher<T> {
+impl<T: StreamMessage> StreamPublisher<T> {
     /// Creates the publisher and notifier of `stream` for `drive`.
     pub fn create(
         node: &Node<ipc::Service>,
