@@ -54,10 +54,18 @@ pub struct PlatformParams {
     pub sample_rate_hz: f32,
 }
 
+impl PlatformParams {
+    /// The gain of the first-order filter on the estimate per sample (`y += α·(x − y)`).
+    pub fn output_alpha(&self) -> f32 {
+        let w = core::f32::consts::TAU * self.output_filter_hz * (1.0 / self.sample_rate_hz);
+        w / (1.0 + w)
+    }
+}
+
 /// What the identification was run on.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PlatformIdentification<'a> {
-    /// Identifies the push-free data (dataset names, seeds, hashes).
+    /// Identifies the data (dataset names, seeds, hashes).
     pub dataset_id: &'a str,
     /// Least-squares rows of the force fit.
     pub rows: u64,

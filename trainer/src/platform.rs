@@ -1,16 +1,21 @@
 //! Identification of the platform observer ([`pushsense_core::platform`]) by least squares
-//! (the reference work's eq. 2) from push-free robot runs: the tyre-force gains k_d, k_s, the
-//! rolling and viscous resistance, then the yaw radius of gyration.
+//! (the reference work's eq. 2) from robot runs whose push is known: push-free runs
+//! (drive-sim's, or a log imported with `--push-free`), or recordings with a force sensor
+//! (`pushsense record`), pushes included: the tyre-force gains k_d, k_s, the rolling and
+//! viscous resistance, then the yaw radius of gyration.
 //!
 //! The observer is linear in these parameters, so every regressor is taken from the observer
 //! itself (the same kinematics and the same filters as at run time): with all parameters 0 the
 //! observer outputs the filtered m·a (the run's mass m); with one parameter at 1, that output
-//! minus its regressor. Without a push the estimate must be 0:
-//! `Σ θ_i · (y(e_i) − y(0)) = −y(0)`, over both axes of every usable sample. A sample is not
-//! used in its run's first `settle_s`, nor where the tyres slide (`traction_used` ≥ 0.99,
-//! where the tyre force is capped and no longer follows the currents). The geometry (module
-//! positions, wheel radius, drive gear) comes from the dataset's robot manifest.
-
+//! minus its regressor. The estimate must be the measured push F (the truth's, through the
+//! observer's output filter, 0 without a push): `Σ θ_i · (y(e_i) − y(0)) = F − y(0)`, over
+//! both axes of every usable sample. A sample is not used in its run's first `settle_s` or
+//! within `settle_s` after one the observer refused (a signal missing or out of bounds: a
+//! recording's stale motor), nor without a measured push (NaN), nor where the tyres slide
+//! (`traction_used` ≥ 0.99, where the tyre force is capped and no longer follows the
+//! currents); a recording has no traction truth (NaN): its samples are used and counted. The
+//! geometry (module positions, wheel radius, drive gear) comes from the dataset's robot
+//! manifest.
 use std::fmt;
 use std::path::{Path, PathBuf};
 
@@ -43,13 +48,6 @@ pub enum PlatformIdentifyError {
         /// The parameter.
         name: &'static str,
     },
-    /// A dataset has a push (identification needs push-free runs).
-    NotPushFree {
-        /// The directory.
-        dir: PathBuf,
-        /// The first run with a push.
-        run: usize,
-    },
     /// The datasets disagree on the geometry or the sample rate.
     Mismatch {
         /// The directory.
@@ -72,12 +70,9 @@ impl fmt::Display for PlatformIdentifyError {
             }
             PlatformIdentifyError::MissingParameter { dir, name } => write!(
                 f,
-                "dataset {}: the robot manifest has no parameter {name}",
-                dir.display()
-            ),
-            PlatformIdentifyError::NotPushFree { dir, run } => write!(
-                f,
-                "dataset {}: run {run} has a push; identification needs push-free runs",
+                "dataset {}: the robot manifest has no parameter {name} (the robot's \
+                 geometry: a recording names it when `pushsense record --scenario` is given a \
+                 robot scenario describing the robot)",
                 dir.display()
             ),
             PlatformIdentifyError::Mismatch { dir, what } => write!(
@@ -87,8 +82,8 @@ impl fmt::Display for PlatformIdentifyError {
             ),
             PlatformIdentifyError::Singular { fit } => write!(
                 f,
-                "the {fit} least-squares problem is singular: the runs do not excite it \
-                 (the robot must drive, accelerate and turn)"
+                "the {fit} least-squares problem is singular: no usable sample, or the runs \
+                 do not excite it (the robot must drive, accelerate and turn)"
             ),
         }
     }
@@ -110,6 +105,24 @@ pub struct PlatformIdentified {
     pub condition_number: f64,
     /// RMS residual of the yaw fit, N·m.
     pub yaw_residual_rms_nm: f64,
+    /// The samples left out, by reason.
+    pub skipped: Skipped,
+    /// Samples used without a traction truth (a recording's: NaN), taken as gripping.
+    pub traction_unknown: usize,
+}
+
+/// Samples the fit leaves out, by reason (each counted once, the first reason that applies
+/// in this order).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Skipped {
+    /// The observer refused it (a signal missing, not finite or out of bounds; a drive fault).
+    pub invalid: usize,
+    /// Within `settle_s` of its run's start or of a refused sample (the filters settle).
+    pub settling: usize,
+    /// No measured push (the truth's force or torque NaN).
+    pub without_truth: usize,
+    /// The tyres slid (`traction_used` ≥ [`SLIDING`]).
+    pub sliding: usize,
 }
 
 /// The fixed part of the parameters from a dataset's manifest.
@@ -154,14 +167,13 @@ fn outputs(params: PlatformParams, mass_kg: f32, ds: &RobotDataset, run: usize) 
         .collect()
 }
 
-/// Identifies the observer on the push-free robot datasets `dirs`, with the given filter
-/// cut-offs (Hz).
+/// Identifies the observer on the robot datasets `dirs` (push-free, or with their pushes
+/// measured), with the given filter cut-offs (Hz).
 pub fn identify_platform(
     dirs: &[PathBuf],
     velocity_filter_hz: f32,
     output_filter_hz: f32,
 ) -> Result<PlatformIdentified, PlatformIdentifyError> {
-    let mut force_fit = LeastSquares::new(4);
     let mut base: Option<PlatformParams> = None;
     let mut opened = Vec::with_capacity(dirs.len());
     for dir in dirs {
@@ -188,18 +200,6 @@ pub fn identify_platform(
             Some(_) => {}
             None => base = Some(g),
         }
-        let samples = ds.manifest.samples_per_run;
-        for run in 0..ds.manifest.runs {
-            let pushed = (0..samples).any(|k| {
-                ds.truth.get(run, k, 0).abs() > 1e-3 || ds.truth.get(run, k, 1).abs() > 1e-3
-            });
-            if pushed {
-                return Err(PlatformIdentifyError::NotPushFree {
-                    dir: dir.clone(),
-                    run,
-                });
-            }
-        }
         opened.push(ds);
     }
     let Some(mut params) = base else {
@@ -216,22 +216,23 @@ pub fn identify_platform(
         unit(|p| p.rolling_coefficient = 1.0),
         unit(|p| p.viscous_n_s_per_m = 1.0),
     ];
-    let usable = |ds: &RobotDataset, run: usize, k: usize| {
-        k as f64 >= SETTLE_S * ds.manifest.sample_rate_hz && ds.truth.get(run, k, 9) < SLIDING
-    };
+    let mut skipped = Skipped::default();
+    let mut traction_unknown = 0;
+    let mut force_fit = LeastSquares::new(4);
     for ds in &opened {
         for run in 0..ds.manifest.runs {
             let mass = ds.mass_kg(run) as f32;
             let y0 = outputs(params, mass, ds, run);
+            let rows = FitRows::of(ds, run, &y0, &params, &mut skipped, &mut traction_unknown);
             let cols: Vec<Vec<[f32; 3]>> =
                 columns.iter().map(|&c| outputs(c, mass, ds, run)).collect();
-            for (k, y) in y0.iter().enumerate() {
-                if !usable(ds, run, k) {
-                    continue;
-                }
+            for k in rows.usable() {
                 for axis in 0..2 {
-                    let a: Vec<f64> = cols.iter().map(|c| (c[k][axis] - y[axis]) as f64).collect();
-                    force_fit.add(&a, -y[axis] as f64);
+                    let a: Vec<f64> = cols
+                        .iter()
+                        .map(|c| (c[k][axis] - y0[k][axis]) as f64)
+                        .collect();
+                    force_fit.add(&a, (rows.push[k][axis] - y0[k][axis]) as f64);
                 }
             }
         }
@@ -255,10 +256,12 @@ pub fn identify_platform(
             let mass = ds.mass_kg(run) as f32;
             let y0 = outputs(params, mass, ds, run);
             let y1 = outputs(with_gyration, mass, ds, run);
-            for (k, (a, b)) in y0.iter().zip(&y1).enumerate() {
-                if usable(ds, run, k) {
-                    yaw_fit.add(&[(b[2] - a[2]) as f64], -a[2] as f64);
-                }
+            let rows = FitRows::of(ds, run, &y0, &params, &mut Skipped::default(), &mut 0);
+            for k in rows.usable() {
+                yaw_fit.add(
+                    &[(y1[k][2] - y0[k][2]) as f64],
+                    (rows.push[k][2] - y0[k][2]) as f64,
+                );
             }
         }
     }
@@ -272,7 +275,80 @@ pub fn identify_platform(
         residual_rms_n: force.residual_rms,
         condition_number: force.condition_number,
         yaw_residual_rms_nm: yaw.residual_rms,
+        skipped,
+        traction_unknown,
     })
+}
+
+/// A run's targets and the samples the fit may use (see the module docs).
+struct FitRows {
+    /// The measured push `(fx, fy, τ)` through the observer's output filter.
+    push: Vec<[f32; 3]>,
+    use_sample: Vec<bool>,
+}
+
+impl FitRows {
+    /// Run `run` of `ds`, whose observer outputs with all parameters 0 are `y0`; counts the
+    /// samples left out into `skipped` and those used without a traction truth into
+    /// `traction_unknown`.
+    fn of(
+        ds: &RobotDataset,
+        run: usize,
+        y0: &[[f32; 3]],
+        params: &PlatformParams,
+        skipped: &mut Skipped,
+        traction_unknown: &mut usize,
+    ) -> Self {
+        let settle = (SETTLE_S * ds.manifest.sample_rate_hz).ceil() as usize;
+        let alpha = params.output_alpha();
+        let mut filtered = [0f32; 3];
+        let mut settled = 0;
+        let mut push = Vec::with_capacity(y0.len());
+        let mut use_sample = Vec::with_capacity(y0.len());
+        for (k, y) in y0.iter().enumerate() {
+            let truth = [0, 1, 2].map(|c| ds.truth.get(run, k, c));
+            let traction = ds.truth.get(run, k, 9);
+            let valid = y.iter().all(|v| v.is_finite());
+            // A measured push again after a stretch without: its filter starts afresh.
+            if !filtered.iter().all(|f| f.is_finite()) && truth.iter().all(|t| t.is_finite()) {
+                filtered = [0.0; 3];
+                settled = 0;
+            }
+            // The observer's filter holds over a refused sample; so does this one.
+            if valid {
+                for (f, t) in filtered.iter_mut().zip(truth) {
+                    *f += alpha * (t - *f);
+                }
+                settled += 1;
+            } else {
+                settled = 0;
+            }
+            let reason = if !valid {
+                Some(&mut skipped.invalid)
+            } else if settled <= settle {
+                Some(&mut skipped.settling)
+            } else if !filtered.iter().all(|f| f.is_finite()) {
+                Some(&mut skipped.without_truth)
+            } else if traction >= SLIDING {
+                Some(&mut skipped.sliding)
+            } else {
+                None
+            };
+            use_sample.push(reason.is_none());
+            match reason {
+                Some(count) => *count += 1,
+                None if traction.is_nan() => *traction_unknown += 1,
+                None => {}
+            }
+            push.push(filtered);
+        }
+        Self { push, use_sample }
+    }
+
+    /// The usable samples' indices.
+    fn usable(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.use_sample.len()).filter(|&k| self.use_sample[k])
+    }
 }
 
 impl PlatformIdentified {

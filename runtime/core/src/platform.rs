@@ -19,7 +19,7 @@
 //! directly, so a sample whose IMU acceleration is finite and within [`MAX_ABS_ACCEL_M_S2`]
 //! takes it instead of the wheels' (one that is not: the wheels', as without an IMU). The
 //! mass m is the robot's configured mass ([`PlatformObserver::with_robot_mass`], as for the
-//! robot LSTM); k_d, k_s, c_r, c_v and ρ² are identified by least squares from push-free runs (`trainer identify-platform`).
+//! robot LSTM); k_d, k_s, c_r, c_v and ρ² are identified by least squares from push-free runs or runs with a measured push (`trainer identify-platform`).
 //! f32, no allocation, `no_std`.
 //!
 //! Invalid input (a module channel missing, a value NaN or ±∞ or beyond [`MAX_ABS_RPM`],
@@ -199,10 +199,7 @@ impl PlatformObserver {
             m * accel[1] - force[1] + rolling * dir[1] + p.viscous_n_s_per_m * vy,
             m * p.yaw_gyration_m2 * rate[2] - force[2],
         ];
-        let alpha = {
-            let w = core::f32::consts::TAU * p.output_filter_hz * dt;
-            w / (1.0 + w)
-        };
+        let alpha = p.output_alpha();
         let mut output = self.output;
         for (o, x) in output.iter_mut().zip(raw) {
             *o += alpha * (x - *o);

@@ -8,11 +8,14 @@ use tracing::info;
 use trainer::platform::identify_platform;
 
 /// Identify the platform observer (tyre-force gains, rolling and viscous resistance, yaw
-/// radius of gyration) by least squares over push-free robot datasets and write its parameter
-/// table (.psplat) and, at the same path with the extension .json, the fit's details.
+/// radius of gyration) by least squares over robot datasets whose push is known (push-free,
+/// or measured by a force sensor) and write its parameter table (.psplat) and, at the same
+/// path with the extension .json, the fit's details.
 #[derive(Args, Debug)]
 pub struct IdentifyPlatformArgs {
-    /// Push-free robot datasets (drive-sim generate of a robot scenario without pushes).
+    /// Robot datasets: push-free (drive-sim generate of a robot scenario without pushes, a log
+    /// imported with --push-free) or with their pushes measured (pushsense record of a robot
+    /// with a force sensor).
     #[arg(long, required = true, num_args = 1.., value_name = "DIR")]
     data: Vec<PathBuf>,
     /// The table to write (e.g. models/platform/default.psplat).
@@ -66,6 +69,8 @@ pub fn run(args: IdentifyPlatformArgs) -> Result<()> {
         yaw_gyration_m2 = p.yaw_gyration_m2,
         residual_rms_n = id.residual_rms_n,
         rows = id.rows,
+        skipped = ?id.skipped,
+        traction_unknown = id.traction_unknown,
         "identified; wrote {} and {}",
         out.display(),
         json.display()

@@ -45,8 +45,9 @@ enum Command {
     /// runs and write its parameter table (.psdob) and, at the same path with the extension
     /// .json, the fit's details.
     Identify(identify::IdentifyArgs),
-    /// Identify the platform observer by least squares over push-free robot datasets and write
-    /// its parameter table (.psplat) and, at the same path with the extension .json, the fit.
+    /// Identify the platform observer by least squares over robot datasets whose push is known
+    /// (push-free, or measured by a force sensor) and write its parameter table (.psplat)
+    /// and, at the same path with the extension .json, the fit.
     IdentifyPlatform(identify_platform::IdentifyPlatformArgs),
     /// Compare the disturbance observer (identified friction, and friction ignored) with the
     /// LSTM (float and fixed point) on freshly simulated held-out sets — cases 1–6 and
