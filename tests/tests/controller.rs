@@ -34,18 +34,29 @@ fn speed(c: &VelocityCommand) -> f32 {
 
 #[test]
 fn the_controller_follows_a_push_and_stops_safely_when_the_estimates_stop() {
+    follows_a_push_and_stops_safely(None);
+}
+
+/// The same at half the estimates' rate (the low-CPU setting, controller/README.md): the
+/// newest of every two estimates, the same limits.
+#[test]
+fn at_500_hz_the_controller_follows_a_push_and_stops_safely_too() {
+    follows_a_push_and_stops_safely(Some("500"));
+}
+
+/// Feeds the controller (at its default rate, or `--rate-hz rate_hz`) released estimates, a
+/// push, then none; checks its commands and its SIGTERM.
+fn follows_a_push_and_stops_safely(rate_hz: Option<&str>) {
     let _watchdog = watchdog("controller_live", LIMIT);
-    let domain = private_domain("ctl");
+    let domain = private_domain(&format!("ctl{}", rate_hz.unwrap_or("")));
     let robot = DriveId::new("robot0").unwrap();
     let node = ipc::node(&domain, "controller-test").unwrap();
     let force = StreamPublisher::<ForceEstimate>::create(&node, &robot, Stream::Force).unwrap();
     let cmd_vel =
         StreamSubscriber::<VelocityCommand>::create(&node, &robot, Stream::CmdVel).unwrap();
-    let mut child = spawn(
-        "pushsense-controller",
-        "pushsense-controller",
-        &["run", "--domain", &domain, "--drive", "robot0"],
-    );
+    let mut args = vec!["run", "--domain", &domain, "--drive", "robot0"];
+    args.extend(rate_hz.map(|hz| ["--rate-hz", hz]).into_iter().flatten());
+    let mut child = spawn("pushsense-controller", "pushsense-controller", &args);
     let mut commands = Vec::new();
     let mut seq = 0u64;
     // Sends `f` every millisecond for `seconds` (None: sends nothing), collecting commands.
@@ -105,7 +116,7 @@ fn the_controller_follows_a_push_and_stops_safely_when_the_estimates_stop() {
     for w in after[peak..].windows(2) {
         assert!(speed(&w[1]) <= speed(&w[0]) + 1e-6, "it only slows down");
     }
-    // The deceleration over spans of 50 commands (≈ 50 ms: the send times' jitter is small
+    // The deceleration over spans of 50 commands (≥ 50 ms: the send times' jitter is small
     // against it).
     for (a, b) in after.iter().zip(after.iter().skip(50)) {
         let dt = (b.timestamp_ns - a.timestamp_ns) as f32 * 1e-9;

@@ -44,6 +44,8 @@ pub struct RobotDemoOptions {
     pub model: Option<PathBuf>,
     /// Where the trajectory PNG goes.
     pub plot: PathBuf,
+    /// `--rate-hz` for the controller (default: the scenario's sample rate).
+    pub controller_rate_hz: Option<u32>,
     /// The children's logs.
     pub log_dir: PathBuf,
     /// Print a line every 0.5 s of the run.
@@ -125,7 +127,19 @@ pub fn run(options: &RobotDemoOptions, estimator: &RobotEstimator<'_>) -> Result
             Proc::log_tail(&log("runtime"), 20)
         );
     }
-    let ctl_args = ["run", "--domain", &domain, "--drive", ROBOT];
+    let ctl_rate = options
+        .controller_rate_hz
+        .unwrap_or(rate.round() as u32)
+        .to_string();
+    let ctl_args = [
+        "run",
+        "--domain",
+        &domain,
+        "--drive",
+        ROBOT,
+        "--rate-hz",
+        &ctl_rate,
+    ];
     let mut controller = Proc::spawn_logged(
         "pushsense-controller",
         &bins[1],

@@ -348,6 +348,10 @@ struct DemoArgs {
     /// logs' directory).
     #[arg(long, value_name = "FILE")]
     plot: Option<PathBuf>,
+    /// Robot: the controller's command rate (`pushsense-controller run --rate-hz`; default:
+    /// the sample rate, one command per estimate).
+    #[arg(long, value_name = "HZ", value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    controller_rate_hz: Option<u32>,
     /// After the summary, print it once more as one JSON line on stdout (the keys of
     /// `pushsense score --json`), e.g. for `scripts/demo-seeds.sh`.
     #[arg(long)]
@@ -389,6 +393,7 @@ fn robot_demo(args: DemoArgs) -> Result<()> {
         estimator: runtime_estimator,
         model: args.model,
         plot: args.plot.unwrap_or_else(|| logs.join("robot-demo.png")),
+        controller_rate_hz: args.controller_rate_hz,
         log_dir: logs.clone(),
         progress: !args.json,
     };
@@ -443,8 +448,11 @@ fn demo(args: DemoArgs) -> Result<()> {
     if args.what == DemoKind::Robot {
         return robot_demo(args);
     }
-    if args.estimator != DemoEstimator::Lstm || args.plot.is_some() {
-        bail!("--estimator and --plot are for `demo robot`");
+    if args.estimator != DemoEstimator::Lstm
+        || args.plot.is_some()
+        || args.controller_rate_hz.is_some()
+    {
+        bail!("--estimator, --plot and --controller-rate-hz are for `demo robot`");
     }
     let runtime_bin = binary("pushsense-runtime", "pushsense-runtime")?;
     let sim_bin = binary("drive-sim", "drive-sim")?;
