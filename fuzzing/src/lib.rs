@@ -17,9 +17,8 @@ use pushsense_bridge::frame::{Frame, FrameKind, parse_candump_line};
 use pushsense_bridge::robot::{Robot, RobotBus};
 use pushsense_bridge::signal::{Negate, Signal, SignalSet};
 use pushsense_core::{
-    DEFAULT_DOB, DEFAULT_MODEL, DEFAULT_PLATFORM, DEFAULT_ROBOT_MODEL, Dob, Estimator,
-    EstimatorSession, ImuFallback, Kernel, Model, PlatformObserver, ROBOT_MODEL_WITHOUT_IMU,
-    SampleEstimator,
+    DEFAULT_DOB, DEFAULT_MODEL, DEFAULT_PLATFORM, Dob, Estimator, EstimatorSession, Kernel, Model,
+    PlatformObserver, ROBOT_MODEL_WITHOUT_IMU, SampleEstimator, default_robot,
 };
 use pushsense_shared::{Imu, MAX_MOTOR_CHANNELS, MotorChannel, MotorSample, estimate_flags};
 
@@ -263,7 +262,8 @@ pub fn controller_params(data: &[u8]) {
 /// flags, roles and values including NaN, ±∞ and huge numbers) through the session policy of
 /// one shipped estimator, chosen by the first byte (0: LSTM, 1: the robot LSTM without the
 /// IMU's inputs, 2: disturbance observer, 3: platform observer, 4: the runtime's robot
-/// default, the IMU model or the one without by each session's first sample, modulo 5), with
+/// default, the model for the kinds of drive, with the IMU or without, by each session's
+/// first sample, modulo 5), with
 /// heartbeats polled in between; samples carry an IMU reading or none; the counters
 /// must add up and an estimate not flagged invalid must carry finite numbers.
 pub fn session(data: &[u8]) {
@@ -288,7 +288,7 @@ pub fn session(data: &[u8]) {
             );
         }
         4 => {
-            let e = ImuFallback::new(robot(DEFAULT_ROBOT_MODEL), robot(ROBOT_MODEL_WITHOUT_IMU));
+            let e = default_robot(Kernel::detect(), 80.0).expect("the shipped robot models load");
             run_session(stream, EstimatorSession::new(e, STALE_NS, 0));
         }
         2 => {

@@ -34,10 +34,7 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
-use pushsense_core::{
-    DEFAULT_ROBOT_MODEL, Estimator, EstimatorSession, ImuFallback, Kernel, Model,
-    ROBOT_MODEL_WITHOUT_IMU,
-};
+use pushsense_core::{DefaultRobot, EstimatorSession, Kernel, default_robot};
 use pushsense_shared::clock::monotonic_ns;
 use pushsense_shared::ipc::{self, StreamSubscriber};
 use pushsense_shared::rng::SplitMix64;
@@ -161,18 +158,8 @@ const RSS_MIN_SPAN_NS: u64 = 5_000_000_000;
 /// The runtime's stale bound (its default), for the replica sessions.
 const STALE_AFTER_NS: u64 = 50_000_000;
 
-/// The runtime's robot default: the embedded robot models behind the IMU fallback.
-type Replica = EstimatorSession<ImuFallback<Estimator<'static>, Estimator<'static>>>;
-
-/// The embedded robot models: with the IMU, and without.
-type RobotModels = (Model<'static>, Model<'static>);
-
-/// A session like the runtime's: its robot default with the soak's mass.
-fn replica((imu, without): RobotModels, mass_kg: f32) -> Replica {
-    let lstm = |model| Estimator::new(model, Kernel::detect()).with_robot_mass(mass_kg);
-    let estimator = ImuFallback::new(lstm(imu), lstm(without));
-    EstimatorSession::new(estimator, STALE_AFTER_NS, 0)
-}
+/// A session like the runtime's: its robot default, with the soak's mass.
+type Replica = EstimatorSession<DefaultRobot<'static>>;
 
 /// The numbers of an estimate that must match bit for bit.
 fn bits(e: &ForceEstimate) -> [u32; 6] {
@@ -196,8 +183,8 @@ fn rss_kib(pid: u32) -> Option<u64> {
 /// The estimate checks: a replica of the serving runtime, an uninterrupted reference, and
 /// the samples not yet answered.
 struct Checker {
-    models: RobotModels,
-    mass_kg: f32,
+    /// A replica that has seen nothing (cloned for each runtime incarnation).
+    fresh: Replica,
     pending: VecDeque<MotorSample>,
     replica: Option<Replica>,
     reference: Replica,
@@ -216,20 +203,14 @@ struct Checker {
 
 impl Checker {
     fn new(mass_kg: f32) -> Result<Self> {
-        let load = |table, name| Model::from_bytes(table).context(name);
-        let models = (
-            load(DEFAULT_ROBOT_MODEL, "the embedded robot model")?,
-            load(
-                ROBOT_MODEL_WITHOUT_IMU,
-                "the embedded robot model without an IMU",
-            )?,
-        );
+        let estimator =
+            default_robot(Kernel::detect(), mass_kg).context("the embedded robot models")?;
+        let fresh = EstimatorSession::new(estimator, STALE_AFTER_NS, 0);
         Ok(Self {
-            models,
-            mass_kg,
             pending: VecDeque::new(),
             replica: None,
-            reference: replica(models, mass_kg),
+            reference: fresh.clone(),
+            fresh,
             expected: BTreeMap::new(),
             incarnation: None,
             restarted: false,
@@ -296,7 +277,7 @@ impl Checker {
         };
         let now = monotonic_ns();
         if self.replica.is_none() {
-            self.replica = Some(replica(self.models, self.mass_kg));
+            self.replica = Some(self.fresh.clone());
             self.incarnation = Some((now, None));
         }
         let Some(replica) = self.replica.as_mut() else {

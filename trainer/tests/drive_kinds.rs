@@ -2,8 +2,10 @@
 //! session path (`pushsense-eval`, as `pushsense-runtime eval` runs it), on fresh drive-sim
 //! runs of its own kind of drive and of the other kind — six-step (the reference drive) and
 //! field-oriented (the VESC hub motor; on a robot the steering motors too, as ODrives) — flags
-//! fewer than 0.1 % of the samples of its own kinds and at least 99 % of the others'; and the
-//! trainer records the kinds of its training data in the model and its table.
+//! fewer than 0.1 % of the samples of its own kinds and at least 99 % of the others'; the
+//! runtime's robot default (the embedded robot models, chosen by kind) fewer than 0.1 % on
+//! every kind; and the trainer records the kinds of its training data in the model and its
+//! table.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
@@ -12,7 +14,7 @@ use drive_sim::Scenario;
 use drive_sim::dataset::{GenerateOptions, generate, generate_robot};
 use drive_sim::robot::RobotScenario;
 use pushsense_core::Model;
-use pushsense_eval::{evaluate_model, evaluate_robot_model};
+use pushsense_eval::{evaluate_model, evaluate_robot_model, evaluate_robot_models};
 use pushsense_shared::DriveKinds;
 use pushsense_shared::dataset::{Dataset, RobotDataset};
 use trainer::data::{Corpus, Normalisation};
@@ -157,6 +159,20 @@ fn each_shipped_model_flags_the_other_kind_of_drive_and_not_its_own() {
             flagged_robot(&robot_foc, &foc_steer),
         ),
     ];
+    // The runtime's robot default chooses the model for the kinds: in range on all three.
+    let flagged_default = |data: &RobotDataset| {
+        let models = pushsense_core::ROBOT_MODELS.map(|(_, t)| Model::from_bytes(t).unwrap());
+        let e = evaluate_robot_models(models, data, None).unwrap();
+        e.metrics.extra.out_of_range_rate.unwrap()
+    };
+    let default_rates = [
+        ("the robot default on six-step", flagged_default(&six_step)),
+        ("the robot default on FOC", flagged_default(&foc)),
+        (
+            "the robot default on FOC steering",
+            flagged_default(&foc_steer),
+        ),
+    ];
 
     let motor_six = motor_set("tools/scenarios/demo.toml", &dir.join("motor-six-step"));
     let motor_foc = motor_set(
@@ -178,10 +194,12 @@ fn each_shipped_model_flags_the_other_kind_of_drive_and_not_its_own() {
         ("default on FOC", flagged_motor(&motor_foc)),
     ];
     let _ = std::fs::remove_dir_all(&dir);
-    for (what, rate) in rates.iter().chain(&motor_rates) {
+    for (what, rate) in rates.iter().chain(&motor_rates).chain(&default_rates) {
         eprintln!("{what}: {:.4} of the samples flagged OUT_OF_RANGE", rate);
     }
-    let own = [rates[0], rates[2], rates[4], rates[6], motor_rates[0]];
+    let own = [rates[0], rates[2], rates[4], rates[6], motor_rates[0]]
+        .into_iter()
+        .chain(default_rates);
     let other = [
         rates[1],
         rates[3],

@@ -116,12 +116,15 @@
 //!
 //! # The shipped tables
 //!
-//! [`DEFAULT_MODEL`] (one motor), [`DEFAULT_ROBOT_MODEL`], [`ROBOT_MODEL_WITHOUT_IMU`],
-//! [`DEFAULT_DOB`] and [`DEFAULT_PLATFORM`] are the repository's `models/default.pstable`,
-//! `models/robot-imu/model.pstable`, `models/robot/model.pstable`, `models/dob/default.psdob`
-//! and `models/platform/default.psplat`, embedded with `include_bytes!` (so a bare-metal build
+//! [`DEFAULT_MODEL`] (one motor), the robot models ([`DEFAULT_ROBOT_MODEL`],
+//! [`ROBOT_MODEL_WITHOUT_IMU`], [`ROBOT_FOC_MODEL`], [`ROBOT_FOC_MODEL_WITHOUT_IMU`],
+//! [`ROBOT_FOC_STEER_MODEL`]), [`DEFAULT_DOB`] and [`DEFAULT_PLATFORM`] are the repository's
+//! `models/default.pstable`, `models/robot*/model.pstable`, `models/dob/default.psdob` and
+//! `models/platform/default.psplat`, embedded with `include_bytes!` (so a bare-metal build
 //! can use them too; they cost nothing when unused). The runtime answers a robot with the
-//! first two behind an [`ImuFallback`]: the IMU model where the samples carry an IMU reading.
+//! robot models behind [`Fallback`]s ([`robot_models`], [`default_robot`]): the model trained
+//! on the kinds of drive of the robot's motors, with its IMU where the samples carry an IMU
+//! reading.
 //!
 //! # Features
 //!
@@ -162,7 +165,7 @@ pub use kernel::Kernel;
 pub use model::{Model, ModelError, OutputLayout};
 pub use platform::PlatformObserver;
 pub use session::{
-    DobSession, EstimatorSession, ImuFallback, PlatformSession, SampleEstimator, Session,
+    Choice, DobSession, EstimatorSession, Fallback, PlatformSession, SampleEstimator, Session,
     SessionStats,
 };
 
@@ -187,6 +190,66 @@ pub const ROBOT_MODEL_WITHOUT_IMU: &[u8] = include_bytes!(concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/../../models/robot/model.pstable"
 ));
+
+/// The shipped robot model for field-oriented (FOC) drive motors — ODrive or VESC hub
+/// motors — with six-step steering motors and an IMU (`models/robot-foc-imu/model.pstable`).
+pub const ROBOT_FOC_MODEL: &[u8] = include_bytes!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../models/robot-foc-imu/model.pstable"
+));
+
+/// [`ROBOT_FOC_MODEL`]'s robot without an IMU (`models/robot-foc/model.pstable`).
+pub const ROBOT_FOC_MODEL_WITHOUT_IMU: &[u8] = include_bytes!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../models/robot-foc/model.pstable"
+));
+
+/// The shipped robot model for field-oriented drive and steering motors, with an IMU
+/// (`models/robot-foc-steer-imu/model.pstable`; there is none without an IMU: samples without
+/// one are `INVALID_INPUT` to it).
+pub const ROBOT_FOC_STEER_MODEL: &[u8] = include_bytes!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../models/robot-foc-steer-imu/model.pstable"
+));
+
+/// The runtime's default robot estimator ([`robot_models`], [`default_robot`]).
+pub type DefaultRobot<'a> = Fallback<
+    Fallback<Estimator<'a>, Estimator<'a>>,
+    Fallback<Fallback<Estimator<'a>, Estimator<'a>>, Estimator<'a>>,
+>;
+
+/// The shipped robot tables with their `models/` names, in [`robot_models`]' order.
+pub const ROBOT_MODELS: [(&str, &[u8]); 5] = [
+    ("robot-imu", DEFAULT_ROBOT_MODEL),
+    ("robot", ROBOT_MODEL_WITHOUT_IMU),
+    ("robot-foc-imu", ROBOT_FOC_MODEL),
+    ("robot-foc", ROBOT_FOC_MODEL_WITHOUT_IMU),
+    ("robot-foc-steer-imu", ROBOT_FOC_STEER_MODEL),
+];
+
+/// The robot models (in [`ROBOT_MODELS`]' order) behind [`Fallback`]s: each publisher
+/// session is answered, by the kinds of drive of its first sample's channels, by the
+/// six-step robot's models (the first, or the second when the sample has no IMU reading), the
+/// FOC-driven robot's (the third, the fourth without an IMU) or the FOC-driven and
+/// FOC-steered robot's (the fifth). Kinds none of them was trained on go to the fifth, which
+/// flags them `OUT_OF_RANGE`.
+pub fn robot_models<'a>(models: [Estimator<'a>; 5]) -> DefaultRobot<'a> {
+    let [imu, without, foc, foc_without, foc_steer] = models;
+    Fallback::by_drive_kinds(
+        Fallback::by_imu(imu, without),
+        Fallback::by_drive_kinds(Fallback::by_imu(foc, foc_without), foc_steer),
+    )
+}
+
+/// The shipped robot models ([`robot_models`] of [`ROBOT_MODELS`]) on `kernel` for a robot
+/// of `mass_kg`: the runtime's default for a robot.
+pub fn default_robot(kernel: Kernel, mass_kg: f32) -> Result<DefaultRobot<'static>, ModelError> {
+    let lstm = |(_, bytes): (&str, &'static [u8])| {
+        Model::from_bytes(bytes).map(|m| Estimator::new(m, kernel).with_robot_mass(mass_kg))
+    };
+    let [a, b, c, d, e] = ROBOT_MODELS.map(lstm);
+    Ok(robot_models([a?, b?, c?, d?, e?]))
+}
 
 /// The shipped platform-observer table (`models/platform/default.psplat`, written by
 /// `trainer identify-platform` on push-free runs of the robot's training family).

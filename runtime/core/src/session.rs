@@ -31,7 +31,7 @@
 //!
 //! Nothing here allocates.
 
-use pushsense_shared::{ForceEstimate, MotorSample, Push, estimate_flags};
+use pushsense_shared::{DriveKinds, ForceEstimate, MotorSample, Push, estimate_flags};
 
 use crate::dob::Dob;
 use crate::{Estimator, PlatformObserver};
@@ -44,6 +44,11 @@ pub trait SampleEstimator {
     fn reset(&mut self);
     /// The push for one sample (NaN when invalid) with its [`estimate_flags`].
     fn estimate(&mut self, sample: &MotorSample) -> Push;
+    /// Whether samples from drives of the kinds `drives` are in its range (an LSTM: the
+    /// kinds its table was trained on; the observers: any).
+    fn accepts_drives(&self, _drives: DriveKinds) -> bool {
+        true
+    }
 }
 
 impl SampleEstimator for Estimator<'_> {
@@ -58,6 +63,10 @@ impl SampleEstimator for Estimator<'_> {
     fn estimate(&mut self, sample: &MotorSample) -> Push {
         let e = self.push_sample(sample);
         e.push(self.model().output_layout())
+    }
+
+    fn accepts_drives(&self, drives: DriveKinds) -> bool {
+        self.model().trained_drives().accepts(drives)
     }
 }
 
@@ -90,53 +99,81 @@ impl SampleEstimator for PlatformObserver {
     }
 }
 
-/// Two estimators of one push, `imu` reading the robot's IMU: each publisher session (from the
-/// start, and again after every restart) is answered by `imu` when its first sample carries
-/// an IMU reading ([`Imu::is_reading`](pushsense_shared::Imu::is_reading)) and by `fallback`
-/// when it does not. The choice holds for the session: an IMU that stops reading later makes
-/// `imu` answer `INVALID_INPUT`, as it would alone. Estimates carry the answering table's
-/// `model_id` (`imu`'s before the first sample).
-#[derive(Debug, Clone)]
-pub struct ImuFallback<A, B> {
-    imu: A,
-    fallback: B,
-    /// Whether this session reads the IMU; `None` until its first sample.
-    reads_imu: Option<bool>,
+/// What a [`Fallback`] chooses by, on each publisher session's first sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Choice {
+    /// `first` when the sample carries an IMU reading
+    /// ([`Imu::is_reading`](pushsense_shared::Imu::is_reading)).
+    ReadsImu,
+    /// `first` when `first` was trained on the kinds of drive of the sample's channels
+    /// ([`SampleEstimator::accepts_drives`]).
+    DriveKinds,
 }
 
-impl<A, B> ImuFallback<A, B> {
-    /// `imu` for samples with an IMU reading, `fallback` for the others.
-    pub fn new(imu: A, fallback: B) -> Self {
+/// Two estimators of one push: each publisher session (from the start, and again after every
+/// restart) is answered by `first` when its first sample suits it (by [`Choice`]) and by
+/// `other` when it does not. The choice holds for the session: an IMU that stops reading
+/// later makes an IMU model answer `INVALID_INPUT`, another kind of drive later is
+/// `OUT_OF_RANGE`, as each would alone. Estimates carry the answering table's `model_id`
+/// (`first`'s before the first sample).
+#[derive(Debug, Clone)]
+pub struct Fallback<A, B> {
+    first: A,
+    other: B,
+    by: Choice,
+    /// Whether `first` answers this session; `None` until its first sample.
+    first_answers: Option<bool>,
+}
+
+impl<A, B> Fallback<A, B> {
+    /// `imu` for sessions whose first sample carries an IMU reading, `fallback` for the others.
+    pub fn by_imu(imu: A, fallback: B) -> Self {
+        Self::new(imu, fallback, Choice::ReadsImu)
+    }
+
+    /// `first` for sessions whose first sample's kinds of drive it was trained on, `other` for
+    /// the others.
+    pub fn by_drive_kinds(first: A, other: B) -> Self {
+        Self::new(first, other, Choice::DriveKinds)
+    }
+
+    fn new(first: A, other: B, by: Choice) -> Self {
         Self {
-            imu,
-            fallback,
-            reads_imu: None,
+            first,
+            other,
+            by,
+            first_answers: None,
         }
     }
 }
 
-impl<A: SampleEstimator, B: SampleEstimator> SampleEstimator for ImuFallback<A, B> {
+impl<A: SampleEstimator, B: SampleEstimator> SampleEstimator for Fallback<A, B> {
     fn model_id(&self) -> u32 {
-        match self.reads_imu {
-            Some(false) => self.fallback.model_id(),
-            _ => self.imu.model_id(),
+        match self.first_answers {
+            Some(false) => self.other.model_id(),
+            _ => self.first.model_id(),
         }
     }
 
     fn reset(&mut self) {
-        self.imu.reset();
-        self.fallback.reset();
-        self.reads_imu = None;
+        self.first.reset();
+        self.other.reset();
+        self.first_answers = None;
+    }
+
+    fn accepts_drives(&self, drives: DriveKinds) -> bool {
+        self.first.accepts_drives(drives) || self.other.accepts_drives(drives)
     }
 
     fn estimate(&mut self, sample: &MotorSample) -> Push {
-        if *self
-            .reads_imu
-            .get_or_insert_with(|| sample.imu.is_reading())
-        {
-            self.imu.estimate(sample)
+        let (first, by) = (&self.first, self.by);
+        if *self.first_answers.get_or_insert_with(|| match by {
+            Choice::ReadsImu => sample.imu.is_reading(),
+            Choice::DriveKinds => first.accepts_drives(DriveKinds::of_sample(sample)),
+        }) {
+            self.first.estimate(sample)
         } else {
-            self.fallback.estimate(sample)
+            self.other.estimate(sample)
         }
     }
 }

@@ -400,7 +400,7 @@ fn imu_inputs_are_read_from_the_sample_and_refused_without_an_imu() {
 #[test]
 fn the_embedded_robot_models_answer_by_whether_the_samples_carry_an_imu() {
     use pushsense_core::{
-        DEFAULT_ROBOT_MODEL, EstimatorSession, ImuFallback, ROBOT_MODEL_WITHOUT_IMU,
+        DEFAULT_ROBOT_MODEL, EstimatorSession, Fallback, ROBOT_MODEL_WITHOUT_IMU,
     };
     let lstm = |table| {
         Estimator::new(Model::from_bytes(table).unwrap(), Kernel::detect()).with_robot_mass(80.0)
@@ -430,7 +430,7 @@ fn the_embedded_robot_models_answer_by_whether_the_samples_carry_an_imu() {
     };
 
     let mut both = EstimatorSession::new(
-        ImuFallback::new(lstm(DEFAULT_ROBOT_MODEL), lstm(ROBOT_MODEL_WITHOUT_IMU)),
+        Fallback::by_imu(lstm(DEFAULT_ROBOT_MODEL), lstm(ROBOT_MODEL_WITHOUT_IMU)),
         1_000,
         0,
     );
@@ -472,4 +472,80 @@ fn the_embedded_robot_models_answer_by_whether_the_samples_carry_an_imu() {
     let heartbeat = both.poll_stale(20_000).unwrap();
     assert_ne!(heartbeat.flags & f::STALE, 0);
     assert_eq!(heartbeat.model_id, without_id);
+}
+
+/// The runtime's robot default chooses by the kinds of drive too: a publisher session of
+/// six-step drives is answered by the six-step robot's models, one of field-oriented drive
+/// motors (six-step steering) by the FOC robot's, one of field-oriented drive and steer motors
+/// by the FOC-steered robot's (a model trained on those kinds), with the IMU or without, bit
+/// for bit as that model alone; a restart on other drives chooses afresh.
+#[test]
+fn the_embedded_robot_models_answer_by_the_kinds_of_drive_of_the_samples() {
+    use pushsense_core::{EstimatorSession, ROBOT_MODELS, SampleEstimator, default_robot};
+    use pushsense_shared::motor_flags::FIELD_ORIENTED;
+    use pushsense_shared::{DriveKinds, Imu, MotorRole};
+    let kernel = Kernel::detect();
+    let lstm =
+        |table| Estimator::new(Model::from_bytes(table).unwrap(), kernel).with_robot_mass(80.0);
+    let id = |name: &str| {
+        let (_, table) = ROBOT_MODELS.iter().find(|(n, _)| *n == name).unwrap();
+        (Model::from_bytes(table).unwrap().checksum(), *table)
+    };
+    let reading = Imu {
+        accel_x_m_s2: 0.2,
+        accel_y_m_s2: -0.1,
+        yaw_rate_rad_s: 0.05,
+        reserved: 0,
+    };
+    // Sample k of a publisher that started at `t0`, its drive (and steer) motors FOC if told.
+    let sample = |k: u64, t0: u64, foc_drive: bool, foc_steer: bool, imu: bool| {
+        let mut s = MotorSample::two_modules(k, t0 + k, |_, role| MotorChannel {
+            dc_current_a: 0.5,
+            dc_voltage_v: if foc_drive { 36.0 } else { 9.0 },
+            speed_rpm: 100.0,
+            motor_current_a: 2.0,
+            angle_rad: 0.1,
+            flags: match role {
+                MotorRole::Drive if foc_drive => FIELD_ORIENTED,
+                MotorRole::Steer if foc_steer => FIELD_ORIENTED,
+                _ => 0,
+            },
+            ..MotorChannel::default()
+        });
+        s.timestamp_ns = t0 + k;
+        if imu { s.with_imu(reading) } else { s }
+    };
+    let mut default = EstimatorSession::new(default_robot(kernel, 80.0).unwrap(), 1_000, 0);
+    let publishers = [
+        ((false, false, true), "robot-imu"),
+        ((false, false, false), "robot"),
+        ((true, false, true), "robot-foc-imu"),
+        ((true, false, false), "robot-foc"),
+        ((true, true, true), "robot-foc-steer-imu"),
+    ];
+    for (life, ((foc_drive, foc_steer, imu), name)) in publishers.into_iter().enumerate() {
+        let (model_id, table) = id(name);
+        let trained = lstm(table);
+        let mut alone = Session::new(trained.clone(), 1_000, 0);
+        let t0 = 1_000_000 * (life as u64 + 1);
+        for k in 0..20 {
+            let s = sample(k, t0, foc_drive, foc_steer, imu);
+            let e = default.on_sample(&s, s.timestamp_ns).unwrap();
+            let a = alone.on_sample(&s, s.timestamp_ns).unwrap();
+            assert_eq!(e.model_id, model_id, "{name}, sample {k}");
+            assert!(
+                trained.accepts_drives(DriveKinds::of_sample(&s)),
+                "{name} was trained on these kinds of drive"
+            );
+            assert_eq!(e.flags & f::INVALID_INPUT, 0, "{name}, sample {k}");
+            let restart = if k == 0 && life > 0 {
+                f::PUBLISHER_RESTART
+            } else {
+                0
+            };
+            assert_eq!(e.flags, a.flags | restart, "{name}, sample {k}");
+            assert_eq!(e.force_x_n.to_bits(), a.force_x_n.to_bits(), "{name}");
+            assert_eq!(e.force_y_n.to_bits(), a.force_y_n.to_bits(), "{name}");
+        }
+    }
 }

@@ -23,8 +23,8 @@ use std::collections::BTreeMap;
 use std::fmt;
 
 use pushsense_core::{
-    Dob, Estimator, EstimatorSession, ImuFallback, Kernel, Model, OutputLayout, PlatformObserver,
-    SampleEstimator,
+    Dob, Estimator, EstimatorSession, Kernel, Model, OutputLayout, PlatformObserver,
+    SampleEstimator, robot_models,
 };
 use pushsense_shared::dataset::{Dataset, RobotDataset};
 use pushsense_shared::weight_table::Mode;
@@ -262,22 +262,22 @@ pub fn evaluate_robot_model(
     })
 }
 
-/// The runtime's choice between two robot models on `dataset` (its embedded default): each
-/// run answered by `imu` when the run's first sample carries an IMU reading, by `without`
-/// otherwise ([`ImuFallback`]); each configured as [`evaluate_robot_model`] configures its
-/// model.
+/// The runtime's choice among the robot models on `dataset` (its embedded default, in
+/// [`ROBOT_MODELS`](pushsense_core::ROBOT_MODELS)' order): each run answered as
+/// [`robot_models`] chooses by its first sample; each configured as [`evaluate_robot_model`]
+/// configures its model.
 pub fn evaluate_robot_models(
-    imu: Model<'_>,
-    without: Model<'_>,
+    models: [Model<'_>; 5],
     dataset: &RobotDataset,
     robot_mass_kg: Option<f32>,
 ) -> Result<Evaluation, EvalError> {
-    let (imu, without) = (
-        RobotLstm::new(imu, robot_mass_kg)?,
-        RobotLstm::new(without, robot_mass_kg)?,
-    );
+    let mut lstms = Vec::with_capacity(models.len());
+    for model in models {
+        lstms.push(RobotLstm::new(model, robot_mass_kg)?);
+    }
     evaluate_robot_dataset(dataset, robot_magnitude_std(dataset).ok(), |mass| {
-        ImuFallback::new(imu.on(mass), without.on(mass))
+        let [a, b, c, d, e] = [0, 1, 2, 3, 4].map(|i| lstms[i].on(mass));
+        robot_models([a, b, c, d, e])
     })
 }
 

@@ -9,8 +9,8 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use pushsense_core::tables::{EMBEDDED_DOB_NAME, load_dob};
 use pushsense_core::{
-    DEFAULT_MODEL, DEFAULT_PLATFORM, DEFAULT_ROBOT_MODEL, Dob, Estimator, ImuFallback, Kernel,
-    Model, PlatformObserver, ROBOT_MODEL_WITHOUT_IMU, SampleEstimator,
+    DEFAULT_MODEL, DEFAULT_PLATFORM, Dob, Estimator, Kernel, Model, PlatformObserver, ROBOT_MODELS,
+    SampleEstimator, robot_models,
 };
 use pushsense_eval::{
     evaluate_dob, evaluate_model, evaluate_platform, evaluate_robot_model, evaluate_robot_models,
@@ -121,8 +121,8 @@ struct ModelArgs {
 #[allow(clippy::large_enum_variant)]
 enum Chosen<'b> {
     Lstm(Model<'b>),
-    /// The embedded robot models, with the IMU and without (an [`ImuFallback`]).
-    RobotLstm(Model<'static>, Model<'static>),
+    /// The embedded robot models ([`ROBOT_MODELS`], chosen among by [`robot_models`]).
+    RobotLstm([Model<'static>; 5]),
     Dob(Dob),
     Platform(PlatformObserver),
 }
@@ -147,23 +147,20 @@ fn choose<'b>(args: &ModelArgs, robot: bool, bytes: &'b mut Vec<u8>) -> Result<C
     }
     match args.estimator {
         EstimatorArg::Lstm if robot && args.model.is_none() => {
-            let imu = validate(
-                args,
-                Path::new("<embedded robot model>"),
-                DEFAULT_ROBOT_MODEL,
-            )?;
-            let without = validate(
-                args,
-                Path::new("<embedded robot model without an IMU>"),
-                ROBOT_MODEL_WITHOUT_IMU,
-            )?;
+            let mut models = Vec::with_capacity(ROBOT_MODELS.len());
+            for (name, table) in ROBOT_MODELS {
+                let source = format!("<embedded robot model {name}>");
+                models.push(validate(args, Path::new(&source), table)?);
+            }
             tracing::info!(
-                with_imu = format_args!("{:08x}", imu.checksum()),
-                without_imu = format_args!("{:08x}", without.checksum()),
-                "each publisher session is answered by the robot model with the IMU when its \
-                 first sample carries an IMU reading, by the one without otherwise"
+                "each publisher session is answered by the embedded robot model trained on the \
+                 kinds of drive of its first sample, with the IMU when that sample carries an \
+                 IMU reading"
             );
-            Ok(Chosen::RobotLstm(imu, without))
+            let models = models
+                .try_into()
+                .unwrap_or_else(|_| unreachable!("one per table"));
+            Ok(Chosen::RobotLstm(models))
         }
         EstimatorArg::Lstm => Ok(Chosen::Lstm(load(args, bytes)?)),
         EstimatorArg::Dob => {
@@ -409,11 +406,10 @@ fn main() -> Result<()> {
                 Chosen::Lstm(model) => {
                     serve(lstm(model, kernel(), mass)?, options, &args.realtime)?;
                 }
-                Chosen::RobotLstm(imu, without) => {
+                Chosen::RobotLstm(models) => {
                     let kernel = kernel();
-                    let estimator =
-                        ImuFallback::new(lstm(imu, kernel, mass)?, lstm(without, kernel, mass)?);
-                    serve(estimator, options, &args.realtime)?;
+                    let [a, b, c, d, e] = models.map(|m| lstm(m, kernel, mass));
+                    serve(robot_models([a?, b?, c?, d?, e?]), options, &args.realtime)?;
                 }
                 Chosen::Dob(dob) => serve(dob, options, &args.realtime)?,
                 Chosen::Platform(observer) => {
@@ -437,9 +433,8 @@ fn main() -> Result<()> {
                     args.model.robot_mass_kg,
                 ),
                 // Only chosen for a robot dataset.
-                (Chosen::RobotLstm(imu, without), _) => evaluate_robot_models(
-                    imu,
-                    without,
+                (Chosen::RobotLstm(models), _) => evaluate_robot_models(
+                    models,
                     &RobotDataset::open(&args.data)?,
                     args.model.robot_mass_kg,
                 ),
