@@ -72,29 +72,8 @@ point_x_m = 0.0
 point_y_m = 0.0
 "#;
 
-/// A driving robot pushed now and then (one mass: a recording has one).
-const DRIVEN_AND_PUSHED: &str = r#"
-duration_s = 2.0
-sample_rate_hz = 1000
-fidelity = "averaged"
-seed = 517
-runs = 30
-
-[robot]
-mass_kg = 95
-
-[motion]
-speed_m_s = { min = 0.0, max = 2.0 }
-heading_deg = { min = -180, max = 180 }
-yaw_rate_rad_s = { min = -0.5, max = 0.5 }
-
-[[motion.change]]
-t_s = { min = 0.3, max = 1.5 }
-speed_m_s = { min = 0.0, max = 2.0 }
-heading_deg = { min = -30, max = 30 }
-yaw_rate_rad_s = { min = -0.5, max = 0.5 }
-ramp_s = { min = 0.2, max = 0.5 }
-
+/// Pushes now and then, at any angle and point.
+const PUSHES: &str = r#"
 [[push]]
 probability = 0.5
 start_s = { min = 0.4, max = 1.2 }
@@ -105,6 +84,15 @@ angle_deg = { min = -180, max = 180 }
 point_x_m = { min = -0.45, max = 0.45 }
 point_y_m = { min = -0.3, max = 0.3 }
 "#;
+
+/// [`QUIET`]'s driving at one mass (a recording has one) with another seed, and [`PUSHES`].
+fn driven_and_pushed() -> String {
+    let one_mass = QUIET
+        .replace("seed = 515", "seed = 517")
+        .replace("mass_kg = { min = 60, max = 120 }", "mass_kg = 95");
+    assert!(one_mass.contains("seed = 517") && one_mass.contains("mass_kg = 95"));
+    one_mass + PUSHES
+}
 
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("trainer-{name}-{}", std::process::id()));
@@ -237,7 +225,7 @@ fn as_recorded(sim: &RobotDataset, out: &Path, described: bool) {
 #[test]
 fn a_recording_with_a_force_sensor_identifies_the_robot_as_the_simulation_does() {
     let dir = temp_dir("platform-recorded");
-    let sim = dataset(&dir, "driven", DRIVEN_AND_PUSHED, 30);
+    let sim = dataset(&dir, "driven", &driven_and_pushed(), 30);
     let clean = identify(std::slice::from_ref(&sim));
     let recorded = dir.join("recorded");
     let sim_ds = RobotDataset::open(&sim).unwrap();
