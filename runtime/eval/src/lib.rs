@@ -271,13 +271,10 @@ pub fn evaluate_robot_models(
     dataset: &RobotDataset,
     robot_mass_kg: Option<f32>,
 ) -> Result<Evaluation, EvalError> {
-    let mut lstms = Vec::with_capacity(models.len());
-    for model in models {
-        lstms.push(RobotLstm::new(model, robot_mass_kg)?);
-    }
+    let [a, b, c, d, e] = models.map(|m| RobotLstm::new(m, robot_mass_kg));
+    let lstms = [a?, b?, c?, d?, e?];
     evaluate_robot_dataset(dataset, robot_magnitude_std(dataset).ok(), |mass| {
-        let [a, b, c, d, e] = [0, 1, 2, 3, 4].map(|i| lstms[i].on(mass));
-        robot_models([a, b, c, d, e])
+        robot_models(lstms.each_ref().map(|l| l.on(mass)))
     })
 }
 

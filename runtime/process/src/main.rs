@@ -147,19 +147,19 @@ fn choose<'b>(args: &ModelArgs, robot: bool, bytes: &'b mut Vec<u8>) -> Result<C
     }
     match args.estimator {
         EstimatorArg::Lstm if robot && args.model.is_none() => {
-            let mut models = Vec::with_capacity(ROBOT_MODELS.len());
-            for (name, table) in ROBOT_MODELS {
-                let source = format!("<embedded robot model {name}>");
-                models.push(validate(args, Path::new(&source), table)?);
-            }
+            let [a, b, c, d, e] = ROBOT_MODELS.map(|(name, table)| {
+                validate(
+                    args,
+                    Path::new(&format!("<embedded robot model {name}>")),
+                    table,
+                )
+            });
+            let models = [a?, b?, c?, d?, e?];
             tracing::info!(
                 "each publisher session is answered by the embedded robot model trained on the \
                  kinds of drive of its first sample, with the IMU when that sample carries an \
                  IMU reading"
             );
-            let models = models
-                .try_into()
-                .unwrap_or_else(|_| unreachable!("one per table"));
             Ok(Chosen::RobotLstm(models))
         }
         EstimatorArg::Lstm => Ok(Chosen::Lstm(load(args, bytes)?)),
