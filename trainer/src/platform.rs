@@ -1,8 +1,8 @@
 //! Identification of the platform observer ([`pushsense_core::platform`]) by least squares
-//! (the reference work's eq. 2) from robot runs whose push is known: push-free runs
-//! (drive-sim's, or a log imported with `--push-free`), or recordings with a force sensor
-//! (`pushsense record`), pushes included: the tyre-force gains k_d, k_s, the rolling and
-//! viscous resistance, then the yaw radius of gyration.
+//! (the reference work's eq. 2) from robot runs whose push is known: drive-sim's push-free
+//! runs, or a robot's recordings with a force sensor (`pushsense record --robot-mass-kg`),
+//! pushes included: the tyre-force gains k_d, k_s, the rolling and viscous resistance, then
+//! the yaw radius of gyration.
 //!
 //! The observer is linear in these parameters, so every regressor is taken from the observer
 //! itself (the same kinematics and the same filters as at run time): with all parameters 0 the
@@ -16,6 +16,7 @@
 //! currents); a recording has no traction truth (NaN): its samples are used and counted. The
 //! geometry (module positions, wheel radius, drive gear) comes from the dataset's robot
 //! manifest.
+
 use std::fmt;
 use std::path::{Path, PathBuf};
 

@@ -13,9 +13,8 @@ use trainer::platform::identify_platform;
 /// path with the extension .json, the fit's details.
 #[derive(Args, Debug)]
 pub struct IdentifyPlatformArgs {
-    /// Robot datasets: push-free (drive-sim generate of a robot scenario without pushes, a log
-    /// imported with --push-free) or with their pushes measured (pushsense record of a robot
-    /// with a force sensor).
+    /// Robot datasets: push-free (drive-sim generate of a robot scenario without pushes) or
+    /// with their pushes measured (pushsense record of a robot with a force sensor).
     #[arg(long, required = true, num_args = 1.., value_name = "DIR")]
     data: Vec<PathBuf>,
     /// The table to write (e.g. models/platform/default.psplat).
