@@ -11,6 +11,7 @@ use pushsense_shared::clock::monotonic_ns;
 use pushsense_shared::ipc::{self, StreamPublisher, StreamSubscriber};
 use pushsense_shared::{DriveId, ForceEstimate, GroundTruth, Stream, VelocityCommand, hypot};
 use pushsense_tests::{private_domain, spawn, watchdog};
+use pushsense_tools::proc::{Proc, binary};
 
 const LIMIT: Duration = Duration::from_secs(60);
 
@@ -137,6 +138,28 @@ fn follows_a_push_and_stops_safely(rate_hz: Option<&str>) {
         tail = Some(c);
     }
     assert_eq!(tail.map(|c| speed(&c)), Some(0.0));
+}
+
+/// The single-motor demo refuses the robot demo's flags, naming them, before starting anything.
+#[test]
+fn the_motor_demo_refuses_the_controller_rate_naming_it() {
+    let _watchdog = watchdog("demo_flags", LIMIT);
+    let log = std::env::temp_dir().join(format!("demo-flags-{}.log", std::process::id()));
+    let bin = binary("pushsense-tools", "pushsense").unwrap();
+    let mut demo = Proc::spawn_logged(
+        "pushsense",
+        &bin,
+        &["demo", "--controller-rate-hz", "500"],
+        &log,
+    )
+    .unwrap();
+    assert_eq!(demo.wait_exit(Duration::from_secs(30)).unwrap(), 1);
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(
+        text.contains("--controller-rate-hz are for `demo robot`"),
+        "{text}"
+    );
+    let _ = std::fs::remove_file(&log);
 }
 
 /// `pushsense demo robot` (the README's robot command): drive-sim's robot with a scripted
