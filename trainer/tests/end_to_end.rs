@@ -324,6 +324,23 @@ fn bad_input_is_refused_and_nothing_is_written() {
     );
     assert!(both.is_ok(), "{:?}", both.err());
 
+    // An identification's table into a directory that does not exist: refused before the
+    // fit, naming the directory.
+    for command in ["identify", "identify-platform"] {
+        let table = dir.join("no-such-dir").join("t.table");
+        let (ok, err) = trainer_cli(&[
+            command.as_ref(),
+            "--data".as_ref(),
+            good.as_os_str(),
+            "--out".as_ref(),
+            table.as_os_str(),
+        ]);
+        assert!(
+            !ok && err.contains("no-such-dir") && err.contains("does not exist"),
+            "{command}: {err}"
+        );
+    }
+
     assert!(!out.exists(), "a failed training wrote {}", out.display());
     let leftovers: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()

@@ -58,6 +58,7 @@ pub fn run(args: IdentifyArgs) -> Result<()> {
     if !(time_constant_ms.is_finite() && time_constant_ms > 0.0) {
         bail!("--time-constant-ms must be a positive number, got {time_constant_ms}");
     }
+    crate::check_out_dir(&out)?;
     let id = if data.is_empty() {
         use trainer::identify::{DEFAULT_SCENARIO, identify_scenario};
         let scenario = match &scenario {

@@ -38,6 +38,7 @@ pub fn run(args: IdentifyPlatformArgs) -> Result<()> {
             bail!("{name} must be a positive number of Hz, got {hz}");
         }
     }
+    crate::check_out_dir(&args.out)?;
     let id = identify_platform(&args.data, args.velocity_filter_hz, args.output_filter_hz)?;
     let names: Vec<String> = args
         .data

@@ -67,7 +67,18 @@ fn sibling(dir: &Path, suffix: &str) -> PathBuf {
     dir.with_file_name(format!("{name}{suffix}"))
 }
 
-/// `--threads`, default all cores.
+/// Refuses an `--out` whose directory does not exist, before a fit that would be lost.
+fn check_out_dir(out: &Path) -> Result<()> {
+    match out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        Some(dir) if !dir.is_dir() => anyhow::bail!(
+            "--out {}: the directory {} does not exist",
+            out.display(),
+            dir.display()
+        ),
+        _ => Ok(()),
+    }
+}
+
 /// Writes a parameter table to `out` and its details as pretty JSON beside it (the same path
 /// with the extension `.json`), each atomically; returns the JSON's path.
 fn write_table_and_details(
@@ -86,6 +97,7 @@ fn write_table_and_details(
     Ok(json)
 }
 
+/// `--threads`, default all cores.
 fn threads(t: Option<usize>) -> usize {
     t.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }
