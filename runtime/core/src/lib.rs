@@ -165,8 +165,7 @@ pub use kernel::Kernel;
 pub use model::{Model, ModelError, OutputLayout};
 pub use platform::PlatformObserver;
 pub use session::{
-    Choice, DobSession, EstimatorSession, Fallback, PlatformSession, SampleEstimator, Session,
-    SessionStats,
+    DobSession, EstimatorSession, Fallback, PlatformSession, SampleEstimator, Session, SessionStats,
 };
 
 /// The shipped default model (`models/default.pstable`).

@@ -101,7 +101,7 @@ impl SampleEstimator for PlatformObserver {
 
 /// What a [`Fallback`] chooses by, on each publisher session's first sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Choice {
+enum Choice {
     /// `first` when the sample carries an IMU reading
     /// ([`Imu::is_reading`](pushsense_shared::Imu::is_reading)).
     ReadsImu,
@@ -111,9 +111,10 @@ pub enum Choice {
 }
 
 /// Two estimators of one push: each publisher session (from the start, and again after every
-/// restart) is answered by `first` when its first sample suits it (by [`Choice`]) and by
-/// `other` when it does not. The choice holds for the session: an IMU that stops reading
-/// later makes an IMU model answer `INVALID_INPUT`, another kind of drive later is
+/// restart) is answered by `first` when its first sample suits it ([`Self::by_imu`],
+/// [`Self::by_drive_kinds`]) and by `other` when it does not. The choice holds for the
+/// session: an IMU that stops reading later makes an IMU model answer `INVALID_INPUT`,
+/// another kind of drive later is
 /// `OUT_OF_RANGE`, as each would alone. Estimates carry the answering table's `model_id`
 /// (`first`'s before the first sample).
 #[derive(Debug, Clone)]
