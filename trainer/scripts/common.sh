@@ -21,3 +21,6 @@ robot_heldout_data() { # drive-sim's robot families with seeds never used in tra
     gen robot-mixed-heldout --scenario drive-sim/scenarios/robot-mixed.toml --seed 71301 --runs 300
     gen robot-lean-heldout --scenario drive-sim/scenarios/robot-lean.toml --seed 71302 --runs 150
 }
+robot_foc_heldout_data() { # drive-sim's FOC robot family with a seed never used in training
+    gen robot-foc-mixed-heldout --scenario drive-sim/scenarios/robot-foc-mixed.toml --seed 71311 --runs 300
+}

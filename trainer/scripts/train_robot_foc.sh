@@ -24,7 +24,7 @@ for f in mixed standing quiet; do
     TRAIN="$TRAIN $DATA/robot-$FAMILY-$f"
 done
 robot_heldout_data
-gen robot-foc-mixed-heldout --scenario drive-sim/scenarios/robot-foc-mixed.toml --seed 71311 --runs 300
+robot_foc_heldout_data
 case $FAMILY in
 foc) EXTRA="$DATA/robot-foc-mixed-heldout $DATA/robot-mixed-heldout" ;;
 foc-steer)

@@ -622,32 +622,39 @@ impl Normalisation {
 
     /// [`Self::of`] for fine-tuning a model that reads `init_signals` with the statistics
     /// `init`: an input the new data hold constant (a recorded robot's one mass) keeps
-    /// `init`'s mean and standard deviation, and its range widened to the new value — the
-    /// new data say nothing of its spread. Other constant channels are refused as by
-    /// [`Self::of`].
+    /// `init`'s mean and standard deviation — the new data say nothing of its spread; other
+    /// constant channels are refused as by [`Self::of`]. Each input's accepted range is
+    /// `init`'s widened by the new data's (an input `init` does not read: the new data's
+    /// alone): tuned from `init`'s function, the model keeps most of it within the kinds of
+    /// drive it is tuned on (BENCHMARKS.md "Fine-tuning the robot model on the user's
+    /// robot"). The kinds of drive are the new data's alone: tuned on one kind, it forgets
+    /// another's (a six-step model tuned on FOC runs only is 4× off on six-step robots) and
+    /// says so.
     pub fn for_fine_tuning(
         corpus: &Corpus,
         runs: &[RunRef],
         init: &Normalisation,
         init_signals: &[InputSignal],
     ) -> Result<Self, DataError> {
-        Self::with_fallback(corpus, runs, |j| {
-            let k = init_signals.iter().position(|s| *s == corpus.signals[j])?;
-            Some((
-                init.input_mean[k],
-                init.input_std[k],
-                init.input_min[k],
-                init.input_max[k],
-            ))
-        })
+        let in_init = |j: usize| init_signals.iter().position(|s| *s == corpus.signals[j]);
+        let mut norm = Self::with_fallback(corpus, runs, |j| {
+            in_init(j).map(|k| (init.input_mean[k], init.input_std[k]))
+        })?;
+        for j in 0..corpus.signals.len() {
+            if let Some(k) = in_init(j) {
+                norm.input_min[j] = norm.input_min[j].min(init.input_min[k]);
+                norm.input_max[j] = norm.input_max[j].max(init.input_max[k]);
+            }
+        }
+        Ok(norm)
     }
 
-    /// [`Self::of`], with `fallback(j)`'s (mean, std, min, max) for input `j` where the data
-    /// hold it constant.
+    /// [`Self::of`], with `fallback(j)`'s (mean, std) for input `j` where the data hold it
+    /// constant.
     fn with_fallback(
         corpus: &Corpus,
         runs: &[RunRef],
-        fallback: impl Fn(usize) -> Option<(f32, f32, f32, f32)>,
+        fallback: impl Fn(usize) -> Option<(f32, f32)>,
     ) -> Result<Self, DataError> {
         let (n_sig, n_out) = (corpus.signals.len(), corpus.outputs.len());
         let mut sum = vec![0f64; n_sig + n_out];
@@ -677,20 +684,18 @@ impl Normalisation {
         let mut mean = Vec::with_capacity(n_sig + n_out);
         let mut std = Vec::with_capacity(n_sig + n_out);
         let margin = |j: usize| INPUT_RANGE_MARGIN * (hi[j] - lo[j]);
-        let mut input_min: Vec<f32> = (0..n_sig).map(|j| lo[j] - margin(j)).collect();
-        let mut input_max: Vec<f32> = (0..n_sig).map(|j| hi[j] + margin(j)).collect();
+        let input_min: Vec<f32> = (0..n_sig).map(|j| lo[j] - margin(j)).collect();
+        let input_max: Vec<f32> = (0..n_sig).map(|j| hi[j] + margin(j)).collect();
         for j in 0..n_sig + n_out {
             let m = sum[j] / n;
             let s = (sq[j] / n - m * m).max(0.0).sqrt();
             let constant = s.is_nan() || s <= 1e-9 * m.abs().max(1.0);
-            if let Some((m, s, min, max)) = (constant && j < n_sig && count > 0)
+            if let Some((m, s)) = (constant && j < n_sig && count > 0)
                 .then(|| fallback(j))
                 .flatten()
             {
                 mean.push(m);
                 std.push(s);
-                input_min[j] = input_min[j].min(min);
-                input_max[j] = input_max[j].max(max);
                 continue;
             }
             if constant {

@@ -183,8 +183,9 @@ impl<'a> Problem<'a> {
     }
 
     /// [`Self::new`] for fine-tuning `init` ([`Self::start_from`]): an input the data hold
-    /// constant keeps `init`'s statistics ([`Normalisation::for_fine_tuning`]) instead of
-    /// being refused — one robot's recording has one mass.
+    /// constant keeps `init`'s statistics instead of being refused — one robot's recording
+    /// has one mass — and the accepted input ranges are `init`'s widened by the data's
+    /// ([`Normalisation::for_fine_tuning`]).
     pub fn with_init(
         config: &'a TrainConfig,
         corpus: &'a Corpus,

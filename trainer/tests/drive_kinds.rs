@@ -17,6 +17,7 @@ use pushsense_core::Model;
 use pushsense_eval::{evaluate_model, evaluate_robot_model, evaluate_robot_models};
 use pushsense_shared::DriveKinds;
 use pushsense_shared::dataset::{Dataset, RobotDataset};
+use pushsense_shared::weight_table::InputSignal;
 use trainer::data::{Corpus, Normalisation};
 use trainer::model::TrainedModel;
 
@@ -217,7 +218,8 @@ fn each_shipped_model_flags_the_other_kind_of_drive_and_not_its_own() {
 }
 
 #[test]
-fn the_trainer_records_the_kinds_of_drive_of_its_training_runs() {
+fn the_trainer_records_the_kinds_of_drive_of_its_training_runs_and_a_fine_tune_widens_its_starts_input_ranges()
+ {
     let dir = std::env::temp_dir().join(format!("trainer-drive-record-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let six = dir.join("six-step");
@@ -226,8 +228,9 @@ fn the_trainer_records_the_kinds_of_drive_of_its_training_runs() {
     motor_set("drive-sim/scenarios/foc-vesc-hub.toml", &foc);
     let model = TrainedModel::load(&repo().join("models/default")).unwrap();
     let (signals, outputs) = (model.config.signals(), model.config.output_kinds());
+    let corpus = |dirs: &[PathBuf]| Corpus::load(dirs, &signals, &outputs).unwrap();
     let drives = |dirs: &[PathBuf]| {
-        let corpus = Corpus::load(dirs, &signals, &outputs).unwrap();
+        let corpus = corpus(dirs);
         Normalisation::of(&corpus, &corpus.all_runs())
             .unwrap()
             .drives
@@ -243,6 +246,46 @@ fn the_trainer_records_the_kinds_of_drive_of_its_training_runs() {
     assert_eq!(
         drives(std::slice::from_ref(&foc)),
         one(DriveKinds::FIELD_ORIENTED)
+    );
+    // The six-step default fine-tuned on the FOC runs alone: each input's range is the
+    // union of the default's and the runs', the kinds of drive the runs' alone.
+    let foc_corpus = corpus(std::slice::from_ref(&foc));
+    let runs = foc_corpus.all_runs();
+    let foc_only = Normalisation::of(&foc_corpus, &runs).unwrap();
+    let tuned =
+        Normalisation::for_fine_tuning(&foc_corpus, &runs, &model.normalisation, &signals).unwrap();
+    assert_eq!(tuned.drives, one(DriveKinds::FIELD_ORIENTED));
+    let start = &model.normalisation;
+    for (j, signal) in signals.iter().enumerate() {
+        let (min, max) = (tuned.input_min[j], tuned.input_max[j]);
+        assert_eq!(
+            (min, max),
+            (
+                start.input_min[j].min(foc_only.input_min[j]),
+                start.input_max[j].max(foc_only.input_max[j])
+            ),
+            "{signal:?}"
+        );
+    }
+    let dc = signals
+        .iter()
+        .position(|s| *s == InputSignal::DcVoltage)
+        .unwrap();
+    // The battery's DC link alone would narrow the default's range to it (flagging the
+    // drives the default answered); the union keeps the default's.
+    assert!(
+        foc_only.input_min[dc] > start.input_min[dc] + 10.0,
+        "the FOC runs' DC link from {} V, the default's from {} V",
+        foc_only.input_min[dc],
+        start.input_min[dc]
+    );
+    assert_eq!(
+        (tuned.input_min[dc], tuned.input_max[dc]),
+        (start.input_min[dc], start.input_max[dc])
+    );
+    assert_eq!(
+        tuned.input_mean, foc_only.input_mean,
+        "statistics: the new data's"
     );
     let both = drives(&[six, foc]);
     let _ = std::fs::remove_dir_all(&dir);
