@@ -25,11 +25,11 @@ use pushsense_shared::dataset::{
     TRUTH_FILE, input_row, truth_row,
 };
 use pushsense_shared::robot::{
-    ROBOT_TRUTH_CHANNELS, RobotChannel, RobotManifest, robot_input_channels, robot_input_row,
-    robot_truth_row,
+    PlatformVelocity, ROBOT_TRUTH_CHANNELS, RobotChannel, RobotManifest, robot_input_channels,
+    robot_input_row, robot_truth_row,
 };
 
-use crate::robot::RobotScenario;
+use crate::robot::{RobotSample, RobotScenario, RobotSimulation};
 use crate::scenario::{FamilyKeys, Scenario};
 use crate::sim::{SimError, Simulation};
 
@@ -223,6 +223,29 @@ pub fn simulate_robot_family(
     cancel: &AtomicBool,
     progress: &(dyn Fn() + Sync),
 ) -> Result<(Array3, Array3), GenerateError> {
+    simulate_robot_runs(scenario, runs, jobs, cancel, progress, None)
+}
+
+/// Commands a simulated robot sample by sample in place of its scenario's command timeline
+/// (a compliance controller in the loop: `pushsense closed-loop --out`).
+pub trait RobotDriver {
+    /// The velocity command from the next sample on, given the sample just simulated (the
+    /// robot starts at rest command).
+    fn command(&mut self, sample: &RobotSample) -> PlatformVelocity;
+}
+
+/// Makes each run's [`RobotDriver`] for its simulation (its mass, its people).
+pub type DriverFactory<'a> = dyn Fn(&RobotSimulation) -> Box<dyn RobotDriver + 'a> + Sync + 'a;
+
+/// [`simulate_robot_family`], each run driven by `driver`'s driver when given.
+fn simulate_robot_runs(
+    scenario: &RobotScenario,
+    runs: usize,
+    jobs: usize,
+    cancel: &AtomicBool,
+    progress: &(dyn Fn() + Sync),
+    driver: Option<&DriverFactory<'_>>,
+) -> Result<(Array3, Array3), GenerateError> {
     let samples = scenario.samples_per_run();
     let n_in = robot_input_channels(scenario.robot.modules.len()).len();
     let n_tr = ROBOT_TRUTH_CHANNELS.len();
@@ -232,6 +255,10 @@ pub fn simulate_robot_family(
             let mut sim = scenario
                 .simulation(*run)
                 .map_err(|error| GenerateError::Sim { run: *run, error })?;
+            let mut driver = driver.map(|make| make(&sim));
+            if driver.is_some() {
+                sim.set_external_command(Some(PlatformVelocity::default()));
+            }
             for k in 0..samples {
                 let x = sim
                     .next_sample()
@@ -241,6 +268,9 @@ pub fn simulate_robot_family(
                 robot_input_row(&x.channels, command, &x.imu, &mut row);
                 row_in[k * n_in..][..n_in].copy_from_slice(&row);
                 row_tr[k * n_tr..][..n_tr].copy_from_slice(&robot_truth_row(&x.platform));
+                if let Some(d) = driver.as_mut() {
+                    sim.set_external_command(Some(d.command(&x)));
+                }
             }
         }
         Ok(())
@@ -331,6 +361,7 @@ pub fn robot_manifest(scenario: &RobotScenario, runs: usize) -> DatasetManifest 
             parameters: NamedValue::list(scenario.robot.named_values()),
             runs: (0..runs).map(|k| scenario.draw_run(k).0).collect(),
             mass_kg: None,
+            driven_by: None,
         }),
         ..base_manifest(
             f.family(),
@@ -374,6 +405,31 @@ pub fn generate_robot(
     write_dataset(out, || {
         let (inputs, truth) = simulate_robot_family(scenario, runs, jobs, cancel, progress)?;
         Ok((inputs, truth, robot_manifest(scenario, runs)))
+    })
+}
+
+/// [`generate_robot`] with every run commanded by its [`RobotDriver`] from the first sample
+/// on (the scenario's `[motion]` then only sets how the robot arrives); `driven_by` describes
+/// the driver in the manifest (`robot.driven_by`).
+#[allow(clippy::too_many_arguments)]
+pub fn generate_robot_driven(
+    scenario: &RobotScenario,
+    runs: usize,
+    jobs: usize,
+    out: &Path,
+    cancel: &AtomicBool,
+    progress: &(dyn Fn() + Sync),
+    driver: &DriverFactory<'_>,
+    driven_by: &str,
+) -> Result<DatasetManifest, GenerateError> {
+    write_dataset(out, || {
+        let (inputs, truth) =
+            simulate_robot_runs(scenario, runs, jobs, cancel, progress, Some(driver))?;
+        let mut manifest = robot_manifest(scenario, runs);
+        if let Some(robot) = manifest.robot.as_mut() {
+            robot.driven_by = Some(driven_by.into());
+        }
+        Ok((inputs, truth, manifest))
     })
 }
 

@@ -319,6 +319,7 @@ pub fn recorded_robot_manifest(
             parameters,
             runs: Vec::new(),
             mass_kg: Some(mass_kg),
+            driven_by: None,
         }),
         ..manifest_of(
             recording,

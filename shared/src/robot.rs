@@ -487,6 +487,11 @@ pub struct RobotManifest {
     /// in place of the runs' drawn masses. Absent from simulated datasets.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mass_kg: Option<f64>,
+    /// What commanded the simulated robot in place of its scenario's command timeline
+    /// (`pushsense closed-loop --out`: the estimator and the controller in the loop). Absent
+    /// when the timeline did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub driven_by: Option<String>,
 }
 
 #[cfg(test)]

@@ -36,7 +36,8 @@ use pushsense_shared::robot::{Person, PlatformVelocity};
 use pushsense_shared::{ForceEstimate, MotorSample, PlatformTruth, Push};
 use serde::Serialize;
 
-use drive_sim::robot::RobotScenario;
+use drive_sim::dataset::RobotDriver;
+use drive_sim::robot::{RobotSample, RobotScenario, RobotSimulation};
 
 /// A true push below this much is nobody pushing, N (the false-alarm bound of the metrics).
 pub const NO_PUSH_N: f32 = 40.0;
@@ -102,6 +103,8 @@ pub enum ClosedLoopError {
     Sim(drive_sim::sim::SimError),
     /// The controller's parameters were refused.
     Params(pushsense_controller::ParamError),
+    /// Writing the runs as a dataset failed.
+    Generate(drive_sim::dataset::GenerateError),
 }
 
 impl std::fmt::Display for ClosedLoopError {
@@ -109,6 +112,7 @@ impl std::fmt::Display for ClosedLoopError {
         match self {
             ClosedLoopError::Sim(e) => write!(f, "robot simulation: {e}"),
             ClosedLoopError::Params(e) => write!(f, "controller parameters: {e}"),
+            ClosedLoopError::Generate(e) => write!(f, "closed-loop dataset: {e}"),
         }
     }
 }
@@ -167,6 +171,17 @@ pub enum RobotEstimator<'a> {
     Truth,
 }
 
+impl RobotEstimator<'_> {
+    /// Its `--estimator` name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            RobotEstimator::Lstm(..) => "lstm",
+            RobotEstimator::Platform(_) => "platform",
+            RobotEstimator::Truth => "truth",
+        }
+    }
+}
+
 /// Where a run's estimates come from.
 trait LoopEstimate {
     /// The estimate for `sample` (whose true platform is `truth`) at `now_ns`.
@@ -212,20 +227,47 @@ pub fn evaluate(
     estimator: &RobotEstimator<'_>,
     params: Params,
 ) -> Result<ClosedLoopFigures, ClosedLoopError> {
+    let controller = Controller::new(params).map_err(ClosedLoopError::Params)?;
     let mut all = Vec::with_capacity(runs);
     for index in 0..runs {
-        all.push(match estimator {
-            RobotEstimator::Lstm(model, kernel) => run(scenario, index, params, |kg| {
-                let lstm = pushsense_core::Estimator::new(*model, *kernel).with_robot_mass(kg);
-                EstimatorSession::new(lstm, STALE_NS, 0)
-            })?,
-            RobotEstimator::Platform(observer) => run(scenario, index, params, |kg| {
-                EstimatorSession::new(observer.clone().with_robot_mass(kg), STALE_NS, 0)
-            })?,
-            RobotEstimator::Truth => run(scenario, index, params, |_| Oracle)?,
-        });
+        all.push(run(scenario, index, estimator, &controller)?);
     }
     Ok(ClosedLoopFigures::of(&all))
+}
+
+/// Simulates `runs` runs of `scenario` in closed loop with `estimator` and a controller of
+/// `params` as [`evaluate`] does, on `jobs` threads, and writes them as the robot dataset
+/// `out` (drive-sim's format, what the trainer reads; `robot.driven_by` in its manifest
+/// names the estimator): training data of a robot that yields to its pushes.
+pub fn generate(
+    scenario: &RobotScenario,
+    runs: usize,
+    jobs: usize,
+    estimator: &RobotEstimator<'_>,
+    params: Params,
+    out: &std::path::Path,
+    cancel: &std::sync::atomic::AtomicBool,
+) -> Result<(), ClosedLoopError> {
+    let controller = Controller::new(params).map_err(ClosedLoopError::Params)?;
+    let driver = |sim: &RobotSimulation| -> Box<dyn RobotDriver + '_> {
+        control_loop(estimator, sim, &controller, scenario.file.sample_rate_hz)
+    };
+    let driven_by = format!(
+        "pushsense closed-loop --estimator {}, the compliance controller",
+        estimator.name()
+    );
+    drive_sim::dataset::generate_robot_driven(
+        scenario,
+        runs,
+        jobs,
+        out,
+        cancel,
+        &|| {},
+        &driver,
+        &driven_by,
+    )
+    .map_err(ClosedLoopError::Generate)?;
+    Ok(())
 }
 
 impl ClosedLoopFigures {
@@ -265,39 +307,94 @@ impl ClosedLoopFigures {
     }
 }
 
-/// Run `index`; `estimator` makes the estimates' source for the run's mass (kg).
-fn run<E: LoopEstimate>(
-    scenario: &RobotScenario,
-    index: usize,
-    params: Params,
-    estimator: impl FnOnce(f32) -> E,
-) -> Result<RunFigures, ClosedLoopError> {
-    let mut sim = scenario.simulation(index).map_err(ClosedLoopError::Sim)?;
-    let rate = scenario.file.sample_rate_hz;
-    let mut scorer = RunScorer::new(
-        rate,
-        params.limits.max_accel_m_s2.into(),
-        &sim.run_parameters().people,
-        true,
-    );
-    let period_ns = (1e9 / rate) as u64;
-    let dt = (1.0 / rate) as f32;
-    let mut estimator = estimator(sim.mass_kg() as f32);
-    let mut controller = Controller::new(params).map_err(ClosedLoopError::Params)?;
-    sim.set_external_command(Some(PlatformVelocity::default()));
-    let mut state = controller.state();
-    let mut k = 0u64;
-    while let Some(s) = sim.next_sample() {
-        let t_ns = k * period_ns;
-        let sample = MotorSample::robot(k, t_ns, &s.channels_with(0)).with_imu(s.imu);
-        let estimate = estimator.estimate(&sample, &s.platform, t_ns);
-        let command = controller.step(estimate.as_ref(), dt);
-        sim.set_external_command(Some(PlatformVelocity {
+/// The estimator and the controller of one run: the velocity commands they give the
+/// simulated robot, sample by sample.
+struct Loop<'a> {
+    estimator: Box<dyn LoopEstimate + 'a>,
+    controller: Controller,
+    period_ns: u64,
+    dt_s: f32,
+    k: u64,
+}
+
+/// A [`Loop`] of any estimator, told the controller's state.
+trait ControlLoop: RobotDriver {
+    fn state(&self) -> State;
+}
+
+impl RobotDriver for Loop<'_> {
+    fn command(&mut self, s: &RobotSample) -> PlatformVelocity {
+        let t_ns = self.k * self.period_ns;
+        let sample = MotorSample::robot(self.k, t_ns, &s.channels_with(0)).with_imu(s.imu);
+        self.k += 1;
+        let estimate = self.estimator.estimate(&sample, &s.platform, t_ns);
+        let command = self.controller.step(estimate.as_ref(), self.dt_s);
+        PlatformVelocity {
             vel_x_m_s: command.vel_x_m_s.into(),
             vel_y_m_s: command.vel_y_m_s.into(),
             yaw_rate_rad_s: command.yaw_rate_rad_s.into(),
-        }));
-        let now = controller.state();
+        }
+    }
+}
+
+impl ControlLoop for Loop<'_> {
+    fn state(&self) -> State {
+        self.controller.state()
+    }
+}
+
+/// The loop of `estimator` for run `sim` (configured with its mass) and a fresh copy of
+/// `controller`, at `rate_hz`.
+fn control_loop<'a>(
+    estimator: &RobotEstimator<'a>,
+    sim: &RobotSimulation,
+    controller: &Controller,
+    rate_hz: f64,
+) -> Box<dyn ControlLoop + 'a> {
+    let mass_kg = sim.mass_kg() as f32;
+    let boxed = |estimator: Box<dyn LoopEstimate + 'a>| -> Box<dyn ControlLoop + 'a> {
+        Box::new(Loop {
+            estimator,
+            controller: controller.clone(),
+            period_ns: (1e9 / rate_hz) as u64,
+            dt_s: (1.0 / rate_hz) as f32,
+            k: 0,
+        })
+    };
+    boxed(match estimator {
+        RobotEstimator::Lstm(model, kernel) => {
+            let lstm = pushsense_core::Estimator::new(*model, *kernel).with_robot_mass(mass_kg);
+            Box::new(EstimatorSession::new(lstm, STALE_NS, 0))
+        }
+        RobotEstimator::Platform(observer) => Box::new(EstimatorSession::new(
+            observer.clone().with_robot_mass(mass_kg),
+            STALE_NS,
+            0,
+        )),
+        RobotEstimator::Truth => Box::new(Oracle),
+    })
+}
+
+/// Run `index` of `scenario` in closed loop, scored.
+fn run(
+    scenario: &RobotScenario,
+    index: usize,
+    estimator: &RobotEstimator<'_>,
+    controller: &Controller,
+) -> Result<RunFigures, ClosedLoopError> {
+    let mut sim = scenario.simulation(index).map_err(ClosedLoopError::Sim)?;
+    let mut scorer = RunScorer::new(
+        scenario.file.sample_rate_hz,
+        controller.params().limits.max_accel_m_s2.into(),
+        &sim.run_parameters().people,
+        true,
+    );
+    let mut control = control_loop(estimator, &sim, controller, scenario.file.sample_rate_hz);
+    sim.set_external_command(Some(PlatformVelocity::default()));
+    let mut state = control.state();
+    while let Some(s) = sim.next_sample() {
+        sim.set_external_command(Some(control.command(&s)));
+        let now = control.state();
         let event = match now {
             _ if now == state => None,
             State::Engaged => Some(LoopEvent::Engaged),
@@ -306,7 +403,6 @@ fn run<E: LoopEstimate>(
         };
         state = now;
         scorer.sample(&s.platform, event);
-        k += 1;
     }
     Ok(scorer.finish())
 }

@@ -183,3 +183,80 @@ fn the_scorer_keeps_the_accelerations_nobody_pushed_apart() {
     assert!((f.max_accel_mps2 - 3.0).abs() < 1e-3, "{f:?}");
     assert!((f.max_accel_unpushed_mps2 - 2.0).abs() < 1e-3, "{f:?}");
 }
+
+/// `pushsense closed-loop --out`: the runs as a dataset of a robot that yields to its pushes
+/// — the same bytes on one thread or two, the driver named in the manifest, and every shoved
+/// robot displaced along its push, where the same scenario's open-loop runs (`drive-sim
+/// generate`: the robot holding its commanded standstill against the push) barely move.
+#[test]
+fn closed_loop_runs_are_written_as_the_dataset_of_a_robot_that_yields() {
+    use pushsense_shared::dataset::RobotDataset;
+    use pushsense_shared::robot::platform_truth_of_row;
+    use std::sync::atomic::AtomicBool;
+
+    let dir = std::env::temp_dir().join(format!("closed-loop-data-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let shove = scenario(SHOVE);
+    let never = AtomicBool::new(false);
+    for jobs in [1, 2] {
+        let out = dir.join(format!("jobs{jobs}"));
+        pushsense_tools::closed_loop::generate(
+            &shove,
+            4,
+            jobs,
+            &RobotEstimator::Truth,
+            Params::REFERENCE,
+            &out,
+            &never,
+        )
+        .unwrap();
+    }
+    for file in ["inputs.npy", "truth.npy", "manifest.json"] {
+        let read = |jobs: u32| std::fs::read(dir.join(format!("jobs{jobs}")).join(file)).unwrap();
+        assert!(read(1) == read(2), "{file} differs with two jobs");
+    }
+    let err = pushsense_tools::closed_loop::generate(
+        &shove,
+        4,
+        1,
+        &RobotEstimator::Truth,
+        Params::REFERENCE,
+        &dir.join("jobs1"),
+        &never,
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("exists"), "{err}");
+    drive_sim::dataset::generate_robot(&shove, 4, 2, &dir.join("open"), &never, &|| {}).unwrap();
+    let closed = RobotDataset::open(&dir.join("jobs1")).unwrap();
+    let open = RobotDataset::open(&dir.join("open")).unwrap();
+    assert_eq!(
+        closed.robot().driven_by.as_deref(),
+        Some("pushsense closed-loop --estimator truth, the compliance controller")
+    );
+    assert_eq!(open.robot().driven_by, None);
+    let last = closed.manifest.samples_per_run - 1;
+    for run in 0..4 {
+        let truth = |ds: &RobotDataset, k: usize| platform_truth_of_row(ds.truth.row(run, k));
+        // The push at its plateau (1 s), in the robot frame of the still unturned robot.
+        let push = truth(&closed, 1000);
+        let push_deg = push.force_y_n.atan2(push.force_x_n).to_degrees();
+        let moved = |ds: &RobotDataset| {
+            let p = truth(ds, last);
+            (
+                p.pose_x_m.hypot(p.pose_y_m),
+                p.pose_y_m.atan2(p.pose_x_m).to_degrees(),
+            )
+        };
+        let ((closed_m, closed_deg), (open_m, _)) = (moved(&closed), moved(&open));
+        let off = (closed_deg - push_deg + 540.0).rem_euclid(360.0) - 180.0;
+        assert!(
+            closed_m > 0.1 && off.abs() < 30.0,
+            "run {run}: yielded {closed_m:.3} m at {closed_deg:.0}° to a push at {push_deg:.0}°"
+        );
+        assert!(
+            open_m < 0.02,
+            "run {run}: the open-loop robot moved {open_m:.3} m"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -236,6 +236,21 @@ struct ClosedLoopArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
+    /// Write the runs as a robot dataset in DIR (drive-sim's format, for the trainer: the
+    /// robot yielding to its pushes under the controller) instead of scoring them; never
+    /// overwritten, removed if interrupted.
+    #[arg(long, value_name = "DIR", conflicts_with = "json")]
+    out: Option<PathBuf>,
+    /// With --out: simulation threads (the bytes are the same whatever the number).
+    #[arg(long, default_value_t = 2, requires = "out", value_parser = clap::value_parser!(u32).range(1..))]
+    jobs: u32,
+}
+
+/// Set by SIGINT/SIGTERM: a closed-loop dataset being written stops and removes itself.
+static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    STOP.store(true, std::sync::atomic::Ordering::Relaxed);
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -291,6 +306,20 @@ fn closed_loop(args: ClosedLoopArgs) -> Result<()> {
         None => pushsense_controller::Params::REFERENCE,
     };
     let runs = args.runs.map_or(scenario.file.runs, |n| n as usize);
+    if let Some(out) = &args.out {
+        let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        unsafe {
+            libc::signal(libc::SIGINT, handler);
+            libc::signal(libc::SIGTERM, handler);
+        }
+        let jobs = args.jobs as usize;
+        pushsense_tools::closed_loop::generate(
+            &scenario, runs, jobs, &estimator, params, out, &STOP,
+        )?;
+        eprintln!("{runs} closed-loop runs written to {}", out.display());
+        return Ok(());
+    }
     let figures = pushsense_tools::closed_loop::evaluate(&scenario, runs, &estimator, params)?;
     if args.json {
         println!("{}", serde_json::to_string(&figures)?);
