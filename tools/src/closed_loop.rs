@@ -11,8 +11,11 @@
 //!   below [`NO_PUSH_N`] throughout): what the controller and the base do on their own, with
 //!   no hand adding its force to the wheels'.
 //! * `max_speed_mps`: the largest true platform speed.
-//! * direction error (P2): at every engagement whose true push is at least 80 N, the angle
-//!   between the true velocity 0.5 s later and the true push then (robot frame); p50 and p95.
+//! * direction error (P2): 0.5 s after every engagement with a true push (not one without a
+//!   push), the angle between the true velocity and the true push then (robot frame), where
+//!   that push is at least 80 N; p50 and p95. (Scored at the push when the controller
+//!   engaged instead, an estimator that engages early in a push's rise would have those
+//!   engagements left out.)
 //! * `drift_m`, `drift_yaw_deg`: the largest displacement and heading change from the first
 //!   moment the robot is at rest (below [`REST_M_S`] and [`REST_RAD_S`]; a scenario may
 //!   start in motion, which then ends) while nobody has pushed yet (the whole run for a push-free scenario).
@@ -64,7 +67,7 @@ pub struct ClosedLoopFigures {
     pub max_accel_unpushed_mps2: f64,
     /// Largest true speed, m/s (P3: ≤ 3).
     pub max_speed_mps: f64,
-    /// Engagements with a true push ≥ 80 N whose direction was scored.
+    /// Engagements whose true push 0.5 s later was ≥ 80 N: those whose direction was scored.
     pub direction_samples: usize,
     /// Median direction error 0.5 s after engagement, degrees.
     pub direction_err_deg_p50: Option<f64>,
@@ -486,7 +489,7 @@ impl RunScorer {
                 out.engagements += 1;
                 if push < NO_PUSH_N {
                     out.without_push += 1;
-                } else if push as f64 >= DIRECTION_MIN_N {
+                } else {
                     self.pending.push_back(k);
                 }
             }
