@@ -17,6 +17,14 @@ robot_training_data() { # generates the robot model's training families; sets TR
         TRAIN="$TRAIN $DATA/robot-$f"
     done
 }
+robot_yielding_data() { # the closed-loop families (a robot yielding under the controller); adds them to TRAIN
+    cargo build --release -p pushsense-tools
+    for f in yielding walked; do
+        [ -d "$DATA/robot-$f" ] || "$BIN/pushsense" closed-loop --scenario "trainer/scenarios/robot-$f.toml" \
+            --estimator truth --out "$DATA/robot-$f"
+        TRAIN="$TRAIN $DATA/robot-$f"
+    done
+}
 robot_heldout_data() { # drive-sim's robot families with seeds never used in training
     gen robot-mixed-heldout --scenario drive-sim/scenarios/robot-mixed.toml --seed 71301 --runs 300
     gen robot-lean-heldout --scenario drive-sim/scenarios/robot-lean.toml --seed 71302 --runs 150
