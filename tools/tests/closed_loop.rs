@@ -3,13 +3,16 @@
 //! platform observer moves it about the way it is pushed, within the speed limit, and with a
 //! perfect estimate comes to rest without running on past its speed when the push ended; a
 //! person walking the robot (drive-sim's person model) with a perfect estimate walks it at
-//! their pace; the scorer keeps the accelerations nobody pushed apart.
+//! their pace; the scorer keeps the accelerations nobody pushed apart and scores the direction
+//! after every engagement with a push.
 
 use drive_sim::robot::RobotScenario;
 use pushsense_controller::Params;
 use pushsense_core::{DEFAULT_PLATFORM, DEFAULT_ROBOT_MODEL, Kernel, Model, PlatformObserver};
 use pushsense_shared::PlatformTruth;
-use pushsense_tools::closed_loop::{ClosedLoopFigures, RobotEstimator, RunScorer, evaluate};
+use pushsense_tools::closed_loop::{
+    ClosedLoopFigures, LoopEvent, RobotEstimator, RunScorer, evaluate,
+};
 
 const QUIET: &str = r#"
 duration_s = 5.0
@@ -182,6 +185,49 @@ fn the_scorer_keeps_the_accelerations_nobody_pushed_apart() {
     let f = ClosedLoopFigures::of(&[scorer.finish()]);
     assert!((f.max_accel_mps2 - 3.0).abs() < 1e-3, "{f:?}");
     assert!((f.max_accel_unpushed_mps2 - 2.0).abs() < 1e-3, "{f:?}");
+}
+
+/// P2's direction is scored 0.5 s after every engagement with a push, wherever the push then
+/// is ≥ 80 N: an engagement early in a push's rise (60 N) counts, one without a push (20 N)
+/// and one whose push has fallen below 80 N half a second on do not.
+#[test]
+fn the_direction_is_scored_half_a_second_after_every_engagement_with_a_push() {
+    let mut scorer = RunScorer::new(1000.0, 1.0, &[], false);
+    // The push along +y, the robot moving 10° off it.
+    let (sin, cos) = 100f64.to_radians().sin_cos();
+    let mut sample = |push_n: f32, speed: f64, event: Option<LoopEvent>| {
+        let truth = PlatformTruth {
+            force_x_n: 0.0,
+            force_y_n: push_n,
+            torque_z_nm: 0.0,
+            vel_x_m_s: (speed * cos) as f32,
+            vel_y_m_s: (speed * sin) as f32,
+            yaw_rate_rad_s: 0.0,
+            pose_x_m: 0.0,
+            pose_y_m: 0.0,
+            yaw_rad: 0.0,
+            traction_used: 0.0,
+        };
+        scorer.sample(&truth, event);
+    };
+    for k in 0..3000 {
+        let (push, event_at) = match k {
+            0..300 => (0.5 * k as f32, 120), // rising: 60 N at the engagement
+            300..1000 => (150.0, 120),
+            1000..1500 => (20.0, 1100), // nobody pushing
+            1500..2000 => (100.0, 1600),
+            _ => (50.0, 1600), // below 80 N 0.5 s after the engagement at 1600
+        };
+        let event = (k == event_at).then_some(LoopEvent::Engaged);
+        sample(push, 0.5, event);
+    }
+    let f = ClosedLoopFigures::of(&[scorer.finish()]);
+    assert_eq!((f.engagements, f.engagements_without_push), (3, 1), "{f:?}");
+    assert_eq!(f.direction_samples, 1, "{f:?}");
+    assert!(
+        (f.direction_err_deg_p95.unwrap() - 10.0).abs() < 1e-3,
+        "{f:?}"
+    );
 }
 
 /// `pushsense closed-loop --out`: the runs as a dataset of a robot that yields to its pushes
