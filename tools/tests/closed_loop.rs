@@ -159,15 +159,8 @@ fn the_scorer_keeps_the_accelerations_nobody_pushed_apart() {
     let mut sample = |v: f64, push_n: f32| {
         let truth = PlatformTruth {
             force_x_n: push_n,
-            force_y_n: 0.0,
-            torque_z_nm: 0.0,
             vel_x_m_s: v as f32,
-            vel_y_m_s: 0.0,
-            yaw_rate_rad_s: 0.0,
-            pose_x_m: 0.0,
-            pose_y_m: 0.0,
-            yaw_rad: 0.0,
-            traction_used: 0.0,
+            ..PlatformTruth::default()
         };
         scorer.sample(&truth, None);
     };
@@ -197,16 +190,10 @@ fn the_direction_is_scored_half_a_second_after_every_engagement_with_a_push() {
     let (sin, cos) = 100f64.to_radians().sin_cos();
     let mut sample = |push_n: f32, speed: f64, event: Option<LoopEvent>| {
         let truth = PlatformTruth {
-            force_x_n: 0.0,
             force_y_n: push_n,
-            torque_z_nm: 0.0,
             vel_x_m_s: (speed * cos) as f32,
             vel_y_m_s: (speed * sin) as f32,
-            yaw_rate_rad_s: 0.0,
-            pose_x_m: 0.0,
-            pose_y_m: 0.0,
-            yaw_rad: 0.0,
-            traction_used: 0.0,
+            ..PlatformTruth::default()
         };
         scorer.sample(&truth, event);
     };
