@@ -1,7 +1,6 @@
 //! `drive-sim`: generate datasets, publish live samples, plot runs.
 
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
@@ -196,22 +195,6 @@ fn parse_fidelity(s: &str) -> Result<Fidelity, String> {
     }
 }
 
-static STOP: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_: libc::c_int) {
-    STOP.store(true, Ordering::Relaxed);
-}
-
-/// Routes SIGINT and SIGTERM to [`STOP`] so a generation can clean up its temporary directory.
-fn stop_on_signals() {
-    let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-    unsafe {
-        libc::signal(libc::SIGINT, handler);
-        libc::signal(libc::SIGTERM, handler);
-    }
-}
-
 fn generate(args: GenerateArgs) -> Result<()> {
     let mut scenario = args.source.load()?;
     if let Some(seed) = args.seed {
@@ -230,7 +213,7 @@ fn generate(args: GenerateArgs) -> Result<()> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     anyhow::ensure!(jobs >= 1, "--jobs must be at least 1");
-    stop_on_signals();
+    let stop = pushsense_shared::cli::stop_on_signals();
     let bar = ProgressBar::new(runs as u64).with_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} elapsed, eta {eta}")
             .context("progress bar template")?,
@@ -252,11 +235,11 @@ fn generate(args: GenerateArgs) -> Result<()> {
                 jobs,
                 out: &args.out,
             },
-            &STOP,
+            stop,
             &|| bar.inc(1),
         )?,
         AnyScenario::Robot(s) => {
-            dataset::generate_robot(s, runs, jobs, &args.out, &STOP, &|| bar.inc(1))?
+            dataset::generate_robot(s, runs, jobs, &args.out, stop, &|| bar.inc(1))?
         }
     };
     bar.finish_and_clear();

@@ -1,8 +1,10 @@
 //! Command-line pieces every pushsense binary shares (feature `cli`): the iceoryx2 endpoint
-//! arguments, and a value parser for library enums that parse by name (library types do not
-//! derive clap traits; they implement `FromStr` and list their names).
+//! arguments, a value parser for library enums that parse by name (library types do not
+//! derive clap traits; they implement `FromStr` and list their names), and SIGINT/SIGTERM as
+//! a stop flag for jobs outside iceoryx2's wait.
 
 use std::str::FromStr;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 
@@ -19,6 +21,24 @@ pub struct Endpoint {
     /// Drive id used in the service names.
     #[arg(long, default_value = DriveId::DEFAULT)]
     pub drive: DriveId,
+}
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_stop_signal(_: libc::c_int) {
+    STOP.store(true, Ordering::Relaxed);
+}
+
+/// Routes SIGINT and SIGTERM to the flag it returns, so that a job polling it (a dataset
+/// being generated) stops and cleans up its temporary directory.
+pub fn stop_on_signals() -> &'static AtomicBool {
+    let handler = on_stop_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, handler);
+        libc::signal(libc::SIGTERM, handler);
+    }
+    &STOP
 }
 
 /// A clap value parser for a type that parses from one of `names` (shown in `--help`).

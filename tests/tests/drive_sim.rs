@@ -1,6 +1,6 @@
 //! `drive-sim run` publishes samples and ground truth that a subscriber in the same private
-//! domain receives, and stops cleanly on SIGTERM; an interrupted `drive-sim generate` leaves
-//! nothing behind. A watchdog bounds every test; nothing asserts on timing.
+//! domain receives, and stops cleanly on SIGTERM; an interrupted `drive-sim generate` or
+//! `pushsense closed-loop --out` leaves nothing behind. A watchdog bounds every test; nothing asserts on timing.
 
 use std::time::Duration;
 
@@ -234,17 +234,43 @@ fn sigterm_stops_a_repeating_publisher_cleanly() {
 
 #[test]
 fn an_interrupted_generation_leaves_nothing() {
+    interrupted_generation_leaves_nothing(
+        "drive-sim",
+        "drive-sim",
+        &["generate", "--case", "5", "--jobs", "1"],
+    );
+}
+
+/// `pushsense closed-loop --out` stops on SIGINT as `drive-sim generate` does.
+#[test]
+fn an_interrupted_closed_loop_dataset_leaves_nothing() {
+    let scenario = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../trainer/scenarios/robot-yielding.toml"
+    );
+    #[rustfmt::skip]
+    interrupted_generation_leaves_nothing("pushsense-tools", "pushsense", &[
+        "closed-loop", "--scenario", scenario, "--estimator", "truth", "--jobs", "1",
+    ]);
+}
+
+/// Runs `bin` of `package` with `args` and `--out`, interrupts it with SIGINT once its
+/// temporary directory exists: it fails, says it was cancelled, and leaves neither the
+/// dataset nor the temporary directory.
+fn interrupted_generation_leaves_nothing(package: &str, bin: &str, args: &[&str]) {
     let _watchdog = watchdog("generate_interrupted", LIMIT);
-    let dir = std::env::temp_dir().join(format!("drive-sim-interrupt-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("{bin}-interrupt-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let out = dir.join("case5");
-    let bin = binary("drive-sim", "drive-sim").unwrap();
+    let out = dir.join("dataset");
+    let path = binary(package, bin).unwrap();
     let log = dir.join("generate.log");
-    #[rustfmt::skip]
-    let mut child = Proc::spawn_logged("drive-sim generate", &bin, &[
-        "generate", "--case", "5", "--jobs", "1", "--out", out.to_str().unwrap(),
-    ], &log).unwrap();
+    let args: Vec<&str> = args
+        .iter()
+        .copied()
+        .chain(["--out", out.to_str().unwrap()])
+        .collect();
+    let mut child = Proc::spawn_logged(bin, &path, &args, &log).unwrap();
     // Wait until the temporary directory exists, then interrupt.
     let tmp_exists = || {
         std::fs::read_dir(&dir)

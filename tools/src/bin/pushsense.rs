@@ -246,13 +246,6 @@ struct ClosedLoopArgs {
     jobs: u32,
 }
 
-/// Set by SIGINT/SIGTERM: a closed-loop dataset being written stops and removes itself.
-static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-extern "C" fn on_signal(_: libc::c_int) {
-    STOP.store(true, std::sync::atomic::Ordering::Relaxed);
-}
-
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum LoopEstimator {
     /// The fixed-point robot LSTM.
@@ -307,15 +300,10 @@ fn closed_loop(args: ClosedLoopArgs) -> Result<()> {
     };
     let runs = args.runs.map_or(scenario.file.runs, |n| n as usize);
     if let Some(out) = &args.out {
-        let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-        unsafe {
-            libc::signal(libc::SIGINT, handler);
-            libc::signal(libc::SIGTERM, handler);
-        }
+        let stop = pushsense_shared::cli::stop_on_signals();
         let jobs = args.jobs as usize;
         pushsense_tools::closed_loop::generate(
-            &scenario, runs, jobs, &estimator, params, out, &STOP,
+            &scenario, runs, jobs, &estimator, params, out, stop,
         )?;
         eprintln!("{runs} closed-loop runs written to {}", out.display());
         return Ok(());
