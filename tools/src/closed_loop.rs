@@ -253,7 +253,12 @@ pub fn generate(
 ) -> Result<(), ClosedLoopError> {
     let controller = Controller::new(params).map_err(ClosedLoopError::Params)?;
     let driver = |sim: &RobotSimulation| -> Box<dyn RobotDriver + '_> {
-        control_loop(estimator, sim, &controller, scenario.file.sample_rate_hz)
+        Box::new(Loop::new(
+            estimator,
+            sim,
+            &controller,
+            scenario.file.sample_rate_hz,
+        ))
     };
     let driven_by = format!(
         "pushsense closed-loop --estimator {}, the compliance controller",
@@ -320,11 +325,6 @@ struct Loop<'a> {
     k: u64,
 }
 
-/// A [`Loop`] of any estimator, told the controller's state.
-trait ControlLoop: RobotDriver {
-    fn state(&self) -> State;
-}
-
 impl RobotDriver for Loop<'_> {
     fn command(&mut self, s: &RobotSample) -> PlatformVelocity {
         let t_ns = self.k * self.period_ns;
@@ -340,42 +340,41 @@ impl RobotDriver for Loop<'_> {
     }
 }
 
-impl ControlLoop for Loop<'_> {
-    fn state(&self) -> State {
-        self.controller.state()
-    }
-}
-
-/// The loop of `estimator` for run `sim` (configured with its mass) and a fresh copy of
-/// `controller`, at `rate_hz`.
-fn control_loop<'a>(
-    estimator: &RobotEstimator<'a>,
-    sim: &RobotSimulation,
-    controller: &Controller,
-    rate_hz: f64,
-) -> Box<dyn ControlLoop + 'a> {
-    let mass_kg = sim.mass_kg() as f32;
-    let boxed = |estimator: Box<dyn LoopEstimate + 'a>| -> Box<dyn ControlLoop + 'a> {
-        Box::new(Loop {
+impl<'a> Loop<'a> {
+    /// The loop of `estimator` for run `sim` (configured with its mass) and a fresh copy of
+    /// `controller`, at `rate_hz`.
+    fn new(
+        estimator: &RobotEstimator<'a>,
+        sim: &RobotSimulation,
+        controller: &Controller,
+        rate_hz: f64,
+    ) -> Self {
+        let mass_kg = sim.mass_kg() as f32;
+        let estimator: Box<dyn LoopEstimate + 'a> = match estimator {
+            RobotEstimator::Lstm(model, kernel) => {
+                let lstm = pushsense_core::Estimator::new(*model, *kernel).with_robot_mass(mass_kg);
+                Box::new(EstimatorSession::new(lstm, STALE_NS, 0))
+            }
+            RobotEstimator::Platform(observer) => Box::new(EstimatorSession::new(
+                observer.clone().with_robot_mass(mass_kg),
+                STALE_NS,
+                0,
+            )),
+            RobotEstimator::Truth => Box::new(Oracle),
+        };
+        Loop {
             estimator,
             controller: controller.clone(),
             period_ns: (1e9 / rate_hz) as u64,
             dt_s: (1.0 / rate_hz) as f32,
             k: 0,
-        })
-    };
-    boxed(match estimator {
-        RobotEstimator::Lstm(model, kernel) => {
-            let lstm = pushsense_core::Estimator::new(*model, *kernel).with_robot_mass(mass_kg);
-            Box::new(EstimatorSession::new(lstm, STALE_NS, 0))
         }
-        RobotEstimator::Platform(observer) => Box::new(EstimatorSession::new(
-            observer.clone().with_robot_mass(mass_kg),
-            STALE_NS,
-            0,
-        )),
-        RobotEstimator::Truth => Box::new(Oracle),
-    })
+    }
+
+    /// The controller's state.
+    fn state(&self) -> State {
+        self.controller.state()
+    }
 }
 
 /// Run `index` of `scenario` in closed loop, scored.
@@ -392,7 +391,7 @@ fn run(
         &sim.run_parameters().people,
         true,
     );
-    let mut control = control_loop(estimator, &sim, controller, scenario.file.sample_rate_hz);
+    let mut control = Loop::new(estimator, &sim, controller, scenario.file.sample_rate_hz);
     sim.set_external_command(Some(PlatformVelocity::default()));
     let mut state = control.state();
     while let Some(s) = sim.next_sample() {
